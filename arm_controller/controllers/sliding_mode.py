@@ -1,0 +1,126 @@
+"""NFTSMC, NFTSMC + TDE and the proposed NFTSMC + TDE + ARBNN (paper Eqs. 27-45, 52).
+
+One law serves the three controllers; the estimators are optional parts. At the
+acceleration level (then U = M0 u):
+
+    u = qd'' - F - O2^-1 (1 + O1) e' - varpi s - N_hat - Delta_hat - k sign(s)
+
+with F = -M0^-1 (C0 q' + G0) from the nominal model and the measured velocity.
+- NFTSMC (Eqs. 31-33): varpi = 0, no N_hat, no Delta_hat, k = eta + delta.
+- NFTSMC + TDE: Delta_hat (Eq. 42) only, k = delta + rho (the paper does not write it out).
+- Proposed (Eq. 45): varpi s, N_hat (Eq. 35, adapted by Eq. 52) and Delta_hat,
+  k = delta + varphi + rho.
+"""
+
+from __future__ import annotations
+
+from arm_sim.dynamics import solve2
+
+from arm_controller.config import NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
+from arm_controller.controllers.base import ZERO, ControlOutput, Pair
+from arm_controller.measurement import BackwardDifference
+from arm_controller.rbf import RadialBasisNetwork, grid_centres
+from arm_controller.sliding_surface import o1, o2, o2_inverse_times, sliding_surface
+from arm_controller.tde import TimeDelayEstimator
+from arm_controller.trajectories import ReferenceSample
+
+
+class SlidingModeController:
+    """The NFTSMC family; which terms are active follows the config's type."""
+
+    def __init__(self, config: SlidingModeConfig) -> None:
+        self.config = config
+        self.controller_type = config.controller_type
+        self.model = config.scaled(1.0)  # the nominal M0, C0, G0
+        self.differentiator = BackwardDifference()
+        self.gain = config.switching_gain()
+        self.tde: TimeDelayEstimator | None = None
+        self.network: RadialBasisNetwork | None = None
+        self.varpi: Pair = ZERO
+        if isinstance(config, NFTSMCTDEConfig):
+            self.tde = TimeDelayEstimator(config.tde_delay, config.tde_alignment)
+        if isinstance(config, ProposedConfig):
+            self.varpi = config.varpi
+            if config.enable_nn:
+                self.network = RadialBasisNetwork(
+                    grid_centres(config.nn_centres, 4),
+                    config.nn_width,
+                    config.nn_learning_rate,
+                    config.nn_leakage,
+                )
+        self._state_inputs = isinstance(config, ProposedConfig) and config.nn_inputs == "state"
+        self._saturate = config.switching == "saturation"
+        self._inv_layer = 1.0 / config.boundary_layer
+
+    def reset(self) -> None:
+        self.differentiator.reset()
+        if self.tde is not None:
+            self.tde.reset()
+        if self.network is not None:
+            self.network.reset()
+
+    def _switch(self, s: float) -> float:
+        if self._saturate:
+            return max(-1.0, min(1.0, s * self._inv_layer))
+        return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
+
+    def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
+        cfg = self.config
+        qd, qd_dot, qdd = reference
+        guess = qd_dot if cfg.initial_velocity == "reference" else ZERO
+        dt, v, a = self.differentiator.update(stamp_ns, position, guess)
+        q1, q2 = position
+        e1, e2 = q1 - qd[0], q2 - qd[1]
+        ed1, ed2 = v[0] - qd_dot[0], v[1] - qd_dot[1]
+        c1, c2, alpha, ratio = cfg.c1, cfg.c2, cfg.alpha, cfg.ratio
+        s1 = sliding_surface(e1, ed1, c1[0], c2[0], alpha, ratio)
+        s2 = sliding_surface(e2, ed2, c1[1], c2[1], alpha, ratio)
+
+        m11, m12, m22, n1, n2 = self.model.terms(q1, q2, v[0], v[1])
+        f1, f2 = solve2(m11, m12, m22, -n1, -n2)  # F = -M0^-1 (C0 q' + G0)
+
+        # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
+        w1, w2 = self.varpi
+        eq1 = qdd[0] - f1 - o2_inverse_times(ed1, c2[0], ratio) * (1.0 + o1(e1, c1[0], alpha)) - w1 * s1
+        eq2 = qdd[1] - f2 - o2_inverse_times(ed2, c2[1], ratio) * (1.0 + o1(e2, c1[1], alpha)) - w2 * s2
+
+        network = self.network
+        if network is not None:
+            x = (q1, q2, v[0], v[1]) if self._state_inputs else (e1, e2, ed1, ed2)
+            mu = network.hidden(x)
+            nn = network.output(mu)
+        else:
+            nn = ZERO
+        tde = self.tde
+        delta = tde.estimate(a) if tde is not None else ZERO
+
+        k1, k2 = self.gain
+        r1, r2 = -k1 * self._switch(s1), -k2 * self._switch(s2)
+        u1 = eq1 - nn[0] - delta[0] + r1
+        u2 = eq2 - nn[1] - delta[1] + r2
+        effort = (m11 * u1 + m12 * u2, m12 * u1 + m22 * u2)  # U = M0 u
+
+        if tde is not None:
+            # g_k = M0^-1 U_k + F_k + N_hat_k = u_k + F_k + N_hat_k (Eq. 41), for later estimates.
+            tde.record((u1 + f1 + nn[0], u2 + f2 + nn[1]))
+        if network is not None:
+            # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
+            o2s = (o2(ed1, c2[0], ratio) * s1, o2(ed2, c2[1], ratio) * s2)
+            network.adapt(mu, o2s, dt)
+
+        return ControlOutput(
+            effort,
+            dt,
+            v,
+            (s1, s2),
+            (m11 * eq1 + m12 * eq2, m12 * eq1 + m22 * eq2),
+            (-(m11 * nn[0] + m12 * nn[1]), -(m12 * nn[0] + m22 * nn[1])),
+            (-(m11 * delta[0] + m12 * delta[1]), -(m12 * delta[0] + m22 * delta[1])),
+            (m11 * r1 + m12 * r2, m12 * r1 + m22 * r2),
+            delta,
+            nn,
+        )
+
+    def nn_weights(self) -> list[float]:
+        return self.network.flat_weights() if self.network is not None else []
+

@@ -1,0 +1,128 @@
+"""The in-process lockstep engine: plant, reference and controller stepped in one loop.
+
+It uses the very objects the ROS nodes use (ArmPlant, the controllers, the references)
+and the same stamps (integer nanoseconds, t = stamp * 1e-9), so a graph run with the
+same configuration gives the same samples.
+
+Sample k is the state at t_k = k dt, the reference at t_k and the command answering
+it; the plant then integrates over [t_k, t_k+1] with that command held.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time as _time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
+
+from arm_controller.config import ControllerConfig
+from arm_controller.controllers import make_controller
+from arm_controller.metrics import Scores, score
+from arm_controller.trajectories import make_reference
+
+FloatArray = npt.NDArray[np.float64]
+ProgressCallback = Callable[[int, int], None]  # (steps done, steps total)
+
+# Per-step arrays of a run, each (N, 2), in ControllerState's names.
+SIGNALS = (
+    "position", "velocity", "true_velocity", "reference_position", "reference_velocity",
+    "reference_acceleration", "effort", "applied_effort", "sliding_surface", "u_eq", "u_nn",
+    "u_tde", "u_r", "tde_estimate", "nn_output",
+)
+
+
+class RunFailed(RuntimeError):
+    """A run stopped early (non-finite state); the message names the time and controller."""
+
+
+@dataclass
+class RunResult:
+    """Sampled arrays of one run; ``signals[name]`` is (N, 2) for each name in SIGNALS."""
+
+    controller: str
+    trajectory: str
+    seed: int
+    dt: float
+    time: FloatArray
+    signals: dict[str, FloatArray]
+    nn_weight_norm: FloatArray
+    wall_s: float = 0.0
+    engine: str = "inprocess"
+    extra: dict[str, object] = field(default_factory=dict)
+
+    @property
+    def steps(self) -> int:
+        return int(self.time.shape[0])
+
+    def __getitem__(self, name: str) -> FloatArray:
+        return self.signals[name]
+
+    def scores(self) -> Scores:
+        s = self.signals
+        return score(self.time, s["position"], s["velocity"], s["reference_position"], s["reference_velocity"])
+
+
+def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:
+    """The plant config with q(0) = qd(0), q'(0) = qd'(0) (conventions.md)."""
+    ref = make_reference(trajectory).sample(0.0)
+    return dataclasses.replace(plant, initial_position=ref.position, initial_velocity=ref.velocity)
+
+
+def run_inprocess(
+    plant_config: PlantConfig,
+    controller_config: ControllerConfig,
+    progress: ProgressCallback | None = None,
+    record_weights: bool = True,
+) -> RunResult:
+    """Run ``plant_config.duration`` seconds in lockstep and return every sample."""
+    plant = ArmPlant(start_on_reference(plant_config, controller_config.trajectory))
+    controller = make_controller(controller_config)
+    reference = make_reference(controller_config.trajectory)
+    steps, dt_ns = plant_config.steps, plant_config.dt_ns
+    network = getattr(controller, "network", None) if record_weights else None
+
+    rows: list[tuple[object, ...]] = []
+    norms: list[float] = []
+    chunk = max(1, steps // 100)
+    started = _time.perf_counter()
+    state = plant.state
+    for k in range(steps):
+        stamp = k * dt_ns
+        ref = reference.sample(stamp * 1e-9)
+        position = (state[0], state[1])
+        out = controller.step(stamp, position, ref)
+        try:
+            next_state = plant.step(out.effort)
+        except SimulationDiverged:
+            raise RunFailed(
+                f"{controller_config.controller_type} on {controller_config.trajectory}: "
+                f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
+            ) from None
+        rows.append((position, out.velocity, (state[2], state[3]), ref.position, ref.velocity,
+                     ref.acceleration, out.effort, plant.applied, out.sliding_surface, out.u_eq,
+                     out.u_nn, out.u_tde, out.u_r, out.tde_estimate, out.nn_output))
+        if network is not None:
+            norms.append(network.weight_norm())
+        state = next_state
+        if progress is not None and k % chunk == 0:
+            progress(k, steps)
+    wall = _time.perf_counter() - started
+    if progress is not None:
+        progress(steps, steps)
+    columns = list(zip(*rows, strict=True)) if rows else [() for _ in SIGNALS]
+    signals = {name: np.array(col, dtype=float).reshape(-1, 2) for name, col in zip(SIGNALS, columns, strict=True)}
+    return RunResult(
+        controller=controller_config.controller_type,
+        trajectory=controller_config.trajectory,
+        seed=plant_config.seed,
+        dt=plant_config.dt,
+        time=np.arange(steps, dtype=np.int64) * dt_ns * 1e-9,
+        signals=signals,
+        nn_weight_norm=np.array(norms if norms else np.zeros(steps)),
+        wall_s=wall,
+    )

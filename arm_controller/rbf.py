@@ -1,0 +1,86 @@
+"""Adaptive radial basis function network, paper Eqs. 17-20, 35-37 and 52.
+
+Hidden layer of Gaussians  mu_j(x) = exp(-||x - c_j||^2 / (2 b^2))   (Eq. 18)
+Output                     N_hat = W_hat^T mu                        (Eq. 35)
+Adaptive law               W_hat' = Lambda mu (O2 s)^T - phi W_hat     (Eq. 52)
+
+integrated with explicit Euler once per control step. Lambda = lambda I and phi = phi I
+(the paper: Lambda = I, phi = I). The paper gives neither inputs, centres, widths nor
+the node count; they are configuration (see README). Plain floats: a few nodes and two
+outputs are far cheaper without numpy per step.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+
+class RadialBasisNetwork:
+    """k Gaussian nodes over an m-dimensional input, two outputs (one per joint)."""
+
+    def __init__(
+        self,
+        centres: Sequence[Sequence[float]],
+        width: float,
+        learning_rate: float = 1.0,
+        leakage: float = 1.0,
+    ) -> None:
+        if not centres or len({len(c) for c in centres}) != 1:
+            raise ValueError("centres must be a non-empty list of equal-length vectors")
+        if not width > 0.0:
+            raise ValueError(f"width must be > 0, got {width!r}")
+        self.centres = [tuple(float(x) for x in c) for c in centres]
+        self.width = width
+        self.learning_rate = learning_rate
+        self.leakage = leakage
+        self._scale = -0.5 / (width * width)
+        self.reset()
+
+    @property
+    def nodes(self) -> int:
+        return len(self.centres)
+
+    def reset(self) -> None:
+        # W_hat(0) = 0: rows are hidden nodes, columns joints.
+        self.weights = [[0.0, 0.0] for _ in self.centres]
+
+    def hidden(self, x: Sequence[float]) -> list[float]:
+        """mu(x), Eq. 18."""
+        scale = self._scale
+        out = []
+        for c in self.centres:
+            d2 = 0.0
+            for xi, ci in zip(x, c, strict=True):
+                d2 += (xi - ci) * (xi - ci)
+            out.append(math.exp(scale * d2))
+        return out
+
+    def output(self, mu: Sequence[float]) -> tuple[float, float]:
+        """N_hat = W_hat^T mu, Eq. 35."""
+        n1 = n2 = 0.0
+        for m, w in zip(mu, self.weights, strict=True):
+            n1 += w[0] * m
+            n2 += w[1] * m
+        return n1, n2
+
+    def adapt(self, mu: Sequence[float], o2s: tuple[float, float], dt: float) -> None:
+        """One Euler step of Eq. 52 with ``o2s`` = O2 . s (element-wise)."""
+        lam, phi = self.learning_rate, self.leakage
+        g1, g2 = lam * o2s[0], lam * o2s[1]
+        for m, w in zip(mu, self.weights, strict=True):
+            w[0] += dt * (g1 * m - phi * w[0])
+            w[1] += dt * (g2 * m - phi * w[1])
+
+    def flat_weights(self) -> list[float]:
+        """W_hat row-major (hidden x joints)."""
+        return [x for row in self.weights for x in row]
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of W_hat."""
+        return math.sqrt(sum(x * x for row in self.weights for x in row))
+
+
+def grid_centres(levels: Sequence[float], inputs: int) -> list[tuple[float, ...]]:
+    """Centres c_j = levels[j] * (1, ..., 1): one node per level (the usual RBF-SMC grid)."""
+    return [tuple(float(level) for _ in range(inputs)) for level in levels]

@@ -1,0 +1,39 @@
+"""The non-singular fast terminal sliding surface, paper Eqs. 28-31.
+
+    s  = e + c1 sig(e)^alpha + c2 sig(e')^(p/l)                            (Eq. 28)
+    O1 = alpha c1 |e|^(alpha - 1),   O2 = (p/l) c2 |e'|^(p/l - 1)          (Eq. 29)
+
+with the signed power sig(x)^a = |x|^a sign(x). O2 vanishes at e' = 0, so the
+equivalent control never divides by it: the term O2^-1 e' of Eq. 31 is evaluated as
+(l / (p c2)) sig(e')^(2 - p/l), finite everywhere because p/l < 2. This is what makes
+the law non-singular. Scalar functions: one joint at a time.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def sig(x: float, a: float) -> float:
+    """|x|^a sign(x)."""
+    return math.copysign(abs(x) ** a, x) if x != 0.0 else 0.0
+
+
+def sliding_surface(e: float, ed: float, c1: float, c2: float, alpha: float, ratio: float) -> float:
+    """s of Eq. 28 for one joint; ``ratio`` is p/l."""
+    return e + c1 * sig(e, alpha) + c2 * sig(ed, ratio)
+
+
+def o1(e: float, c1: float, alpha: float) -> float:
+    """O1 = alpha c1 |e|^(alpha - 1) (Eq. 29); finite since alpha > 1."""
+    return alpha * c1 * abs(e) ** (alpha - 1.0)
+
+
+def o2(ed: float, c2: float, ratio: float) -> float:
+    """O2 = (p/l) c2 |e'|^(p/l - 1) (Eq. 29); zero at e' = 0."""
+    return ratio * c2 * abs(ed) ** (ratio - 1.0)
+
+
+def o2_inverse_times(ed: float, c2: float, ratio: float) -> float:
+    """O2^-1 e' = (l / (p c2)) sig(e')^(2 - p/l), the non-singular form (never divides by O2)."""
+    return sig(ed, 2.0 - ratio) / (ratio * c2)

@@ -1,0 +1,37 @@
+"""External disturbance d(t): bounded white noise (paper Section 4.1, d1 = d2 = 0.01).
+
+I.i.d. uniform samples in [-bound, bound] per joint, one fresh pair each integration
+step, from a seeded PCG64 generator: the same sequence for every controller at the same
+seed. Samples are drawn in blocks for speed; the sequence does not depend on the block
+size (each double consumes one generator output, in order).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class UniformDisturbance:
+    """``next()`` returns the disturbance torque pair for the next step [N m]."""
+
+    def __init__(self, bound: tuple[float, float], seed: int, block: int = 8192) -> None:
+        if any(not b >= 0.0 for b in bound):
+            raise ValueError(f"disturbance bound must be >= 0, got {bound!r}")
+        self.bound = bound
+        self.seed = seed
+        self.block = block
+        self.reset()
+
+    def reset(self) -> None:
+        self._rng = np.random.Generator(np.random.PCG64(self.seed))
+        self._buffer: list[tuple[float, float]] = []
+        self._index = 0
+
+    def next(self) -> tuple[float, float]:
+        if self._index >= len(self._buffer):
+            raw = self._rng.uniform(-1.0, 1.0, size=(self.block, 2)) * np.asarray(self.bound)
+            self._buffer = [(float(a), float(b)) for a, b in raw]
+            self._index = 0
+        sample = self._buffer[self._index]
+        self._index += 1
+        return sample

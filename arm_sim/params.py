@@ -1,0 +1,240 @@
+"""Typed, validated configuration read from ROS 2 parameter files.
+
+Configuration flows one way: a ROS 2 parameter file (``<node>: ros__parameters: ...``)
+or ROS parameters -> :func:`parse` -> a frozen dataclass -> the constructors.
+
+A config class is a frozen dataclass whose fields carry a :func:`param` spec in their
+metadata (description, range, choices). The same spec validates YAML files, command-line
+overrides and, in the ROS nodes, builds the parameter descriptors, so a limit is written
+once. No rclpy here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+ParamValue = bool | int | float | str | tuple[float, ...] | tuple[str, ...]
+
+_SPEC_KEY = "arm_param"
+
+
+class ConfigError(ValueError):
+    """A configuration value is unknown, of the wrong type or out of range.
+
+    ``str(error)`` is one line naming the source, the key and what is allowed.
+    """
+
+    def __init__(self, key: str, message: str, source: str = "") -> None:
+        self.key = key
+        self.message = message
+        self.source = source
+        where = f"{source}: " if source else ""
+        super().__init__(f"{where}parameter '{key}': {message}")
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """What one parameter may hold. Ranges are closed unless ``*_open`` is set."""
+
+    description: str
+    minimum: float | None = None
+    maximum: float | None = None
+    minimum_open: bool = False
+    maximum_open: bool = False
+    choices: tuple[str, ...] = ()
+    length: int | None = None  # arrays only: required number of elements
+
+    def allowed(self, kind: type | str) -> str:
+        """Human-readable statement of the allowed values."""
+        if self.choices:
+            return "one of " + ", ".join(self.choices)
+        name = kind if isinstance(kind, str) else kind.__name__
+        if self.minimum is None and self.maximum is None:
+            bounds = ""
+        else:
+            lo = "-inf" if self.minimum is None else f"{self.minimum:g}"
+            hi = "inf" if self.maximum is None else f"{self.maximum:g}"
+            left = "(" if self.minimum_open or self.minimum is None else "["
+            right = ")" if self.maximum_open or self.maximum is None else "]"
+            bounds = f" in {left}{lo}, {hi}{right}"
+        if self.length is not None:
+            return f"a list of {self.length} {name}s, each{bounds}" if bounds else (
+                f"a list of {self.length} {name}s"
+            )
+        return f"a {name}{bounds}"
+
+    def in_range(self, x: float) -> bool:
+        if not math.isfinite(x):
+            return False
+        if self.minimum is not None and (x < self.minimum or (self.minimum_open and x == self.minimum)):
+            return False
+        return not (
+            self.maximum is not None and (x > self.maximum or (self.maximum_open and x == self.maximum))
+        )
+
+
+def param(description: str, **limits: Any) -> dict[str, ParamSpec]:
+    """Field metadata: ``x: float = field(default=1.0, metadata=param("...", minimum=0))``."""
+    return {_SPEC_KEY: ParamSpec(description, **limits)}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One declared parameter of a config class: name, default, element type and spec."""
+
+    name: str
+    default: ParamValue
+    kind: type  # bool, int, float or str; for arrays the element type
+    is_array: bool
+    spec: ParamSpec
+
+    def check(self, value: Any, source: str = "") -> ParamValue:
+        """Return ``value`` coerced to this parameter's type, or raise :class:`ConfigError`."""
+        allowed = self.spec.allowed(self.kind)
+        if self.is_array:
+            if isinstance(value, str) or not isinstance(value, Sequence):
+                raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
+            items = tuple(self._scalar(v, allowed, source) for v in value)
+            if self.spec.length is not None and len(items) != self.spec.length:
+                raise ConfigError(
+                    self.name, f"got {len(items)} values; expected {allowed}", source
+                )
+            return items  # type: ignore[return-value]
+        return self._scalar(value, allowed, source)
+
+    def _scalar(self, value: Any, allowed: str, source: str) -> bool | int | float | str:
+        kind = self.kind
+        ok: bool
+        if kind is bool:
+            ok = isinstance(value, bool)
+        elif kind is int:
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif kind is float:
+            ok = isinstance(value, int | float) and not isinstance(value, bool)
+            if ok:
+                value = float(value)
+        else:
+            ok = isinstance(value, str)
+        if not ok:
+            raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
+        if kind is str and self.spec.choices and value not in self.spec.choices:
+            raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
+        if kind in (int, float) and not self.spec.in_range(float(value)):
+            raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
+        return value  # type: ignore[no-any-return]
+
+
+def _element_kind(annotation: Any) -> tuple[type, bool]:
+    """(element type, is_array) of a field annotated bool/int/float/str or tuple[...] of those."""
+    text = str(annotation if isinstance(annotation, str) else getattr(annotation, "__name__", annotation))
+    kinds: dict[str, type] = {"bool": bool, "int": int, "float": float, "str": str}
+    if text in kinds:
+        return kinds[text], False
+    if text.startswith("tuple[") and text.endswith("]"):
+        first = text[len("tuple["):-1].split(",")[0].strip()
+        if first in ("float", "str"):
+            return kinds[first], True
+    raise TypeError(f"unsupported parameter annotation {annotation!r}")
+
+
+def schema(cls: type) -> tuple[Parameter, ...]:
+    """The declared parameters of a config dataclass, in field order."""
+    out = []
+    for f in dataclasses.fields(cls):
+        spec = f.metadata.get(_SPEC_KEY)
+        if spec is None:
+            continue
+        kind, is_array = _element_kind(f.type)
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        out.append(Parameter(f.name, default, kind, is_array, spec))
+    return tuple(out)
+
+
+T = TypeVar("T")
+
+
+def parse(cls: type[T], values: Mapping[str, Any], source: str = "") -> T:
+    """Build config ``cls`` from ``values``; unknown keys and bad values raise ConfigError.
+
+    Keys missing from ``values`` take the field defaults. After construction the class's
+    ``validate()`` (if any) checks relations between fields (e.g. alpha > p/l).
+    """
+    params = {p.name: p for p in schema(cls)}
+    unknown = sorted(set(values) - set(params))
+    if unknown:
+        raise ConfigError(
+            unknown[0], "unknown parameter; known: " + ", ".join(sorted(params)), source
+        )
+    kwargs = {name: params[name].check(value, source) for name, value in values.items()}
+    obj = cls(**kwargs)
+    validate = getattr(obj, "validate", None)
+    if validate is not None:
+        try:
+            validate()
+        except ConfigError as exc:
+            raise ConfigError(exc.key, exc.message, source) from None
+    return obj
+
+
+def to_parameters(obj: Any) -> dict[str, ParamValue]:
+    """The parameter values of a config object (inverse of :func:`parse`)."""
+    return {p.name: getattr(obj, p.name) for p in schema(type(obj))}
+
+
+def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
+    # ROS 2 parameter files may nest: {a: {b: 1}} is the parameter "a.b".
+    for key, value in tree.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            _flatten(name + ".", value, out)
+        else:
+            out[name] = value
+
+
+def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
+    """The ``ros__parameters`` of ``node`` (or of the ``/**`` wildcard) in a ROS 2 file.
+
+    Raises ConfigError naming the file when it cannot be read or has no such section.
+    """
+    path = Path(path)
+    source = str(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise ConfigError("<file>", f"cannot read: {exc.strerror}", source) from None
+    except yaml.YAMLError as exc:
+        raise ConfigError("<file>", f"not valid YAML ({exc.__class__.__name__})", source) from None
+    if not isinstance(data, Mapping):
+        raise ConfigError("<file>", "expected a mapping '<node>: ros__parameters: ...'", source)
+    out: dict[str, Any] = {}
+    found = False
+    for key in ("/**", node, "/" + node):
+        section = data.get(key)
+        if section is None:
+            continue
+        if not isinstance(section, Mapping) or not isinstance(
+            section.get("ros__parameters", {}), Mapping
+        ):
+            raise ConfigError("<file>", f"section '{key}' has no 'ros__parameters' mapping", source)
+        _flatten("", section.get("ros__parameters", {}), out)
+        found = True
+    if not found:
+        raise ConfigError(
+            "<file>", f"no section for node '{node}' (nor '/**'); has: {', '.join(map(str, data))}",
+            source,
+        )
+    return out
+
+
+def load(cls: type[T], path: str | Path, node: str, overrides: Mapping[str, Any] | None = None) -> T:
+    """Read ``node``'s parameters from ``path``, apply ``overrides``, and parse into ``cls``."""
+    values = read_parameter_file(path, node)
+    values.update(overrides or {})
+    return parse(cls, values, str(path))

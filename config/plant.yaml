@@ -1,0 +1,31 @@
+# Simulated arm (arm_sim.plant.PlantConfig): Table 1 and Section 4.1 of the paper.
+# Loaded by the plant node (--ros-args --params-file) and by arm-experiment.
+plant:
+  ros__parameters:
+    m1: 2.0  # Mass of link 1 [kg]
+    m2: 0.85  # Mass of link 2 [kg]
+    l1: 0.35  # Length of link 1 [m]
+    l2: 0.31  # Length of link 2 [m]
+    lc1: 0.175  # Centre of mass of link 1 [m]
+    lc2: 0.155  # Centre of mass of link 2 [m]
+    i1: 0.06125  # Inertia of link 1 about its CoM [kg m^2]
+    i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
+    g: 9.81  # Gravity [m/s^2]
+    dt: 0.0001  # Integration step [s]; a whole number of ns
+    duration: 10.0  # Length of a run [s] (the graph plant stops after it)
+    seed: 0  # Seed of the disturbance generator
+    model_error: 0.2  # Relative model error e: M = (1 + e) M0, same for C and G
+    viscous_friction: 0.3  # Viscous friction B [N m s/rad]
+    coulomb_friction: 0.285  # Coulomb friction Qc [N m]
+    disturbance_bound: [0.01, 0.01]  # Bound of the uniform white-noise disturbance d per joint [N m]
+    payload_amplitude: [0.5, 0.3]  # Payload torque amplitude per joint [N m]
+    payload_frequency: 1.0  # Payload angular frequency [rad/s]
+    payload_scale: 1.0  # Multiplier on the payload torque
+    backlash_width: 0.1  # Backlash band width b [N m] (Eq. 12)
+    enable_model_error: true  # Apply the model error
+    enable_friction: true  # Apply friction
+    enable_disturbance: true  # Apply the white-noise disturbance
+    enable_payload: true  # Apply the payload torque
+    enable_backlash: true  # Apply backlash to the command
+    initial_position: [0.0, 0.0]  # q(0) [rad] (the experiment starts on the reference)
+    initial_velocity: [0.0, 0.0]  # q'(0) [rad/s]

@@ -96,6 +96,7 @@ def run_inprocess(
         ref = reference.sample(stamp * 1e-9)
         position = (state[0], state[1])
         out = controller.step(stamp, position, ref)
+        applied = plant.applied  # V that brought the arm to this state, as JointState.effort
         try:
             next_state = plant.step(out.effort)
         except SimulationDiverged:
@@ -104,7 +105,7 @@ def run_inprocess(
                 f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
             ) from None
         rows.append((position, out.velocity, (state[2], state[3]), ref.position, ref.velocity,
-                     ref.acceleration, out.effort, plant.applied, out.sliding_surface, out.u_eq,
+                     ref.acceleration, out.effort, applied, out.sliding_surface, out.u_eq,
                      out.u_nn, out.u_tde, out.u_r, out.tde_estimate, out.nn_output))
         if network is not None:
             norms.append(network.weight_norm())

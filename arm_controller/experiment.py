@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from datetime import datetime
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -59,8 +60,20 @@ def _inprocess(spec: RunSpec, progress: Progress | None) -> RunSummary:
     )
 
 
-ENGINES: dict[str, Engine] = {"inprocess": _inprocess}
-DEFAULT_ENGINE = "inprocess"
+def _graph(spec: RunSpec, progress: Progress | None) -> RunSummary:
+    from arm_controller.graph import run_graph  # imports nothing of ROS itself; the nodes do
+
+    assert spec.output_dir is not None
+    result, bag = run_graph(spec.plant, spec.controller, spec.output_dir, progress.update if progress else None)
+    return RunSummary(
+        controller=result.controller, trajectory=result.trajectory, engine="graph",
+        seed=result.seed, duration_s=spec.plant.duration, steps=result.steps,
+        scores=result.scores(), wall_s=result.wall_s, bag=str(bag),
+    )
+
+
+ENGINES: dict[str, Engine] = {"graph": _graph, "inprocess": _inprocess}
+DEFAULT_ENGINE = "graph"
 
 
 def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
@@ -134,13 +147,14 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     if args.seed < 0:
         raise ConfigError("--seed", f"got {args.seed!r}; expected an integer >= 0")
     directory = args.config_dir or config_dir()
+    output = args.output_dir or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
     overrides = parse_overrides(args.set)
     plant = load_plant(directory, {**overrides.get("plant", {}), "duration": args.duration, "seed": args.seed})
     specs = []
     for trajectory in trajectories:
         for ctype in controllers:
             values = {**overrides.get("controller", {}), **overrides.get(ctype, {}), "trajectory": trajectory}
-            specs.append(RunSpec(plant, load_controller(directory, ctype, values), directory, args.output_dir))
+            specs.append(RunSpec(plant, load_controller(directory, ctype, values), directory, output))
     return specs
 
 
@@ -152,6 +166,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"arm-experiment: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     engine = ENGINES[args.engine]
+    if args.engine == "graph":
+        print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
     summaries: list[RunSummary] = []
     failed = 0
     for spec in specs:

@@ -144,24 +144,31 @@ class ArmPlant:
         h = self.dt
         t = self.time
         acc = self.acceleration
-        q1, q2, w1, w2 = x = self.state
-        a1, a2 = acc(t, x, tau1, tau2)
-        k1 = (w1, w2, a1, a2)
-        x2 = (q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, w1 + 0.5 * h * a1, w2 + 0.5 * h * a2)
-        b1, b2 = acc(t + 0.5 * h, x2, tau1, tau2)
-        k2 = (x2[2], x2[3], b1, b2)
-        x3 = (q1 + 0.5 * h * k2[0], q2 + 0.5 * h * k2[1], w1 + 0.5 * h * b1, w2 + 0.5 * h * b2)
-        c1, c2 = acc(t + 0.5 * h, x3, tau1, tau2)
-        k3 = (x3[2], x3[3], c1, c2)
-        x4 = (q1 + h * k3[0], q2 + h * k3[1], w1 + h * c1, w2 + h * c2)
-        e1, e2 = acc(t + h, x4, tau1, tau2)
-        s = h / 6.0
-        new = (
-            q1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + x4[2]),
-            q2 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + x4[3]),
-            w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1),
-            w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2),
-        )
+        try:
+            q1, q2, w1, w2 = x = self.state
+            a1, a2 = acc(t, x, tau1, tau2)
+            k1 = (w1, w2, a1, a2)
+            x2 = (q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, w1 + 0.5 * h * a1, w2 + 0.5 * h * a2)
+            b1, b2 = acc(t + 0.5 * h, x2, tau1, tau2)
+            k2 = (x2[2], x2[3], b1, b2)
+            x3 = (q1 + 0.5 * h * k2[0], q2 + 0.5 * h * k2[1], w1 + 0.5 * h * b1, w2 + 0.5 * h * b2)
+            c1, c2 = acc(t + 0.5 * h, x3, tau1, tau2)
+            k3 = (x3[2], x3[3], c1, c2)
+            x4 = (q1 + h * k3[0], q2 + h * k3[1], w1 + h * c1, w2 + h * c2)
+            e1, e2 = acc(t + h, x4, tau1, tau2)
+            s = h / 6.0
+            new = (
+                q1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + x4[2]),
+                q2 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + x4[3]),
+                w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1),
+                w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2),
+            )
+        except (ValueError, OverflowError, ZeroDivisionError):
+            # An infinite intermediate (math.cos(inf) is a ValueError) or an overflow: the
+            # same failure as a non-finite result, reported the same way.
+            raise SimulationDiverged(
+                f"plant state became non-finite at t = {self.time + h:.4f} s"
+            ) from None
         if not (math.isfinite(new[0]) and math.isfinite(new[1])
                 and math.isfinite(new[2]) and math.isfinite(new[3])):
             raise SimulationDiverged(

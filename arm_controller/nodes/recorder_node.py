@@ -1,0 +1,181 @@
+"""``recorder``: every topic of a run, as received, into a rosbag2 bag with MCAP storage.
+
+Subscriptions are ``raw=True``: the CDR bytes from the wire go into the bag unchanged
+(no re-serialization), through rosbags' Writer, which writes metadata.yaml, the offered
+QoS profiles of the publishers and the RIHS01 type hashes. The log time of each message
+is its header stamp (sim time), so the bag's time axis is the run's. A message with the
+same stamp as the previous one on its topic is a lockstep re-send and is skipped (and
+counted). With ``expected_steps`` > 0 the recorder closes the bag and exits once it has
+that many messages on each lockstep topic; SIGINT/SIGTERM close it cleanly at any time.
+"""
+
+from __future__ import annotations
+
+import struct
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from rclpy.node import Node
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.store import Typestore
+
+from arm_sim.params import param
+
+from arm_controller.nodes import ros_params
+from arm_controller.nodes.plant_node import LOCKSTEP_QOS
+from arm_controller.nodes.runtime import run_node
+
+# topic -> message type of a run.
+RUN_TOPICS = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/robot_joint_commands": "sensor_msgs/msg/JointState",
+    "/controller_state": "arm_msgs/msg/ControllerState",
+    "/clock": "rosgraph_msgs/msg/Clock",
+}
+LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
+_STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
+
+
+def controller_state_msgdef() -> str:
+    """ControllerState.msg text, from the installed arm_msgs (or the source tree)."""
+    candidates = []
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        candidates.append(Path(get_package_share_directory("arm_msgs")) / "msg" / "ControllerState.msg")
+    except Exception:  # noqa: BLE001 - not in an ament prefix: fall back to the source tree
+        pass
+    candidates.append(Path(__file__).resolve().parents[2] / "arm_msgs" / "msg" / "ControllerState.msg")
+    for path in candidates:
+        if path.is_file():
+            return path.read_text()
+    raise FileNotFoundError("arm_msgs/msg/ControllerState.msg not found")
+
+
+def run_typestore() -> Typestore:
+    """The Kilted typestore plus arm_msgs."""
+    store = get_typestore(Stores.ROS2_KILTED)
+    store.register(get_types_from_msg(controller_state_msgdef(), "arm_msgs/msg/ControllerState"))
+    return store
+
+
+def stamp_of(cdr: bytes) -> int:
+    """Header stamp (ns) of a CDR message whose first field is a Header or a Time."""
+    sec, nsec = _STAMP.unpack_from(cdr, 4)
+    return sec * 1_000_000_000 + nsec
+
+
+def _to_bag_qos(profile: object) -> Qos:
+    def enum(cls: type, value: object, default: str) -> object:
+        name = getattr(value, "name", default).upper()
+        return getattr(cls, name, getattr(cls, default))
+
+    def qtime(d: object) -> QosTime:
+        ns = int(getattr(d, "nanoseconds", 0))
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    return Qos(
+        history=enum(QosHistory, getattr(profile, "history", None), "UNKNOWN"),  # type: ignore[arg-type]
+        depth=int(getattr(profile, "depth", 0)),
+        reliability=enum(QosReliability, getattr(profile, "reliability", None), "UNKNOWN"),  # type: ignore[arg-type]
+        durability=enum(QosDurability, getattr(profile, "durability", None), "UNKNOWN"),  # type: ignore[arg-type]
+        deadline=qtime(getattr(profile, "deadline", None)),
+        lifespan=qtime(getattr(profile, "lifespan", None)),
+        liveliness=enum(QosLiveliness, getattr(profile, "liveliness", None), "UNKNOWN"),  # type: ignore[arg-type]
+        liveliness_lease_duration=qtime(getattr(profile, "liveliness_lease_duration", None)),
+        avoid_ros_namespace_conventions=bool(getattr(profile, "avoid_ros_namespace_conventions", False)),
+    )
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    output: str = field(default="bag", metadata=param("Bag directory to create (must not exist)"))
+    expected_steps: int = field(
+        default=0, metadata=param("Exit after this many messages per lockstep topic (0: on SIGINT)", minimum=0)
+    )
+    topics: tuple[str, ...] = field(
+        default=tuple(RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(RUN_TOPICS) + ")")
+    )
+
+
+class RecorderNode(Node):
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        ros_params.declare(self, RecorderConfig)
+        self.config = ros_params.read(self, RecorderConfig)
+        unknown = [t for t in self.config.topics if t not in RUN_TOPICS]
+        if unknown:
+            from arm_sim.params import ConfigError
+
+            raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(RUN_TOPICS)}")
+        self.done = False
+        self.exit_code = 0
+        self.typestore = run_typestore()
+        self.writer: Writer | None = Writer(Path(self.config.output), version=9, storage_plugin=StoragePlugin.MCAP)
+        self.writer.open()
+        self.connections: dict[str, object] = {}
+        self.counts = dict.fromkeys(self.config.topics, 0)
+        self.last_stamp: dict[str, int] = {}
+        self.skipped = 0
+        for topic in self.config.topics:
+            msg_class = _import_type(RUN_TOPICS[topic])
+            self.create_subscription(
+                msg_class, topic, lambda data, t=topic: self._on_message(t, data), LOCKSTEP_QOS, raw=True
+            )
+        self.get_logger().info(f"recording {', '.join(self.config.topics)} to {self.config.output}")
+
+    def _connection(self, topic: str) -> object:
+        conn = self.connections.get(topic)
+        if conn is None:
+            infos = self.get_publishers_info_by_topic(topic)
+            profiles = [_to_bag_qos(i.qos_profile) for i in infos]
+            assert self.writer is not None
+            conn = self.writer.add_connection(
+                topic, RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
+            )
+            self.connections[topic] = conn
+        return conn
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        if self.writer is None:
+            return
+        stamp = stamp_of(data)
+        if self.last_stamp.get(topic) == stamp:
+            self.skipped += 1
+            return
+        self.last_stamp[topic] = stamp
+        self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
+        self.counts[topic] += 1
+        n = self.config.expected_steps
+        if n and all(self.counts.get(t, n) >= n for t in LOCKSTEP_TOPICS if t in self.counts):
+            self.get_logger().info(f"recorded {n} steps: closing {self.config.output}")
+            self.done = True
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
+            counts = ", ".join(f"{t} {c}" for t, c in self.counts.items())
+            self.get_logger().info(f"bag closed: {counts}; {self.skipped} re-sent message(s) skipped")
+
+
+def _import_type(name: str) -> type:
+    package, _, cls = name.split("/")
+    module = __import__(f"{package}.msg", fromlist=[cls])
+    return getattr(module, cls)  # type: ignore[no-any-return]
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    code = run_node(RecorderNode, args)
+    if args is None:
+        sys.exit(code)
+    return code
+
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,83 @@
+"""ROS parameters from the same specs as the YAML loader (arm_sim.params).
+
+``declare(node, cls, defaults)`` declares one ROS parameter per config field, with a
+descriptor carrying the description and range, and installs an on-set callback that
+refuses a value the config would refuse (``SetParametersResult(successful=False,
+reason=...)``). ``read(node, cls)`` builds the validated config object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter as RosParameter
+
+from arm_sim import params
+
+T = TypeVar("T")
+
+
+def _descriptor(p: params.Parameter, read_only: bool) -> ParameterDescriptor:
+    spec = p.spec
+    d = ParameterDescriptor(description=f"{spec.description}; {spec.allowed(p.kind)}", read_only=read_only)
+    if not p.is_array and spec.minimum is not None and spec.maximum is not None:
+        if p.kind is float and math.isfinite(spec.minimum) and math.isfinite(spec.maximum):
+            d.floating_point_range = [FloatingPointRange(from_value=spec.minimum, to_value=spec.maximum, step=0.0)]
+        elif p.kind is int:
+            d.integer_range = [IntegerRange(from_value=int(spec.minimum), to_value=int(spec.maximum), step=1)]
+    return d
+
+
+def _ros_value(value: Any) -> Any:
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _python_value(value: Any) -> Any:
+    if isinstance(value, list | tuple) or type(value).__name__ == "array":
+        return tuple(value)
+    return value
+
+
+def declare(node: Node, cls: type[Any], defaults: Mapping[str, Any] | None = None,
+            read_only: frozenset[str] = frozenset()) -> None:
+    """Declare every parameter of config class ``cls`` on ``node``."""
+    defaults = defaults or {}
+    for p in params.schema(cls):
+        if node.has_parameter(p.name):
+            continue
+        default = defaults.get(p.name, p.default)
+        node.declare_parameter(p.name, _ros_value(default), _descriptor(p, p.name in read_only))
+
+
+def values(node: Node, cls: type[Any]) -> dict[str, Any]:
+    return {p.name: _python_value(node.get_parameter(p.name).value) for p in params.schema(cls)}
+
+
+def read(node: Node, cls: type[T]) -> T:
+    """The validated config of ``cls`` from ``node``'s parameters (ConfigError if invalid)."""
+    return params.parse(cls, values(node, cls), f"node '{node.get_name()}'")
+
+
+def validate_on_set(node: Node, cls: type[Any], apply: Callable[[Any], None] | None = None) -> None:
+    """Refuse parameter changes that make the config invalid; hand valid ones to ``apply``."""
+    names = {p.name for p in params.schema(cls)}
+
+    def callback(changes: list[RosParameter]) -> SetParametersResult:
+        current = values(node, cls)
+        for change in changes:
+            if change.name in names:
+                current[change.name] = _python_value(change.value)
+        try:
+            config = params.parse(cls, current, f"node '{node.get_name()}'")
+        except params.ConfigError as exc:
+            node.get_logger().warning(f"refused: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
+        if apply is not None:
+            apply(config)
+        return SetParametersResult(successful=True)
+
+    node.add_on_set_parameters_callback(callback)

@@ -1,0 +1,62 @@
+"""The one spin loop every node uses, and start-up error handling.
+
+rclpy's EventsExecutor busy-loops and ignores signals when spun without a timeout
+(../shared/ros2-from-pypi.md), so every node spins ``spin_once(timeout_sec=...)`` in a
+loop that also checks ``rclpy.ok()`` and the node's own ``done`` flag. SIGINT and SIGTERM
+end the loop quietly; the node's ``close()`` runs on every way out.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Sequence
+from typing import Protocol
+
+import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+
+from arm_sim.params import ConfigError
+
+EXIT_BAD_INPUT = 2
+
+
+class Closable(Protocol):
+    done: bool
+    exit_code: int
+
+    def close(self) -> None: ...
+
+
+def stamp_to_ns(stamp: object) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
+
+
+def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period: float = 0.1) -> int:
+    """Init rclpy, build the node, spin until done or signalled, clean up; return the exit code."""
+    rclpy.init(args=args)
+    node: Node | None = None
+    code = 0
+    try:
+        node = make()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, "done", False):
+            executor.spin_once(timeout_sec=period)
+        code = int(getattr(node, "exit_code", 0))
+    except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
+        print(f"{sys.argv[0].rsplit('/', 1)[-1]}: {exc}", file=sys.stderr)
+        code = EXIT_BAD_INPUT
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code

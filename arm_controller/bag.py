@@ -49,7 +49,7 @@ def read_messages(path: Path, topics: tuple[str, ...]) -> dict[str, list[tuple[i
             conns = [c for c in reader.connections if c.topic in topics]
             for conn, stamp, raw in reader.messages(connections=conns):
                 out[conn.topic].append((stamp, reader.deserialize(raw, conn.msgtype)))
-    except AnyReaderError as exc:
+    except (AnyReaderError, OSError) as exc:  # OSError: e.g. a directory without metadata.yaml
         raise BagError(f"{path}: not a readable rosbag2 bag ({exc})") from None
     except (EOFError, ValueError, KeyError, IndexError, AssertionError) as exc:  # truncated / corrupt data
         raise BagError(f"{path}: truncated or corrupt bag ({exc.__class__.__name__}: {exc})") from None

@@ -154,7 +154,9 @@ def _wait_plant(
             pass
         for node, proc in others.items():
             code = proc.returncode
-            if code is not None:
+            # The recorder ends by itself (status 0) once it has every step, possibly
+            # while the plant is still waiting for its last samples to be acknowledged.
+            if code is not None and not (node == "recorder" and code == 0):
                 plant.stop()
                 raise RunFailed(f"{name}: the {node} exited early with status {code}: {_tail(log[node], 2)}")
         if time.monotonic() > deadline:

@@ -78,7 +78,12 @@ class RadialBasisNetwork:
 
     def weight_norm(self) -> float:
         """Frobenius norm of W_hat."""
-        return math.sqrt(sum(x * x for row in self.weights for x in row))
+        return weight_norm(self.flat_weights())
+
+
+def weight_norm(weights: Sequence[float]) -> float:
+    """Frobenius norm of flattened weights (0 for none)."""
+    return math.sqrt(sum(w * w for w in weights))
 
 
 def grid_centres(levels: Sequence[float], inputs: int) -> list[tuple[float, ...]]:

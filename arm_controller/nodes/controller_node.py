@@ -31,6 +31,7 @@ from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant_node import LOCKSTEP_QOS
 from arm_controller.nodes.runtime import run_node, stamp_to_ns
 from arm_controller.paths import config_dir
+from arm_controller.rbf import weight_norm
 from arm_controller.trajectories import Reference, make_reference
 
 
@@ -145,7 +146,7 @@ class ControllerNode(Node):
         st.nn_output = list(out.nn_output)
         weights = self.law.nn_weights()
         st.nn_weights = weights
-        st.nn_weight_norm = math.sqrt(sum(w * w for w in weights))
+        st.nn_weight_norm = weight_norm(weights)
         self.state_pub.publish(st)
         self.answered += 1
 

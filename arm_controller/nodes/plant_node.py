@@ -20,6 +20,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
@@ -219,6 +220,11 @@ class PlantNode(Node):
     def close(self) -> None:
         if not self.done:
             self.get_logger().info(f"stopped at step {self.plant.step_index}/{self.steps}")
+        # Reliable readers (the recorder) may still be behind: the samples still in the
+        # writers' history are lost if the process ends before they are acknowledged.
+        for pub in (self.state_pub, self.clock_pub):
+            if not pub.wait_for_all_acked(Duration(seconds=self.node_config.command_timeout)):
+                self.get_logger().warning(f"{pub.topic_name}: not every sample was acknowledged by its readers")
 
 
 def main(args: Sequence[str] | None = None) -> int:

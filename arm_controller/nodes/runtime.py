@@ -3,11 +3,13 @@
 rclpy's EventsExecutor busy-loops and ignores signals when spun without a timeout
 (../shared/ros2-from-pypi.md), so every node spins ``spin_once(timeout_sec=...)`` in a
 loop that also checks ``rclpy.ok()`` and the node's own ``done`` flag. SIGINT and SIGTERM
-end the loop quietly; the node's ``close()`` runs on every way out.
+set a flag that ends the loop, so the node's ``close()`` (closing a bag, logging a
+summary) still runs on a live context before rclpy shuts down.
 """
 
 from __future__ import annotations
 
+import signal
 import sys
 from collections.abc import Callable, Sequence
 from typing import Protocol
@@ -17,6 +19,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from arm_sim.params import ConfigError
 
@@ -36,14 +39,20 @@ def stamp_to_ns(stamp: object) -> int:
 
 def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period: float = 0.1) -> int:
     """Init rclpy, build the node, spin until done or signalled, clean up; return the exit code."""
-    rclpy.init(args=args)
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"signal": 0}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
     code = 0
     try:
         node = make()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, "done", False):
+        while rclpy.ok() and not stop["signal"] and not getattr(node, "done", False):
             executor.spin_once(timeout_sec=period)
         code = int(getattr(node, "exit_code", 0))
     except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
@@ -59,4 +68,6 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return code

@@ -1,0 +1,123 @@
+#!/usr/bin/env python3
+"""In-process engine throughput: control steps per second per controller, and the split.
+
+For each controller, a full run (10 s simulated = 100 000 steps by default, periodic
+reference, the shipped config/) through :func:`arm_controller.engine.run_inprocess`,
+repeated; the median of the repeats is printed. ``run_inprocess`` times its loop only
+(``RunResult.wall_s``), not the conversion to arrays afterwards.
+
+Then, for one controller (the proposed one by default), the loop is split:
+
+* plant only: a fresh :class:`~arm_sim.plant.ArmPlant` replaying the recorded commands;
+* controller only: a fresh controller replaying the recorded positions and references;
+* the rest (reference sampling, recording, weight norm) is what the engine adds.
+
+Usage (from the repository root)::
+
+    python bench/inprocess.py [--duration 10] [--repeats 3] [--controllers pid,...] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from collections.abc import Sequence
+
+from arm_controller.config import CONTROLLER_TYPES, ControllerConfig
+from arm_controller.controllers import make_controller
+from arm_controller.engine import run_inprocess, start_on_reference
+from arm_controller.experiment import load_controller, load_plant
+from arm_controller.paths import config_dir
+from arm_controller.trajectories import ReferenceSample
+from arm_sim.plant import ArmPlant, PlantConfig
+
+
+def engine_rate(plant: PlantConfig, controller: ControllerConfig, repeats: int) -> tuple[float, list[float]]:
+    """Median steps/s of ``repeats`` full runs, and every repeat's figure."""
+    rates = []
+    for _ in range(repeats):
+        result = run_inprocess(plant, controller)
+        rates.append(result.steps / result.wall_s)
+    return statistics.median(rates), rates
+
+
+def split_rates(plant: PlantConfig, controller: ControllerConfig, repeats: int) -> dict[str, float]:
+    """Median steps/s of the plant alone and of the controller alone, replaying one run."""
+    result = run_inprocess(plant, controller)
+    efforts = [(float(a), float(b)) for a, b in result["effort"]]
+    positions = [(float(a), float(b)) for a, b in result["position"]]
+    refs = [
+        ReferenceSample((float(p[0]), float(p[1])), (float(v[0]), float(v[1])), (float(a[0]), float(a[1])))
+        for p, v, a in zip(result["reference_position"], result["reference_velocity"],
+                           result["reference_acceleration"], strict=True)
+    ]
+    dt_ns = plant.dt_ns
+    steps = len(efforts)
+    plant_rates, controller_rates = [], []
+    for _ in range(repeats):
+        arm = ArmPlant(start_on_reference(plant, controller.trajectory))
+        step = arm.step
+        started = time.perf_counter()
+        for u in efforts:
+            step(u)
+        plant_rates.append(steps / (time.perf_counter() - started))
+
+        law = make_controller(controller)
+        control = law.step
+        started = time.perf_counter()
+        for k in range(steps):
+            control(k * dt_ns, positions[k], refs[k])
+        controller_rates.append(steps / (time.perf_counter() - started))
+    return {
+        "plant": statistics.median(plant_rates),
+        "controller": statistics.median(controller_rates),
+        "engine": steps / result.wall_s,
+    }
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    parser.add_argument("--repeats", type=int, default=3, help="runs per controller; the median is shown (default 3)")
+    parser.add_argument("--controllers", default=",".join(CONTROLLER_TYPES), help="comma list (default: all)")
+    parser.add_argument("--trajectory", default="periodic", help="reference (default periodic)")
+    parser.add_argument("--split", default="nftsmc_arbnn", help="controller to split plant/controller for")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    args = parser.parse_args(argv)
+
+    directory = config_dir()
+    plant = load_plant(directory, {"duration": args.duration})
+    names = [n for n in args.controllers.split(",") if n]
+    out: dict[str, object] = {"duration_s": args.duration, "steps": plant.steps, "repeats": args.repeats,
+                              "trajectory": args.trajectory, "python": sys.version.split()[0], "engine": {}}
+    engine: dict[str, dict[str, object]] = {}
+    for name in names:
+        cfg = load_controller(directory, name, {"trajectory": args.trajectory})
+        median, rates = engine_rate(plant, cfg, args.repeats)
+        engine[name] = {"steps_per_s": median, "repeats": rates}
+        if not args.json:
+            runs = ", ".join(f"{r:,.0f}" for r in rates)
+            print(f"{name:13s} {median:10,.0f} steps/s  (median of {args.repeats}: {runs}; "
+                  f"{plant.steps / median:.2f} s per {args.duration:g} s run)", flush=True)
+    out["engine"] = engine
+
+    cfg = load_controller(directory, args.split, {"trajectory": args.trajectory})
+    split = split_rates(plant, cfg, args.repeats)
+    out["split"] = {"controller": args.split, **split}
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    per_step = {k: 1e6 / v for k, v in split.items()}
+    rest = per_step["engine"] - per_step["plant"] - per_step["controller"]
+    print(f"split ({args.split}): plant only {split['plant']:,.0f} steps/s ({per_step['plant']:.1f} us/step), "
+          f"controller only {split['controller']:,.0f} steps/s ({per_step['controller']:.1f} us/step), "
+          f"engine {split['engine']:,.0f} steps/s ({per_step['engine']:.1f} us/step; "
+          f"{rest:.1f} us/step reference + recording)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

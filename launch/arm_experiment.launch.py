@@ -1,0 +1,117 @@
+"""One closed-loop run of the arm: plant, controller and recorder (needs a full ROS 2 install).
+
+    ros2 launch arm_controller arm_experiment.launch.py
+    ros2 launch arm_controller arm_experiment.launch.py controller:=pid trajectory:=aperiodic \
+        duration:=2.0 bag:=runs/pid-aperiodic
+
+The same graph that ``arm-experiment --engine graph`` starts, with the installed
+parameter files (``share/arm_controller/config``): the plant starts on the reference
+(q(0) = qd(0), q'(0) = qd'(0)) and waits for the controller and the recorder; the
+recorder closes the bag after ``duration`` of simulated time, and launch then shuts the
+graph down. Score the bag with ``arm_controller.bag.read_run(<bag>).scores()``.
+"""
+
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from launch.actions import DeclareLaunchArgument, EmitEvent, RegisterEventHandler
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
+from launch.launch_description import LaunchDescription
+from launch.substitutions import LaunchConfiguration, PythonExpression
+from launch_ros.actions import Node
+
+PACKAGE = "arm_controller"
+CONTROLLERS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # executables; config/<name>.yaml each
+DEFAULT_CONTROLLER = "nftsmc_arbnn"
+PLANT_PARAMS = "plant.yaml"
+DEFAULT_BAG = "arm_experiment_bag"
+
+
+def _initial_states() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
+    """q(0) and q'(0) of each reference trajectory, from the package itself."""
+    from arm_controller.trajectories import TRAJECTORIES, make_reference
+
+    samples = {name: make_reference(name).sample(0.0) for name in TRAJECTORIES}
+    position = {name: [float(x) for x in s.position] for name, s in samples.items()}
+    velocity = {name: [float(x) for x in s.velocity] for name, s in samples.items()}
+    return position, velocity
+
+
+def generate_launch_description() -> LaunchDescription:
+    config = Path(get_package_share_directory(PACKAGE)) / "config"
+    plant_params = config / PLANT_PARAMS
+
+    from arm_sim.params import read_parameter_file
+
+    plant_defaults = read_parameter_file(plant_params, "plant")
+    position, velocity = _initial_states()
+
+    controller = LaunchConfiguration("controller")
+    trajectory = LaunchConfiguration("trajectory")
+    duration = LaunchConfiguration("duration")
+    seed = LaunchConfiguration("seed")
+    bag = LaunchConfiguration("bag")
+
+    arguments = [
+        DeclareLaunchArgument(
+            "controller", default_value=DEFAULT_CONTROLLER, choices=list(CONTROLLERS),
+            description="Control law (its executable and config/<controller>.yaml)",
+        ),
+        DeclareLaunchArgument(
+            "trajectory", default_value="periodic", choices=sorted(position),
+            description="Reference trajectory (the plant starts on it)",
+        ),
+        DeclareLaunchArgument(
+            "duration", default_value=str(plant_defaults["duration"]), description="Simulated time [s]"
+        ),
+        DeclareLaunchArgument("seed", default_value=str(plant_defaults["seed"]), description="Disturbance seed"),
+        DeclareLaunchArgument("bag", default_value=DEFAULT_BAG, description="Bag directory to create (must not exist)"),
+    ]
+
+    plant = Node(
+        package=PACKAGE,
+        executable="plant",
+        name="plant",
+        output="screen",
+        parameters=[
+            str(plant_params),
+            {
+                "duration": PythonExpression(["float(", duration, ")"]),
+                "seed": PythonExpression(["int(", seed, ")"]),
+                "initial_position": PythonExpression([repr(position), "['", trajectory, "']"]),
+                "initial_velocity": PythonExpression([repr(velocity), "['", trajectory, "']"]),
+                "expected_subscribers": 2,  # the controller and the recorder
+            },
+        ],
+    )
+    control = Node(
+        package=PACKAGE,
+        executable=controller,
+        name="controller",
+        output="screen",
+        parameters=[
+            [str(config) + "/", controller, ".yaml"],
+            {"trajectory": trajectory, "use_sim_time": True},
+        ],
+    )
+    recorder = Node(
+        package=PACKAGE,
+        executable="recorder",
+        name="recorder",
+        output="screen",
+        parameters=[
+            {
+                "output": bag,
+                "expected_steps": PythonExpression(
+                    ["int(round(float(", duration, ") / ", repr(float(plant_defaults["dt"])), "))"]
+                ),
+                "use_sim_time": True,
+            }
+        ],
+    )
+    # The recorder exits once the bag holds every step: then end the whole graph.
+    shutdown_when_recorded = RegisterEventHandler(
+        OnProcessExit(target_action=recorder, on_exit=[EmitEvent(event=Shutdown(reason="bag closed"))])
+    )
+    return LaunchDescription([*arguments, recorder, control, plant, shutdown_when_recorded])

@@ -40,6 +40,9 @@ NODE_MODULES = {
     "recorder": "arm_controller.nodes.recorder_node",
 }
 _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
+# Flow control: the plant stays at most this many steps ahead of the recorder, well
+# inside the publishers' history depth (1000), so a lagging recorder loses nothing.
+MAX_LEAD_STEPS = 500
 EXIT_MEANINGS = {2: "bad parameters", 3: "timeout (a command never came)", 4: "the plant state diverged"}
 
 
@@ -94,7 +97,11 @@ def run_graph(
     with DomainLease() as lease:
         env = lease.env()
         recorder = ManagedProcess(
-            _node_command("recorder", None, {"output": str(bag), "expected_steps": steps}),
+            _node_command("recorder", None, {
+                "output": str(bag), "expected_steps": steps,
+                # /clock at steps 0, p, 2p, ... below `steps`; it may come after the lockstep.
+                "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
+            }),
             env=env, stdout=log["recorder"], stderr=log["recorder"],
         )
         with recorder:
@@ -103,7 +110,10 @@ def run_graph(
             )
             with ctrl:
                 plant_proc = ManagedProcess(
-                    _node_command("plant", plant_file, {"expected_subscribers": 2, "clock_period_steps": clock_period_steps}),
+                    _node_command("plant", plant_file, {
+                        "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
+                        "max_lead_steps": MAX_LEAD_STEPS,
+                    }),
                     env=env, stdout=log["plant"], stderr=subprocess.PIPE,
                 )
                 with plant_proc:

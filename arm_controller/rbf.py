@@ -35,6 +35,14 @@ class RadialBasisNetwork:
         self.learning_rate = learning_rate
         self.leakage = leakage
         self._scale = -0.5 / (width * width)
+        # Centres on the diagonal (level * (1, ..., 1), the usual grid): then
+        # ||x - l 1||^2 = sum x^2 - 2 l sum x + m l^2, one pass over x for all nodes.
+        first = self.centres[0]
+        m = len(first)
+        diagonal = all(all(ci == c[0] for ci in c) for c in self.centres)
+        self._diagonal = (
+            [(-2.0 * c[0] * self._scale, m * c[0] * c[0] * self._scale) for c in self.centres] if diagonal else None
+        )
         self.reset()
 
     @property
@@ -48,6 +56,14 @@ class RadialBasisNetwork:
     def hidden(self, x: Sequence[float]) -> list[float]:
         """mu(x), Eq. 18."""
         scale = self._scale
+        exp = math.exp
+        if self._diagonal is not None:
+            sx = sxx = 0.0
+            for xi in x:
+                sx += xi
+                sxx += xi * xi
+            base = scale * sxx
+            return [exp(base + a * sx + b) for a, b in self._diagonal]
         out = []
         for c in self.centres:
             d2 = 0.0
@@ -59,18 +75,19 @@ class RadialBasisNetwork:
     def output(self, mu: Sequence[float]) -> tuple[float, float]:
         """N_hat = W_hat^T mu, Eq. 35."""
         n1 = n2 = 0.0
-        for m, w in zip(mu, self.weights, strict=True):
-            n1 += w[0] * m
-            n2 += w[1] * m
+        for m, (w1, w2) in zip(mu, self.weights):  # noqa: B905 - equal lengths by construction
+            n1 += w1 * m
+            n2 += w2 * m
         return n1, n2
 
     def adapt(self, mu: Sequence[float], o2s: tuple[float, float], dt: float) -> None:
         """One Euler step of Eq. 52 with ``o2s`` = O2 . s (element-wise)."""
         lam, phi = self.learning_rate, self.leakage
         g1, g2 = lam * o2s[0], lam * o2s[1]
-        for m, w in zip(mu, self.weights, strict=True):
-            w[0] += dt * (g1 * m - phi * w[0])
-            w[1] += dt * (g2 * m - phi * w[1])
+        keep = 1.0 - dt * phi
+        for m, w in zip(mu, self.weights):  # noqa: B905 - equal lengths by construction
+            w[0] = keep * w[0] + dt * g1 * m
+            w[1] = keep * w[1] + dt * g2 * m
 
     def flat_weights(self) -> list[float]:
         """W_hat row-major (hidden x joints)."""
@@ -78,12 +95,12 @@ class RadialBasisNetwork:
 
     def weight_norm(self) -> float:
         """Frobenius norm of W_hat."""
-        return weight_norm(self.flat_weights())
+        return math.hypot(*(x for row in self.weights for x in row))
 
 
 def weight_norm(weights: Sequence[float]) -> float:
     """Frobenius norm of flattened weights (0 for none)."""
-    return math.sqrt(sum(w * w for w in weights))
+    return math.hypot(*weights)
 
 
 def grid_centres(levels: Sequence[float], inputs: int) -> list[tuple[float, ...]]:

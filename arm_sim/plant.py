@@ -125,16 +125,17 @@ class ArmPlant:
     def stamp_ns(self) -> int:
         return self.step_index * self.config.dt_ns
 
-    def acceleration(
-        self, t: float, x: State, tau1: float, tau2: float
-    ) -> tuple[float, float]:
-        """q'' = M^-1 (tau - C q' - G - f - Up) with tau = V - d already summed."""
+    def acceleration(self, t: float, x: State, tau1: float, tau2: float) -> tuple[float, float]:
+        """q'' = M^-1 (tau - C q' - G - f - Up(t)), tau = V - d."""
+        up1, up2 = self.payload.torque(t)
+        return self._acceleration(x, tau1 - up1, tau2 - up2)
+
+    def _acceleration(self, x: State, f1: float, f2: float) -> tuple[float, float]:
+        """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage."""
         q1, q2, v1, v2 = x
         m11, m12, m22, n1, n2 = self.model.terms(q1, q2, v1, v2)
-        up1, up2 = self.payload.torque(t)
-        r1 = tau1 - n1 - friction(v1, self._b, self._qc) - up1
-        r2 = tau2 - n2 - friction(v2, self._b, self._qc) - up2
-        return solve2(m11, m12, m22, r1, r2)
+        return solve2(m11, m12, m22, f1 - n1 - friction(v1, self._b, self._qc),
+                      f2 - n2 - friction(v2, self._b, self._qc))
 
     def step(self, command: tuple[float, float]) -> State:
         """Apply ``command`` (torque U before backlash) for one dt; return the new state."""
@@ -142,38 +143,35 @@ class ArmPlant:
         d1, d2 = self.disturbance.next()
         tau1, tau2 = v_1 - d1, v_2 - d2
         h = self.dt
+        hh = 0.5 * h
         t = self.time
-        acc = self.acceleration
+        acc = self._acceleration
+        payload = self.payload.torque
         try:
-            q1, q2, w1, w2 = x = self.state
-            a1, a2 = acc(t, x, tau1, tau2)
-            k1 = (w1, w2, a1, a2)
-            x2 = (q1 + 0.5 * h * w1, q2 + 0.5 * h * w2, w1 + 0.5 * h * a1, w2 + 0.5 * h * a2)
-            b1, b2 = acc(t + 0.5 * h, x2, tau1, tau2)
-            k2 = (x2[2], x2[3], b1, b2)
-            x3 = (q1 + 0.5 * h * k2[0], q2 + 0.5 * h * k2[1], w1 + 0.5 * h * b1, w2 + 0.5 * h * b2)
-            c1, c2 = acc(t + 0.5 * h, x3, tau1, tau2)
-            k3 = (x3[2], x3[3], c1, c2)
-            x4 = (q1 + h * k3[0], q2 + h * k3[1], w1 + h * c1, w2 + h * c2)
-            e1, e2 = acc(t + h, x4, tau1, tau2)
+            # Up at the three distinct RK4 stage times t, t + h/2, t + h.
+            p0, pm, p1 = payload(t), payload(t + hh), payload(t + h)
+            q1, q2, w1, w2 = self.state
+            a1, a2 = acc(self.state, tau1 - p0[0], tau2 - p0[1])
+            x2 = (q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2)
+            b1, b2 = acc(x2, tau1 - pm[0], tau2 - pm[1])
+            x3 = (q1 + hh * x2[2], q2 + hh * x2[3], w1 + hh * b1, w2 + hh * b2)
+            c1, c2 = acc(x3, tau1 - pm[0], tau2 - pm[1])
+            x4 = (q1 + h * x3[2], q2 + h * x3[3], w1 + h * c1, w2 + h * c2)
+            e1, e2 = acc(x4, tau1 - p1[0], tau2 - p1[1])
             s = h / 6.0
             new = (
-                q1 + s * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + x4[2]),
-                q2 + s * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + x4[3]),
+                q1 + s * (w1 + 2.0 * x2[2] + 2.0 * x3[2] + x4[2]),
+                q2 + s * (w2 + 2.0 * x2[3] + 2.0 * x3[3] + x4[3]),
                 w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1),
                 w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2),
             )
         except (ValueError, OverflowError, ZeroDivisionError):
             # An infinite intermediate (math.cos(inf) is a ValueError) or an overflow: the
             # same failure as a non-finite result, reported the same way.
-            raise SimulationDiverged(
-                f"plant state became non-finite at t = {self.time + h:.4f} s"
-            ) from None
+            new = (math.nan,) * 4
         if not (math.isfinite(new[0]) and math.isfinite(new[1])
                 and math.isfinite(new[2]) and math.isfinite(new[3])):
-            raise SimulationDiverged(
-                f"plant state became non-finite at t = {self.time + h:.4f} s"
-            )
+            raise SimulationDiverged(f"plant state became non-finite at t = {self.time + h:.4f} s")
         self.state = new
         self.step_index += 1
         return new

@@ -25,6 +25,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
+from std_msgs.msg import UInt64
 
 from arm_sim.params import param
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
@@ -58,6 +59,11 @@ class PlantNodeConfig:
     resend_period: float = field(
         default=0.5, metadata=param("Re-send the first state until answered, every [wall s]", minimum=0.0, minimum_open=True)
     )
+    max_lead_steps: int = field(
+        default=0,
+        metadata=param("Flow control: stay at most N steps ahead of /recorder_progress (0: off); "
+                       "keep it below the history depth (1000)", minimum=0, maximum=999),
+    )
     progress_period: float = field(default=1.0, metadata=param("Log progress every [sim s] (0: never)", minimum=0.0))
 
 
@@ -87,6 +93,10 @@ class PlantNode(Node):
         self.state_pub = self.create_publisher(JointState, "joint_states", LOCKSTEP_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, "clock", LOCKSTEP_QOS)
         self.command_sub = self.create_subscription(JointState, "robot_joint_commands", self._on_command, LOCKSTEP_QOS)
+        self.recorded = 0  # complete steps the recorder holds (flow control)
+        self._held = False  # a state is ready but waits for the recorder
+        if self.node_config.max_lead_steps:
+            self.create_subscription(UInt64, "recorder_progress", self._on_recorder_progress, 10)
         self._state = JointState()
         self._state.name = list(self.node_config.joint_names)
         self._clock = ClockMsg()
@@ -159,7 +169,18 @@ class PlantNode(Node):
             )
             self._finish(0)
             return
+        lead = self.node_config.max_lead_steps
+        if lead and k - self.recorded > lead:
+            self._held = True  # resumed by _on_recorder_progress
+            return
         self._publish_state()
+
+    def _on_recorder_progress(self, msg: UInt64) -> None:
+        self.recorded = int(msg.data)
+        if self._held and self.plant.step_index - self.recorded <= self.node_config.max_lead_steps:
+            self._held = False
+            self._last_progress = time.monotonic()
+            self._publish_state()
 
     def _finish(self, code: int) -> None:
         self.done = True
@@ -179,6 +200,13 @@ class PlantNode(Node):
             self._publish_state()
             return
         waited = now - self._last_progress
+        if self._held:
+            if waited > self.node_config.command_timeout:
+                self.get_logger().warning(
+                    f"waiting for the recorder: it holds {self.recorded} steps, the plant is at "
+                    f"{self.plant.step_index}", throttle_duration_sec=5.0,
+                )
+            return
         if waited > self.node_config.command_timeout:
             k = self.plant.step_index
             if self.node_config.timeout_policy == "abort":

@@ -5,8 +5,12 @@ Subscriptions are ``raw=True``: the CDR bytes from the wire go into the bag unch
 QoS profiles of the publishers and the RIHS01 type hashes. The log time of each message
 is its header stamp (sim time), so the bag's time axis is the run's. A message with the
 same stamp as the previous one on its topic is a lockstep re-send and is skipped (and
-counted). With ``expected_steps`` > 0 the recorder closes the bag and exits once it has
-that many messages on each lockstep topic; SIGINT/SIGTERM close it cleanly at any time.
+counted). Every ``progress_every`` complete steps it publishes how many it holds on
+``/recorder_progress`` (std_msgs/UInt64): the plant's flow control (``max_lead_steps``)
+keeps the lockstep from outrunning the recorder, so no sample is ever overwritten in a
+publisher's history however slow the disk or the CPU share. With ``expected_steps`` > 0 the recorder closes the bag and exits once it has
+that many messages on each lockstep topic (and ``expected_clock`` on /clock, which can
+arrive well after the lockstep under load); SIGINT/SIGTERM close it cleanly at any time.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, QoSReliabilityPolicy
+from std_msgs.msg import UInt64
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -97,6 +103,12 @@ class RecorderConfig:
     expected_steps: int = field(
         default=0, metadata=param("Exit after this many messages per lockstep topic (0: on SIGINT)", minimum=0)
     )
+    expected_clock: int = field(
+        default=0, metadata=param("With expected_steps: also wait for this many /clock messages", minimum=0)
+    )
+    progress_every: int = field(
+        default=50, metadata=param("Publish /recorder_progress every N recorded steps", minimum=1)
+    )
     topics: tuple[str, ...] = field(
         default=tuple(RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(RUN_TOPICS) + ")")
     )
@@ -121,6 +133,11 @@ class RecorderNode(Node):
         self.counts = dict.fromkeys(self.config.topics, 0)
         self.last_stamp: dict[str, int] = {}
         self.skipped = 0
+        self._progress = UInt64()
+        self._next_progress = self.config.progress_every
+        self.progress_pub = self.create_publisher(
+            UInt64, "recorder_progress", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+        )
         for topic in self.config.topics:
             msg_class = _import_type(RUN_TOPICS[topic])
             self.create_subscription(
@@ -150,8 +167,14 @@ class RecorderNode(Node):
         self.last_stamp[topic] = stamp
         self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
         self.counts[topic] += 1
+        complete = min(self.counts.get(t, 0) for t in LOCKSTEP_TOPICS if t in self.counts)
+        if complete >= self._next_progress:
+            self._progress.data = complete
+            self.progress_pub.publish(self._progress)
+            self._next_progress = complete + self.config.progress_every
         n = self.config.expected_steps
-        if n and all(self.counts.get(t, n) >= n for t in LOCKSTEP_TOPICS if t in self.counts):
+        clock_done = self.counts.get("/clock", 0) >= self.config.expected_clock or "/clock" not in self.counts
+        if n and clock_done and all(self.counts.get(t, n) >= n for t in LOCKSTEP_TOPICS if t in self.counts):
             self.get_logger().info(f"recorded {n} steps: closing {self.config.output}")
             self.done = True
 

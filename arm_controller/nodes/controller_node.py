@@ -25,11 +25,12 @@ from sensor_msgs.msg import JointState
 from arm_sim import params
 from arm_sim.params import ConfigError
 
+from arm_controller.cdr import CdrError, ControllerStateCodec, JointStateCodec
 from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
 from arm_controller.controllers import Controller, make_controller
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant_node import LOCKSTEP_QOS
-from arm_controller.nodes.runtime import run_node, stamp_to_ns
+from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.rbf import weight_norm
 from arm_controller.trajectories import Reference, make_reference
@@ -61,14 +62,14 @@ class ControllerNode(Node):
         self.refused = 0
         self.answered = 0
         self._last_stamp: int | None = None
-        self._command = JointState()
-        self._command.name = list(self.config.joint_names)
-        self._state = ControllerState()
-        self._state.controller_type = ctype
-        self._state.joint_names = list(self.config.joint_names)
+        self._last_command = b""
+        self._type = ctype
+        self._commands = JointStateCodec(self.config.joint_names)
+        self._states = ControllerStateCodec(ctype, self.config.joint_names)
+        # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
         self.command_pub = self.create_publisher(JointState, "robot_joint_commands", LOCKSTEP_QOS)
         self.state_pub = self.create_publisher(ControllerState, "controller_state", LOCKSTEP_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, LOCKSTEP_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_state, LOCKSTEP_QOS, raw=True)
         self.get_logger().info(
             f"controller '{ctype}' ready on trajectory '{self.config.trajectory}'"
         )
@@ -94,25 +95,31 @@ class ControllerNode(Node):
         self.refused += 1
         self.get_logger().warning(f"refused state #{self.refused}: {reason}", throttle_duration_sec=1.0)
 
-    def _on_state(self, msg: JointState) -> None:
-        stamp = stamp_to_ns(msg.header.stamp)
+    def _on_state(self, data: bytes) -> None:
+        try:
+            msg = self._commands.decode(data)
+        except CdrError as exc:
+            self._refuse(f"undecodable JointState: {exc}")
+            return
+        stamp = msg["stamp"]
         if self._last_stamp is not None and stamp <= self._last_stamp:
             if stamp == self._last_stamp:
-                self.command_pub.publish(self._command)  # a re-sent state: answer it again
+                self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
             else:
                 self._refuse(f"stamp {stamp} ns is older than the last one ({self._last_stamp} ns)")
             return
+        names = msg["name"]
         if self._index is None:
-            self._index = self._joint_order(msg.name) if msg.name else [0, 1]
+            self._index = self._joint_order(names) if names else [0, 1]
             if self._index is None:
-                self._refuse(f"joint names {list(msg.name)} do not contain {list(self.config.joint_names)}")
+                self._refuse(f"joint names {list(names)} do not contain {list(self.config.joint_names)}")
                 return
-        position = msg.position
+        position = msg["position"]
         if len(position) < 2:
             self._refuse(f"{len(position)} positions for 2 joints")
             return
         i, j = self._index
-        q = (float(position[i]), float(position[j]))
+        q = (position[i], position[j])
         if not (math.isfinite(q[0]) and math.isfinite(q[1])):
             self._refuse(f"non-finite position [{q[0]}, {q[1]}]")
             return
@@ -120,34 +127,22 @@ class ControllerNode(Node):
         out = self.law.step(stamp, q, ref)
         self._last_stamp = stamp
 
-        cmd = self._command
-        cmd.header.stamp = msg.header.stamp
-        cmd.effort = list(out.effort)
-        self.command_pub.publish(cmd)
-
-        st = self._state
-        st.header.stamp = msg.header.stamp
-        st.step = self.answered
-        st.dt = out.dt
-        st.position = list(q)
-        st.velocity = list(out.velocity)
-        st.reference_position = list(ref.position)
-        st.reference_velocity = list(ref.velocity)
-        st.reference_acceleration = list(ref.acceleration)
-        st.error = [q[0] - ref.position[0], q[1] - ref.position[1]]
-        st.velocity_error = [out.velocity[0] - ref.velocity[0], out.velocity[1] - ref.velocity[1]]
-        st.sliding_surface = list(out.sliding_surface)
-        st.effort = cmd.effort
-        st.u_eq = list(out.u_eq)
-        st.u_nn = list(out.u_nn)
-        st.u_tde = list(out.u_tde)
-        st.u_r = list(out.u_r)
-        st.tde_estimate = list(out.tde_estimate)
-        st.nn_output = list(out.nn_output)
+        command = self._commands.encode(stamp, (), (), out.effort)
+        self.command_pub.publish(command)
+        self._last_command = command
+        v = out.velocity
         weights = self.law.nn_weights()
-        st.nn_weights = weights
-        st.nn_weight_norm = weight_norm(weights)
-        self.state_pub.publish(st)
+        self.state_pub.publish(self._states.encode({
+            "stamp": stamp, "controller_type": self._type, "step": self.answered, "dt": out.dt,
+            "joint_names": self.config.joint_names, "position": q, "velocity": v,
+            "reference_position": ref.position, "reference_velocity": ref.velocity,
+            "reference_acceleration": ref.acceleration,
+            "error": (q[0] - ref.position[0], q[1] - ref.position[1]),
+            "velocity_error": (v[0] - ref.velocity[0], v[1] - ref.velocity[1]),
+            "sliding_surface": out.sliding_surface, "effort": out.effort, "u_eq": out.u_eq, "u_nn": out.u_nn,
+            "u_tde": out.u_tde, "u_r": out.u_r, "tde_estimate": out.tde_estimate, "nn_output": out.nn_output,
+            "nn_weight_norm": weight_norm(weights), "nn_weights": weights,
+        }))
         self.answered += 1
 
     def close(self) -> None:

@@ -30,8 +30,9 @@ from std_msgs.msg import UInt64
 from arm_sim.params import param
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
+from arm_controller.cdr import CLOCK, CdrError, JointStateCodec, encode
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.runtime import run_node, stamp_to_ns
+from arm_controller.nodes.runtime import run_node
 
 EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
@@ -92,14 +93,16 @@ class PlantNode(Node):
 
         self.state_pub = self.create_publisher(JointState, "joint_states", LOCKSTEP_QOS)
         self.clock_pub = self.create_publisher(ClockMsg, "clock", LOCKSTEP_QOS)
-        self.command_sub = self.create_subscription(JointState, "robot_joint_commands", self._on_command, LOCKSTEP_QOS)
+        # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
+        self.command_sub = self.create_subscription(
+            JointState, "robot_joint_commands", self._on_command, LOCKSTEP_QOS, raw=True
+        )
         self.recorded = 0  # complete steps the recorder holds (flow control)
         self._held = False  # a state is ready but waits for the recorder
         if self.node_config.max_lead_steps:
             self.create_subscription(UInt64, "recorder_progress", self._on_recorder_progress, 10)
-        self._state = JointState()
-        self._state.name = list(self.node_config.joint_names)
-        self._clock = ClockMsg()
+        self._names = tuple(self.node_config.joint_names)
+        self._states = JointStateCodec(self._names)
         self.watchdog = self.create_timer(0.05, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"plant ready: dt = {self.config.dt:g} s, {self.steps} steps ({self.config.duration:g} s), "
@@ -116,38 +119,36 @@ class PlantNode(Node):
 
     def _publish_state(self) -> None:
         ns = self.plant.stamp_ns
-        msg = self._state
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(ns, 1_000_000_000)
         q1, q2, v1, v2 = self.plant.state
-        msg.position = [q1, q2]
-        msg.velocity = [v1, v2]
-        msg.effort = list(self.plant.applied)
-        self.state_pub.publish(msg)
-        k = self.plant.step_index
+        self.state_pub.publish(self._states.encode(ns, (q1, q2), (v1, v2), self.plant.applied))
         period = self.node_config.clock_period_steps
-        if period and k % period == 0:
-            self._clock.clock = msg.header.stamp
-            self.clock_pub.publish(self._clock)
+        if period and self.plant.step_index % period == 0:
+            self.clock_pub.publish(encode(CLOCK, {"stamp": ns}))
         self._last_send = time.monotonic()
 
     def _refuse(self, reason: str) -> None:
         self.refused += 1
         self.get_logger().warning(f"refused command #{self.refused}: {reason}", throttle_duration_sec=1.0)
 
-    def _on_command(self, msg: JointState) -> None:
+    def _on_command(self, data: bytes) -> None:
         if not self.started or self.done:
             return
-        stamp = stamp_to_ns(msg.header.stamp)
+        try:
+            msg = self._states.decode(data)
+        except CdrError as exc:
+            self._refuse(f"undecodable JointState: {exc}")
+            return
+        stamp = msg["stamp"]
         expected = self.plant.stamp_ns
         if stamp != expected:
             self._refuse(f"stamp {stamp} ns does not answer the current state ({expected} ns)")
             return
-        effort = msg.effort
+        effort = msg["effort"]
         if len(effort) != 2:
             self._refuse(f"{len(effort)} efforts for 2 joints")
             return
-        if msg.name and list(msg.name) != self._state.name:
-            self._refuse(f"joint names {list(msg.name)} do not match {self._state.name}")
+        if msg["name"] and msg["name"] != self._names:
+            self._refuse(f"joint names {list(msg['name'])} do not match {list(self._names)}")
             return
         u1, u2 = float(effort[0]), float(effort[1])
         if not (math.isfinite(u1) and math.isfinite(u2)):

@@ -1,0 +1,325 @@
+"""Fast CDR (XCDR1, little endian) for the run's fixed-layout messages, without rclpy.
+
+Converting between Python message objects and C costs about two thirds of a lockstep
+round trip (../shared/ros2-from-pypi.md). The nodes therefore publish and subscribe raw
+CDR bytes and use these codecs, built from the message definitions as field lists:
+``sensor_msgs/JointState``, ``arm_msgs/ControllerState`` and ``rosgraph_msgs/Clock``.
+
+Encoding writes zeros in padding, exactly like rosbags' serializer (tests compare the
+bytes with rosbags and check that rclpy deserializes them to the same values); decoding
+accepts any valid CDR of the type (padding content is ignored, as Fast DDS leaves stale
+memory there).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections.abc import Sequence
+from typing import Any
+
+_HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation
+_U32 = struct.Struct("<I")
+_TIME = struct.Struct("<iI")
+_U64 = struct.Struct("<Q")
+_F64 = struct.Struct("<d")
+
+# Field kinds: time, string, uint64, float64, string[], float64[]
+Schema = tuple[tuple[str, str], ...]
+
+JOINT_STATE: Schema = (
+    ("stamp", "time"), ("frame_id", "string"), ("name", "string[]"),
+    ("position", "float64[]"), ("velocity", "float64[]"), ("effort", "float64[]"),
+)
+CONTROLLER_STATE: Schema = (
+    ("stamp", "time"), ("frame_id", "string"), ("controller_type", "string"), ("step", "uint64"),
+    ("dt", "float64"), ("joint_names", "string[]"), ("position", "float64[]"), ("velocity", "float64[]"),
+    ("reference_position", "float64[]"), ("reference_velocity", "float64[]"),
+    ("reference_acceleration", "float64[]"), ("error", "float64[]"), ("velocity_error", "float64[]"),
+    ("sliding_surface", "float64[]"), ("effort", "float64[]"), ("u_eq", "float64[]"), ("u_nn", "float64[]"),
+    ("u_tde", "float64[]"), ("u_r", "float64[]"), ("tde_estimate", "float64[]"), ("nn_output", "float64[]"),
+    ("nn_weight_norm", "float64"), ("nn_weights", "float64[]"),
+)
+CLOCK: Schema = (("stamp", "time"),)
+
+
+class CdrError(ValueError):
+    """Bytes that are not a valid CDR encoding of the expected type."""
+
+
+def _pad(n: int, align: int) -> int:
+    return (-n) % align
+
+
+def encode(schema: Schema, values: dict[str, Any]) -> bytes:
+    """CDR bytes of a message given as ``{field: value}``; ``stamp`` is integer ns."""
+    out = bytearray(_HEADER)
+    pos = 0  # offset from the end of the encapsulation header (CDR alignment origin)
+
+    def align(n: int) -> None:
+        nonlocal pos
+        p = _pad(pos, n)
+        if p:
+            out.extend(b"\x00" * p)
+            pos += p
+
+    def string(text: str) -> None:
+        nonlocal pos
+        data = text.encode()
+        align(4)
+        out.extend(_U32.pack(len(data) + 1))
+        out.extend(data)
+        out.append(0)
+        pos += 5 + len(data)
+
+    for name, kind in schema:
+        v = values.get(name)
+        if kind == "time":
+            align(4)
+            sec, nsec = divmod(int(v or 0), 1_000_000_000)
+            out.extend(_TIME.pack(sec, nsec))
+            pos += 8
+        elif kind == "string":
+            string(v or "")
+        elif kind == "uint64":
+            align(8)
+            out.extend(_U64.pack(int(v or 0)))
+            pos += 8
+        elif kind == "float64":
+            align(8)
+            out.extend(_F64.pack(float(v or 0.0)))
+            pos += 8
+        elif kind == "string[]":
+            items: Sequence[str] = v or ()
+            align(4)
+            out.extend(_U32.pack(len(items)))
+            pos += 4
+            for item in items:
+                string(item)
+        else:  # float64[]
+            arr: Sequence[float] = v if v is not None else ()
+            align(4)
+            out.extend(_U32.pack(len(arr)))
+            pos += 4
+            if arr:
+                align(8)
+                out.extend(struct.pack(f"<{len(arr)}d", *arr))
+                pos += 8 * len(arr)
+    return bytes(out)
+
+
+def decode(schema: Schema, data: bytes) -> dict[str, Any]:
+    """The fields of a CDR message (``stamp`` as integer ns, arrays as tuples)."""
+    if len(data) < 4 or data[1] != 1:
+        raise CdrError("not little-endian CDR (bad encapsulation header)")
+    buf = memoryview(data)[4:]
+    pos = 0
+    out: dict[str, Any] = {}
+    try:
+        for name, kind in schema:
+            if kind == "time":
+                pos += _pad(pos, 4)
+                sec, nsec = _TIME.unpack_from(buf, pos)
+                out[name] = sec * 1_000_000_000 + nsec
+                pos += 8
+            elif kind == "string":
+                pos += _pad(pos, 4)
+                (n,) = _U32.unpack_from(buf, pos)
+                out[name] = bytes(buf[pos + 4:pos + 3 + n]).decode()
+                pos += 4 + n
+            elif kind == "uint64":
+                pos += _pad(pos, 8)
+                (out[name],) = _U64.unpack_from(buf, pos)
+                pos += 8
+            elif kind == "float64":
+                pos += _pad(pos, 8)
+                (out[name],) = _F64.unpack_from(buf, pos)
+                pos += 8
+            elif kind == "string[]":
+                pos += _pad(pos, 4)
+                (count,) = _U32.unpack_from(buf, pos)
+                pos += 4
+                names = []
+                for _ in range(count):
+                    pos += _pad(pos, 4)
+                    (n,) = _U32.unpack_from(buf, pos)
+                    names.append(bytes(buf[pos + 4:pos + 3 + n]).decode())
+                    pos += 4 + n
+                out[name] = tuple(names)
+            else:
+                pos += _pad(pos, 4)
+                (count,) = _U32.unpack_from(buf, pos)
+                pos += 4
+                if count:
+                    pos += _pad(pos, 8)
+                    if pos + 8 * count > len(buf):
+                        raise CdrError(f"field {name!r}: {count} values run past the end")
+                    out[name] = struct.unpack_from(f"<{count}d", buf, pos)
+                    pos += 8 * count
+                else:
+                    out[name] = ()
+    except struct.error as exc:
+        raise CdrError(f"truncated message ({exc})") from None
+    return out
+
+
+class FixedLayout:
+    """A precompiled ``struct`` layout of one message shape, for the per-step hot path.
+
+    ``shape`` fixes every string (its text) and every sequence (its length); the layout
+    then packs a whole message in one ``struct`` call. ``encode`` gives the same bytes as
+    :func:`encode`; ``decode`` returns None for bytes of another shape (use :func:`decode`).
+    """
+
+    def __init__(self, schema: Schema, shape: dict[str, Any]) -> None:
+        self.schema = schema
+        fmt = "<"
+        pos = 0
+        self._fields: list[tuple[str, str, int]] = []  # (name, kind, count) of the packed values
+        self._checks: list[tuple[int, Any]] = []  # (index in unpacked tuple, expected constant)
+        index = 0
+
+        def pad(n: int) -> str:
+            nonlocal pos
+            p = _pad(pos, n)
+            pos += p
+            return f"{p}x" if p else ""
+
+        def text(value: str) -> str:
+            nonlocal pos, index
+            data = value.encode() + b"\x00"
+            f = pad(4) + f"I{len(data)}s"
+            self._checks += [(index, len(data)), (index + 1, data)]
+            index += 2
+            pos += 4 + len(data)
+            return f
+
+        for name, kind in schema:
+            if kind == "time":
+                fmt += pad(4) + "Q"  # sec and nanosec as one little-endian word, split on use
+                self._fields.append((name, kind, 1))
+                index += 1
+                pos += 8
+            elif kind == "string":
+                fmt += text(shape.get(name, ""))
+            elif kind in ("uint64", "float64"):
+                fmt += pad(8) + ("Q" if kind == "uint64" else "d")
+                self._fields.append((name, kind, 1))
+                index += 1
+                pos += 8
+            elif kind == "string[]":
+                items = tuple(shape.get(name, ()))
+                fmt += pad(4) + "I"
+                self._checks.append((index, len(items)))
+                index += 1
+                pos += 4
+                for item in items:
+                    fmt += text(item)
+            else:
+                n = int(shape.get(name, 0))
+                fmt += pad(4) + "I"
+                self._checks.append((index, n))
+                index += 1
+                pos += 4
+                if n:
+                    fmt += pad(8) + f"{n}d"
+                    self._fields.append((name, kind, n))
+                    index += n
+                    pos += 8 * n
+        self.struct = struct.Struct(fmt)
+        self.size = 4 + self.struct.size
+        # Template of the packed tuple: constants in place, variables filled per message.
+        self._template: list[Any] = [None] * index
+        for i, value in self._checks:
+            self._template[i] = value
+        self._slots = []
+        i = 0
+        for name, kind, n in self._fields:
+            while self._template[i] is not None:
+                i += 1
+            self._slots.append((name, kind, n, i))
+            i += n
+
+    def encode(self, values: dict[str, Any]) -> bytes:
+        row = self._template.copy()
+        for name, kind, n, i in self._slots:
+            v = values[name]
+            if kind == "time":
+                sec, nsec = divmod(int(v), 1_000_000_000)
+                row[i] = (nsec << 32) | (sec & 0xFFFFFFFF)
+            elif n == 1 and kind != "float64[]":
+                row[i] = v
+            else:
+                row[i:i + n] = v
+        return _HEADER + self.struct.pack(*row)
+
+    def decode(self, data: bytes) -> dict[str, Any] | None:
+        if len(data) != self.size or data[1] != 1:
+            return None
+        row = self.struct.unpack_from(data, 4)
+        for i, value in self._checks:
+            if row[i] != value:
+                return None
+        out: dict[str, Any] = {}
+        for name, kind, n, i in self._slots:
+            if kind == "time":
+                word = row[i]
+                sec = word & 0xFFFFFFFF
+                out[name] = (sec - (1 << 32) if sec >= 1 << 31 else sec) * 1_000_000_000 + (word >> 32)
+            elif n == 1 and kind != "float64[]":
+                out[name] = row[i]
+            else:
+                out[name] = row[i:i + n]
+        return out
+
+
+class ControllerStateCodec:
+    """``arm_msgs/ControllerState`` for one controller: layouts cached per NN weight count."""
+
+    def __init__(self, controller_type: str, names: Sequence[str]) -> None:
+        self.shape: dict[str, Any] = {"controller_type": controller_type, "joint_names": tuple(names)}
+        self.shape.update({n: len(names) for n, kind in CONTROLLER_STATE if kind == "float64[]"})
+        self._layouts: dict[int, FixedLayout] = {}
+
+    def encode(self, values: dict[str, Any]) -> bytes:
+        count = len(values["nn_weights"])
+        layout = self._layouts.get(count)
+        if layout is None:
+            layout = self._layouts[count] = FixedLayout(CONTROLLER_STATE, {**self.shape, "nn_weights": count})
+        return layout.encode(values)
+
+
+class JointStateCodec:
+    """2-joint ``sensor_msgs/JointState`` on the lockstep hot path (fixed layouts, cached)."""
+
+    def __init__(self, names: Sequence[str]) -> None:
+        self.names = tuple(names)
+        self._layouts: dict[tuple[int, int, int], FixedLayout] = {}
+        n = len(self.names)
+        # The two shapes of a run: a full state, and an effort-only command.
+        self._decoders = (self._layout(n, n, n), self._layout(0, 0, n))
+
+    def _layout(self, n1: int, n2: int, n3: int) -> FixedLayout:
+        key = (n1, n2, n3)
+        layout = self._layouts.get(key)
+        if layout is None:
+            layout = FixedLayout(JOINT_STATE, {"name": self.names, "position": n1, "velocity": n2, "effort": n3})
+            self._layouts[key] = layout
+        return layout
+
+    def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> bytes:
+        return self._layout(len(position), len(velocity), len(effort)).encode(
+            {"stamp": stamp_ns, "position": position, "velocity": velocity, "effort": effort}
+        )
+
+    def decode(self, data: bytes) -> dict[str, Any]:
+        """Fast path for full 2-joint states with our names; any other valid CDR decodes too."""
+        for layout in self._decoders:
+            fast = layout.decode(data)
+            if fast is not None:
+                fast.setdefault("position", ())
+                fast.setdefault("velocity", ())
+                fast["name"] = self.names
+                fast["frame_id"] = ""
+                return fast
+        return decode(JOINT_STATE, data)

@@ -14,41 +14,45 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
-from arm_controller.engine import SIGNALS, RunResult
+from arm_controller.cdr import (
+    CONTROLLER_STATE,
+    JOINT_STATE,
+    CdrError,
+    ControllerStateCodec,
+    FixedLayout,
+    JointStateCodec,
+    Schema,
+    decode,
+    decode_columns,
+)
+from arm_controller.engine import RunResult
 
 STATE_TOPIC = "/controller_state"
 JOINT_TOPIC = "/joint_states"
 COMMAND_TOPIC = "/robot_joint_commands"
 
-# RunResult signal -> ControllerState field
-_FROM_STATE = {
-    "position": "position", "velocity": "velocity", "reference_position": "reference_position",
-    "reference_velocity": "reference_velocity", "reference_acceleration": "reference_acceleration",
-    "effort": "effort", "sliding_surface": "sliding_surface", "u_eq": "u_eq", "u_nn": "u_nn",
-    "u_tde": "u_tde", "u_r": "u_r", "tde_estimate": "tde_estimate", "nn_output": "nn_output",
-}
+# RunResult signals taken from ControllerState fields of the same name.
+_FROM_STATE = (
+    "position", "velocity", "reference_position", "reference_velocity", "reference_acceleration",
+    "effort", "sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output",
+)
 
 
 class BagError(RuntimeError):
     """A bag cannot be scored; the message names the file and what is missing."""
 
 
-def _pair(values: Any) -> tuple[float, float]:
-    v = list(values)
-    return (float(v[0]), float(v[1])) if len(v) >= 2 else (0.0, 0.0)
-
-
-def read_messages(path: Path, topics: tuple[str, ...]) -> dict[str, list[tuple[int, Any]]]:
-    """Deserialized messages per topic as (log time ns, message)."""
+def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
+    """The CDR bytes of every message per topic, in log-time order."""
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag")
-    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in topics}
+    out: dict[str, list[bytes]] = {t: [] for t in topics}
     try:
         with AnyReader([path]) as reader:
             conns = [c for c in reader.connections if c.topic in topics]
-            for conn, stamp, raw in reader.messages(connections=conns):
-                out[conn.topic].append((stamp, reader.deserialize(raw, conn.msgtype)))
+            for conn, _stamp, raw in reader.messages(connections=conns):
+                out[conn.topic].append(bytes(raw))
     except (AnyReaderError, OSError) as exc:  # OSError: e.g. a directory without metadata.yaml
         raise BagError(f"{path}: not a readable rosbag2 bag ({exc})") from None
     except (EOFError, ValueError, KeyError, IndexError, AssertionError) as exc:  # truncated / corrupt data
@@ -56,35 +60,60 @@ def read_messages(path: Path, topics: tuple[str, ...]) -> dict[str, list[tuple[i
     return out
 
 
+def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str, Any]:
+    """Numpy columns of messages: vectorised when all share ``layout``, else one by one."""
+    fast = decode_columns(layout, raws)
+    if fast is not None:
+        return fast
+    rows = [decode(schema, r) for r in raws]
+    out: dict[str, Any] = {}
+    for name, kind in schema:
+        if kind in ("string", "string[]"):
+            continue
+        if kind.endswith("[]"):
+            out[name] = np.array([(tuple(r[name]) + (np.nan, np.nan))[:2] for r in rows], dtype=float)
+        else:
+            out[name] = np.array([r[name] for r in rows])
+    return out
+
+
 def read_run(path: str | Path) -> RunResult:
-    """The run recorded in the bag at ``path``, as arrays."""
+    """The run recorded in the bag at ``path``, as arrays (what the in-process engine returns)."""
     path = Path(path)
-    msgs = read_messages(path, (STATE_TOPIC, JOINT_TOPIC))
-    states = msgs[STATE_TOPIC]
+    raw = read_raw(path, (STATE_TOPIC, JOINT_TOPIC))
+    states = raw[STATE_TOPIC]
     if not states:
         raise BagError(f"{path}: no {STATE_TOPIC} messages (not a run recorded by arm_controller?)")
-    joints = {stamp: m for stamp, m in msgs[JOINT_TOPIC]}
-    first = states[0][1]
-    signals: dict[str, list[tuple[float, float]]] = {name: [] for name in SIGNALS}
-    stamps = []
-    norms = []
-    for stamp, m in states:
-        stamps.append(stamp)
-        for name, attr in _FROM_STATE.items():
-            signals[name].append(_pair(getattr(m, attr)))
-        j = joints.get(stamp)
-        signals["true_velocity"].append(_pair(j.velocity) if j is not None else (float("nan"),) * 2)
-        signals["applied_effort"].append(_pair(j.effort) if j is not None else (float("nan"),) * 2)
-        norms.append(float(m.nn_weight_norm))
-    t = np.array(stamps, dtype=np.int64)
-    dt = float(np.median(np.diff(t))) * 1e-9 if len(t) > 1 else 0.0
+    try:
+        first = decode(CONTROLLER_STATE, states[0])
+        names = first["joint_names"]
+        layout = ControllerStateCodec(first["controller_type"], names).layout(len(first["nn_weights"]))
+        st = columns(CONTROLLER_STATE, layout, states)
+        joints = raw[JOINT_TOPIC]
+        js = columns(JOINT_STATE, JointStateCodec(names).layout(2, 2, 2), joints) if joints else None
+    except CdrError as exc:
+        raise BagError(f"{path}: undecodable message ({exc})") from None
+    stamps = np.asarray(st["stamp"], dtype=np.int64)
+    signals = {name: np.asarray(st[name], dtype=float).reshape(-1, 2) for name in _FROM_STATE}
+    nan = np.full((len(stamps), 2), np.nan)
+    signals["true_velocity"], signals["applied_effort"] = nan, nan.copy()
+    if js is not None:
+        jstamps = np.asarray(js["stamp"], dtype=np.int64)
+        order = np.argsort(jstamps, kind="stable")
+        where = np.clip(np.searchsorted(jstamps[order], stamps), 0, len(jstamps) - 1)
+        match = jstamps[order][where] == stamps
+        picked = order[where]
+        for signal, field in (("true_velocity", "velocity"), ("applied_effort", "effort")):
+            values = np.asarray(js[field], dtype=float).reshape(-1, 2)[picked]
+            signals[signal] = np.where(match[:, None], values, np.nan)
+    dt = float(np.median(np.diff(stamps))) * 1e-9 if len(stamps) > 1 else 0.0
     return RunResult(
-        controller=str(first.controller_type),
+        controller=str(first["controller_type"]),
         trajectory="",
         seed=-1,
         dt=dt,
-        time=t * 1e-9,
-        signals={k: np.array(v, dtype=float).reshape(-1, 2) for k, v in signals.items()},
-        nn_weight_norm=np.array(norms),
+        time=stamps * 1e-9,
+        signals=signals,
+        nn_weight_norm=np.asarray(st["nn_weight_norm"], dtype=float),
         engine="graph",
     )

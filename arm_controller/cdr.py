@@ -176,6 +176,8 @@ class FixedLayout:
         pos = 0
         self._fields: list[tuple[str, str, int]] = []  # (name, kind, count) of the packed values
         self._checks: list[tuple[int, Any]] = []  # (index in unpacked tuple, expected constant)
+        self.offsets: dict[str, tuple[int, str, int]] = {}  # field -> (byte offset in message, kind, count)
+        self.constants: list[tuple[int, bytes]] = []  # (byte offset, bytes) fixed by the shape
         index = 0
 
         def pad(n: int) -> str:
@@ -188,6 +190,7 @@ class FixedLayout:
             nonlocal pos, index
             data = value.encode() + b"\x00"
             f = pad(4) + f"I{len(data)}s"
+            self.constants.append((4 + pos, _U32.pack(len(data)) + data))
             self._checks += [(index, len(data)), (index + 1, data)]
             index += 2
             pos += 4 + len(data)
@@ -196,6 +199,7 @@ class FixedLayout:
         for name, kind in schema:
             if kind == "time":
                 fmt += pad(4) + "Q"  # sec and nanosec as one little-endian word, split on use
+                self.offsets[name] = (4 + pos, kind, 1)
                 self._fields.append((name, kind, 1))
                 index += 1
                 pos += 8
@@ -203,12 +207,14 @@ class FixedLayout:
                 fmt += text(shape.get(name, ""))
             elif kind in ("uint64", "float64"):
                 fmt += pad(8) + ("Q" if kind == "uint64" else "d")
+                self.offsets[name] = (4 + pos, kind, 1)
                 self._fields.append((name, kind, 1))
                 index += 1
                 pos += 8
             elif kind == "string[]":
                 items = tuple(shape.get(name, ()))
                 fmt += pad(4) + "I"
+                self.constants.append((4 + pos, _U32.pack(len(items))))
                 self._checks.append((index, len(items)))
                 index += 1
                 pos += 4
@@ -217,11 +223,13 @@ class FixedLayout:
             else:
                 n = int(shape.get(name, 0))
                 fmt += pad(4) + "I"
+                self.constants.append((4 + pos, _U32.pack(n)))
                 self._checks.append((index, n))
                 index += 1
                 pos += 4
                 if n:
                     fmt += pad(8) + f"{n}d"
+                    self.offsets[name] = (4 + pos, kind, n)
                     self._fields.append((name, kind, n))
                     index += n
                     pos += 8 * n
@@ -272,6 +280,39 @@ class FixedLayout:
         return out
 
 
+def decode_columns(layout: FixedLayout, messages: Sequence[bytes]) -> dict[str, Any] | None:
+    """Decode many messages of one layout at once into numpy columns (None if any differs).
+
+    ``time`` fields come back as int64 ns, uint64 as uint64, floats as float64 arrays of
+    shape (N,) or (N, count). Padding bytes are ignored (Fast DDS leaves stale memory
+    there); the counts and strings the layout fixes are checked in every message.
+    """
+    import numpy as np
+
+    size = layout.size
+    if not messages or any(len(m) != size for m in messages):
+        return None
+    rows = np.frombuffer(b"".join(messages), dtype=np.uint8).reshape(len(messages), size)
+    if not (rows[:, 1] == 1).all():
+        return None
+    for offset, expected in layout.constants:
+        want = np.frombuffer(expected, dtype=np.uint8)
+        if not (rows[:, offset:offset + len(want)] == want).all():
+            return None
+    out: dict[str, Any] = {}
+    for name, (offset, kind, count) in layout.offsets.items():
+        block = np.ascontiguousarray(rows[:, offset:offset + 8 * count])
+        if kind == "time":
+            pair = block.view("<i4").reshape(-1, 2).astype(np.int64)
+            out[name] = pair[:, 0] * 1_000_000_000 + (pair[:, 1] & 0xFFFFFFFF)
+        elif kind == "uint64":
+            out[name] = block.view("<u8").reshape(-1)
+        else:
+            values = block.view("<f8").reshape(len(messages), count)
+            out[name] = values[:, 0] if kind == "float64" else values
+    return out
+
+
 class ControllerStateCodec:
     """``arm_msgs/ControllerState`` for one controller: layouts cached per NN weight count."""
 
@@ -280,12 +321,14 @@ class ControllerStateCodec:
         self.shape.update({n: len(names) for n, kind in CONTROLLER_STATE if kind == "float64[]"})
         self._layouts: dict[int, FixedLayout] = {}
 
-    def encode(self, values: dict[str, Any]) -> bytes:
-        count = len(values["nn_weights"])
-        layout = self._layouts.get(count)
+    def layout(self, weights: int) -> FixedLayout:
+        layout = self._layouts.get(weights)
         if layout is None:
-            layout = self._layouts[count] = FixedLayout(CONTROLLER_STATE, {**self.shape, "nn_weights": count})
-        return layout.encode(values)
+            layout = self._layouts[weights] = FixedLayout(CONTROLLER_STATE, {**self.shape, "nn_weights": weights})
+        return layout
+
+    def encode(self, values: dict[str, Any]) -> bytes:
+        return self.layout(len(values["nn_weights"])).encode(values)
 
 
 class JointStateCodec:
@@ -296,9 +339,9 @@ class JointStateCodec:
         self._layouts: dict[tuple[int, int, int], FixedLayout] = {}
         n = len(self.names)
         # The two shapes of a run: a full state, and an effort-only command.
-        self._decoders = (self._layout(n, n, n), self._layout(0, 0, n))
+        self._decoders = (self.layout(n, n, n), self.layout(0, 0, n))
 
-    def _layout(self, n1: int, n2: int, n3: int) -> FixedLayout:
+    def layout(self, n1: int, n2: int, n3: int) -> FixedLayout:
         key = (n1, n2, n3)
         layout = self._layouts.get(key)
         if layout is None:
@@ -308,7 +351,7 @@ class JointStateCodec:
 
     def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                effort: Sequence[float]) -> bytes:
-        return self._layout(len(position), len(velocity), len(effort)).encode(
+        return self.layout(len(position), len(velocity), len(effort)).encode(
             {"stamp": stamp_ns, "position": position, "velocity": velocity, "effort": effort}
         )
 

@@ -97,7 +97,7 @@ class PlantNode(Node):
         self.command_sub = self.create_subscription(
             JointState, "robot_joint_commands", self._on_command, LOCKSTEP_QOS, raw=True
         )
-        self.recorded = 0  # complete steps the recorder holds (flow control)
+        self.recorded = -1  # complete steps the recorder holds (flow control); -1: not ready
         self._held = False  # a state is ready but waits for the recorder
         if self.node_config.max_lead_steps:
             self.create_subscription(UInt64, "recorder_progress", self._on_recorder_progress, 10)
@@ -226,6 +226,7 @@ class PlantNode(Node):
         matched = (
             self.state_pub.get_subscription_count() >= cfg.expected_subscribers
             and self.command_sub.get_publisher_count() >= 1
+            and (not cfg.max_lead_steps or self.recorded >= 0)  # the recorder said it is ready
         )
         if not matched:
             self._matched_at = None
@@ -233,7 +234,8 @@ class PlantNode(Node):
                 self.get_logger().error(
                     f"run aborted: no controller after {cfg.startup_timeout:g} s "
                     f"({self.state_pub.get_subscription_count()} subscriber(s) on joint_states, "
-                    f"{self.command_sub.get_publisher_count()} publisher(s) on robot_joint_commands)"
+                    f"{self.command_sub.get_publisher_count()} publisher(s) on robot_joint_commands"
+                    + (", no ready recorder" if cfg.max_lead_steps and self.recorded < 0 else "") + ")"
                 )
                 self._finish(EXIT_TIMEOUT)
             return

@@ -138,12 +138,31 @@ class RecorderNode(Node):
         self.progress_pub = self.create_publisher(
             UInt64, "recorder_progress", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
         )
-        for topic in self.config.topics:
-            msg_class = _import_type(RUN_TOPICS[topic])
-            self.create_subscription(
-                msg_class, topic, lambda data, t=topic: self._on_message(t, data), LOCKSTEP_QOS, raw=True
+        self.subscriptions_by_topic = {
+            topic: self.create_subscription(
+                _import_type(RUN_TOPICS[topic]), topic, lambda data, t=topic: self._on_message(t, data),
+                LOCKSTEP_QOS, raw=True,
             )
+            for topic in self.config.topics
+        }
+        # Until every lockstep topic has a publisher, announce nothing: the plant's flow
+        # control waits for the first /recorder_progress, so no step runs unrecorded.
+        self.ready = False
+        self.readiness = self.create_timer(0.1, self._announce_ready)
         self.get_logger().info(f"recording {', '.join(self.config.topics)} to {self.config.output}")
+
+    def _announce_ready(self) -> None:
+        if not self.ready:
+            lockstep = [t for t in LOCKSTEP_TOPICS if t in self.subscriptions_by_topic]
+            if any(self.subscriptions_by_topic[t].get_publisher_count() < 1 for t in lockstep):
+                return
+            self.ready = True
+            self.get_logger().info("every lockstep topic has a publisher: ready")
+        if self._next_progress == self.config.progress_every:  # nothing recorded yet: repeat it
+            self._progress.data = 0
+            self.progress_pub.publish(self._progress)
+        else:
+            self.readiness.cancel()
 
     def _connection(self, topic: str) -> object:
         conn = self.connections.get(topic)

@@ -26,6 +26,7 @@ CONTROLLERS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # executables; co
 DEFAULT_CONTROLLER = "nftsmc_arbnn"
 PLANT_PARAMS = "plant.yaml"
 DEFAULT_BAG = "arm_experiment_bag"
+CLOCK_PERIOD_STEPS = 10  # /clock every 10 steps (1 ms of sim time)
 
 
 def _initial_states() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
@@ -52,6 +53,8 @@ def generate_launch_description() -> LaunchDescription:
     duration = LaunchConfiguration("duration")
     seed = LaunchConfiguration("seed")
     bag = LaunchConfiguration("bag")
+    # Steps of the run, as the plant counts them (duration / dt, rounded).
+    steps = PythonExpression(["int(round(float(", duration, ") / ", repr(float(plant_defaults["dt"])), "))"])
 
     arguments = [
         DeclareLaunchArgument(
@@ -82,6 +85,7 @@ def generate_launch_description() -> LaunchDescription:
                 "initial_position": PythonExpression([repr(position), "['", trajectory, "']"]),
                 "initial_velocity": PythonExpression([repr(velocity), "['", trajectory, "']"]),
                 "expected_subscribers": 2,  # the controller and the recorder
+                "clock_period_steps": CLOCK_PERIOD_STEPS,
             },
         ],
     )
@@ -103,9 +107,8 @@ def generate_launch_description() -> LaunchDescription:
         parameters=[
             {
                 "output": bag,
-                "expected_steps": PythonExpression(
-                    ["int(round(float(", duration, ") / ", repr(float(plant_defaults["dt"])), "))"]
-                ),
+                "expected_steps": steps,
+                "expected_clock": PythonExpression(["-(-(", steps, ") // ", str(CLOCK_PERIOD_STEPS), ")"]),
                 "use_sim_time": True,
             }
         ],

@@ -12,6 +12,7 @@ only read their bags.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import shutil
 import struct
 import subprocess
@@ -44,6 +45,19 @@ PLANT_MODULE = "arm_controller.nodes.plant_node"
 CONTROLLER_MODULE = "arm_controller.nodes.controller_node"
 EXIT_BAD_INPUT = 2
 EXIT_TIMEOUT = 3
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _source_digest() -> str:
+    """Hash of the Python sources the node processes import when they start."""
+    digest = hashlib.sha256()
+    for package in ("arm_controller", "arm_sim"):
+        for path in sorted((REPO / package).rglob("*.py")):
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+SOURCES_AT_IMPORT = _source_digest()  # what this process (the in-process engine) runs
 
 
 @dataclasses.dataclass
@@ -55,6 +69,13 @@ class GraphRun:
     inprocess: RunResult
     steps: int
     dt_ns: int
+    sources: str  # _source_digest() when the graph started
+
+    def note(self, other: GraphRun | None = None) -> str:
+        """Why samples may differ although the code is deterministic: the code changed."""
+        if self.sources != (other.sources if other is not None else SOURCES_AT_IMPORT):
+            return " (NOTE: arm_controller/arm_sim sources changed between the two runs; rerun)"
+        return ""
 
 
 def _configs(controller_type: str) -> tuple[Any, Any]:
@@ -74,10 +95,11 @@ def graph_runs(tmp_path_factory: pytest.TempPathFactory) -> Callable[..., GraphR
         if key not in cache:
             plant, controller = _configs(controller_type)
             out = tmp_path_factory.mktemp(f"graph-{controller_type}-{tag}")
+            sources = _source_digest()
             result, bag = run_graph(plant, controller, out, clock_period_steps=CLOCK_PERIOD_STEPS)
             if controller_type not in inprocess:
                 inprocess[controller_type] = run_inprocess(plant, controller)
-            cache[key] = GraphRun(result, bag, inprocess[controller_type], plant.steps, plant.dt_ns)
+            cache[key] = GraphRun(result, bag, inprocess[controller_type], plant.steps, plant.dt_ns, sources)
         return cache[key]
 
     return get
@@ -137,8 +159,27 @@ def test_graph_samples_bit_identical_to_inprocess(graph_runs: Callable[..., Grap
     assert set(graph.signals) == set(ref.signals)
     for name in ref.signals:
         assert graph.signals[name].shape == ref.signals[name].shape == (run.steps, 2), name
-        assert np.array_equal(graph.signals[name], ref.signals[name]), f"{controller_type}: {name} differs"
-    assert np.array_equal(graph.nn_weight_norm, ref.nn_weight_norm)
+        assert np.array_equal(graph.signals[name], ref.signals[name]), f"{controller_type}: {name} differs{run.note()}"
+    assert np.array_equal(graph.nn_weight_norm, ref.nn_weight_norm), run.note()
+
+
+def test_same_seed_gives_same_bag_contents(graph_runs: Callable[..., GraphRun], record_property: Any) -> None:
+    # Right after the first run of nftsmc_arbnn (test order), so that the sources others may
+    # be editing are unlikely to change in between; run.note() says when they did.
+    run_a, run_b = graph_runs("nftsmc_arbnn", "a"), graph_runs("nftsmc_arbnn", "b")
+    first, second = _read_bag(run_a.bag), _read_bag(run_b.bag)
+    assert set(first) == set(second) == set(ALL_TOPICS)
+    raw_identical = {}
+    for topic in ALL_TOPICS:
+        a, b = first[topic], second[topic]
+        assert len(a) == len(b), topic
+        assert [t for t, _, _ in a] == [t for t, _, _ in b], topic
+        for k, ((_, ma, _), (_, mb, _)) in enumerate(zip(a, b, strict=True)):
+            assert _plain(ma) == _plain(mb), f"{topic}: message {k} differs{run_a.note(run_b)}"
+        raw_identical[topic] = sum(ra == rb for (_, _, ra), (_, _, rb) in zip(a, b, strict=True)) / len(a)
+    # Raw CDR may differ in padding bytes (Fast DDS leaves stale memory there): reported, not asserted.
+    record_property("raw_cdr_identical_fraction", raw_identical)
+    print(f"fraction of raw CDR messages identical between the two runs: {raw_identical}")
 
 
 @pytest.mark.parametrize("controller_type", CONTROLLER_TYPES)
@@ -226,23 +267,6 @@ def test_bag_readable_with_mcap_package(graph_runs: Callable[..., GraphRun]) -> 
                 positions.append(tuple(decoded.position))
     assert counts == {**dict.fromkeys(LOCKSTEP_TOPICS, run.steps), "/clock": run.steps // CLOCK_PERIOD_STEPS}
     assert np.array_equal(np.array(positions), run.inprocess.signals["position"])
-
-
-def test_same_seed_gives_same_bag_contents(graph_runs: Callable[..., GraphRun], record_property: Any) -> None:
-    first = _read_bag(graph_runs("nftsmc_arbnn", "a").bag)
-    second = _read_bag(graph_runs("nftsmc_arbnn", "b").bag)
-    assert set(first) == set(second) == set(ALL_TOPICS)
-    raw_identical = {}
-    for topic in ALL_TOPICS:
-        a, b = first[topic], second[topic]
-        assert len(a) == len(b), topic
-        assert [t for t, _, _ in a] == [t for t, _, _ in b], topic
-        for k, ((_, ma, _), (_, mb, _)) in enumerate(zip(a, b, strict=True)):
-            assert _plain(ma) == _plain(mb), f"{topic}: message {k} differs"
-        raw_identical[topic] = sum(ra == rb for (_, _, ra), (_, _, rb) in zip(a, b, strict=True)) / len(a)
-    # Raw CDR may differ in padding bytes (Fast DDS leaves stale memory there): reported, not asserted.
-    record_property("raw_cdr_identical_fraction", raw_identical)
-    print(f"fraction of raw CDR messages identical between the two runs: {raw_identical}")
 
 
 # -- parameters --------------------------------------------------------------------------------

@@ -60,19 +60,27 @@ def _inprocess(spec: RunSpec, progress: Progress | None) -> RunSummary:
     )
 
 
-def _graph(spec: RunSpec, progress: Progress | None) -> RunSummary:
+def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> RunSummary:
     from arm_controller.graph import run_graph  # imports nothing of ROS itself; the nodes do
 
     assert spec.output_dir is not None
-    result, bag = run_graph(spec.plant, spec.controller, spec.output_dir, progress.update if progress else None)
+    result, bag = run_graph(
+        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed
+    )
     return RunSummary(
-        controller=result.controller, trajectory=result.trajectory, engine="graph",
+        controller=result.controller, trajectory=result.trajectory, engine=result.engine,
         seed=result.seed, duration_s=spec.plant.duration, steps=result.steps,
         scores=result.scores(), wall_s=result.wall_s, bag=str(bag),
     )
 
 
-ENGINES: dict[str, Engine] = {"graph": _graph, "inprocess": _inprocess}
+def _composed(spec: RunSpec, progress: Progress | None) -> RunSummary:
+    return _graph(spec, progress, composed=True)
+
+
+# graph: plant, controller, recorder as separate processes; composed: the same nodes in
+# one process on one executor; inprocess: the ROS-free lockstep engine.
+ENGINES: dict[str, Engine] = {"graph": _graph, "composed": _composed, "inprocess": _inprocess}
 DEFAULT_ENGINE = "graph"
 
 
@@ -166,7 +174,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"arm-experiment: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     engine = ENGINES[args.engine]
-    if args.engine == "graph":
+    if args.engine in ("graph", "composed"):
         print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
     summaries: list[RunSummary] = []
     failed = 0

@@ -76,70 +76,54 @@ def run_graph(
     output_dir: Path,
     progress: Callable[[int, int], None] | None = None,
     clock_period_steps: int = 10,
+    composed: bool = False,
 ) -> tuple[RunResult, Path]:
-    """Run one (controller, trajectory) through the graph; return the scored arrays and the bag."""
+    """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
+
+    ``composed`` runs the same three nodes in one process on one executor
+    (arm_controller.nodes.composed) instead of three processes.
+    """
     name = f"{controller.controller_type}-{controller.trajectory}"
     bag = output_dir / name
     if bag.exists():
         raise RunFailed(f"{name}: {bag} exists already; choose another --output-dir")
     plant = start_on_reference(plant, controller.trajectory)
     steps = plant.steps
-    plant_file = write_parameter_file(output_dir / "params" / f"{name}-plant.yaml", "plant", to_parameters(plant))
-    ctrl_file = write_parameter_file(
-        output_dir / "params" / f"{name}-controller.yaml", "controller", to_parameters(controller)
-    )
+    node_params = {
+        "plant": {
+            **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
+            "max_lead_steps": MAX_LEAD_STEPS,
+        },
+        "controller": to_parameters(controller),
+        "recorder": {
+            "output": str(bag), "expected_steps": steps,
+            # /clock at steps 0, p, 2p, ... below `steps`; it may come after the lockstep.
+            "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
+        },
+    }
+    files = {
+        node: write_parameter_file(output_dir / "params" / f"{name}-{node}.yaml", node, values)
+        for node, values in node_params.items()
+    }
     logs = output_dir / "logs"
     logs.mkdir(parents=True, exist_ok=True)
-    log = {n: logs / f"{name}-{n}.log" for n in NODE_MODULES}
     # A stalled graph must not hang the experiment: bound the run from outside too.
     budget = 60.0 + steps / 200.0
     started = time.perf_counter()
     with DomainLease() as lease:
         env = lease.env()
-        recorder = ManagedProcess(
-            _node_command("recorder", None, {
-                "output": str(bag), "expected_steps": steps,
-                # /clock at steps 0, p, 2p, ... below `steps`; it may come after the lockstep.
-                "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
-            }),
-            env=env, stdout=log["recorder"], stderr=log["recorder"],
-        )
-        with recorder:
-            ctrl = ManagedProcess(
-                _node_command("controller", ctrl_file, {}), env=env, stdout=log["controller"], stderr=log["controller"]
-            )
-            with ctrl:
-                plant_proc = ManagedProcess(
-                    _node_command("plant", plant_file, {
-                        "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
-                        "max_lead_steps": MAX_LEAD_STEPS,
-                    }),
-                    env=env, stdout=log["plant"], stderr=subprocess.PIPE,
-                )
-                with plant_proc:
-                    reader = threading.Thread(
-                        target=_follow, args=(plant_proc, log["plant"], progress), daemon=True
-                    )
-                    reader.start()
-                    try:
-                        plant_code = _wait_plant(plant_proc, {"controller": ctrl, "recorder": recorder}, budget, log, name)
-                    finally:
-                        reader.join(timeout=5.0)
-                if plant_code != 0:
-                    meaning = EXIT_MEANINGS.get(plant_code, "see log")
-                    raise RunFailed(
-                        f"{name}: plant exited with status {plant_code} ({meaning}): {_tail(log['plant'], 2)}"
-                    )
-                try:
-                    recorder_code = recorder.wait(timeout=30.0)
-                except subprocess.TimeoutExpired:
-                    recorder_code = recorder.stop()
-                    raise RunFailed(
-                        f"{name}: the recorder did not receive all {steps} steps: {_tail(log['recorder'], 2)}"
-                    ) from None
-                if recorder_code != 0:
-                    raise RunFailed(f"{name}: recorder exited with status {recorder_code}: {_tail(log['recorder'], 2)}")
-                ctrl.stop()
+        if composed:
+            log = {"plant": logs / f"{name}-composed.log"}
+            cmd = [sys.executable, "-m", "arm_controller.nodes.composed", "--plant-params", str(files["plant"]),
+                   "--controller-params", str(files["controller"]), "--recorder-params", str(files["recorder"])]
+            with ManagedProcess(cmd, env=env, stdout=log["plant"], stderr=subprocess.PIPE) as proc:
+                code = _run_plant(proc, {}, budget, log, name, progress)
+            if code != 0:
+                raise RunFailed(f"{name}: composed graph exited with status {code} "
+                                f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(log['plant'], 2)}")
+        else:
+            log = {n: logs / f"{name}-{n}.log" for n in NODE_MODULES}
+            _run_processes(files, env, log, budget, name, progress, steps)
     wall = time.perf_counter() - started
     if progress is not None:
         progress(steps, steps)
@@ -147,9 +131,50 @@ def run_graph(
     result.trajectory = controller.trajectory
     result.seed = plant.seed
     result.wall_s = wall
+    result.engine = "composed" if composed else "graph"
     if result.steps != steps:
         raise RunFailed(f"{name}: the bag holds {result.steps} controller states, expected {steps}")
     return result, bag
+
+
+def _run_processes(
+    files: Mapping[str, Path], env: Mapping[str, str], log: Mapping[str, Path], budget: float, name: str,
+    progress: Callable[[int, int], None] | None, steps: int,
+) -> None:
+    """Recorder, controller and plant as three processes; every one ended by PID."""
+    def start(node: str, **streams: Any) -> ManagedProcess:
+        cmd = _node_command(node, files[node], {})
+        return ManagedProcess(cmd, env=env, stdout=log[node], stderr=streams.get("stderr", log[node]))
+
+    with start("recorder") as recorder, start("controller") as ctrl:
+        with start("plant", stderr=subprocess.PIPE) as plant_proc:
+            plant_code = _run_plant(plant_proc, {"controller": ctrl, "recorder": recorder}, budget, log, name, progress)
+        if plant_code != 0:
+            meaning = EXIT_MEANINGS.get(plant_code, "see log")
+            raise RunFailed(f"{name}: plant exited with status {plant_code} ({meaning}): {_tail(log['plant'], 2)}")
+        try:
+            recorder_code = recorder.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            recorder.stop()
+            raise RunFailed(
+                f"{name}: the recorder did not receive all {steps} steps: {_tail(log['recorder'], 2)}"
+            ) from None
+        if recorder_code != 0:
+            raise RunFailed(f"{name}: recorder exited with status {recorder_code}: {_tail(log['recorder'], 2)}")
+        ctrl.stop()
+
+
+def _run_plant(
+    proc: ManagedProcess, others: Mapping[str, ManagedProcess], budget: float, log: Mapping[str, Path], name: str,
+    progress: Callable[[int, int], None] | None,
+) -> int:
+    """Follow the plant's stderr (log and progress) while waiting for it to end the run."""
+    reader = threading.Thread(target=_follow, args=(proc, log["plant"], progress), daemon=True)
+    reader.start()
+    try:
+        return _wait_plant(proc, others, budget, log, name)
+    finally:
+        reader.join(timeout=5.0)
 
 
 def _wait_plant(

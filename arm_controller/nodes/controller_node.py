@@ -37,8 +37,8 @@ from arm_controller.trajectories import Reference, make_reference
 
 
 class ControllerNode(Node):
-    def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False) -> None:
-        super().__init__("controller")
+    def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
+        super().__init__("controller", **node_options)
         self.declare_parameter(
             "controller_type", default_type,
             ParameterDescriptor(description=f"Control law: one of {', '.join(CONTROLLER_TYPES)}", read_only=True),

@@ -13,6 +13,8 @@ A real hardware driver replaces this node behind the same topics.
 
 from __future__ import annotations
 
+from typing import Any
+
 import math
 import sys
 import time
@@ -69,8 +71,9 @@ class PlantNodeConfig:
 
 
 class PlantNode(Node):
-    def __init__(self) -> None:
-        super().__init__("plant")
+    def __init__(self, **node_options: Any) -> None:
+        """``node_options`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__("plant", **node_options)
         ros_params.declare(self, PlantConfig)
         ros_params.declare(self, PlantNodeConfig)
         self.config = ros_params.read(self, PlantConfig)

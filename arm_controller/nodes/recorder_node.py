@@ -15,6 +15,8 @@ arrive well after the lockstep under load); SIGINT/SIGTERM close it cleanly at a
 
 from __future__ import annotations
 
+from typing import Any
+
 import struct
 import sys
 from collections.abc import Sequence
@@ -115,8 +117,8 @@ class RecorderConfig:
 
 
 class RecorderNode(Node):
-    def __init__(self) -> None:
-        super().__init__("recorder")
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("recorder", **node_options)
         ros_params.declare(self, RecorderConfig)
         self.config = ros_params.read(self, RecorderConfig)
         unknown = [t for t in self.config.topics if t not in RUN_TOPICS]

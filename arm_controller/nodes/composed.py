@@ -1,0 +1,87 @@
+"""``composed``: plant, controller and recorder in ONE process on one executor.
+
+The very same node classes as the separate executables, given their parameters as
+overrides, spun together on one EventsExecutor: the lockstep then crosses no process
+boundary (Fast DDS still carries every message, so the bag and the topics are exactly
+those of the multi-process graph). The process ends when the plant has run
+``duration`` and the recorder has closed the bag; its exit status is the plant's.
+
+    python -m arm_controller.nodes.composed --plant-params P.yaml --controller-params C.yaml \\
+        --recorder-params R.yaml
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+
+from arm_sim import params
+from arm_sim.params import ConfigError
+
+from arm_controller.nodes.controller_node import ControllerNode
+from arm_controller.nodes.plant_node import PlantNode
+from arm_controller.nodes.recorder_node import RecorderNode
+from arm_controller.nodes.runtime import EXIT_BAD_INPUT
+
+
+def overrides(path: Path, node: str) -> list[Parameter]:
+    values = params.read_parameter_file(path, node)
+    return [Parameter(k, value=list(v) if isinstance(v, tuple) else v) for k, v in values.items()]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="composed", description=__doc__.split("\n")[0])
+    parser.add_argument("--plant-params", type=Path, required=True)
+    parser.add_argument("--controller-params", type=Path, required=True)
+    parser.add_argument("--recorder-params", type=Path, required=True)
+    args = parser.parse_args(argv)
+
+    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
+    stop = {"signal": 0}
+
+    def on_signal(signum: int, _frame: object) -> None:
+        stop["signal"] = signum
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, on_signal)
+    nodes: list[Any] = []
+    code = 0
+    try:
+        recorder = RecorderNode(parameter_overrides=overrides(args.recorder_params, "recorder"))
+        nodes.append(recorder)
+        controller = ControllerNode(parameter_overrides=overrides(args.controller_params, "controller"))
+        nodes.append(controller)
+        plant = PlantNode(parameter_overrides=overrides(args.plant_params, "plant"))
+        nodes.append(plant)
+        executor = EventsExecutor()
+        for node in nodes:
+            executor.add_node(node)
+        # After the plant's last step the recorder may still be draining the bag's tail.
+        while rclpy.ok() and not stop["signal"] and not (plant.done and recorder.done):
+            executor.spin_once(timeout_sec=0.1)
+            if plant.done and plant.exit_code != 0:
+                break
+        code = plant.exit_code
+    except ConfigError as exc:
+        print(f"composed: {exc}", file=sys.stderr)
+        code = EXIT_BAD_INPUT
+    finally:
+        for node in reversed(nodes):
+            node.close()
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -12,18 +12,18 @@ from __future__ import annotations
 
 import dataclasses
 import time as _time
+from array import array
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
-
 from arm_controller.config import ControllerConfig
 from arm_controller.controllers import make_controller
 from arm_controller.metrics import Scores, score
 from arm_controller.trajectories import make_reference
+from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
 FloatArray = npt.NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]  # (steps done, steps total)
@@ -33,6 +33,14 @@ SIGNALS = (
     "position", "velocity", "true_velocity", "reference_position", "reference_velocity",
     "reference_acceleration", "effort", "applied_effort", "sliding_surface", "u_eq", "u_nn",
     "u_tde", "u_r", "tde_estimate", "nn_output",
+)
+
+
+# The layout of one engine row: (q1, q2) first, then the true velocity from the state.
+_ROW = (
+    "position", "true_velocity", "velocity", "reference_position", "reference_velocity",
+    "reference_acceleration", "effort", "applied_effort", "sliding_surface", "u_eq", "u_nn", "u_tde",
+    "u_r", "tde_estimate", "nn_output",
 )
 
 
@@ -86,27 +94,29 @@ def run_inprocess(
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
     network = getattr(controller, "network", None) if record_weights else None
 
-    rows: list[tuple[object, ...]] = []
-    norms: list[float] = []
+    # One flat row of doubles per step, in SIGNALS order (2 per signal): the tuples made
+    # by the step die at once, and the arrays are a view of the buffer after the loop.
+    rows = array("d")
+    norms = array("d")
     chunk = max(1, steps // 100)
+    sample, step_law, step_plant, extend = reference.sample, controller.step, plant.step, rows.extend
     started = _time.perf_counter()
     state = plant.state
     for k in range(steps):
         stamp = k * dt_ns
-        ref = reference.sample(stamp * 1e-9)
-        position = (state[0], state[1])
-        out = controller.step(stamp, position, ref)
-        applied = plant.applied  # V that brought the arm to this state, as JointState.effort
+        ref = sample(stamp * 1e-9)
+        out = step_law(stamp, (state[0], state[1]), ref)
+        applied = plant.applied  # V that brought the arm to this state (JointState.effort)
         try:
-            next_state = plant.step(out.effort)
+            next_state = step_plant(out.effort)
         except SimulationDiverged:
             raise RunFailed(
                 f"{controller_config.controller_type} on {controller_config.trajectory}: "
                 f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
             ) from None
-        rows.append((position, out.velocity, (state[2], state[3]), ref.position, ref.velocity,
-                     ref.acceleration, out.effort, applied, out.sliding_surface, out.u_eq,
-                     out.u_nn, out.u_tde, out.u_r, out.tde_estimate, out.nn_output))
+        p, v, a = ref
+        extend((*state, *out.velocity, *p, *v, *a, *out.effort, *applied, *out.sliding_surface,
+                *out.u_eq, *out.u_nn, *out.u_tde, *out.u_r, *out.tde_estimate, *out.nn_output))
         if network is not None:
             norms.append(network.weight_norm())
         state = next_state
@@ -115,8 +125,8 @@ def run_inprocess(
     wall = _time.perf_counter() - started
     if progress is not None:
         progress(steps, steps)
-    columns = list(zip(*rows, strict=True)) if rows else [() for _ in SIGNALS]
-    signals = {name: np.array(col, dtype=float).reshape(-1, 2) for name, col in zip(SIGNALS, columns, strict=True)}
+    table = np.frombuffer(rows, dtype=float).reshape(steps, 2 * len(_ROW)).copy()
+    signals = {name: table[:, 2 * i:2 * i + 2] for i, name in enumerate(_ROW)}
     return RunResult(
         controller=controller_config.controller_type,
         trajectory=controller_config.trajectory,
@@ -124,6 +134,6 @@ def run_inprocess(
         dt=plant_config.dt,
         time=np.arange(steps, dtype=np.int64) * dt_ns * 1e-9,
         signals=signals,
-        nn_weight_norm=np.array(norms if norms else np.zeros(steps)),
+        nn_weight_norm=np.frombuffer(norms, dtype=float).copy() if norms else np.zeros(steps),
         wall_s=wall,
     )

@@ -37,3 +37,25 @@ def o2(ed: float, c2: float, ratio: float) -> float:
 def o2_inverse_times(ed: float, c2: float, ratio: float) -> float:
     """O2^-1 e' = (l / (p c2)) sig(e')^(2 - p/l), the non-singular form (never divides by O2)."""
     return sig(ed, 2.0 - ratio) / (ratio * c2)
+
+
+def surface_terms(
+    e: float, ed: float, c1: float, c2: float, alpha: float, ratio: float
+) -> tuple[float, float, float]:
+    """``(s, O2^-1 (1 + O1) e', O2)`` for one joint in one pass (the per-step hot path).
+
+    The same quantities as :func:`sliding_surface`, :func:`o1`, :func:`o2_inverse_times`
+    and :func:`o2`, sharing the powers: sig(x)^a = x |x|^(a-1). At e' = 0 the
+    non-singular term is 0 and O2 is 0; nothing divides by O2.
+    """
+    pe = abs(e) ** (alpha - 1.0)  # |e|^(alpha-1), finite: alpha > 1
+    s = e + c1 * e * pe
+    if ed != 0.0:
+        aed = abs(ed)
+        ped = aed ** (ratio - 1.0)  # |e'|^(p/l - 1)
+        s += c2 * ed * ped
+        o2_value = ratio * c2 * ped
+        inverse = ed * aed ** (1.0 - ratio) / (ratio * c2)  # (l/(p c2)) sig(e')^(2 - p/l)
+    else:
+        o2_value = inverse = 0.0
+    return s, inverse * (1.0 + alpha * c1 * pe), o2_value

@@ -16,10 +16,9 @@ from dataclasses import dataclass, field
 
 from arm_sim.backlash import Backlash
 from arm_sim.disturbance import UniformDisturbance
-from arm_sim.dynamics import ArmParameters, ScaledModel, solve2
-from arm_sim.friction import friction
+from arm_sim.dynamics import ArmParameters, ScaledModel
 from arm_sim.params import ConfigError, param
-from arm_sim.payload import NoPayload, Payload, SinusoidalPayload
+from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload
 
 State = tuple[float, float, float, float]  # q1, q2, q1', q2'
 
@@ -55,6 +54,17 @@ class PlantConfig(ArmParameters):
     )
     payload_frequency: float = field(default=1.0, metadata=param("Payload angular frequency [rad/s]", minimum=0.0))
     payload_scale: float = field(default=1.0, metadata=param("Multiplier on the payload torque", minimum=0.0))
+    # Pick and place (after the paper's Fig. 2): a constant torque from grasp to release.
+    payload_mode: str = field(
+        default="sinusoidal",
+        metadata=param("Payload: sinusoidal (paper) or switched (payload_torque from grasp to release)",
+                       choices=("sinusoidal", "switched")),
+    )
+    payload_torque: tuple[float, float] = field(
+        default=(1.0, 0.5), metadata=param("Switched payload torque per joint [N m]", length=2)
+    )
+    payload_grasp: float = field(default=1.0, metadata=param("Switched payload: grasp time [s]", minimum=0.0))
+    payload_release: float = field(default=5.5, metadata=param("Switched payload: release time [s]", minimum=0.0))
     backlash_width: float = field(default=0.1, metadata=param("Backlash band width b [N m] (Eq. 12)", minimum=0.0))
     enable_model_error: bool = field(default=True, metadata=param("Apply the model error"))
     enable_friction: bool = field(default=True, metadata=param("Apply friction"))
@@ -84,6 +94,10 @@ class PlantConfig(ArmParameters):
             raise ConfigError("lc1", f"got {self.lc1!r}; expected a value in [0, l1 = {self.l1}]")
         if self.lc2 > self.l2:
             raise ConfigError("lc2", f"got {self.lc2!r}; expected a value in [0, l2 = {self.l2}]")
+        if self.payload_release < self.payload_grasp:
+            raise ConfigError(
+                "payload_release", f"got {self.payload_release!r}; expected >= payload_grasp = {self.payload_grasp}"
+            )
 
 
 class ArmPlant:
@@ -100,11 +114,12 @@ class ArmPlant:
         self.disturbance = UniformDisturbance(
             c.disturbance_bound if c.enable_disturbance else (0.0, 0.0), c.seed
         )
-        self.payload: Payload = (
-            SinusoidalPayload(c.payload_amplitude, c.payload_frequency, c.payload_scale)
-            if c.enable_payload
-            else NoPayload()
-        )
+        self.payload: Payload = NoPayload()
+        if c.enable_payload and c.payload_mode == "switched":
+            torque = (c.payload_scale * c.payload_torque[0], c.payload_scale * c.payload_torque[1])
+            self.payload = SwitchedPayload(torque, c.payload_grasp, c.payload_release)
+        elif c.enable_payload:
+            self.payload = SinusoidalPayload(c.payload_amplitude, c.payload_frequency, c.payload_scale)
         self.reset()
 
     def reset(self, position: tuple[float, float] | None = None,
@@ -131,11 +146,18 @@ class ArmPlant:
         return self._acceleration(x, tau1 - up1, tau2 - up2)
 
     def _acceleration(self, x: State, f1: float, f2: float) -> tuple[float, float]:
-        """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage."""
+        """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage.
+
+        The hot path of the simulation (4 calls a step): friction (arm_sim.friction) and the
+        2x2 solve (dynamics.solve2) are written out here; tests check them against both.
+        """
         q1, q2, v1, v2 = x
         m11, m12, m22, n1, n2 = self.model.terms(q1, q2, v1, v2)
-        return solve2(m11, m12, m22, f1 - n1 - friction(v1, self._b, self._qc),
-                      f2 - n2 - friction(v2, self._b, self._qc))
+        b, qc = self._b, self._qc
+        r1 = f1 - n1 - (b * v1 + qc if v1 > 0.0 else b * v1 - qc if v1 < 0.0 else 0.0)
+        r2 = f2 - n2 - (b * v2 + qc if v2 > 0.0 else b * v2 - qc if v2 < 0.0 else 0.0)
+        inv_det = 1.0 / (m11 * m22 - m12 * m12)
+        return (m22 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
 
     def step(self, command: tuple[float, float]) -> State:
         """Apply ``command`` (torque U before backlash) for one dt; return the new state."""

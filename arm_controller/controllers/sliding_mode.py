@@ -14,15 +14,14 @@ with F = -M0^-1 (C0 q' + G0) from the nominal model and the measured velocity.
 
 from __future__ import annotations
 
-from arm_sim.dynamics import solve2
-
 from arm_controller.config import NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
 from arm_controller.controllers.base import ZERO, ControlOutput, Pair
 from arm_controller.measurement import BackwardDifference
 from arm_controller.rbf import RadialBasisNetwork, grid_centres
-from arm_controller.sliding_surface import o1, o2, o2_inverse_times, sliding_surface
+from arm_controller.sliding_surface import surface_terms
 from arm_controller.tde import TimeDelayEstimator
 from arm_controller.trajectories import ReferenceSample
+from arm_sim.dynamics import solve2
 
 
 class SlidingModeController:
@@ -49,6 +48,8 @@ class SlidingModeController:
                     config.nn_leakage,
                 )
         self._state_inputs = isinstance(config, ProposedConfig) and config.nn_inputs == "state"
+        self._surface = (config.c1, config.c2, config.alpha, config.ratio)
+        self._reference_guess = config.initial_velocity == "reference"
         self._saturate = config.switching == "saturation"
         self._inv_layer = 1.0 / config.boundary_layer
 
@@ -65,24 +66,24 @@ class SlidingModeController:
         return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
-        cfg = self.config
         qd, qd_dot, qdd = reference
-        guess = qd_dot if cfg.initial_velocity == "reference" else ZERO
+        guess = qd_dot if self._reference_guess else ZERO
         dt, v, a = self.differentiator.update(stamp_ns, position, guess)
         q1, q2 = position
         e1, e2 = q1 - qd[0], q2 - qd[1]
         ed1, ed2 = v[0] - qd_dot[0], v[1] - qd_dot[1]
-        c1, c2, alpha, ratio = cfg.c1, cfg.c2, cfg.alpha, cfg.ratio
-        s1 = sliding_surface(e1, ed1, c1[0], c2[0], alpha, ratio)
-        s2 = sliding_surface(e2, ed2, c1[1], c2[1], alpha, ratio)
+        c1, c2, alpha, ratio = self._surface
+        # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
+        s1, t1, o21 = surface_terms(e1, ed1, c1[0], c2[0], alpha, ratio)
+        s2, t2, o22 = surface_terms(e2, ed2, c1[1], c2[1], alpha, ratio)
 
         m11, m12, m22, n1, n2 = self.model.terms(q1, q2, v[0], v[1])
         f1, f2 = solve2(m11, m12, m22, -n1, -n2)  # F = -M0^-1 (C0 q' + G0)
 
         # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
         w1, w2 = self.varpi
-        eq1 = qdd[0] - f1 - o2_inverse_times(ed1, c2[0], ratio) * (1.0 + o1(e1, c1[0], alpha)) - w1 * s1
-        eq2 = qdd[1] - f2 - o2_inverse_times(ed2, c2[1], ratio) * (1.0 + o1(e2, c1[1], alpha)) - w2 * s2
+        eq1 = qdd[0] - f1 - t1 - w1 * s1
+        eq2 = qdd[1] - f2 - t2 - w2 * s2
 
         network = self.network
         if network is not None:
@@ -105,7 +106,7 @@ class SlidingModeController:
             tde.record((u1 + f1 + nn[0], u2 + f2 + nn[1]))
         if network is not None:
             # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
-            o2s = (o2(ed1, c2[0], ratio) * s1, o2(ed2, c2[1], ratio) * s2)
+            o2s = (o21 * s1, o22 * s2)
             network.adapt(mu, o2s, dt)
 
         return ControlOutput(

@@ -86,3 +86,15 @@ def test_surface_numbers():
     expected = 0.01 + 1.12 - 25.0 * math.exp(9 / 7 * math.log(0.2))
     assert sliding_surface(0.01, -0.2, 1120.0, 25.0, 1.5, RATIO) == pytest.approx(expected, rel=1e-14)
     assert expected == pytest.approx(-2.0269, abs=1e-4)  # 0.2^(9/7) = 0.12627 by hand
+
+
+@pytest.mark.parametrize("e", [0.0, 1e-9, -3e-4, 0.02, -0.7])
+@pytest.mark.parametrize("ed", [0.0, 2e-9, -5e-3, 0.4, -1.3])
+def test_surface_terms_match_the_separate_functions(e: float, ed: float) -> None:
+    from arm_controller.sliding_surface import o1, o2, o2_inverse_times, sliding_surface, surface_terms
+
+    c1, c2, alpha, ratio = 1120.0, 25.0, 1.5, 9 / 7
+    s, term, o2_value = surface_terms(e, ed, c1, c2, alpha, ratio)
+    assert s == pytest.approx(sliding_surface(e, ed, c1, c2, alpha, ratio), rel=1e-12, abs=1e-300)
+    assert term == pytest.approx(o2_inverse_times(ed, c2, ratio) * (1.0 + o1(e, c1, alpha)), rel=1e-12, abs=1e-300)
+    assert o2_value == pytest.approx(o2(ed, c2, ratio), rel=1e-12, abs=1e-300)

@@ -134,17 +134,20 @@ def loop_seconds(plant_log: Path) -> float:
     return end - start
 
 
-def bench_graph(controller_type: str, trajectory: str, duration: float, repeats: int) -> list[GraphRun]:
+def bench_graph(
+    controller_type: str, trajectory: str, duration: float, repeats: int, composed: bool = False
+) -> list[GraphRun]:
     plant = load_plant(config_dir(), {"duration": duration})
     controller = load_controller(config_dir(), controller_type, {"trajectory": trajectory})
     runs = []
     for _ in range(repeats):
         with tempfile.TemporaryDirectory(prefix="bench-graph-") as tmp:
             out = Path(tmp)
-            result, bag = run_graph(plant, controller, out)
+            result, bag = run_graph(plant, controller, out, composed=composed)
             name = f"{controller_type}-{trajectory}"
             size = sum(p.stat().st_size for p in bag.iterdir())
-            runs.append(GraphRun(result.steps, loop_seconds(out / "logs" / f"{name}-plant.log"), result.wall_s, size))
+            log = out / "logs" / f"{name}-{'composed' if composed else 'plant'}.log"
+            runs.append(GraphRun(result.steps, loop_seconds(log), result.wall_s, size))
     return runs
 
 
@@ -181,14 +184,34 @@ def main(argv: list[str] | None = None) -> int:
     if args.duration <= 0 or args.repeats < 1 or args.pingpong_steps < 1:
         parser.error("--duration must be > 0, --repeats and --pingpong-steps >= 1")
     started = time.perf_counter()
+    # Interleaved, so that machine noise hits every figure alike.
     b = GraphBench(args.controller, args.trajectory, args.duration, pingpong_steps=args.pingpong_steps)
-    b.runs = bench_graph(args.controller, args.trajectory, args.duration, args.repeats)
-    b.pingpong_rates = measure_pingpong(args.pingpong_steps, executor="events", raw=False, qos="reliable",
-                                        repeats=args.repeats)
+    c = GraphBench(args.controller, args.trajectory, args.duration, pingpong_steps=args.pingpong_steps)
+    raw_rates: list[float] = []
+    for _ in range(args.repeats):
+        b.runs += bench_graph(args.controller, args.trajectory, args.duration, 1)
+        raw_rates += measure_pingpong(args.pingpong_steps, executor="events", raw=True, qos="reliable", repeats=1)
+        b.pingpong_rates += measure_pingpong(args.pingpong_steps, executor="events", raw=False, qos="reliable",
+                                             repeats=1)
+        c.runs += bench_graph(args.controller, args.trajectory, args.duration, 1, composed=True)
+    raw = statistics.median(raw_rates)
     if args.json:
-        print(json.dumps({**b.as_dict(), "bench_wall_s": time.perf_counter() - started}))
+        print(json.dumps({
+            "graph": b.as_dict(), "composed": c.as_dict(),
+            "pingpong_raw": {"executor": "events", "qos": "reliable", "raw": True, "rates": raw_rates, "median": raw},
+            "ratio_graph_to_raw_pingpong": b.loop_rate / raw,
+            "bench_wall_s": time.perf_counter() - started,
+        }))
     else:
         _print_table(b)
+        print(f"  {'bare rclpy round trips, raw bytes (as the nodes) [1/s]':<46} {raw:>10,.0f}"
+              f"   repeats: {', '.join(f'{x:,.0f}' for x in raw_rates)}")
+        print(f"  {'ratio graph / bare rclpy raw':<46} {b.loop_rate / raw:>10.2f}")
+        print()
+        print(f"composed (the three nodes in one process, one EventsExecutor): "
+              f"{c.loop_rate:,.0f} steps/s closed loop (median; runs: "
+              f"{', '.join(f'{r.loop_rate:,.0f}' for r in c.runs)}); real time at 10 kHz needs 10,000")
+        print(f"  paper experiment composed: {c.paper_estimate_s(True) / 60:.1f} min with start-up")
         print(f"  (bench took {time.perf_counter() - started:.0f} s)")
     return 0
 

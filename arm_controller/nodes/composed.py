@@ -30,7 +30,7 @@ from arm_sim.params import ConfigError
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
 from arm_controller.nodes.recorder_node import RecorderNode
-from arm_controller.nodes.runtime import EXIT_BAD_INPUT
+from arm_controller.nodes.runtime import EXIT_BAD_INPUT, SPIN_SLICE, spin_for
 
 
 def overrides(path: Path, node: str) -> list[Parameter]:
@@ -67,7 +67,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             executor.add_node(node)
         # After the plant's last step the recorder may still be draining the bag's tail.
         while rclpy.ok() and not stop["signal"] and not (plant.done and recorder.done):
-            executor.spin_once(timeout_sec=0.1)
+            spin_for(executor, SPIN_SLICE)
             if plant.done and plant.exit_code != 0:
                 break
         code = plant.exit_code

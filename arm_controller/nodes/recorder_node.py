@@ -187,7 +187,9 @@ class RecorderNode(Node):
             return
         self.last_stamp[topic] = stamp
         self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
-        self.counts[topic] += 1
+        count = self.counts[topic] = self.counts[topic] + 1
+        if count < self._next_progress and count < self.config.expected_steps and topic in LOCKSTEP_TOPICS:
+            return  # the common case: nothing to announce or check yet
         complete = min(self.counts.get(t, 0) for t in LOCKSTEP_TOPICS if t in self.counts)
         if complete >= self._next_progress:
             self._progress.data = complete

@@ -16,7 +16,8 @@ from typing import Protocol
 
 import rclpy
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.task import Future
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -24,6 +25,17 @@ from rclpy.signals import SignalHandlerOptions
 from arm_sim.params import ConfigError
 
 EXIT_BAD_INPUT = 2
+SPIN_SLICE = 0.1  # s: how often the loop looks at signals and the nodes' done flags
+
+
+def spin_for(executor: Executor, seconds: float) -> None:
+    """Process callbacks for ``seconds`` inside the executor (never without a timeout).
+
+    One ``spin_once`` per callback would return to Python, and re-check rclpy.ok(), for
+    every message: at 10 kHz that loop costs more than a third of a step. Spinning on a
+    future that never completes keeps the dispatch in the executor for the whole slice.
+    """
+    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
 
 
 class Closable(Protocol):
@@ -53,7 +65,7 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop["signal"] and not getattr(node, "done", False):
-            executor.spin_once(timeout_sec=period)
+            spin_for(executor, period)
         code = int(getattr(node, "exit_code", 0))
     except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
         print(f"{sys.argv[0].rsplit('/', 1)[-1]}: {exc}", file=sys.stderr)

@@ -162,6 +162,12 @@ def decode(schema: Schema, data: bytes) -> dict[str, Any]:
     return out
 
 
+def _time_word(stamp_ns: int) -> int:
+    """builtin_interfaces/Time (int32 sec, uint32 nanosec) as one little-endian uint64."""
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    return (nsec << 32) | (sec & 0xFFFFFFFF)
+
+
 class FixedLayout:
     """A precompiled ``struct`` layout of one message shape, for the per-step hot path.
 
@@ -246,19 +252,33 @@ class FixedLayout:
                 i += 1
             self._slots.append((name, kind, n, i))
             i += n
+        self._encode = self._compile_encoder()
 
     def encode(self, values: dict[str, Any]) -> bytes:
-        row = self._template.copy()
-        for name, kind, n, i in self._slots:
-            v = values[name]
-            if kind == "time":
-                sec, nsec = divmod(int(v), 1_000_000_000)
-                row[i] = (nsec << 32) | (sec & 0xFFFFFFFF)
-            elif n == 1 and kind != "float64[]":
-                row[i] = v
+        return self._encode(values)
+
+    def _compile_encoder(self) -> Any:
+        """One ``struct.pack`` call with the constants in place, as generated code (like
+        ``collections.namedtuple`` does): the per-message cost is the pack and nothing else."""
+        args: list[str] = []
+        names: dict[str, Any] = {"_pack": self.struct.pack, "_header": _HEADER, "_time_word": _time_word}
+        slots = {i: (name, kind, n) for name, kind, n, i in self._slots}
+        i = 0
+        while i < len(self._template):
+            if i in slots:
+                name, kind, n = slots[i]
+                if kind == "time":
+                    args.append(f"_time_word(v[{name!r}])")
+                elif n == 1 and kind != "float64[]":
+                    args.append(f"v[{name!r}]")
+                else:
+                    args.append(f"*v[{name!r}]")
+                i += n
             else:
-                row[i:i + n] = v
-        return _HEADER + self.struct.pack(*row)
+                names[f"_c{i}"] = self._template[i]
+                args.append(f"_c{i}")
+                i += 1
+        return eval(f"lambda v: _header + _pack({', '.join(args)})", names)  # noqa: S307 - our own code
 
     def decode(self, data: bytes) -> dict[str, Any] | None:
         if len(data) != self.size or data[1] != 1:
@@ -366,3 +386,173 @@ class JointStateCodec:
                 fast["frame_id"] = ""
                 return fast
         return decode(JOINT_STATE, data)
+
+
+# -- codecs added for the hardware-facing topics ------------------------------------------------
+#
+# ``std_msgs/Float64MultiArray`` (ros2_control's JointGroupEffortController commands) is on
+# the command hot path of the free-running plant: a precompiled layout for the shape every
+# controller sends (no layout dimensions, data_offset 0, one value per joint), and a general
+# decoder for any valid CDR of the type. ``diagnostic_msgs/DiagnosticArray`` is rare (faults
+# and a status every second): a plain encoder and decoder.
+
+F64_MULTI_ARRAY_DIM: Schema = (("label", "string"),)  # then uint32 size, uint32 stride
+
+
+class Float64MultiArrayCodec:
+    """``std_msgs/Float64MultiArray`` with ``n`` values: fast path for an empty layout."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        # dim count (0), data_offset, data count, [pad to 8], n doubles
+        self._fast = struct.Struct(f"<III{_pad(12, 8)}x{n}d" if n else "<III")
+        self.size = 4 + self._fast.size
+
+    def encode(self, data: Sequence[float]) -> bytes:
+        if len(data) != self.n:
+            return encode_float64_multi_array(data)
+        return _HEADER + self._fast.pack(0, 0, self.n, *data)
+
+    def decode(self, data: bytes) -> dict[str, Any]:
+        """``{"dim": ((label, size, stride), ...), "data_offset": int, "data": (floats)}``."""
+        if len(data) == self.size and data[1] == 1:
+            row = self._fast.unpack_from(data, 4)
+            if row[0] == 0 and row[2] == self.n:
+                return {"dim": (), "data_offset": row[1], "data": row[3:]}
+        return decode_float64_multi_array(data)
+
+
+def encode_float64_multi_array(data: Sequence[float], dim: Sequence[tuple[str, int, int]] = (),
+                               data_offset: int = 0) -> bytes:
+    """CDR of a ``std_msgs/Float64MultiArray`` (zeros in padding, like rosbags)."""
+    out = bytearray(_HEADER)
+
+    def align(n: int) -> None:
+        out.extend(b"\x00" * _pad(len(out) - 4, n))
+
+    out.extend(_U32.pack(len(dim)))
+    for label, size, stride in dim:
+        raw = label.encode()
+        align(4)
+        out.extend(_U32.pack(len(raw) + 1) + raw + b"\x00")
+        align(4)
+        out.extend(struct.pack("<II", size, stride))
+    align(4)
+    out.extend(_U32.pack(data_offset))
+    out.extend(_U32.pack(len(data)))
+    if len(data):
+        align(8)
+        out.extend(struct.pack(f"<{len(data)}d", *data))
+    return bytes(out)
+
+
+class _Reader:
+    """Sequential CDR reader (alignment from the end of the encapsulation header)."""
+
+    def __init__(self, data: bytes) -> None:
+        if len(data) < 4 or data[1] != 1:
+            raise CdrError("not little-endian CDR (bad encapsulation header)")
+        self.buf = memoryview(data)[4:]
+        self.pos = 0
+
+    def _take(self, fmt: struct.Struct, align: int) -> tuple[Any, ...]:
+        self.pos += _pad(self.pos, align)
+        try:
+            values = fmt.unpack_from(self.buf, self.pos)
+        except struct.error as exc:
+            raise CdrError(f"truncated message ({exc})") from None
+        self.pos += fmt.size
+        return values
+
+    def u8(self) -> int:
+        if self.pos >= len(self.buf):
+            raise CdrError("truncated message")
+        self.pos += 1
+        return int(self.buf[self.pos - 1])
+
+    def u32(self) -> int:
+        return int(self._take(_U32, 4)[0])
+
+    def time(self) -> int:
+        sec, nsec = self._take(_TIME, 4)
+        return int(sec) * 1_000_000_000 + int(nsec)
+
+    def string(self) -> str:
+        n = self.u32()
+        if n < 1 or self.pos + n > len(self.buf):
+            raise CdrError(f"string of {n} bytes runs past the end")
+        text = bytes(self.buf[self.pos:self.pos + n - 1]).decode(errors="replace")
+        self.pos += n
+        return text
+
+    def count(self, item_size: int) -> int:
+        n = self.u32()
+        if n * item_size > len(self.buf) - self.pos:
+            raise CdrError(f"sequence of {n} elements runs past the end")
+        return n
+
+    def float64s(self, n: int) -> tuple[float, ...]:
+        if not n:
+            return ()
+        return tuple(self._take(struct.Struct(f"<{n}d"), 8))
+
+
+def decode_float64_multi_array(data: bytes) -> dict[str, Any]:
+    """The fields of any valid ``std_msgs/Float64MultiArray`` CDR (CdrError if invalid)."""
+    r = _Reader(data)
+    dims = []
+    for _ in range(r.count(12)):
+        label = r.string()
+        size, stride = r.u32(), r.u32()
+        dims.append((label, size, stride))
+    offset = r.u32()
+    n = r.count(8)
+    return {"dim": tuple(dims), "data_offset": offset, "data": r.float64s(n)}
+
+
+# diagnostic_msgs/DiagnosticStatus: (level, name, message, hardware_id, ((key, value), ...))
+DiagnosticStatusTuple = tuple[int, str, str, str, tuple[tuple[str, str], ...]]
+
+
+def encode_diagnostic_array(stamp_ns: int, statuses: Sequence[DiagnosticStatusTuple], frame_id: str = "") -> bytes:
+    """CDR of a ``diagnostic_msgs/DiagnosticArray`` (zeros in padding, like rosbags)."""
+    out = bytearray(_HEADER)
+
+    def align(n: int) -> None:
+        out.extend(b"\x00" * _pad(len(out) - 4, n))
+
+    def string(text: str) -> None:
+        raw = text.encode()
+        align(4)
+        out.extend(_U32.pack(len(raw) + 1) + raw + b"\x00")
+
+    sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+    out.extend(_TIME.pack(sec, nsec))
+    string(frame_id)
+    align(4)
+    out.extend(_U32.pack(len(statuses)))
+    for level, name, message, hardware_id, values in statuses:
+        out.append(int(level) & 0xFF)
+        string(name)
+        string(message)
+        string(hardware_id)
+        align(4)
+        out.extend(_U32.pack(len(values)))
+        for key, value in values:
+            string(key)
+            string(value)
+    return bytes(out)
+
+
+def decode_diagnostic_array(data: bytes) -> dict[str, Any]:
+    """``{"stamp": ns, "frame_id": str, "status": (DiagnosticStatusTuple, ...)}`` (CdrError if invalid)."""
+    r = _Reader(data)
+    stamp = r.time()
+    frame_id = r.string()
+    statuses = []
+    for _ in range(r.count(1 + 12)):
+        level = r.u8()
+        name, message, hardware_id = r.string(), r.string(), r.string()
+        values = tuple((r.string(), r.string()) for _ in range(r.count(10)))
+        statuses.append((level, name, message, hardware_id, values))
+    return {"stamp": stamp, "frame_id": frame_id, "status": tuple(statuses)}

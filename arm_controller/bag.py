@@ -112,7 +112,7 @@ def read_run(path: str | Path) -> RunResult:
         trajectory="",
         seed=-1,
         dt=dt,
-        time=stamps * 1e-9,
+        time=(stamps * 1e-9).astype(np.float64),
         signals=signals,
         nn_weight_norm=np.asarray(st["nn_weight_norm"], dtype=float),
         engine="graph",

@@ -255,7 +255,8 @@ class FixedLayout:
         self._encode = self._compile_encoder()
 
     def encode(self, values: dict[str, Any]) -> bytes:
-        return self._encode(values)
+        data: bytes = self._encode(values)
+        return data
 
     def _compile_encoder(self) -> Any:
         """One ``struct.pack`` call with the constants in place, as generated code (like
@@ -395,9 +396,6 @@ class JointStateCodec:
 # controller sends (no layout dimensions, data_offset 0, one value per joint), and a general
 # decoder for any valid CDR of the type. ``diagnostic_msgs/DiagnosticArray`` is rare (faults
 # and a status every second): a plain encoder and decoder.
-
-F64_MULTI_ARRAY_DIM: Schema = (("label", "string"),)  # then uint32 size, uint32 stride
-
 
 class Float64MultiArrayCodec:
     """``std_msgs/Float64MultiArray`` with ``n`` values: fast path for an empty layout."""

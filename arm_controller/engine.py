@@ -132,7 +132,7 @@ def run_inprocess(
         trajectory=controller_config.trajectory,
         seed=plant_config.seed,
         dt=plant_config.dt,
-        time=np.arange(steps, dtype=np.int64) * dt_ns * 1e-9,
+        time=(np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64),
         signals=signals,
         nn_weight_norm=np.frombuffer(norms, dtype=float).copy() if norms else np.zeros(steps),
         wall_s=wall,

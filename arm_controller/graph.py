@@ -89,7 +89,7 @@ def run_graph(
         raise RunFailed(f"{name}: {bag} exists already; choose another --output-dir")
     plant = start_on_reference(plant, controller.trajectory)
     steps = plant.steps
-    node_params = {
+    node_params: dict[str, dict[str, Any]] = {
         "plant": {
             **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
             "max_lead_steps": MAX_LEAD_STEPS,

@@ -16,7 +16,7 @@ import math
 
 def sig(x: float, a: float) -> float:
     """|x|^a sign(x)."""
-    return math.copysign(abs(x) ** a, x) if x != 0.0 else 0.0
+    return math.copysign(float(abs(x) ** a), x) if x != 0.0 else 0.0
 
 
 def sliding_surface(e: float, ed: float, c1: float, c2: float, alpha: float, ratio: float) -> float:
@@ -26,12 +26,12 @@ def sliding_surface(e: float, ed: float, c1: float, c2: float, alpha: float, rat
 
 def o1(e: float, c1: float, alpha: float) -> float:
     """O1 = alpha c1 |e|^(alpha - 1) (Eq. 29); finite since alpha > 1."""
-    return alpha * c1 * abs(e) ** (alpha - 1.0)
+    return alpha * c1 * float(abs(e) ** (alpha - 1.0))
 
 
 def o2(ed: float, c2: float, ratio: float) -> float:
     """O2 = (p/l) c2 |e'|^(p/l - 1) (Eq. 29); zero at e' = 0."""
-    return ratio * c2 * abs(ed) ** (ratio - 1.0)
+    return ratio * c2 * float(abs(ed) ** (ratio - 1.0))
 
 
 def o2_inverse_times(ed: float, c2: float, ratio: float) -> float:

@@ -152,7 +152,8 @@ def schema(cls: type) -> tuple[Parameter, ...]:
         if spec is None:
             continue
         kind, is_array = _element_kind(f.type)
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+        factory: Any = f.default_factory
+        default = f.default if f.default is not dataclasses.MISSING else factory()
         out.append(Parameter(f.name, default, kind, is_array, spec))
     return tuple(out)
 

@@ -33,7 +33,7 @@ from arm_controller.nodes.recorder_node import RecorderNode
 from arm_controller.nodes.runtime import EXIT_BAD_INPUT, SPIN_SLICE, spin_for
 
 
-def overrides(path: Path, node: str) -> list[Parameter]:
+def overrides(path: Path, node: str) -> list[Parameter[Any]]:
     values = params.read_parameter_file(path, node)
     return [Parameter(k, value=list(v) if isinstance(v, tuple) else v) for k, v in values.items()]
 

@@ -66,7 +66,7 @@ def validate_on_set(node: Node, cls: type[Any], apply: Callable[[Any], None] | N
     """Refuse parameter changes that make the config invalid; hand valid ones to ``apply``."""
     names = {p.name for p in params.schema(cls)}
 
-    def callback(changes: list[RosParameter]) -> SetParametersResult:
+    def callback(changes: list[RosParameter[Any]]) -> SetParametersResult:
         current = values(node, cls)
         for change in changes:
             if change.name in names:

@@ -51,7 +51,7 @@ def stamp_to_ns(stamp: object) -> int:
 
 def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period: float = 0.1) -> int:
     """Init rclpy, build the node, spin until done or signalled, clean up; return the exit code."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=list(args) if args is not None else None, signal_handler_options=SignalHandlerOptions.NO)
     stop = {"signal": 0}
 
     def on_signal(signum: int, _frame: object) -> None:

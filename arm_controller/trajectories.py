@@ -86,3 +86,47 @@ class AperiodicReference:
         a1, a2 = self.amplitude
         w, w2 = math.pi, math.pi * math.pi  # chain rule: d/dt = pi d/dx
         return ReferenceSample((a1 * f, a2 * f), (a1 * w * d1, a2 * w * d1), (a1 * w2 * d2, a2 * w2 * d2))
+
+
+def minimum_jerk(t: float, t0: float, t1: float, a: float, b: float) -> tuple[float, float, float]:
+    """Position, velocity, acceleration of the minimum-jerk move a -> b over [t0, t1],
+    x = a + (b - a)(10 u^3 - 15 u^4 + 6 u^5), u = (t - t0)/(t1 - t0); at rest outside."""
+    if t <= t0:
+        return a, 0.0, 0.0
+    if t >= t1:
+        return b, 0.0, 0.0
+    T = t1 - t0
+    u = (t - t0) / T
+    d = b - a
+    u2 = u * u
+    return (a + d * u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
+            d * 30.0 * u2 * (1.0 - 2.0 * u + u2) / T,
+            d * 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / (T * T))
+
+
+@register("pick_and_place")
+class PickAndPlaceReference:
+    """A pick-and-place cycle after the paper's Fig. 2 (not in the paper's Section 4).
+
+    At rest on ``pick`` until ``carry[0]``, a minimum-jerk move to ``place`` over
+    ``carry``, at rest, a minimum-jerk move back over ``back``, at rest after it. The
+    payload is grasped at ``grasp`` (at rest on the pick pose) and released at
+    ``release`` (at rest on the place pose): the plant's ``payload_mode: switched``
+    with ``payload_grasp``/``payload_release`` set to these times.
+    """
+
+    pick = (-0.4, 0.5)  # rad
+    place = (0.4, -0.3)  # rad
+    grasp = 1.0  # s
+    carry = (1.5, 4.5)  # s
+    release = 5.5  # s
+    back = (6.0, 9.0)  # s
+
+    def sample(self, t: float) -> ReferenceSample:
+        if t < self.back[0]:
+            (t0, t1), a, b = self.carry, self.pick, self.place
+        else:
+            (t0, t1), a, b = self.back, self.place, self.pick
+        x1, v1, a1 = minimum_jerk(t, t0, t1, a[0], b[0])
+        x2, v2, a2 = minimum_jerk(t, t0, t1, a[1], b[1])
+        return ReferenceSample((x1, x2), (v1, v2), (a1, a2))

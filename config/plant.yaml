@@ -21,6 +21,10 @@ plant:
     payload_amplitude: [0.5, 0.3]  # Payload torque amplitude per joint [N m]
     payload_frequency: 1.0  # Payload angular frequency [rad/s]
     payload_scale: 1.0  # Multiplier on the payload torque
+    payload_mode: sinusoidal  # Payload: sinusoidal (paper) or switched (payload_torque from grasp to release)
+    payload_torque: [1.0, 0.5]  # Switched payload torque per joint [N m]
+    payload_grasp: 1.0  # Switched payload: grasp time [s]
+    payload_release: 5.5  # Switched payload: release time [s]
     backlash_width: 0.1  # Backlash band width b [N m] (Eq. 12)
     enable_model_error: true  # Apply the model error
     enable_friction: true  # Apply friction

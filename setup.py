@@ -20,6 +20,11 @@ NODES = [
 TOOLS = [
     "arm-experiment = arm_controller.experiment:main",
     "arm-gains = arm_controller.gains:main",
+    "arm-score = arm_controller.score:main",
+    "arm-plot = arm_controller.plots:main",
+    "arm-replay = arm_controller.replay:main",
+    "arm-study = arm_controller.study:main",
+    "arm-bag-recover = arm_controller.bagrecover:main",
 ]
 
 setup(

@@ -68,7 +68,8 @@ class ParamSpec:
             return f"a list of {self.length} {name}s, each{bounds}" if bounds else (
                 f"a list of {self.length} {name}s"
             )
-        return f"a {name}{bounds}"
+        article = "an" if name[0] in "aeiou" else "a"
+        return f"{article} {name}{bounds}"
 
     def in_range(self, x: float) -> bool:
         if not math.isfinite(x):

@@ -93,7 +93,7 @@ class SlidingModeController:
         else:
             nn = ZERO
         tde = self.tde
-        delta = tde.estimate(a) if tde is not None else ZERO
+        delta = tde.estimate(a, stamp_ns) if tde is not None else ZERO
 
         k1, k2 = self.gain
         r1, r2 = -k1 * self._switch(s1), -k2 * self._switch(s2)

@@ -8,6 +8,17 @@ real-time source works as well as the simulated plant.
 
 ``controller_type`` picks the law. The per-type executables preload the installed
 ``config/<type>.yaml`` as defaults; ``--ros-args --params-file`` and ``-p`` override.
+
+Facing a free-running plant or a real driver (:class:`ControllerNodeConfig`, defaults
+keep lockstep runs as they were): ``command_interface`` chooses between the JointState
+command and ros2_control's ``std_msgs/Float64MultiArray`` on
+``/effort_controller/commands`` (ordered by ``command_joints``); ``qos_profile realtime``
+takes /joint_states best effort, newest only; ``effort_limit`` clamps (and counts) the
+torque sent; ``tde_delay_time`` defines the TDE delay in time instead of samples; a gap
+between stamps longer than ``max_sample_gap`` resets the differentiator and the TDE
+history instead of differencing across it (logged); ``reference_time first_sample``
+samples the reference from the first stamp on (for drivers that stamp in system time).
+A non-finite command is never sent.
 """
 
 from __future__ import annotations
@@ -15,25 +26,77 @@ from __future__ import annotations
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import Any
 
-from arm_msgs.msg import ControllerState
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
+from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-from arm_sim import params
-from arm_sim.params import ConfigError
-
-from arm_controller.cdr import CdrError, ControllerStateCodec, JointStateCodec
+from arm_controller.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
 from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
 from arm_controller.controllers import Controller, make_controller
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.plant_node import LOCKSTEP_QOS
+from arm_controller.nodes.plant_node import EFFORT_TOPIC, LOCKSTEP_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.rbf import weight_norm
+from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
 from arm_controller.trajectories import Reference, make_reference
+from arm_msgs.msg import ControllerState
+from arm_sim import params
+from arm_sim.dynamics import solve2
+from arm_sim.params import ConfigError, param
+
+# Realtime commands: reliable (what ros2_control's controllers subscribe with), newest only.
+COMMAND_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """How the node talks to the arm (the law is the controller_type's config)."""
+
+    command_interface: str = field(
+        default="joint_state",
+        metadata=param("Command topic: joint_state (sensor_msgs/JointState on /robot_joint_commands, stamped "
+                       "with the state answered; needed for lockstep) or effort_controller "
+                       "(std_msgs/Float64MultiArray on /effort_controller/commands, ros2_control)",
+                       choices=("joint_state", "effort_controller")),
+    )
+    command_joints: tuple[str, ...] = field(
+        default=("joint1", "joint2"),
+        metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
+                       "a permutation of joint_names", length=2),
+    )
+    qos_profile: str = field(
+        default="lockstep",
+        metadata=param("lockstep: reliable, 1000 deep on every topic; realtime: /joint_states best effort, "
+                       "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
+                       choices=("lockstep", "realtime")),
+    )
+    effort_limit: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
+                       "(0: no limit)", minimum=0.0, length=2),
+    )
+    tde_delay_time: float = field(
+        default=0.0,
+        metadata=param("TDE delay L as a time [s]: the estimate uses the newest sample at or before t - L "
+                       "(0: tde_delay samples, the lockstep default)", minimum=0.0, maximum=1.0),
+    )
+    max_sample_gap: float = field(
+        default=0.05,
+        metadata=param("A gap between state stamps longer than this [s] resets the differentiator and the "
+                       "TDE history instead of using stale samples (0: never)", minimum=0.0),
+    )
+    reference_time: str = field(
+        default="stamp",
+        metadata=param("Reference sampled at the stamp (stamp: sim time from 0) or at the time since the "
+                       "first sample (first_sample: drivers stamping in system time)",
+                       choices=("stamp", "first_sample")),
+    )
 
 
 class ControllerNode(Node):
@@ -54,36 +117,87 @@ class ControllerNode(Node):
             defaults.pop("controller_type", None)
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=frozenset({"controller_type"}))
+        ros_params.declare(self, ControllerNodeConfig, defaults,
+                           read_only=frozenset({"command_interface", "command_joints", "qos_profile"}))
+        self.node_config = ros_params.read(self, ControllerNodeConfig)
         self._configure(ros_params.read(self, self.config_class))
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
+        ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
 
         self.done = False
         self.exit_code = 0
-        self.refused = 0
+        self.refusals = Refusals()
         self.answered = 0
+        self.gaps = 0  # estimator resets after a gap in the stamps
+        self.unsent = 0  # non-finite commands not sent
+        self.limiter = EffortLimiter(self.node_config.effort_limit)
+        self._log = RateLimitedLog(self.get_logger().warning, 1.0)
         self._last_stamp: int | None = None
+        self._origin: int | None = None
         self._last_command = b""
         self._type = ctype
         self._commands = JointStateCodec(self.config.joint_names)
         self._states = ControllerStateCodec(ctype, self.config.joint_names)
+        ncfg = self.node_config
+        realtime = ncfg.qos_profile == "realtime"
         # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
-        self.command_pub = self.create_publisher(JointState, "robot_joint_commands", LOCKSTEP_QOS)
+        if ncfg.command_interface == "joint_state":
+            self.command_pub = self.create_publisher(
+                JointState, "robot_joint_commands", COMMAND_QOS if realtime else LOCKSTEP_QOS)
+            self._arrays: Float64MultiArrayCodec | None = None
+        else:
+            self.command_pub = self.create_publisher(
+                Float64MultiArray, EFFORT_TOPIC, COMMAND_QOS if realtime else LOCKSTEP_QOS)
+            self._arrays = Float64MultiArrayCodec(len(self.config.joint_names))
         self.state_pub = self.create_publisher(ControllerState, "controller_state", LOCKSTEP_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state, LOCKSTEP_QOS, raw=True)
+        self.create_subscription(JointState, "joint_states", self._on_state,
+                                 SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)
         self.get_logger().info(
             f"controller '{ctype}' ready on trajectory '{self.config.trajectory}'"
+            + (f" ({ncfg.qos_profile} QoS, commands as {ncfg.command_interface})" if realtime or self._arrays else "")
         )
 
     def _configure(self, config: ControllerConfig) -> None:
+        ncfg = self.node_config
+        if sorted(ncfg.command_joints) != sorted(config.joint_names):
+            raise ConfigError("command_joints", f"got {list(ncfg.command_joints)}; expected a permutation of "
+                                                f"joint_names {list(config.joint_names)}")
         self.config = config
         self.law: Controller = make_controller(config)
         self.reference: Reference = make_reference(config.trajectory)
         self._index: list[int] | None = None
+        self._array_order = [list(config.joint_names).index(j) for j in ncfg.command_joints]
+        self._gap_ns = round(ncfg.max_sample_gap * 1e9)
+        tde = getattr(self.law, "tde", None)
+        if ncfg.tde_delay_time:
+            if tde is None:
+                self.get_logger().warning(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+            else:
+                tde.use_delay_time(ncfg.tde_delay_time, max_age=ncfg.max_sample_gap)
 
     def _reconfigure(self, config: ControllerConfig) -> None:
         self.get_logger().warning("parameters changed: the controller restarts with the new configuration")
         self._configure(config)
         self._last_stamp = None
+        self._origin = None
+
+    def _reconfigure_node(self, node_config: ControllerNodeConfig) -> None:
+        if sorted(node_config.command_joints) != sorted(self.config.joint_names):
+            return  # refused by _configure at start-up; the joint order is read-only at run time
+        self.node_config = node_config
+        self.limiter = EffortLimiter(node_config.effort_limit)
+        self._reconfigure(self.config)
+
+    def _reset_estimators(self) -> None:
+        """Forget the sample history (differentiator, TDE); gains, integral and NN weights stay."""
+        for part in ("differentiator", "tde"):
+            estimator = getattr(self.law, part, None)
+            if estimator is not None:
+                estimator.reset()
+
+    @property
+    def refused(self) -> int:
+        return self.refusals.total
 
     def _joint_order(self, names: Sequence[str]) -> list[int] | None:
         try:
@@ -91,43 +205,66 @@ class ControllerNode(Node):
         except ValueError:
             return None
 
-    def _refuse(self, reason: str) -> None:
-        self.refused += 1
-        self.get_logger().warning(f"refused state #{self.refused}: {reason}", throttle_duration_sec=1.0)
+    def _refuse(self, reason: str, message: str) -> None:
+        n = self.refusals.add(reason)
+        self._log(reason, f"refused state #{n} ({reason}): {message}")
 
     def _on_state(self, data: bytes) -> None:
         try:
             msg = self._commands.decode(data)
         except CdrError as exc:
-            self._refuse(f"undecodable JointState: {exc}")
+            self._refuse("undecodable", f"undecodable JointState: {exc}")
             return
         stamp = msg["stamp"]
-        if self._last_stamp is not None and stamp <= self._last_stamp:
-            if stamp == self._last_stamp:
-                self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
+        last = self._last_stamp
+        if last is not None and stamp <= last:
+            if stamp == last:
+                if self._last_command:
+                    self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
             else:
-                self._refuse(f"stamp {stamp} ns is older than the last one ({self._last_stamp} ns)")
+                self._refuse("out_of_order", f"stamp {stamp} ns is older than the last one ({last} ns)")
             return
         names = msg["name"]
         if self._index is None:
             self._index = self._joint_order(names) if names else [0, 1]
             if self._index is None:
-                self._refuse(f"joint names {list(names)} do not contain {list(self.config.joint_names)}")
+                self._refuse("unknown_joint",
+                             f"joint names {list(names)} do not contain {list(self.config.joint_names)}")
                 return
         position = msg["position"]
         if len(position) < 2:
-            self._refuse(f"{len(position)} positions for 2 joints")
+            self._refuse("wrong_length", f"{len(position)} positions for 2 joints")
             return
         i, j = self._index
         q = (position[i], position[j])
         if not (math.isfinite(q[0]) and math.isfinite(q[1])):
-            self._refuse(f"non-finite position [{q[0]}, {q[1]}]")
+            self._refuse("non_finite", f"non-finite position [{q[0]}, {q[1]}]")
             return
-        ref = self.reference.sample(stamp * 1e-9)
+        if last is not None and self._gap_ns and stamp - last > self._gap_ns:
+            self.gaps += 1
+            self._log("gap", f"{(stamp - last) * 1e-6:.1f} ms since the previous state (max_sample_gap "
+                             f"{self.node_config.max_sample_gap:g} s): differentiator and TDE history reset "
+                             f"({self.gaps} so far)")
+            self._reset_estimators()
+        if self._origin is None:
+            self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
+        ref = self.reference.sample((stamp - self._origin) * 1e-9)
         out = self.law.step(stamp, q, ref)
         self._last_stamp = stamp
 
-        command = self._commands.encode(stamp, (), (), out.effort)
+        effort = out.effort
+        if not (math.isfinite(effort[0]) and math.isfinite(effort[1])):
+            self.unsent += 1
+            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
+                                f"({self.unsent} so far)")
+            self._last_command = b""
+            return
+        if self.limiter.active:
+            effort = self._clamp(effort, q, out.velocity)
+        if self._arrays is None:
+            command = self._commands.encode(stamp, (), (), effort)
+        else:
+            command = self._arrays.encode([effort[k] for k in self._array_order])
         self.command_pub.publish(command)
         self._last_command = command
         v = out.velocity
@@ -139,14 +276,36 @@ class ControllerNode(Node):
             "reference_acceleration": ref.acceleration,
             "error": (q[0] - ref.position[0], q[1] - ref.position[1]),
             "velocity_error": (v[0] - ref.velocity[0], v[1] - ref.velocity[1]),
-            "sliding_surface": out.sliding_surface, "effort": out.effort, "u_eq": out.u_eq, "u_nn": out.u_nn,
+            "sliding_surface": out.sliding_surface, "effort": effort, "u_eq": out.u_eq, "u_nn": out.u_nn,
             "u_tde": out.u_tde, "u_r": out.u_r, "tde_estimate": out.tde_estimate, "nn_output": out.nn_output,
             "nn_weight_norm": weight_norm(weights), "nn_weights": weights,
         }))
         self.answered += 1
 
+    def _clamp(self, effort: tuple[float, float], q: tuple[float, float],
+               v: tuple[float, float]) -> tuple[float, float]:
+        limited, clamped = self.limiter(effort)
+        if not clamped:
+            return effort
+        self._log("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
+                             f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
+        tde = getattr(self.law, "tde", None)
+        model = getattr(self.law, "model", None)
+        if tde is not None and model is not None:
+            # The TDE must pair the measured acceleration with the torque actually sent.
+            m11, m12, m22, _, _ = model.terms(q[0], q[1], v[0], v[1])
+            tde.amend(solve2(m11, m12, m22, limited[0] - effort[0], limited[1] - effort[1]))
+        return limited[0], limited[1]
+
     def close(self) -> None:
-        self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}")
+        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
+        if self.limiter.clamped:
+            extra += f", {self.limiter.clamped} clamped"
+        if self.gaps:
+            extra += f", {self.gaps} gap reset(s)"
+        if self.unsent:
+            extra += f", {self.unsent} non-finite command(s) not sent"
+        self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}{extra}")
 
 
 def _main(default_type: str, preload: bool) -> None:

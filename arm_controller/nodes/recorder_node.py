@@ -11,6 +11,15 @@ keeps the lockstep from outrunning the recorder, so no sample is ever overwritte
 publisher's history however slow the disk or the CPU share. With ``expected_steps`` > 0 the recorder closes the bag and exits once it has
 that many messages on each lockstep topic (and ``expected_clock`` on /clock, which can
 arrive well after the lockstep under load); SIGINT/SIGTERM close it cleanly at any time.
+
+``/diagnostics`` (diagnostic_msgs/DiagnosticArray: the plant's faults and status) is
+recorded too, but it is not a lockstep topic: it counts for no completion, it is not
+de-duplicated by stamp (two statuses may share one), and a run without faults has none.
+
+Killed (SIGKILL, power loss of the process), the recorder leaves an MCAP file without
+summary and no metadata.yaml: every chunk written so far (rosbags closes one per MiB of
+messages) is intact. ``python -m arm_controller.bagrecover BAG`` rewrites those messages
+into a complete bag (docs/hardware.md, "Recovering a bag").
 """
 
 from __future__ import annotations
@@ -43,8 +52,10 @@ RUN_TOPICS = {
     "/robot_joint_commands": "sensor_msgs/msg/JointState",
     "/controller_state": "arm_msgs/msg/ControllerState",
     "/clock": "rosgraph_msgs/msg/Clock",
+    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
 }
 LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
+EVENT_TOPICS = ("/diagnostics",)  # recorded as they come: no stamp de-duplication, no completion count
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
 
 
@@ -135,6 +146,7 @@ class RecorderNode(Node):
         self.counts = dict.fromkeys(self.config.topics, 0)
         self.last_stamp: dict[str, int] = {}
         self.skipped = 0
+        self.unstamped = 0
         self._progress = UInt64()
         self._next_progress = self.config.progress_every
         self.progress_pub = self.create_publisher(
@@ -181,11 +193,18 @@ class RecorderNode(Node):
     def _on_message(self, topic: str, data: bytes) -> None:
         if self.writer is None:
             return
-        stamp = stamp_of(data)
-        if self.last_stamp.get(topic) == stamp:
-            self.skipped += 1
+        stamp = stamp_of(data) if len(data) >= 12 else -1
+        if stamp < 0:
+            # Not a stamped message of the type (bad input from some publisher): kept as
+            # evidence at its topic's last log time, but counted for nothing.
+            self.unstamped += 1
+            self.writer.write(self._connection(topic), self.last_stamp.get(topic, 0), data)  # type: ignore[arg-type]
             return
-        self.last_stamp[topic] = stamp
+        if topic not in EVENT_TOPICS:
+            if self.last_stamp.get(topic) == stamp:
+                self.skipped += 1
+                return
+            self.last_stamp[topic] = stamp
         self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
         count = self.counts[topic] = self.counts[topic] + 1
         if count < self._next_progress and count < self.config.expected_steps and topic in LOCKSTEP_TOPICS:
@@ -206,7 +225,8 @@ class RecorderNode(Node):
             self.writer.close()
             self.writer = None
             counts = ", ".join(f"{t} {c}" for t, c in self.counts.items())
-            self.get_logger().info(f"bag closed: {counts}; {self.skipped} re-sent message(s) skipped")
+            self.get_logger().info(f"bag closed: {counts}; {self.skipped} re-sent message(s) skipped"
+                                   + (f", {self.unstamped} unstamped message(s) kept" if self.unstamped else ""))
 
 
 def _import_type(name: str) -> type:

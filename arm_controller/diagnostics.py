@@ -1,0 +1,51 @@
+"""``diagnostic_msgs/DiagnosticArray`` on ``/diagnostics``: what the plant reports (no rclpy).
+
+The plant publishes a status when something happens (the watchdog trips or recovers,
+a command is refused, the run aborts) and, in realtime mode, every
+``diagnostics_period`` wall seconds; a lockstep run that goes well publishes nothing, so
+its bag is exactly what it was. One status per array, named ``plant``, hardware id
+``arm_sim``; its key/values carry the counters (see :func:`plant_status`). The recorder
+keeps /diagnostics in the bag (not a lockstep topic: it changes no lockstep count).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from arm_controller.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
+
+OK, WARN, ERROR, STALE = 0, 1, 2, 3
+LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
+TOPIC = "/diagnostics"
+MSGTYPE = "diagnostic_msgs/msg/DiagnosticArray"
+NAME = "plant"
+HARDWARE_ID = "arm_sim"
+
+
+def plant_status(level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatusTuple:
+    """One DiagnosticStatus of the plant; values are written with str() (floats with %g)."""
+    def text(v: Any) -> str:
+        return f"{v:g}" if isinstance(v, float) else str(v)
+
+    return (level, NAME, message, HARDWARE_ID, tuple((k, text(v)) for k, v in values.items()))
+
+
+def encode(stamp_ns: int, *statuses: DiagnosticStatusTuple) -> bytes:
+    return encode_diagnostic_array(stamp_ns, statuses)
+
+
+def read_bag(path: str | Path) -> list[dict[str, Any]]:
+    """Every /diagnostics status in a bag: ``{"stamp", "level", "name", "message", "values": {...}}``."""
+    from rosbags.highlevel import AnyReader
+
+    out = []
+    with AnyReader([Path(path)]) as reader:
+        conns = [c for c in reader.connections if c.topic == TOPIC]
+        for _conn, _t, raw in reader.messages(connections=conns):
+            msg = decode_diagnostic_array(bytes(raw))
+            for level, name, message, _hw, values in msg["status"]:
+                out.append({"stamp": msg["stamp"], "level": level, "name": name, "message": message,
+                            "values": dict(values)})
+    return out

@@ -1,0 +1,130 @@
+"""Helpers of the fault, bad-input and scale-out tests (not collected: no test_ prefix).
+
+Every graph lives on a domain of its own (:class:`DomainLease`), every node process is
+a :class:`ManagedProcess` ended by its PID, and every wait is bounded.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import time
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Any
+
+from arm_controller.graph import NODE_MODULES, write_parameter_file
+from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.processes import ManagedProcess
+from arm_sim.params import to_parameters
+from arm_sim.plant import PlantConfig
+
+WAIT = 40.0  # wall s: the longest any single wait in these tests may take
+
+
+class Graph:
+    """Node processes on one leased domain, their logs in ``directory``; all stopped on exit."""
+
+    def __init__(self, directory: Path, lease: DomainLease, env: Mapping[str, str] | None = None,
+                 prefix: tuple[str, ...] = ()) -> None:
+        self.directory = directory
+        self.lease = lease
+        self.env = dict(env) if env is not None else lease.env()
+        self.prefix = prefix  # e.g. ("ip", "netns", "exec", NAME)
+        self.procs: dict[str, ManagedProcess] = {}
+        directory.mkdir(parents=True, exist_ok=True)
+
+    def start(self, node: str, values: Mapping[str, Any], name: str | None = None,
+              prefix: tuple[str, ...] | None = None, env: Mapping[str, str] | None = None) -> ManagedProcess:
+        name = name or node
+        params = write_parameter_file(self.directory / f"{name}.yaml", node, values)
+        cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", NODE_MODULES[node],
+               "--ros-args", "--params-file", str(params)]
+        log = self.directory / f"{name}.log"
+        proc = ManagedProcess(cmd, env=env or self.env, stdout=log, stderr=log)
+        self.procs[name] = proc
+        return proc
+
+    def log(self, name: str) -> str:
+        path = self.directory / f"{name}.log"
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def wait_log(self, name: str, pattern: str, timeout: float = WAIT) -> re.Match[str]:
+        deadline = time.monotonic() + timeout
+        while True:
+            match = re.search(pattern, self.log(name))
+            if match:
+                return match
+            proc = self.procs[name]
+            if not proc.running() or time.monotonic() > deadline:
+                raise AssertionError(f"{name}: no {pattern!r} in the log (exit {proc.returncode}):\n{self.log(name)}")
+            time.sleep(0.02)
+
+    def wait_exit(self, name: str, timeout: float = WAIT) -> int:
+        try:
+            return self.procs[name].wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            raise AssertionError(f"{name} did not exit within {timeout:g} s:\n{self.log(name)}") from None
+
+    def stop(self, name: str) -> int:
+        return self.procs[name].stop()
+
+    def close(self) -> None:
+        for proc in reversed(list(self.procs.values())):
+            proc.stop()
+
+    def __enter__(self) -> Graph:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def plant_values(config: PlantConfig, **node: Any) -> dict[str, Any]:
+    return {**to_parameters(config), **node}
+
+
+@contextmanager
+def probe(lease: DomainLease) -> Iterator[Any]:
+    """An rclpy node in this process on the lease's domain (its own context), spun by ``spin_until``."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    context = Context()
+    previous = apply_to_current_process(lease)  # rcl reads the discovery range at init
+    try:
+        rclpy.init(context=context, domain_id=lease.domain_id)
+    finally:
+        restore_env(previous)
+    executor = SingleThreadedExecutor(context=context)
+    node = rclpy.create_node("test_probe", context=context, start_parameter_services=False)
+    executor.add_node(node)
+
+    def spin_until(done: Callable[[], bool], timeout: float = WAIT, what: str = "condition") -> None:
+        deadline = time.monotonic() + timeout
+        while not done():
+            if time.monotonic() > deadline:
+                raise AssertionError(f"probe: timed out waiting for {what}")
+            executor.spin_once(timeout_sec=0.01)
+
+    node.spin_until = spin_until  # type: ignore[attr-defined]
+    try:
+        yield node
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        context.try_shutdown()
+
+
+def wait_file_size(path_glob: Callable[[], list[Path]], size: int, proc: ManagedProcess, timeout: float = WAIT) -> None:
+    deadline = time.monotonic() + timeout
+    while True:
+        files = path_glob()
+        if files and files[0].stat().st_size >= size:
+            return
+        assert proc.running(), f"process ended with {proc.returncode} before the bag reached {size} bytes"
+        assert time.monotonic() < deadline, f"the bag did not reach {size} bytes within {timeout:g} s"
+        time.sleep(0.02)

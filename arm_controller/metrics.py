@@ -10,6 +10,7 @@
 from __future__ import annotations
 
 import math
+from itertools import accumulate
 from dataclasses import dataclass
 
 import numpy as np
@@ -40,12 +41,16 @@ def lowpass(x: npt.ArrayLike, dt: float, tau: float = PAPER_FILTER_TAU) -> Float
         return out
     gain = 1.0 - math.exp(-dt / tau)
     keep = 1.0 - gain
-    rows = data.reshape(data.shape[0], -1).tolist()
-    y = rows[0]
+    columns = data.reshape(data.shape[0], -1).T
     flat = out.reshape(out.shape[0], -1)
-    for k, row in enumerate(rows):
-        y = [keep * yi + gain * xi for yi, xi in zip(y, row, strict=True)]
-        flat[k] = y
+
+    def step(y: float, x: float) -> float:
+        return keep * y + gain * x
+
+    for j, column in enumerate(columns):
+        values = column.tolist()
+        # y_0 = x_0, then y_k = keep y_{k-1} + gain x_k: a scan, one column at a time.
+        flat[:, j] = np.fromiter(accumulate(values, step), dtype=float, count=len(values))
     return out
 
 

@@ -1,0 +1,282 @@
+"""``arm-replay BAG --controller TYPE``: a controller fed with the joint states of a bag.
+
+The recorded ``/joint_states`` (positions and stamps) go through the controller open
+loop, exactly as the controller node would have computed on them: the reference is
+sampled at each stamp, dt comes from the stamps, the joint order from the names of the
+first state. The commands are *not* applied: the states stay the recorded ones. So a
+controller can be evaluated on data recorded elsewhere (later: on hardware).
+
+The new bag (rosbags Writer, MCAP) holds the original ``/joint_states`` (CDR bytes as
+they were) and the replayed ``/robot_joint_commands`` and ``/controller_state`` (the
+nodes' layouts). The replayed commands are compared with the recorded ones (by stamp):
+max |difference| and RMS per joint, and how many are bitwise equal. Replaying a bag
+with the controller and parameters that produced it gives identical commands.
+
+Configuration: ``--config FILE`` (a ROS 2 parameter file of the controller), else the
+run's own ``params/<name>-controller.yaml`` when TYPE is the recorded controller, else
+the package's ``config/<TYPE>.yaml``; the trajectory is always the original run's
+(``--trajectory`` when the bag does not say). Bad input exits with status 2 and one line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+
+from arm_controller.bag import BagError
+from arm_controller.bagwrite import COMMAND_TOPIC, JOINT_TOPIC, STATE_TOPIC, RunBagWriter
+from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
+from arm_controller.controllers import make_controller
+from arm_controller.paths import config_dir
+from arm_controller.runinfo import RunInfo, is_bag, match_trajectory, run_info
+from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_sim import params
+from arm_sim.params import ConfigError
+
+PROG = "arm-replay"
+EXIT_BAD_INPUT = 2
+
+
+@dataclass
+class Recorded:
+    """What replay needs from a bag."""
+
+    joint_raw: list[tuple[int, bytes]]  # (stamp, CDR) of /joint_states, as recorded
+    joint_names: list[list[str]]
+    positions: list[tuple[float, ...]]
+    joint_qos: list[Any]  # offered QoS profiles of /joint_states
+    commands: dict[int, tuple[float, ...]]  # stamp -> recorded effort command
+    command_source: str | None  # the topic the recorded commands came from
+    controller: str  # recorded controller type ("" if unknown)
+    reference: tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]] | None  # (t, qd) recorded
+
+
+def read_recorded(bag: Path) -> Recorded:
+    """The joint states (and recorded commands) of ``bag``; BagError when it has none."""
+    if not bag.exists():
+        raise BagError(f"{bag}: no such bag")
+    if not is_bag(bag):
+        raise BagError(f"{bag}: not a bag (no metadata.yaml or .mcap in it)")
+    joints: list[tuple[int, bytes]] = []
+    names: list[list[str]] = []
+    positions: list[tuple[float, ...]] = []
+    commands: dict[int, tuple[float, ...]] = {}
+    state_efforts: dict[int, tuple[float, ...]] = {}
+    ref_t: list[float] = []
+    ref_q: list[tuple[float, ...]] = []
+    controller = ""
+    qos: list[Any] = []
+    try:
+        with AnyReader([bag]) as reader:
+            conns = [c for c in reader.connections if c.topic in (JOINT_TOPIC, COMMAND_TOPIC, STATE_TOPIC)]
+            for conn in conns:
+                if conn.topic == JOINT_TOPIC:
+                    qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
+            for conn, stamp, raw in reader.messages(connections=conns):
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == JOINT_TOPIC:
+                    joints.append((stamp, bytes(raw)))
+                    names.append(list(msg.name))
+                    positions.append(tuple(float(x) for x in msg.position))
+                elif conn.topic == COMMAND_TOPIC:
+                    commands[stamp] = tuple(float(x) for x in msg.effort)
+                else:
+                    state_efforts[stamp] = tuple(float(x) for x in msg.effort)
+                    controller = controller or str(msg.controller_type)
+                    ref_t.append(stamp * 1e-9)
+                    ref_q.append(tuple(float(x) for x in msg.reference_position))
+    except (AnyReaderError, OSError) as exc:
+        raise BagError(f"{bag}: not a readable rosbag2 bag ({exc})") from None
+    except Exception as exc:  # truncated or corrupt data, whatever the decoder raises
+        raise BagError(f"{bag}: truncated or corrupt bag ({exc.__class__.__name__}: {exc})") from None
+    if not joints:
+        raise BagError(f"{bag}: no {JOINT_TOPIC} messages (nothing to replay)")
+    source = COMMAND_TOPIC if commands else (STATE_TOPIC if state_efforts else None)
+    reference = None
+    if ref_q and all(len(r) >= 2 for r in ref_q):
+        reference = (np.array(ref_t), np.array([r[:2] for r in ref_q]))
+    return Recorded(joints, names, positions, qos, commands or state_efforts, source, controller, reference)
+
+
+def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_file: Path | None) -> ControllerConfig:
+    """The configuration of the replayed controller (see the module docstring)."""
+    if controller_type not in CONFIG_CLASSES:
+        raise ConfigError("--controller", f"got {controller_type!r}; expected one of {', '.join(CONTROLLER_TYPES)}")
+    if config_file is not None:
+        values = params.read_parameter_file(config_file, "controller")
+        source = str(config_file)
+    elif info.controller_params is not None and info.controller_params.get("controller_type") == controller_type:
+        values = dict(info.controller_params)
+        source = "the run's controller parameters"
+    else:
+        path = config_dir() / f"{controller_type}.yaml"
+        values = params.read_parameter_file(path, "controller")
+        source = str(path)
+    values.setdefault("controller_type", controller_type)
+    values["trajectory"] = trajectory
+    return params.parse(CONFIG_CLASSES[controller_type], values, source)
+
+
+@dataclass
+class JointDifference:
+    max_abs: float
+    rms: float
+
+
+@dataclass
+class ReplayReport:
+    bag: Path
+    output: Path
+    controller: str
+    trajectory: str
+    replayed: int
+    skipped: int
+    compared: int  # states with a recorded command at the same stamp
+    identical: int  # of those, commands bitwise equal on both joints
+    differences: list[JointDifference]
+    command_source: str | None
+    recorded_controller: str
+
+    def lines(self) -> list[str]:
+        out = [
+            f"replayed {self.replayed} joint states of {self.bag} "
+            f"(recorded controller {self.recorded_controller or 'unknown'}, trajectory {self.trajectory}) "
+            f"through {self.controller}, open loop -> {self.output}",
+        ]
+        if self.skipped:
+            out.append(f"skipped {self.skipped} state(s) the controller node would refuse (stamp order, NaN, size)")
+        if self.command_source is None or not self.compared:
+            out.append("no recorded commands to compare with")
+            return out
+        out.append(f"replayed - recorded command ({self.command_source}), over {self.compared} states, N m:")
+        for j, d in enumerate(self.differences):
+            out.append(f"  joint{j + 1}: max |diff| = {d.max_abs:.6g}, RMS = {d.rms:.6g}")
+        verdict = "yes" if self.identical == self.compared else "no"
+        out.append(f"identical (bitwise): {verdict} ({self.identical}/{self.compared} commands equal)")
+        return out
+
+
+def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | None:
+    try:
+        return [list(names).index(n) for n in wanted]
+    except ValueError:
+        return None
+
+
+def replay(bag: Path, controller_type: str, output: Path | None = None, config_file: Path | None = None,
+           trajectory: str | None = None) -> ReplayReport:
+    """Replay ``bag`` through ``controller_type``; write ``output``; compare the commands."""
+    bag = Path(bag)
+    recorded = read_recorded(bag)
+    info = run_info(bag)
+    if trajectory is None:
+        trajectory = info.trajectory if info.known else None
+        if trajectory is None and recorded.reference is not None:
+            trajectory = match_trajectory(*recorded.reference)
+        if trajectory is None:
+            raise ConfigError(
+                "--trajectory", f"the trajectory of {bag} is unknown; give one of {', '.join(TRAJECTORIES)}"
+            )
+    elif trajectory not in TRAJECTORIES:
+        raise ConfigError("--trajectory", f"got {trajectory!r}; expected one of {', '.join(TRAJECTORIES)}")
+    config = replay_config(controller_type, info, trajectory, config_file)
+    if output is None:
+        output = bag.parent / "replay" / f"{bag.name}-{controller_type}"
+    if output.exists():
+        raise ConfigError("--output", f"{output} exists already; choose another")
+    output.parent.mkdir(parents=True, exist_ok=True)
+
+    law = make_controller(config)
+    reference = make_reference(trajectory)
+    names = tuple(config.joint_names)
+    index: list[int] | None = None
+    last: int | None = None
+    skipped = 0
+    efforts: dict[int, tuple[float, float]] = {}
+    with RunBagWriter(output) as writer:
+        writer.add_connection(JOINT_TOPIC, offered_qos_profiles=recorded.joint_qos)
+        writer.add_connection(COMMAND_TOPIC)
+        writer.add_connection(STATE_TOPIC)
+        for (stamp, raw), msg_names, position in zip(
+            recorded.joint_raw, recorded.joint_names, recorded.positions, strict=True
+        ):
+            writer.write_raw(JOINT_TOPIC, stamp, raw)
+            if last is not None and stamp <= last:
+                skipped += 1
+                continue
+            if index is None:
+                index = _joint_order(msg_names, names) if msg_names else [0, 1]
+                if index is None:
+                    raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
+            if len(position) < 2:
+                skipped += 1
+                continue
+            q = (position[index[0]], position[index[1]])
+            if not (math.isfinite(q[0]) and math.isfinite(q[1])):
+                skipped += 1
+                continue
+            ref = reference.sample(stamp * 1e-9)
+            out = law.step(stamp, q, ref)
+            last = stamp
+            writer.write_command(stamp, names, out.effort)
+            writer.write_controller_state(
+                stamp, controller_type=controller_type, step=len(efforts), names=names, position=q,
+                reference=ref, out=out, nn_weights=law.nn_weights(),
+            )
+            efforts[stamp] = out.effort
+    return _compare(bag, output, config, recorded, efforts=efforts, skipped=skipped)
+
+
+def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Recorded, *,
+             efforts: dict[int, tuple[float, float]], skipped: int) -> ReplayReport:
+    common = [s for s in efforts if s in recorded.commands and len(recorded.commands[s]) >= 2]
+    differences: list[JointDifference] = []
+    identical = 0
+    if common:
+        ours = np.array([efforts[s] for s in common], dtype=np.float64)
+        theirs = np.array([recorded.commands[s][:2] for s in common], dtype=np.float64)
+        diff = ours - theirs
+        differences = [
+            JointDifference(float(np.max(np.abs(diff[:, j]))), float(np.sqrt(np.mean(diff[:, j] ** 2))))
+            for j in range(2)
+        ]
+        identical = int(np.count_nonzero(np.all(ours.view(np.int64) == theirs.view(np.int64), axis=1)))
+    return ReplayReport(
+        bag=bag, output=output, controller=config.controller_type, trajectory=config.trajectory,
+        replayed=len(efforts), skipped=skipped, compared=len(common), identical=identical,
+        differences=differences, command_source=recorded.command_source, recorded_controller=recorded.controller,
+    )
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
+    parser.add_argument("bag", type=Path, metavar="BAG", help="a recorded bag with /joint_states")
+    parser.add_argument("--controller", required=True, metavar="TYPE", help=f"one of {', '.join(CONTROLLER_TYPES)}")
+    parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="controller parameter file")
+    parser.add_argument("--output", type=Path, default=None, metavar="NEWBAG",
+                        help="the new bag (default <bag dir>/replay/<bag name>-<TYPE>)")
+    parser.add_argument("--trajectory", default=None, help="reference, when the bag does not say")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        report = replay(args.bag, args.controller, args.output, args.config, args.trajectory)
+    except (BagError, ConfigError) as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    print("\n".join(report.lines()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

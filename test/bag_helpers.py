@@ -1,0 +1,66 @@
+"""Writing small run bags for the offline-analysis tests, without ROS (rosbags Writer, MCAP)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from arm_controller.bagwrite import RunBagWriter
+from arm_controller.controllers.base import ControlOutput
+from arm_controller.engine import RunResult
+from arm_controller.trajectories import ReferenceSample
+
+NAMES = ("joint1", "joint2")
+Pair = tuple[float, float]
+
+
+def _pair(a: np.ndarray, k: int) -> Pair:
+    return float(a[k, 0]), float(a[k, 1])
+
+
+def write_result_bag(path: Path, result: RunResult) -> Path:
+    """A bag with the three lockstep topics of an in-process run, as the graph records them."""
+    dt_ns = round(result.dt * 1e9)
+    s = result.signals
+    with RunBagWriter(path) as w:
+        for k in range(result.steps):
+            stamp = k * dt_ns
+            q = _pair(s["position"], k)
+            w.write_joint_state(stamp, NAMES, q, _pair(s["true_velocity"], k), _pair(s["applied_effort"], k))
+            out = ControlOutput(
+                _pair(s["effort"], k), result.dt if k else 0.0, _pair(s["velocity"], k),
+                _pair(s["sliding_surface"], k), _pair(s["u_eq"], k), _pair(s["u_nn"], k), _pair(s["u_tde"], k),
+                _pair(s["u_r"], k), _pair(s["tde_estimate"], k), _pair(s["nn_output"], k),
+            )
+            ref = ReferenceSample(_pair(s["reference_position"], k), _pair(s["reference_velocity"], k),
+                                  _pair(s["reference_acceleration"], k))
+            w.write_command(stamp, NAMES, out.effort)
+            # Only the norm of the weights is in a RunResult: one weight of that size has it.
+            w.write_controller_state(stamp, controller_type=result.controller, step=k, names=NAMES, position=q,
+                                     reference=ref, out=out, nn_weights=[float(result.nn_weight_norm[k])])
+    return path
+
+
+def write_synthetic_bag(
+    path: Path, n: int, dt: float, *, reference: Callable[[float], ReferenceSample],
+    position_error: Callable[[float], Pair], velocity: Pair, controller: str = "nftsmc",
+) -> Path:
+    """ControllerState messages with q = qd + position_error(t) and a constant measured
+    velocity; the reference velocity is recorded as it is given."""
+    dt_ns = round(dt * 1e9)
+    zero = (0.0, 0.0)
+    with RunBagWriter(path) as w:
+        for k in range(n):
+            stamp = k * dt_ns
+            t = stamp * 1e-9
+            ref = reference(t)
+            e = position_error(t)
+            q = (ref.position[0] + e[0], ref.position[1] + e[1])
+            out = ControlOutput(zero, dt if k else 0.0, velocity, zero, zero, zero, zero, zero, zero, zero)
+            w.write_joint_state(stamp, NAMES, q, velocity, zero)
+            w.write_command(stamp, NAMES, zero)
+            w.write_controller_state(stamp, controller_type=controller, step=k, names=NAMES, position=q,
+                                     reference=ref, out=out)
+    return path

@@ -60,7 +60,7 @@ def _mcap_file(path: Path) -> Path:
 
 
 def _typestore() -> object:
-    from arm_controller.nodes.recorder_node import run_typestore
+    from arm_controller.bagwrite import run_typestore
 
     return run_typestore()
 

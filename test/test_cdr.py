@@ -22,7 +22,7 @@ from arm_controller.cdr import (
     decode,
     encode,
 )
-from arm_controller.nodes.recorder_node import run_typestore
+from arm_controller.bagwrite import run_typestore
 
 STORE = run_typestore()
 NAMES = ("joint1", "joint2")

@@ -22,7 +22,7 @@ from arm_controller.cdr import (
     encode_diagnostic_array,
     encode_float64_multi_array,
 )
-from arm_controller.nodes.recorder_node import run_typestore
+from arm_controller.bagwrite import run_typestore
 
 STORE = run_typestore()
 T = STORE.types

@@ -8,9 +8,10 @@ same stamp as the previous one on its topic is a lockstep re-send and is skipped
 counted). Every ``progress_every`` complete steps it publishes how many it holds on
 ``/recorder_progress`` (std_msgs/UInt64): the plant's flow control (``max_lead_steps``)
 keeps the lockstep from outrunning the recorder, so no sample is ever overwritten in a
-publisher's history however slow the disk or the CPU share. With ``expected_steps`` > 0 the recorder closes the bag and exits once it has
-that many messages on each lockstep topic (and ``expected_clock`` on /clock, which can
-arrive well after the lockstep under load); SIGINT/SIGTERM close it cleanly at any time.
+publisher's history however slow the disk or the CPU share. With ``expected_steps`` > 0
+the recorder closes the bag and exits once it has that many messages on each lockstep
+topic (and ``expected_clock`` on /clock, which can arrive well after the lockstep under
+load); SIGINT/SIGTERM close it cleanly at any time.
 
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray: the plant's faults and status) is
 recorded too, but it is not a lockstep topic: it counts for no completion, it is not
@@ -24,27 +25,24 @@ into a complete bag (docs/hardware.md, "Recovering a bag").
 
 from __future__ import annotations
 
-from typing import Any
-
 import struct
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
-from std_msgs.msg import UInt64
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-from rosbags.typesys.store import Typestore
+from std_msgs.msg import UInt64
 
-from arm_sim.params import param
-
+from arm_controller.bagwrite import run_typestore
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant_node import LOCKSTEP_QOS
 from arm_controller.nodes.runtime import run_node
+from arm_sim.params import param
 
 # topic -> message type of a run.
 RUN_TOPICS = {
@@ -57,29 +55,6 @@ RUN_TOPICS = {
 LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
 EVENT_TOPICS = ("/diagnostics",)  # recorded as they come: no stamp de-duplication, no completion count
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
-
-
-def controller_state_msgdef() -> str:
-    """ControllerState.msg text, from the installed arm_msgs (or the source tree)."""
-    candidates = []
-    try:
-        from ament_index_python.packages import get_package_share_directory
-
-        candidates.append(Path(get_package_share_directory("arm_msgs")) / "msg" / "ControllerState.msg")
-    except Exception:  # noqa: BLE001 - not in an ament prefix: fall back to the source tree
-        pass
-    candidates.append(Path(__file__).resolve().parents[2] / "arm_msgs" / "msg" / "ControllerState.msg")
-    for path in candidates:
-        if path.is_file():
-            return path.read_text()
-    raise FileNotFoundError("arm_msgs/msg/ControllerState.msg not found")
-
-
-def run_typestore() -> Typestore:
-    """The Kilted typestore plus arm_msgs."""
-    store = get_typestore(Stores.ROS2_KILTED)
-    store.register(get_types_from_msg(controller_state_msgdef(), "arm_msgs/msg/ControllerState"))
-    return store
 
 
 def stamp_of(cdr: bytes) -> int:

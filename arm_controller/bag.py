@@ -51,6 +51,8 @@ def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
     try:
         with AnyReader([path]) as reader:
             conns = [c for c in reader.connections if c.topic in topics]
+            if not conns:  # rosbags reads every connection when given none
+                return out
             for conn, _stamp, raw in reader.messages(connections=conns):
                 out[conn.topic].append(bytes(raw))
     except (AnyReaderError, OSError) as exc:  # OSError: e.g. a directory without metadata.yaml

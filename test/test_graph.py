@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
+from graph_helpers import probe
 from rosbags.highlevel import AnyReader
 
 from arm_controller.bag import BagError, read_run
@@ -32,7 +33,7 @@ from arm_controller.config import CONTROLLER_TYPES
 from arm_controller.engine import RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
 from arm_controller.processes import ManagedProcess
 
@@ -298,37 +299,25 @@ def test_bad_parameter_exits_2_with_one_line(module: str, ros_args: list[str], n
 
 def test_controller_refuses_invalid_parameter_at_runtime(tmp_path: Path) -> None:
     """A running controller refuses alpha = 1.0 (< p/l) over /controller/set_parameters."""
-    import rclpy
     from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
     from rcl_interfaces.srv import GetParameters, SetParameters
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     log = tmp_path / "controller.log"
     cmd = [sys.executable, "-m", CONTROLLER_MODULE, "--ros-args", "-p", "controller_type:=nftsmc"]
     with DomainLease() as lease, ManagedProcess(cmd, env=lease.env(), stdout=log, stderr=log) as proc:
-        context = Context()
-        previous = apply_to_current_process(lease)  # rcl reads the discovery range at init
-        try:
-            rclpy.init(context=context, domain_id=lease.domain_id)
-        finally:
-            restore_env(previous)
-        executor = SingleThreadedExecutor(context=context)
-        node = rclpy.create_node("test_parameter_client", context=context, start_parameter_services=False)
-        try:
-            executor.add_node(node)
+        with probe(lease) as node:
             set_client = node.create_client(SetParameters, "/controller/set_parameters")
             get_client = node.create_client(GetParameters, "/controller/get_parameters")
-            deadline = time.monotonic() + PROCESS_TIMEOUT
-            while not (set_client.service_is_ready() and get_client.service_is_ready()):
+
+            def services_ready() -> bool:
                 assert proc.running(), f"controller exited with {proc.returncode}: {log.read_text()}"
-                assert time.monotonic() < deadline, "no /controller parameter services"
-                executor.spin_once(timeout_sec=0.1)
+                return bool(set_client.service_is_ready() and get_client.service_is_ready())
+
+            node.spin_until(services_ready, PROCESS_TIMEOUT, "the /controller parameter services")
 
             def call(client: Any, request: Any) -> Any:
                 future = client.call_async(request)
-                executor.spin_until_future_complete(future, timeout_sec=20.0)
-                assert future.done(), "no answer from the controller"
+                node.spin_until(future.done, 20.0, "an answer from the controller")
                 return future.result()
 
             def get_alpha() -> float:
@@ -350,10 +339,6 @@ def test_controller_refuses_invalid_parameter_at_runtime(tmp_path: Path) -> None
             assert accepted.successful, accepted.reason
             assert get_alpha() == 1.6
             assert proc.running()
-        finally:
-            executor.shutdown(timeout_sec=1.0)
-            node.destroy_node()
-            context.try_shutdown()
         assert proc.stop() == 0
     assert "refused: " in log.read_text()
 

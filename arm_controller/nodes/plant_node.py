@@ -37,7 +37,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.clock import Clock, ClockType
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
@@ -326,16 +327,22 @@ class PlantNode(Node):
             self.clock_pub.publish(encode(CLOCK, {"stamp": ns}))
         self._last_send = time.monotonic()
 
+    def _decode_command(self, data: bytes) -> dict[str, Any] | None:
+        """The JointState command in ``data``, or None (refused as undecodable)."""
+        try:
+            return self._states.decode(data)
+        except CdrError as exc:
+            self._refuse("undecodable", f"undecodable JointState: {exc}")
+            return None
+
     def _on_command(self, data: bytes) -> None:
         if not self.started or self.done:
             return
         if self.realtime:
             self._on_realtime_command(data)
             return
-        try:
-            msg = self._states.decode(data)
-        except CdrError as exc:
-            self._refuse("undecodable", f"undecodable JointState: {exc}")
+        msg = self._decode_command(data)
+        if msg is None:
             return
         stamp = msg["stamp"]
         expected = self.plant.stamp_ns
@@ -417,10 +424,8 @@ class PlantNode(Node):
     # -- realtime -------------------------------------------------------------------------------
 
     def _on_realtime_command(self, data: bytes) -> None:
-        try:
-            msg = self._states.decode(data)
-        except CdrError as exc:
-            self._refuse("undecodable", f"undecodable JointState: {exc}")
+        msg = self._decode_command(data)
+        if msg is None:
             return
         stamp = msg["stamp"]
         newest = self._last_published

@@ -1,0 +1,124 @@
+"""What every command-line tool shares: exit statuses, one-line errors, signals (no rclpy).
+
+Exit statuses (documented in the README, "Exit statuses"):
+
+====  ==========================================================================
+0     success
+1     a run failed (diverged, timed out, a node died); the others were scored
+2     bad input or a bad environment (parameter, bag, path, disk, domain), one line
+128+N ended by signal N: 129 SIGHUP, 130 SIGINT (Ctrl-C), 143 SIGTERM
+====  ==========================================================================
+
+:func:`guard` runs a tool's ``main`` so that it never ends in a traceback for a
+reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`` on
+a path (named with its reason), or a signal. While it runs, SIGINT, SIGTERM and SIGHUP
+raise :class:`Interrupted` in the main thread, so ``with`` blocks (processes, bags,
+leases) unwind and close what they hold before the tool exits with ``128 + signal``.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import signal
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_OK",
+    "EXIT_RUN_FAILED",
+    "HANDLED_SIGNALS",
+    "Interrupted",
+    "describe_os_error",
+    "guard",
+    "signals_raise",
+]
+
+EXIT_OK = 0
+EXIT_RUN_FAILED = 1
+EXIT_BAD_INPUT = 2
+HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt, not caught by `except Exception`
+    """A signal asked the tool to stop; ``exit_code`` is ``128 + signum``."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        self.name = signal.Signals(signum).name
+        super().__init__(f"interrupted by {self.name}")
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum
+
+
+@contextmanager
+def signals_raise(signals: tuple[signal.Signals, ...] = HANDLED_SIGNALS) -> Iterator[None]:
+    """Within the block, each of ``signals`` raises :class:`Interrupted` (main thread only).
+
+    A second signal while the first is being handled is ignored, so clean-up is not
+    itself interrupted; the previous handlers come back on exit.
+    """
+    state = {"raised": False}
+
+    def handler(signum: int, _frame: FrameType | None) -> None:
+        if state["raised"]:
+            return
+        state["raised"] = True
+        raise Interrupted(signum)
+
+    previous = {sig: signal.signal(sig, handler) for sig in signals}
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def describe_os_error(exc: OSError) -> str:
+    """``<path>: <reason>`` for an OSError, naming the disk on ENOSPC."""
+    where = exc.filename if exc.filename is not None else ""
+    reason = exc.strerror or str(exc)
+    if exc.errno == errno.ENOSPC and where:
+        return f"{where}: no space left on the disk holding {_mount_point(os.fspath(where))}"
+    return f"{where}: {reason}" if where else reason
+
+
+def _mount_point(path: str) -> str:
+    path = os.path.abspath(path)
+    while not os.path.exists(path):
+        path = os.path.dirname(path)
+    while not os.path.ismount(path):
+        path = os.path.dirname(path)
+    return path
+
+
+def _quiet_stdout() -> None:
+    """After a closed stdout, make the interpreter's final flush a no-op."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def guard(prog: str, main: Callable[[], int]) -> int:
+    """Run ``main()`` and turn what ends it from outside into one line and an exit status."""
+    try:
+        with signals_raise():
+            return main()
+    except Interrupted as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except BrokenPipeError:
+        _quiet_stdout()
+        print(f"{prog}: standard output closed; output lost", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"{prog}: {describe_os_error(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT

@@ -12,7 +12,9 @@ once. No rclpy here.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,6 +25,52 @@ import yaml
 ParamValue = bool | int | float | str | tuple[float, ...] | tuple[str, ...]
 
 _SPEC_KEY = "arm_param"
+
+
+# YAML 1.2 (core schema) and Python spell floats that PyYAML's YAML 1.1 resolver reads as
+# strings: an exponent without sign or dot (1e6, 1.0e6, 1E-3), a signed leading dot (-.5).
+_FLOAT_12 = re.compile(
+    r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+|\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
+    r"|[0-9][0-9_]*\.[0-9_]*)$"
+)
+_SPECIAL_FLOATS = {".inf": math.inf, "+.inf": math.inf, "-.inf": -math.inf, ".nan": math.nan}
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that also takes every YAML 1.2 float spelling as a float."""
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
+
+
+def load_yaml(text: str) -> Any:
+    """``yaml.safe_load`` with YAML 1.2 floats (``1e6`` is a number, not a string)."""
+    return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: safe
+
+
+def as_float(text: str) -> float | None:
+    """The number a string spells in YAML 1.2 or for Python's ``float()``, else None."""
+    word = text.strip()
+    special = _SPECIAL_FLOATS.get(word.lower())
+    if special is not None:
+        return special
+    try:
+        return float(word)
+    except ValueError:
+        return None
+
+
+def closest(name: str, known: Sequence[str]) -> str | None:
+    """The known name nearest to ``name`` (difflib), or None when none is near."""
+    matches = difflib.get_close_matches(name, list(known), n=1, cutoff=0.6)
+    return matches[0] if matches else None
+
+
+def unknown_message(name: str, known: Sequence[str], what: str = "unknown parameter") -> str:
+    """``unknown parameter; closest valid: 'kp' (known: ...)`` for a name not in ``known``."""
+    near = closest(name, known)
+    hint = f"; closest valid: '{near}'" if near else ""
+    return f"{what}{hint} (known: {', '.join(sorted(known))})"
 
 
 class ConfigError(ValueError):
@@ -118,6 +166,8 @@ class Parameter:
         elif kind is int:
             ok = isinstance(value, int) and not isinstance(value, bool)
         elif kind is float:
+            if isinstance(value, str) and as_float(value) is not None:
+                value = as_float(value)  # a float spelled as text (quoted, or by a YAML 1.1 reader)
             ok = isinstance(value, int | float) and not isinstance(value, bool)
             if ok:
                 value = float(value)
@@ -139,7 +189,7 @@ def _element_kind(annotation: Any) -> tuple[type, bool]:
     if text in kinds:
         return kinds[text], False
     if text.startswith("tuple[") and text.endswith("]"):
-        first = text[len("tuple["):-1].split(",")[0].strip()
+        first = text[len("tuple["):-1].split(",", maxsplit=1)[0].strip()
         if first in ("float", "str"):
             return kinds[first], True
     raise TypeError(f"unsupported parameter annotation {annotation!r}")
@@ -171,9 +221,7 @@ def parse(cls: type[T], values: Mapping[str, Any], source: str = "") -> T:
     params = {p.name: p for p in schema(cls)}
     unknown = sorted(set(values) - set(params))
     if unknown:
-        raise ConfigError(
-            unknown[0], "unknown parameter; known: " + ", ".join(sorted(params)), source
-        )
+        raise ConfigError(unknown[0], unknown_message(unknown[0], list(params)), source)
     kwargs = {name: params[name].check(value, source) for name, value in values.items()}
     obj = cls(**kwargs)
     validate = getattr(obj, "validate", None)
@@ -208,7 +256,7 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     path = Path(path)
     source = str(path)
     try:
-        data = yaml.safe_load(path.read_text())
+        data = load_yaml(path.read_text())
     except OSError as exc:
         raise ConfigError("<file>", f"cannot read: {exc.strerror}", source) from None
     except yaml.YAMLError as exc:

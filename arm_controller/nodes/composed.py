@@ -27,6 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from arm_sim import params
 from arm_sim.params import ConfigError
 
+from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
 from arm_controller.nodes.recorder_node import RecorderNode
@@ -62,6 +63,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         nodes.append(controller)
         plant = PlantNode(parameter_overrides=overrides(args.plant_params, "plant"))
         nodes.append(plant)
+        for node in nodes:
+            ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default
         executor = EventsExecutor()
         for node in nodes:
             executor.add_node(node)

@@ -4,6 +4,12 @@
 descriptor carrying the description and range, and installs an on-set callback that
 refuses a value the config would refuse (``SetParametersResult(successful=False,
 reason=...)``). ``read(node, cls)`` builds the validated config object.
+
+Overrides (``-p``, ``--params-file``, ``parameter_overrides``) meet the same rules as the
+YAML loader: a float parameter takes an integer or a string that spells a float (rcl's
+parser reads ``1e6`` as a double but ``2`` as an integer and ``"2.5"``/``1_000.0`` as
+strings). ``refuse_undeclared(node)``, called once the node has declared everything,
+refuses an override the node did not declare (a typo would otherwise run the default).
 """
 
 from __future__ import annotations
@@ -42,6 +48,53 @@ def _python_value(value: Any) -> Any:
     return value
 
 
+# Declared by rclpy itself (Node, TypeDescriptionService, QoS overriding options).
+BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
+BUILTIN_PREFIXES = ("qos_overrides.",)
+
+
+def _as_float(value: Any) -> float | None:
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, int | float):
+        return float(value)
+    return params.as_float(value) if isinstance(value, str) else None
+
+
+def _coerce_override(node: Node, p: params.Parameter) -> None:
+    """Turn an override of a float parameter given as an int or a float's text into a double."""
+    overrides: dict[str, RosParameter[Any]] = node._parameter_overrides  # rclpy keeps the overrides here
+    given = overrides.get(p.name)
+    if given is None or p.kind is not float:
+        return
+    value = given.value
+    coerced: Any = None
+    if p.is_array and (isinstance(value, list | tuple) or type(value).__name__ == "array"):
+        items = [_as_float(v) for v in value]
+        if items and all(x is not None for x in items) and any(not isinstance(v, float) for v in value):
+            coerced = items
+    elif not p.is_array and not isinstance(value, float):
+        coerced = _as_float(value)
+    if coerced is not None:
+        overrides[p.name] = RosParameter(p.name, value=coerced)
+
+
+def refuse_undeclared(node: Node) -> None:
+    """ConfigError naming the first override ``node`` did not declare, and the closest valid name."""
+    overrides: dict[str, RosParameter[Any]] = node._parameter_overrides
+    declared = {name for name in node._parameters}
+    unknown = sorted(
+        name for name in overrides
+        if name not in declared and name not in BUILTIN_PARAMETERS and not name.startswith(BUILTIN_PREFIXES)
+    )
+    if unknown:
+        known = sorted(declared - BUILTIN_PARAMETERS)
+        raise params.ConfigError(
+            unknown[0], params.unknown_message(unknown[0], known, f"not a parameter of node '{node.get_name()}'"),
+            f"node '{node.get_name()}'",
+        )
+
+
 def declare(node: Node, cls: type[Any], defaults: Mapping[str, Any] | None = None,
             read_only: frozenset[str] = frozenset()) -> None:
     """Declare every parameter of config class ``cls`` on ``node``."""
@@ -49,6 +102,7 @@ def declare(node: Node, cls: type[Any], defaults: Mapping[str, Any] | None = Non
     for p in params.schema(cls):
         if node.has_parameter(p.name):
             continue
+        _coerce_override(node, p)
         default = defaults.get(p.name, p.default)
         node.declare_parameter(p.name, _ros_value(default), _descriptor(p, p.name in read_only))
 

@@ -22,6 +22,7 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from arm_controller.nodes import ros_params
 from arm_sim.params import ConfigError
 
 EXIT_BAD_INPUT = 2
@@ -62,6 +63,7 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period
     code = 0
     try:
         node = make()
+        ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop["signal"] and not getattr(node, "done", False):

@@ -3,7 +3,10 @@
 ``read_run(path)`` returns the same :class:`~arm_controller.engine.RunResult` as the
 in-process engine, from ``/controller_state`` (what the controller saw and did) and
 ``/joint_states`` (true velocity, applied torque). A missing, empty, truncated or
-foreign bag raises :class:`BagError` with one line naming the file and what is wrong.
+foreign bag raises :class:`BagError` with one line naming the file and what is wrong;
+so does a chunk whose CRC does not match (rosbags checks every non-zero chunk CRC, and
+every bag written here carries them: :class:`arm_controller.bagwrite.CrcWriter`).
+``read_run`` does not judge the run's status: :func:`arm_controller.runinfo.load_run` does.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.rosbag2 import ReaderError
 
 from arm_controller.cdr import (
     CONTROLLER_STATE,
@@ -55,6 +59,8 @@ def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
                 return out
             for conn, _stamp, raw in reader.messages(connections=conns):
                 out[conn.topic].append(bytes(raw))
+    except ReaderError as exc:  # e.g. "Chunk checksum mismatch." (rosbags checks the chunk CRCs)
+        raise BagError(f"{path}: corrupt bag ({str(exc).rstrip('.')})") from None
     except (AnyReaderError, OSError) as exc:  # OSError: e.g. a directory without metadata.yaml
         raise BagError(f"{path}: not a readable rosbag2 bag ({exc})") from None
     except (EOFError, ValueError, KeyError, IndexError, AssertionError) as exc:  # truncated / corrupt data
@@ -73,7 +79,7 @@ def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str,
         if kind in ("string", "string[]"):
             continue
         if kind.endswith("[]"):
-            out[name] = np.array([(tuple(r[name]) + (np.nan, np.nan))[:2] for r in rows], dtype=float)
+            out[name] = np.array([(*r[name], np.nan, np.nan)[:2] for r in rows], dtype=float)
         else:
             out[name] = np.array([r[name] for r in rows])
     return out

@@ -11,23 +11,38 @@ The messages have the layouts the nodes publish (``arm_controller.nodes``):
 Log time = header stamp, as the recorder writes it. :func:`run_typestore` is the ROS-free
 twin of ``arm_controller.nodes.recorder_node.run_typestore`` (Kilted plus
 ``arm_msgs/ControllerState``, read from the installed arm_msgs or the source tree).
+
+Every bag we write goes through :class:`CrcWriter`: rosbags' MCAP writer leaves each
+chunk's CRC at 0 ("not computed"); ours fills in the CRC32 of the chunk's records
+(rosbags' and mcap's readers then check it). Its file is written unbuffered, so a write
+error (ENOSPC) surfaces at once: the chunk that failed is cut off the file and its
+messages are taken out of the counts, so the file ends on a whole record (what
+arm-bag-recover reads) and, if the disk then lets the summary through, the bag closes
+valid with what was written before. A run status goes into ``custom_data``
+(:mod:`arm_controller.runstatus`).
 """
 
 from __future__ import annotations
 
+import os
+from binascii import crc32
+from collections import defaultdict
 from collections.abc import Sequence
+from io import BytesIO
 from pathlib import Path
-from types import TracebackType
+from types import MappingProxyType, TracebackType
 from typing import Any
 
 import numpy as np
 from rosbags.interfaces import Connection
 from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
 from arm_controller.controllers.base import ControlOutput
 from arm_controller.rbf import weight_norm
+from arm_controller.runstatus import RunStatus, to_custom_data
 from arm_controller.trajectories import ReferenceSample
 
 JOINT_TOPIC = "/joint_states"
@@ -37,6 +52,122 @@ JOINT_STATE = "sensor_msgs/msg/JointState"
 CONTROLLER_STATE = "arm_msgs/msg/ControllerState"
 TOPIC_TYPES = {JOINT_TOPIC: JOINT_STATE, COMMAND_TOPIC: JOINT_STATE, STATE_TOPIC: CONTROLLER_STATE}
 _EMPTY = np.zeros(0, dtype=np.float64)
+
+
+_CHUNK_CRC_OFFSET = 1 + 8 + 24  # opcode, record length, start time, end time, uncompressed size
+
+
+class _WriteAll:
+    """An unbuffered binary file whose ``write`` writes everything or raises."""
+
+    def __init__(self, raw: Any) -> None:
+        self.raw = raw
+
+    def write(self, data: bytes | bytearray | memoryview) -> int:
+        view = memoryview(data).cast("B")
+        while view:
+            written = self.raw.write(view)
+            if not written:
+                raise OSError(28, os.strerror(28), getattr(self.raw, "name", None))
+            view = view[written:]
+        return len(data)
+
+    def tell(self) -> int:
+        return int(self.raw.tell())
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return int(self.raw.seek(offset, whence))
+
+    def truncate(self, size: int) -> int:
+        return int(self.raw.truncate(size))
+
+    def close(self) -> None:
+        self.raw.close()
+
+
+class CrcMcapWriter(McapWriter):
+    """rosbags' MCAP storage writer, with the chunk CRCs filled in and write errors contained."""
+
+    def __init__(self, path: Path, compression: Any) -> None:
+        super().__init__(path, compression)
+        self.bio.flush()
+        self.bio = _WriteAll(self.bio.detach())  # type: ignore[assignment]
+        self.dropped: dict[int, int] = {}  # channel id -> messages of a chunk that could not be written
+        self.written_end_time = 0
+
+    def close_chunk(self) -> None:
+        """Write the pending chunk with its CRC; on an OSError cut it off and drop its messages."""
+        start, known = self.bio.tell(), len(self.chunks)
+        pending = self.chunk
+        crc = crc32(pending.bio.getbuffer())
+        try:
+            super().close_chunk()
+            self.bio.seek(start + _CHUNK_CRC_OFFSET)
+            self.bio.write(crc.to_bytes(4, "little"))
+            self.bio.seek(0, 2)
+        except OSError:
+            del self.chunks[known:]
+            self.bio.truncate(start)
+            self.bio.seek(start)
+            for cid, msgs in pending.msgs.items():
+                self.dropped[cid] = self.dropped.get(cid, 0) + len(msgs)
+                self.channel_stats[cid] -= len(msgs)
+            self.message_end_time = self.written_end_time
+            self.chunk = PendingChunk(2**63 - 1, 0, BytesIO(), defaultdict(list))
+            raise
+        self.written_end_time = max(self.written_end_time, pending.message_end_time)
+
+    def close(self, version: int, metadata: str) -> None:
+        """The summary; when it cannot be written, the file is cut back to its last chunk."""
+        if self.chunk.bio.tell():
+            self.close_chunk()
+        end = self.bio.tell()
+        try:
+            super().close(version, metadata)
+        except OSError:
+            self.bio.truncate(end)
+            raise
+
+
+class CrcWriter(Writer):
+    """rosbags' rosbag2 ``Writer`` with :class:`CrcMcapWriter` as its MCAP storage.
+
+    A write that fails leaves the counts and the time range as the file holds them
+    (the messages of the failed chunk are not in the bag); the error propagates."""
+
+    STORAGE_PLUGINS = MappingProxyType({**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: CrcMcapWriter})
+
+    def set_status(self, status: RunStatus) -> None:
+        for key, value in to_custom_data(status).items():
+            self.set_custom_data(key, value)
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        try:
+            super().write(connection, timestamp, data)
+        except OSError:
+            self._take_back_dropped()
+            raise
+
+    def close(self) -> None:
+        try:
+            super().close()
+        except OSError:
+            self._take_back_dropped()
+            raise
+
+    def abort(self) -> None:
+        """Close the file as it is (no summary, no metadata.yaml): what arm-bag-recover reads."""
+        storage, self.storage = self.storage, None
+        if storage is not None:
+            storage.abort()  # type: ignore[attr-defined]
+
+    def _take_back_dropped(self) -> None:
+        storage = self.storage
+        if isinstance(storage, CrcMcapWriter):
+            for cid, n in storage.dropped.items():
+                self.counts[cid] -= n
+            storage.dropped.clear()
+            self.max_timestamp = min(self.max_timestamp, storage.written_end_time)
 
 
 def controller_state_msgdef() -> str:
@@ -75,7 +206,7 @@ class RunBagWriter:
     def __init__(self, path: Path, typestore: Typestore | None = None) -> None:
         self.path = Path(path)
         self.typestore = typestore or run_typestore()
-        self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = CrcWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._connections: dict[str, Connection] = {}
         t = self.typestore.types
         self._JointState = t[JOINT_STATE]
@@ -89,6 +220,10 @@ class RunBagWriter:
 
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
         self._writer.close()
+
+    def set_status(self, status: RunStatus) -> None:
+        """The run status written into the bag's custom_data on close."""
+        self._writer.set_status(status)
 
     def add_connection(self, topic: str, msgtype: str | None = None, offered_qos_profiles: Sequence[Any] = ()) -> None:
         self._connections[topic] = self._writer.add_connection(

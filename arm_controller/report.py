@@ -1,13 +1,23 @@
-"""Tables 2 and 3 side by side with the paper, and the JSON contract of the CLIs."""
+"""Tables 2 and 3 side by side with the paper, and the JSON contract of the CLIs.
+
+A run that did not complete (``RunSummary.status``, taken by ``arm-score --partial``)
+is marked: a diverged run's cells read ``diverged at t = ... s`` instead of a number,
+another's numbers carry a ``*`` and a footnote with its status; a value that is not
+finite never prints as a number (``not finite`` in the table, ``null`` in JSON).
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from arm_controller.metrics import Scores
 from arm_controller.paper import LABELS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
+from arm_controller.runstatus import DIVERGED, RunStatus
+
+CELL = 27  # characters of one table cell (ours, paper, ratio)
 
 
 @dataclass(frozen=True)
@@ -23,6 +33,16 @@ class RunSummary:
     scores: Scores
     wall_s: float
     bag: str | None = None
+    status: RunStatus | None = None  # set for runs taken with --partial
+
+    @property
+    def marked(self) -> bool:
+        return self.status is not None and not self.status.complete
+
+    def rmse_json(self) -> dict[str, list[float | None]] | None:
+        if self.status is not None and self.status.status == DIVERGED:
+            return None
+        return {k: [x if math.isfinite(x) else None for x in v] for k, v in self.scores.as_dict().items()}
 
     def as_json(self) -> dict[str, Any]:
         out: dict[str, Any] = {
@@ -32,16 +52,30 @@ class RunSummary:
             "seed": self.seed,
             "duration_s": self.duration_s,
             "steps": self.steps,
-            "rmse": self.scores.as_dict(),
+            "rmse": self.rmse_json(),
             "wall_s": round(self.wall_s, 3),
         }
         if self.bag is not None:
             out["bag"] = self.bag
+        if self.status is not None:
+            out["status"] = self.status.status
+            out["status_time_s"] = self.status.time_s if math.isfinite(self.status.time_s) else None
+            out["planned_steps"] = self.status.planned_steps
+            out["status_detail"] = self.status.detail
         return out
 
 
-def _fmt(x: float) -> str:
-    return f"{x:9.3f}" if x < 1000 else f"{x:9.1f}"
+def _fmt(x: float, mark: str = "") -> str:
+    width = 9 - len(mark)
+    return (f"{x:{width}.3f}" if x < 1000 else f"{x:{width}.1f}") + mark
+
+
+def _cell(ours: float, paper: float | None, unit: float, mark: str) -> str:
+    if not math.isfinite(ours):
+        return f"{'not finite':>{CELL}s}"
+    if paper is None:
+        return f"{_fmt(ours / unit, mark)}{'-':>10s}{'-':>8s}"
+    return f"{_fmt(ours / unit, mark)}{_fmt(paper / unit):>10s}{ours / paper:8.2f}"
 
 
 def format_tables(runs: Sequence[RunSummary]) -> str:
@@ -71,12 +105,17 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
                 (paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1])
                 if paper else (None,) * 4
             )
-            text = f"{LABELS.get(r.controller, r.controller):12s}"
+            label = LABELS.get(r.controller, r.controller)
+            text = f"{label:12s}"
+            mark = "*" if r.marked else ""
             for o, p in zip(ours, theirs, strict=True):
-                if p is None:
-                    text += f" | {_fmt(o / unit)}{'-':>10s}{'-':>8s}"
+                if r.status is not None and r.status.status == DIVERGED:
+                    text += f" | {r.status.describe():>{CELL}s}"
                 else:
-                    text += f" | {_fmt(o / unit)}{_fmt(p / unit):>10s}{o / p:8.2f}"
+                    text += f" | {_cell(o, p, unit, mark)}"
             lines.append(text)
+        for r in rows:
+            if r.marked and r.status is not None:
+                lines.append(f"* {LABELS.get(r.controller, r.controller)}: {r.status.summary()} ({r.bag})")
         lines.append("")
     return "\n".join(lines)

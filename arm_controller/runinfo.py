@@ -3,20 +3,32 @@
 A command-line argument is a bag (a directory with ``metadata.yaml`` or an ``.mcap``)
 or a directory of bags (``runs/<date-time>/``: its subdirectories that are bags).
 
-What a run was (controller, trajectory, seed, duration) comes, in this order, from
+What a run was comes from what the bag recorded: the controller from the
+``ControllerState.controller_type`` field, the trajectory from the recorded reference
+matched against the registered trajectories, controller / trajectory / seed / duration
+from the run status in the bag's ``custom_data`` (:mod:`arm_controller.runstatus`).
+The names around the bag are claims checked against that content: the effective
+parameter files beside it (``<run-dir>/params/<name>-{controller,plant,recorder}.yaml``,
+the only source for old bags) and its directory name ``<controller>-<trajectory>``. A
+claim that disagrees with the content (or with another claim) is an error naming both,
+never a relabel. When the reference matches no registered trajectory (e.g. a realtime
+run referenced to its first sample), the claims name it, in the order status, params,
+name.
 
-1. the effective parameter files the graph wrote beside the bag,
-   ``<run-dir>/params/<name>-{controller,plant}.yaml`` for the bag ``<run-dir>/<name>/``;
-2. the bag's directory name ``<controller>-<trajectory>``;
-3. the reference recorded in the bag, matched against the registered trajectories.
+How the run ended (:func:`effective_status`): the bag's status, checked against its
+content (a "complete" run holds exactly its planned steps, one per stamp); a bag
+without one (older bags) is complete when its parameter files plan exactly the steps
+it holds, else ``unknown``. A bag holding more states than planned or repeated stamps
+(cross-talk: two graphs on one ROS domain) is refused whatever ``partial`` says.
 
-:func:`load_run` reads a bag with :func:`arm_controller.bag.read_run` and fills in what
-the bag itself does not hold. Every problem is a :class:`~arm_controller.bag.BagError`
-whose message is one line naming the file and what is missing.
+:func:`load_run` reads a bag with :func:`arm_controller.bag.read_run`; by default it
+takes only complete runs. Every problem is a :class:`~arm_controller.bag.BagError`
+whose message is one line naming the file and what is wrong.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -30,6 +42,8 @@ from arm_controller.bag import BagError, read_run
 from arm_controller.bagwrite import STATE_TOPIC
 from arm_controller.config import CONTROLLER_TYPES
 from arm_controller.engine import RunResult
+from arm_controller.runstatus import COMPLETE, FAILED, RunStatus, read_status
+from arm_controller.runstatus import UNKNOWN as UNKNOWN_STATUS
 from arm_controller.trajectories import TRAJECTORIES, make_reference
 
 UNKNOWN = "unknown"
@@ -71,9 +85,10 @@ class RunInfo:
     trajectory: str
     seed: int
     duration_s: float | None
-    source: str  # "params file", "bag name", "recorded reference" or "unknown"
+    source: str  # "recorded reference", "run status", "params file", "bag name" or "unknown"
     controller_params: dict[str, Any] | None = None
     plant_params: dict[str, Any] | None = None
+    status: RunStatus | None = None  # how the run ended (effective_status), set by load_run
 
     @property
     def known(self) -> bool:
@@ -121,24 +136,108 @@ def match_trajectory(time: np.ndarray[Any, Any], reference_position: np.ndarray[
     return None
 
 
+def _agree(bag: Path, what: str, truth: tuple[str, Any] | None, claims: list[tuple[str, Any]]) -> Any:
+    """The value of ``what``: the content's (``truth``), else the first claim; a claim that
+    disagrees is a BagError naming both."""
+    known = truth if truth is not None else (claims[0] if claims else None)
+    if known is None:
+        return None
+    for source, value in claims:
+        if value != known[1]:
+            raise BagError(f"{bag}: {source} says {what} {value!r}, {known[0]} says {known[1]!r}; "
+                           "refusing to relabel the run (rename the bag or fix the file)")
+    return known[1]
+
+
 def run_info(bag: Path, result: RunResult | None = None) -> RunInfo:
-    """What the run in ``bag`` was (see the module docstring for the order of sources)."""
+    """What the run in ``bag`` was (see the module docstring); BagError when claims disagree."""
+    status = read_status(bag)
     controller_params = _read_params(params_path(bag, "controller"), "controller")
     plant_params = _read_params(params_path(bag, "plant"), "plant")
-    seed = int(plant_params.get("seed", -1)) if plant_params else -1
-    duration = float(plant_params["duration"]) if plant_params and "duration" in plant_params else None
-    controller = result.controller if result is not None and result.controller else ""
-    if controller_params and "trajectory" in controller_params:
-        return RunInfo(str(controller_params.get("controller_type", controller)), str(controller_params["trajectory"]),
-                       seed, duration, "params file", controller_params, plant_params)
     parts = name_parts(bag.name)
+    status_src, params_src, name_src = "the run status in the bag", f"{params_path(bag, '*')}", "the bag name"
+    # Controller: the recorded controller_type field.
+    recorded = result.controller if result is not None and result.controller else ""
+    claims: list[tuple[str, Any]] = []
+    if status is not None and status.controller:
+        claims.append((status_src, status.controller))
+    if controller_params and "controller_type" in controller_params:
+        claims.append((params_src, str(controller_params["controller_type"])))
     if parts is not None:
-        return RunInfo(controller or parts[0], parts[1], seed, duration, "bag name", controller_params, plant_params)
-    if result is not None:
-        found = match_trajectory(result.time, result.signals["reference_position"])
-        if found is not None:
-            return RunInfo(controller, found, seed, duration, "recorded reference", controller_params, plant_params)
-    return RunInfo(controller or UNKNOWN, UNKNOWN, seed, duration, UNKNOWN, controller_params, plant_params)
+        claims.append((name_src, parts[0]))
+    truth = ("the recorded controller_type", recorded) if recorded else None
+    controller = _agree(bag, "controller", truth, claims) or UNKNOWN
+    # Trajectory: the recorded reference.
+    matched = match_trajectory(result.time, result.signals["reference_position"]) if result is not None else None
+    claims = []
+    if status is not None and status.trajectory:
+        claims.append((status_src, status.trajectory))
+    if controller_params and "trajectory" in controller_params:
+        claims.append((params_src, str(controller_params["trajectory"])))
+    if parts is not None:
+        claims.append((name_src, parts[1]))
+    truth = ("the recorded reference", matched) if matched is not None else None
+    trajectory = _agree(bag, "trajectory", truth, claims)
+    source = (truth or (claims[0] if claims else ("unknown", None)))[0]
+    source = {"the recorded reference": "recorded reference", status_src: "run status", params_src: "params file",
+              name_src: "bag name"}.get(source, UNKNOWN)
+    # Seed and planned duration: the run status, the plant's parameter file.
+    claims = []
+    if status is not None and status.seed >= 0:
+        claims.append((status_src, status.seed))
+    if plant_params and "seed" in plant_params:
+        claims.append((params_src, int(plant_params["seed"])))
+    seed = _agree(bag, "seed", None, claims)
+    duration = status.duration_s if status is not None and status.duration_s else None
+    if duration is None and plant_params and "duration" in plant_params:
+        duration = float(plant_params["duration"])
+    return RunInfo(controller, trajectory or UNKNOWN, -1 if seed is None else int(seed), duration, source,
+                   controller_params, plant_params)
+
+
+def planned_steps(bag: Path, status: RunStatus | None) -> int:
+    """Steps the run planned: from its status, else the recorder's parameter file (0: unknown)."""
+    if status is not None and status.planned_steps:
+        return status.planned_steps
+    recorder = _read_params(params_path(bag, "recorder"), "recorder")
+    try:
+        return int(recorder.get("expected_steps", 0)) if recorder else 0
+    except (TypeError, ValueError):
+        return 0
+
+
+def effective_status(bag: Path, result: RunResult, info: RunInfo | None = None) -> RunStatus:
+    """How the run in ``bag`` ended, its recorded status checked against what it holds.
+
+    Raises BagError for a bag polluted by cross-talk (more states than planned, or
+    repeated stamps)."""
+    status = read_status(bag)
+    planned = planned_steps(bag, status)
+    steps = result.steps
+    stamps = np.round(result.time * 1e9).astype(np.int64)
+    repeated = int(np.count_nonzero(np.diff(stamps) <= 0)) if steps > 1 else 0
+    if repeated or (planned and steps > planned):
+        raise BagError(
+            f"{bag}: polluted: {steps} {STATE_TOPIC} messages for {planned or 'an unknown number of'} planned "
+            f"steps, {repeated} repeated stamp(s) (another graph on the same ROS domain?); not scored"
+        )
+    last = float(result.time[-1]) if steps else math.nan
+    if status is None:
+        base = RunStatus(UNKNOWN_STATUS, last, planned, steps,
+                         detail="no run status in the bag (recorded before run statuses, or by another recorder)",
+                         controller=info.controller if info else "", trajectory=info.trajectory if info else "",
+                         seed=info.seed if info else -1, duration_s=info.duration_s if info else None)
+        if planned and steps == planned:
+            return base.with_(status=COMPLETE, detail="no run status in the bag; every planned step recorded")
+        return base
+    if not math.isfinite(status.time_s):
+        status = status.with_(time_s=last)
+    if status.complete and (steps != status.recorded_steps or (planned and steps != planned)):
+        return status.with_(status=FAILED, time_s=last, recorded_steps=steps, detail=(
+            f"marked complete, but the bag holds {steps} of {planned or status.recorded_steps} steps"))
+    if steps != status.recorded_steps:
+        status = status.with_(recorded_steps=steps)
+    return status
 
 
 def unknown_trajectory_note(bag: Path) -> str:
@@ -186,8 +285,9 @@ def listed_message_counts(bag: Path) -> dict[str, int]:
         return {}
 
 
-def load_run(bag: Path, min_samples: int = 2) -> tuple[RunResult, RunInfo]:
-    """The run in ``bag`` with its trajectory and seed filled in from :func:`run_info`."""
+def load_run(bag: Path, min_samples: int = 2, partial: bool = False) -> tuple[RunResult, RunInfo]:
+    """The run in ``bag`` with its trajectory and seed filled in from :func:`run_info`,
+    ``info.status`` its :func:`effective_status`. Only a complete run unless ``partial``."""
     bag = Path(bag)
     check_files(bag)
     listed = listed_message_counts(bag)
@@ -211,6 +311,10 @@ def load_run(bag: Path, min_samples: int = 2) -> tuple[RunResult, RunInfo]:
     if result.steps < min_samples:
         raise BagError(f"{bag}: {result.steps} {STATE_TOPIC} message(s) in the bag; at least {min_samples} needed")
     info = run_info(bag, result)
+    status = effective_status(bag, result, info)
+    if not partial and not status.complete:
+        raise BagError(f"{bag}: not a complete run: {status.summary()} (--partial takes it anyway)")
+    info = dataclasses.replace(info, status=status)
     result.trajectory = info.trajectory
     result.seed = info.seed
     if not result.controller:
@@ -219,7 +323,8 @@ def load_run(bag: Path, min_samples: int = 2) -> tuple[RunResult, RunInfo]:
 
 
 def duration_of(result: RunResult, info: RunInfo) -> float:
-    """The run's length [s]: from its parameters, else samples x dt."""
-    if info.duration_s is not None and math.isfinite(info.duration_s):
+    """The run's length [s]: the planned one for a complete run, else samples x dt (what was recorded)."""
+    complete = info.status is None or info.status.complete
+    if complete and info.duration_s is not None and math.isfinite(info.duration_s):
         return info.duration_s
     return round(result.steps * result.dt, 9)

@@ -1,4 +1,9 @@
-"""Writing small run bags for the offline-analysis tests, without ROS (rosbags Writer, MCAP)."""
+"""Writing small run bags for the offline-analysis tests, without ROS (rosbags Writer, MCAP).
+
+Each bag carries a run status like the recorder's (default ``complete``, every planned
+step recorded); ``status=None`` writes a bag as it was before run statuses, a name
+writes that status at the last step, a RunStatus writes it as given.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ import numpy as np
 from arm_controller.bagwrite import RunBagWriter
 from arm_controller.controllers.base import ControlOutput
 from arm_controller.engine import RunResult
+from arm_controller.runstatus import COMPLETE, RunStatus
 from arm_controller.trajectories import ReferenceSample
 
 NAMES = ("joint1", "joint2")
@@ -20,11 +26,29 @@ def _pair(a: np.ndarray, k: int) -> Pair:
     return float(a[k, 0]), float(a[k, 1])
 
 
-def write_result_bag(path: Path, result: RunResult) -> Path:
+StatusArg = RunStatus | str | None
+
+
+def make_status(status: StatusArg, n: int, dt: float, controller: str, trajectory: str = "", seed: int = -1,
+                planned: int | None = None) -> RunStatus | None:
+    """The RunStatus a test bag of ``n`` steps carries (see the module docstring)."""
+    if status is None or isinstance(status, RunStatus):
+        return status
+    planned = n if planned is None else planned
+    return RunStatus(status, round((n - 1) * dt, 9), planned, n, controller=controller, trajectory=trajectory,
+                     seed=seed, duration_s=round(planned * dt, 9))
+
+
+def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE,
+                     planned: int | None = None) -> Path:
     """A bag with the three lockstep topics of an in-process run, as the graph records them."""
     dt_ns = round(result.dt * 1e9)
     s = result.signals
     with RunBagWriter(path) as w:
+        run_status = make_status(status, result.steps, result.dt, result.controller, result.trajectory,
+                                 result.seed, planned)
+        if run_status is not None:
+            w.set_status(run_status)
         for k in range(result.steps):
             stamp = k * dt_ns
             q = _pair(s["position"], k)
@@ -46,12 +70,16 @@ def write_result_bag(path: Path, result: RunResult) -> Path:
 def write_synthetic_bag(
     path: Path, n: int, dt: float, *, reference: Callable[[float], ReferenceSample],
     position_error: Callable[[float], Pair], velocity: Pair, controller: str = "nftsmc",
+    status: StatusArg = COMPLETE, planned: int | None = None,
 ) -> Path:
     """ControllerState messages with q = qd + position_error(t) and a constant measured
     velocity; the reference velocity is recorded as it is given."""
     dt_ns = round(dt * 1e9)
     zero = (0.0, 0.0)
     with RunBagWriter(path) as w:
+        run_status = make_status(status, n, dt, controller, planned=planned)
+        if run_status is not None:
+            w.set_status(run_status)
         for k in range(n):
             stamp = k * dt_ns
             t = stamp * 1e-9

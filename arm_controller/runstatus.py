@@ -1,0 +1,111 @@
+"""How a recorded run ended, stored in the bag (no rclpy).
+
+The recorder (and :class:`arm_controller.bagwrite.RunBagWriter`) writes a
+:class:`RunStatus` into the rosbag2 bag's ``custom_data``, keys prefixed
+``arm_controller.``. rosbags writes ``custom_data`` into ``metadata.yaml`` and into the
+MCAP file's ``rosbag2`` metadata record (``serialized_metadata``), so rosbags alone
+(``Reader(bag).metadata["custom_data"]``) and mcap alone (``iter_metadata()``) read it.
+
+Statuses: ``complete`` (every planned step recorded), ``interrupted`` (closed before
+that: SIGINT/SIGTERM/SIGHUP, or a bag rebuilt by arm-bag-recover), ``diverged`` and
+``timed_out`` (the plant aborted the run, at ``time_s``), ``failed`` (e.g. a write
+error). ``unknown`` is never written: it is what a bag without a status reads as
+when its content does not prove it complete.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import yaml
+
+COMPLETE = "complete"
+INTERRUPTED = "interrupted"
+DIVERGED = "diverged"
+TIMED_OUT = "timed_out"
+FAILED = "failed"
+UNKNOWN = "unknown"
+STATUSES = (COMPLETE, INTERRUPTED, DIVERGED, TIMED_OUT, FAILED)
+PREFIX = "arm_controller."
+_FIELDS = ("status", "time_s", "planned_steps", "recorded_steps", "detail", "controller", "trajectory", "seed",
+           "duration_s")
+
+
+@dataclass(frozen=True)
+class RunStatus:
+    """A run's final status; ``time_s`` is the sim time of the last recorded step (or of the abort).
+
+    ``planned_steps`` 0 and ``seed`` -1 mean unknown, as do ``""`` and ``duration_s`` None."""
+
+    status: str
+    time_s: float
+    planned_steps: int
+    recorded_steps: int
+    detail: str = ""
+    controller: str = ""
+    trajectory: str = ""
+    seed: int = -1
+    duration_s: float | None = None
+
+    @property
+    def complete(self) -> bool:
+        return self.status == COMPLETE
+
+    def describe(self) -> str:
+        """``diverged at t = 0.0014 s`` (the text a table shows instead of a number)."""
+        return self.status.replace("_", " ") + f" at t = {self.time_s:.6g} s"
+
+    def summary(self) -> str:
+        """One clause for an error line: status, time, recorded / planned steps, detail."""
+        planned = f" of {self.planned_steps} planned" if self.planned_steps else ""
+        detail = f": {self.detail}" if self.detail else ""
+        return f"{self.describe()}, {self.recorded_steps}{planned} steps recorded{detail}"
+
+    def with_(self, **changes: object) -> RunStatus:
+        return replace(self, **changes)  # type: ignore[arg-type]
+
+
+def _text(value: object) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return " ".join(str(value).split())  # one line
+
+
+def to_custom_data(status: RunStatus) -> dict[str, str]:
+    """``custom_data`` entries (str -> str) for ``status``."""
+    if status.status not in STATUSES:
+        raise ValueError(f"run status {status.status!r}; expected one of {', '.join(STATUSES)}")
+    return {PREFIX + name: _text(getattr(status, name)) for name in _FIELDS}
+
+
+def from_custom_data(data: dict[str, str] | None) -> RunStatus | None:
+    """The status in ``custom_data`` (None when it holds none, or a malformed one)."""
+    if not data or PREFIX + "status" not in data:
+        return None
+    get = {name: str(data.get(PREFIX + name, "")) for name in _FIELDS}
+    try:
+        time_s = float(get["time_s"]) if get["time_s"] else math.nan
+        duration = float(get["duration_s"]) if get["duration_s"] else None
+        return RunStatus(
+            status=get["status"], time_s=time_s, planned_steps=int(get["planned_steps"] or 0),
+            recorded_steps=int(get["recorded_steps"] or 0), detail=get["detail"], controller=get["controller"],
+            trajectory=get["trajectory"], seed=int(get["seed"] or -1), duration_s=duration,
+        )
+    except ValueError:
+        return None
+
+
+def read_status(bag: Path) -> RunStatus | None:
+    """The status recorded in ``bag`` (a bag directory), None for a bag written without one
+    (before run statuses existed, or not closed: no ``metadata.yaml``)."""
+    meta = Path(bag) / "metadata.yaml"
+    try:
+        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        return None
+    custom = info.get("custom_data") if isinstance(info, dict) else None
+    return from_custom_data(custom if isinstance(custom, dict) else None)

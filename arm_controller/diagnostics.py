@@ -6,6 +6,10 @@ a command is refused, the run aborts) and, in realtime mode, every
 its bag is exactly what it was. One status per array, named ``plant``, hardware id
 ``arm_sim``; its key/values carry the counters (see :func:`plant_status`). The recorder
 keeps /diagnostics in the bag (not a lockstep topic: it changes no lockstep count).
+
+When the plant aborts a run, its ERROR status also carries ``run_status``
+(``diverged``, ``timed_out`` or ``failed``) and ``sim_time_s`` (:func:`abort_values`); the recorder
+reads them back (:func:`aborted`) to close the bag with that run status.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
+from arm_controller.runstatus import DIVERGED, FAILED, TIMED_OUT
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
@@ -30,6 +35,32 @@ def plant_status(level: int, message: str, values: Mapping[str, Any]) -> Diagnos
         return f"{v:g}" if isinstance(v, float) else str(v)
 
     return (level, NAME, message, HARDWARE_ID, tuple((k, text(v)) for k, v in values.items()))
+
+
+RUN_STATUS = "run_status"
+SIM_TIME = "sim_time_s"
+
+
+ABORT_STATUSES = (DIVERGED, TIMED_OUT, FAILED)
+
+
+def abort_values(values: Mapping[str, Any], status: str, sim_time_s: float) -> dict[str, Any]:
+    """``values`` plus the run status of an aborted run (one of :data:`ABORT_STATUSES`) and
+    the sim time it stopped at."""
+    return {**values, RUN_STATUS: status, SIM_TIME: repr(float(sim_time_s))}
+
+
+def aborted(data: bytes) -> tuple[str, float, str] | None:
+    """(run status, sim time, message) when the DiagnosticArray ``data`` says the run aborted."""
+    for _level, _name, message, _hw, values in decode_diagnostic_array(data)["status"]:
+        found = dict(values)
+        if found.get(RUN_STATUS) in ABORT_STATUSES:
+            try:
+                t = float(found.get(SIM_TIME, "nan"))
+            except ValueError:
+                t = float("nan")
+            return found[RUN_STATUS], t, message
+    return None
 
 
 def encode(stamp_ns: int, *statuses: DiagnosticStatusTuple) -> bytes:

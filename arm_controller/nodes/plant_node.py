@@ -312,8 +312,14 @@ class PlantNode(Node):
         ))
 
     def _abort(self, code: int, message: str) -> None:
+        """End the run; the ERROR on /diagnostics carries the run status and the sim time (for the bag)."""
         self.get_logger().error(f"run aborted: {message}")
-        self._publish_diagnostics(diagnostics.ERROR, f"run aborted: {message}")
+        statuses = {EXIT_DIVERGED: diagnostics.DIVERGED, EXIT_TIMEOUT: diagnostics.TIMED_OUT}
+        status = statuses.get(code, diagnostics.FAILED)
+        values = diagnostics.abort_values(self._status_values(), status, self.plant.time)
+        self.diag_pub.publish(diagnostics.encode(
+            self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values)
+        ))
         self._finish(code)
 
     # -- lockstep -------------------------------------------------------------------------

@@ -24,13 +24,27 @@ Lock ports
     for domain 101, is about 32 900) and above the default Linux ephemeral
     range (32768..60999), so outgoing connections do not occupy them by chance.
     An id whose port is used by anything else is treated as taken.
+
+Inherited leases
+    A graph's nodes inherit the lock socket (:attr:`DomainLease.lock_fd`, passed with
+    ``pass_fds``), so the port stays bound, and the id leased, for as long as any node
+    of the graph lives, even one that outlived its parent.
+
+Foreign participants
+    An id on which any DDS participant is present is never leased. Fast DDS binds UDP
+    ports ``7400 + 250 * d .. 7400 + 250 * d + 249`` for domain ``d`` (port base 7400,
+    domain gain 250, participant gain 2); :func:`dds_sockets` finds them in
+    ``/proc/net/udp`` and ``/proc/net/udp6`` and, when the owner is readable in
+    ``/proc/<pid>/fd``, names the process that holds each one.
 """
 
 from __future__ import annotations
 
 import os
 import socket
-from collections.abc import Iterator, Mapping
+from collections.abc import Collection, Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
 from types import TracebackType
 from typing import Self
 
@@ -39,9 +53,13 @@ __all__ = [
     "DEFAULT_PORT_BASE",
     "LOCALHOST_ENV",
     "REMOVED_ENV",
+    "DdsSocket",
     "DomainLease",
     "NoFreeDomainError",
     "apply_to_current_process",
+    "dds_port_range",
+    "dds_sockets",
+    "describe_participants",
     "isolated_env",
     "restore_env",
 ]
@@ -64,10 +82,113 @@ DEFAULT_PORT_BASE = 61000
 
 _MAX_DOMAIN_ID = 232  # largest id the ROS 2 / DDS port mapping allows
 _LOCK_HOST = "127.0.0.1"
+# Fast DDS / RTPS well-known ports: PB + DG * domain + offset, offsets below DG.
+_DDS_PORT_BASE = 7400
+_DDS_DOMAIN_GAIN = 250
+_PROC_NET_UDP = ("/proc/net/udp", "/proc/net/udp6")
 
 
 class NoFreeDomainError(RuntimeError):
-    """Raised when every domain id of the range is held by another lease."""
+    """Raised when every domain id of the range is held by another lease or in use by DDS."""
+
+
+@dataclass(frozen=True)
+class DdsSocket:
+    """A UDP socket bound in a domain's DDS port range; ``pid`` is None when its owner is unknown."""
+
+    port: int
+    pid: int | None = None
+    command: str = ""
+
+    def describe(self) -> str:
+        if self.pid is None:
+            return f"port {self.port} (owner not visible)"
+        return f"pid {self.pid} ({self.command or '?'}, port {self.port})"
+
+
+def dds_port_range(domain_id: int) -> range:
+    """The UDP ports Fast DDS binds for ``domain_id``."""
+    first = _DDS_PORT_BASE + _DDS_DOMAIN_GAIN * domain_id
+    return range(first, first + _DDS_DOMAIN_GAIN)
+
+
+def _bound_udp() -> dict[int, set[str]]:
+    """Local UDP port -> socket inodes, from /proc/net/udp and udp6 (this network namespace)."""
+    ports: dict[int, set[str]] = {}
+    for table in _PROC_NET_UDP:
+        try:
+            lines = Path(table).read_text().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            fields = line.split()
+            if len(fields) < 10:
+                continue
+            port = int(fields[1].rsplit(":", 1)[1], 16)
+            ports.setdefault(port, set()).add(fields[9])
+    return ports
+
+
+def _socket_owners(inodes: Collection[str]) -> dict[str, int]:
+    """Socket inode -> PID, for the processes whose /proc/<pid>/fd this user may read."""
+    owners: dict[str, int] = {}
+    if not inodes:
+        return owners
+    wanted = {f"socket:[{inode}]" for inode in inodes}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            fds = list((entry / "fd").iterdir())
+        except OSError:
+            continue
+        for fd in fds:
+            try:
+                target = str(fd.readlink())
+            except OSError:
+                continue
+            if target in wanted:
+                owners[target[8:-1]] = int(entry.name)
+    return owners
+
+
+def _command(pid: int) -> str:
+    try:
+        parts = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+    except OSError:
+        return ""
+    return " ".join(p.decode(errors="replace") for p in parts if p)[:120]
+
+
+def dds_sockets(domain_id: int, exclude_pids: Collection[int] = (), owners: bool = True) -> list[DdsSocket]:
+    """UDP sockets bound in ``domain_id``'s DDS port range, except those of ``exclude_pids``.
+
+    With ``owners`` the holding process of each socket is looked up (a scan of /proc,
+    a few ms); a socket of ``exclude_pids`` (the graph's own nodes) is left out.
+    """
+    span = dds_port_range(domain_id)
+    found = {port: inodes for port, inodes in _bound_udp().items() if port in span}
+    if not owners:
+        return [DdsSocket(port) for port in sorted(found)]
+    by_inode = _socket_owners({inode for inodes in found.values() for inode in inodes})
+    excluded = set(exclude_pids)
+    result: list[DdsSocket] = []
+    for port in sorted(found):
+        for inode in sorted(found[port]):
+            pid = by_inode.get(inode)
+            if pid is not None and pid in excluded:
+                continue
+            result.append(DdsSocket(port, pid, _command(pid) if pid is not None else ""))
+    return result
+
+
+def describe_participants(domain_id: int, sockets: Collection[DdsSocket]) -> str:
+    """One phrase naming the foreign DDS participants found on ``domain_id``."""
+    pids = sorted({s.pid for s in sockets if s.pid is not None})
+    named = [next(s for s in sockets if s.pid == pid).describe() for pid in pids]
+    unknown = [str(s.port) for s in sockets if s.pid is None]
+    parts = named + ([f"port(s) {', '.join(unknown)} of a process not visible to this user"] if unknown else [])
+    return f"foreign DDS participant(s) on ROS_DOMAIN_ID {domain_id}: {'; '.join(parts)}"
 
 
 def isolated_env(domain_id: int, base_env: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -115,6 +236,7 @@ class DomainLease:
         self._port_base = port_base
         self._sock: socket.socket | None = None
         self._domain_id: int | None = None
+        self.skipped_in_use: list[int] = []  # ids passed over because DDS ports were bound
 
     def _candidates(self) -> Iterator[int]:
         low, high = self._range
@@ -130,7 +252,7 @@ class DomainLease:
             return None
         sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         # No SO_REUSEADDR: a second bind of the same port must fail. Python
-        # sockets are not inherited by child processes (close-on-exec).
+        # sockets are close-on-exec: only processes given lock_fd in pass_fds keep it.
         try:
             sock.bind((_LOCK_HOST, port))
             sock.listen(1)
@@ -140,20 +262,33 @@ class DomainLease:
         return sock
 
     def acquire(self) -> int:
-        """Lock the first free domain id and return it (idempotent)."""
+        """Lock the first free domain id without DDS traffic and return it (idempotent).
+
+        An id is free when its lock port can be bound and no UDP socket is bound in its
+        DDS port range (a participant of another graph, an orphan, a user's node). The
+        check comes after the lock, so a concurrent lease cannot slip in between.
+        """
         if self._domain_id is not None:
             return self._domain_id
+        self.skipped_in_use = []
         for domain_id in self._candidates():
             sock = self._try_lock(domain_id)
-            if sock is not None:
-                self._sock = sock
-                self._domain_id = domain_id
-                return domain_id
+            if sock is None:
+                continue
+            if dds_sockets(domain_id, owners=False):
+                sock.close()
+                self.skipped_in_use.append(domain_id)
+                continue
+            self._sock = sock
+            self._domain_id = domain_id
+            return domain_id
         low, high = self._range
+        in_use = f"; DDS participants present on {_id_list(self.skipped_in_use)}" if self.skipped_in_use else ""
         raise NoFreeDomainError(
             f"no free ROS_DOMAIN_ID in {low}..{high}"
             + (f" (preferred {self._preferred})" if self._preferred is not None else "")
-            + f": all lock ports {_LOCK_HOST}:{self._port_base + low}..{self._port_base + high} are in use"
+            + f": every id is leased (lock ports {_LOCK_HOST}:{self._port_base + low}..{self._port_base + high})"
+            + f" or in use{in_use}"
         )
 
     def release(self) -> None:
@@ -180,6 +315,14 @@ class DomainLease:
         """TCP port on 127.0.0.1 that holds the lock."""
         return self._port_base + self.domain_id
 
+    @property
+    def lock_fd(self) -> int:
+        """File descriptor of the lock socket: pass it to the graph's processes (``pass_fds``)
+        so the id stays leased until the last of them exits."""
+        if self._sock is None:
+            raise RuntimeError("DomainLease holds no domain id")
+        return self._sock.fileno()
+
     def env(self, base_env: Mapping[str, str] | None = None) -> dict[str, str]:
         """Copy of ``base_env`` (default ``os.environ``) isolated on the held id."""
         return isolated_env(self.domain_id, base_env)
@@ -204,6 +347,10 @@ class DomainLease:
     def __repr__(self) -> str:
         held = f"domain_id={self._domain_id}" if self._domain_id is not None else "not held"
         return f"DomainLease({held}, range={self._range[0]}..{self._range[1]})"
+
+
+def _id_list(ids: list[int]) -> str:
+    return ", ".join(str(i) for i in ids[:8]) + (f" and {len(ids) - 8} more" if len(ids) > 8 else "")
 
 
 def apply_to_current_process(lease: DomainLease | int) -> dict[str, str | None]:

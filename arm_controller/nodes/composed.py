@@ -13,25 +13,30 @@ those of the multi-process graph). The process ends when the plant has run
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 
-from arm_sim import params
-from arm_sim.params import ConfigError
-
+from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
 from arm_controller.nodes.recorder_node import RecorderNode
-from arm_controller.nodes.runtime import EXIT_BAD_INPUT, SPIN_SLICE, spin_for
+from arm_controller.nodes.runtime import (
+    SPIN_SLICE,
+    StopFlag,
+    close_nodes,
+    init_rclpy,
+    spin_for,
+)
+from arm_sim import params
+from arm_sim.params import ConfigError
 
 
 def overrides(path: Path, node: str) -> list[Parameter[Any]]:
@@ -46,14 +51,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--recorder-params", type=Path, required=True)
     args = parser.parse_args(argv)
 
-    rclpy.init(args=[], signal_handler_options=SignalHandlerOptions.NO)
-    stop = {"signal": 0}
+    stop = StopFlag()
+    with stop.installed():
+        if not init_rclpy([]):
+            return EXIT_BAD_INPUT
+        return _run(args, stop)
 
-    def on_signal(signum: int, _frame: object) -> None:
-        stop["signal"] = signum
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, on_signal)
+def _run(args: argparse.Namespace, stop: StopFlag) -> int:
+    """Build the three nodes, spin them until the run ends, a signal comes or the parent dies."""
     nodes: list[Any] = []
     code = 0
     try:
@@ -69,18 +75,21 @@ def main(argv: Sequence[str] | None = None) -> int:
         for node in nodes:
             executor.add_node(node)
         # After the plant's last step the recorder may still be draining the bag's tail.
-        while rclpy.ok() and not stop["signal"] and not (plant.done and recorder.done):
+        while rclpy.ok() and not stop.requested and not (plant.done and recorder.done):
             spin_for(executor, SPIN_SLICE)
             if plant.done and plant.exit_code != 0:
                 break
         code = plant.exit_code
-    except ConfigError as exc:
+    except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
         print(f"composed: {exc}", file=sys.stderr)
         code = EXIT_BAD_INPUT
+    except OSError as exc:  # a parameter file that cannot be read, a bag that cannot be created
+        print(f"composed: {describe_os_error(exc)}", file=sys.stderr)
+        code = EXIT_BAD_INPUT
     finally:
-        for node in reversed(nodes):
-            node.close()
-            node.destroy_node()
+        if stop.signum and nodes:
+            nodes[-1].get_logger().info(f"stopping: {stop.reason}")
+        close_nodes(list(reversed(nodes)), stop)
         if rclpy.ok():
             rclpy.shutdown()
     return code

@@ -57,6 +57,9 @@ from arm_sim.realtime import SAFE_ACTIONS, FreeRunningPlant, SensorModel
 
 EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
+EXIT_FOREIGN = 5  # another node shares the domain of an exclusive graph (graph_nodes)
+INTERRUPTED_ACK_WAIT = 0.3  # wall s: on a signal, how long close() waits for readers' acks in all
+GRAPH_CHECK_PERIOD = 1.0  # wall s: how often a running plant looks for foreign nodes
 
 # Lockstep traffic: reliable, and deep enough that a slower recorder never loses a sample.
 LOCKSTEP_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -101,6 +104,12 @@ class PlantNodeConfig:
                        "keep it below the history depth (1000)", minimum=0, maximum=999),
     )
     progress_period: float = field(default=1.0, metadata=param("Log progress every [sim s] (0: never)", minimum=0.0))
+    graph_nodes: str = field(
+        default="",
+        metadata=param("Comma list of the node names of an exclusive graph: any other node on the domain, or a "
+                       "second publisher of commands, aborts the run (exit 5) naming it and the domain "
+                       "('': no check)"),
+    )
     # -- safety (both modes) --
     effort_limit: tuple[float, float] = field(
         default=(0.0, 0.0),
@@ -204,6 +213,8 @@ class PlantNode(Node):
         self._last_progress = time.monotonic()
         self._last_send = 0.0
         self._created = time.monotonic()
+        self._next_graph_check = 0.0
+        self.interrupted = False  # set by the spin loop before close() after a signal
         self._progress_every = (
             max(1, round(cfg.progress_period / self.config.dt)) if cfg.progress_period else 0
         )
@@ -521,6 +532,8 @@ class PlantNode(Node):
         if not self.started:
             self._try_start(now)
             return
+        if self._check_graph(now):
+            return
         if self.realtime:
             return  # the tick runs the realtime watchdog
         if self.plant.step_index == 0 and now - self._last_send > self.node_config.resend_period:
@@ -544,6 +557,36 @@ class PlantNode(Node):
                 self.get_logger().warning(
                     f"still waiting for the command of step {k} ({waited:.1f} s)", throttle_duration_sec=5.0
                 )
+
+    def _foreign(self) -> str:
+        """What of the domain is not this exclusive graph ('' when all is ours or unchecked)."""
+        own = {n.strip() for n in self.node_config.graph_nodes.split(",") if n.strip()}
+        if not own:
+            return ""
+        names = sorted(
+            f"{ns.rstrip('/')}/{name}" for name, ns in self.get_node_names_and_namespaces() if name not in own
+        )
+        commanders = self.command_sub.get_publisher_count()
+        found = []
+        if names:
+            found.append(f"foreign node(s) {', '.join(names)}")
+        if not self.realtime and commanders > 1:
+            found.append(f"{commanders} publishers on robot_joint_commands (expected 1)")
+        if not found:
+            return ""
+        return (f"{' and '.join(found)} on ROS_DOMAIN_ID {self.context.get_domain_id()}: another graph or a "
+                f"user's node shares this run's domain")
+
+    def _check_graph(self, now: float) -> bool:
+        """Abort an exclusive graph that a foreign participant joined; True when it did."""
+        if now < self._next_graph_check:
+            return False
+        self._next_graph_check = now + GRAPH_CHECK_PERIOD
+        foreign = self._foreign()
+        if foreign:
+            self._abort(EXIT_FOREIGN, foreign)
+            return True
+        return False
 
     def _try_start(self, now: float) -> None:
         cfg = self.node_config
@@ -572,6 +615,9 @@ class PlantNode(Node):
             self._matched_at = now
             return
         if now - self._matched_at >= 0.3:  # let both sides finish matching
+            self._next_graph_check = 0.0
+            if self._check_graph(now):
+                return
             self.started = True
             self._last_progress = now
             self.get_logger().info("graph matched: starting the run")
@@ -587,9 +633,13 @@ class PlantNode(Node):
         if not self.done:
             self.get_logger().info(f"stopped at step {self.plant.step_index}/{self.steps}")
         # Reliable readers (the recorder) may still be behind: the samples still in the
-        # writers' history are lost if the process ends before they are acknowledged.
+        # writers' history are lost if the process ends before they are acknowledged. On a
+        # signal the whole graph is stopping: wait briefly, the node must exit within 1 s.
+        budget = INTERRUPTED_ACK_WAIT if self.interrupted else 3 * self.node_config.command_timeout
+        deadline = time.monotonic() + budget
         for pub in (self.state_pub, self.clock_pub, self.diag_pub):
-            if not pub.wait_for_all_acked(Duration(seconds=self.node_config.command_timeout)):
+            wait = min(self.node_config.command_timeout, max(0.0, deadline - time.monotonic()))
+            if not pub.wait_for_all_acked(Duration(seconds=wait)):
                 self.get_logger().warning(f"{pub.topic_name}: not every sample was acknowledged by its readers")
 
 

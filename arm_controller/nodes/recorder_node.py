@@ -21,6 +21,23 @@ Killed (SIGKILL, power loss of the process), the recorder leaves an MCAP file wi
 summary and no metadata.yaml: every chunk written so far (rosbags closes one per MiB of
 messages) is intact. ``python -m arm_controller.bagrecover BAG`` rewrites those messages
 into a complete bag (docs/hardware.md, "Recovering a bag").
+
+On close the bag gets its run status (:mod:`arm_controller.runstatus`, in custom_data):
+``complete`` once it holds ``expected_steps`` on every lockstep topic (or, with
+``expected_steps`` 0, an open-ended recording, whenever it is closed); ``diverged`` /
+``timed_out`` / ``failed`` when the plant's last /diagnostics said it aborted the run
+(with the sim time); ``interrupted`` when closed earlier (SIGINT, SIGTERM, SIGHUP);
+``failed`` on a write error, or when the lockstep topics carry more messages than
+planned or stamps out of order (cross-talk: another graph on the domain). What the run
+was comes from the parameters ``controller_type``, ``trajectory``, ``seed``,
+``duration`` (the graph passes them; unknown when left at their defaults).
+
+Every chunk carries its CRC (:class:`arm_controller.bagwrite.CrcWriter`). An ``output``
+that cannot be created (exists, parent missing, not writable) ends the node at start-up
+with one line, exit status 2. A write error during the run (a full disk) is one log
+line naming the disk; recording stops, the bag is closed as ``failed`` if the disk lets
+the summary through (else left as a killed recorder leaves it, for arm-bag-recover),
+and the node exits with status 6 (:data:`EXIT_WRITE_FAILED`).
 """
 
 from __future__ import annotations
@@ -35,14 +52,17 @@ from typing import Any
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from std_msgs.msg import UInt64
 
-from arm_controller.bagwrite import run_typestore
+from arm_controller import diagnostics, runstatus
+from arm_controller.bagwrite import CrcWriter, run_typestore
+from arm_controller.cdr import CdrError
+from arm_controller.cli import describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant_node import LOCKSTEP_QOS
 from arm_controller.nodes.runtime import run_node
-from arm_sim.params import param
+from arm_sim.params import ConfigError, param
 
 # topic -> message type of a run.
 RUN_TOPICS = {
@@ -55,12 +75,13 @@ RUN_TOPICS = {
 LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
 EVENT_TOPICS = ("/diagnostics",)  # recorded as they come: no stamp de-duplication, no completion count
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
+EXIT_WRITE_FAILED = 6  # a write error (full disk) ended the recording
 
 
 def stamp_of(cdr: bytes) -> int:
     """Header stamp (ns) of a CDR message whose first field is a Header or a Time."""
     sec, nsec = _STAMP.unpack_from(cdr, 4)
-    return sec * 1_000_000_000 + nsec
+    return int(sec) * 1_000_000_000 + int(nsec)
 
 
 def _to_bag_qos(profile: object) -> Qos:
@@ -100,6 +121,27 @@ class RecorderConfig:
     topics: tuple[str, ...] = field(
         default=tuple(RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(RUN_TOPICS) + ")")
     )
+    # What the run is, written into the bag's run status ("" / -1 / 0: unknown).
+    controller_type: str = field(default="", metadata=param("The run's controller type (for the run status)"))
+    trajectory: str = field(default="", metadata=param("The run's trajectory (for the run status)"))
+    seed: int = field(default=-1, metadata=param("The run's noise seed (for the run status; -1: unknown)",
+                                                 minimum=-1))
+    duration: float = field(default=0.0, metadata=param("The run's planned duration [s] (0: unknown)", minimum=0.0))
+
+
+def open_bag(output: str) -> CrcWriter:
+    """The bag writer for ``output``; ConfigError (one line, exit 2) when it cannot be created."""
+    path = Path(output)
+    if path.exists() or path.is_symlink():
+        raise ConfigError("output", f"{path} exists already; the recorder only creates new bags")
+    if not path.parent.is_dir():
+        raise ConfigError("output", f"{path.parent}: no such directory (the recorder creates only the bag)")
+    writer = CrcWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    try:
+        writer.open()
+    except OSError as exc:
+        raise ConfigError("output", f"cannot create the bag: {describe_os_error(exc)}") from None
+    return writer
 
 
 class RecorderNode(Node):
@@ -115,13 +157,15 @@ class RecorderNode(Node):
         self.done = False
         self.exit_code = 0
         self.typestore = run_typestore()
-        self.writer: Writer | None = Writer(Path(self.config.output), version=9, storage_plugin=StoragePlugin.MCAP)
-        self.writer.open()
+        self.writer: CrcWriter | None = open_bag(self.config.output)
         self.connections: dict[str, object] = {}
         self.counts = dict.fromkeys(self.config.topics, 0)
         self.last_stamp: dict[str, int] = {}
         self.skipped = 0
         self.unstamped = 0
+        self.disordered = 0  # lockstep messages with a stamp older than their topic's last one
+        self.aborted: tuple[str, float, str] | None = None  # the plant's abort (status, sim time, message)
+        self.write_error: str | None = None
         self._progress = UInt64()
         self._next_progress = self.config.progress_every
         self.progress_pub = self.create_publisher(
@@ -165,22 +209,41 @@ class RecorderNode(Node):
             self.connections[topic] = conn
         return conn
 
+    def _write(self, topic: str, stamp: int, data: bytes) -> bool:
+        """Write one message; on an OSError stop recording (False)."""
+        assert self.writer is not None
+        try:
+            self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
+        except OSError as exc:
+            self.write_error = describe_os_error(exc)
+            self.get_logger().error(f"recording stopped: write error: {self.write_error}")
+            self.exit_code = EXIT_WRITE_FAILED
+            self.done = True
+            return False
+        return True
+
     def _on_message(self, topic: str, data: bytes) -> None:
-        if self.writer is None:
+        if self.writer is None or self.write_error is not None:
             return
         stamp = stamp_of(data) if len(data) >= 12 else -1
         if stamp < 0:
             # Not a stamped message of the type (bad input from some publisher): kept as
             # evidence at its topic's last log time, but counted for nothing.
             self.unstamped += 1
-            self.writer.write(self._connection(topic), self.last_stamp.get(topic, 0), data)  # type: ignore[arg-type]
+            self._write(topic, self.last_stamp.get(topic, 0), data)
             return
-        if topic not in EVENT_TOPICS:
-            if self.last_stamp.get(topic) == stamp:
+        if topic in EVENT_TOPICS:
+            self._note_abort(data)
+        else:
+            last = self.last_stamp.get(topic)
+            if last == stamp:
                 self.skipped += 1
                 return
-            self.last_stamp[topic] = stamp
-        self.writer.write(self._connection(topic), stamp, data)  # type: ignore[arg-type]
+            if last is not None and stamp < last:
+                self.disordered += 1
+            self.last_stamp[topic] = max(stamp, last if last is not None else stamp)
+        if not self._write(topic, stamp, data):
+            return
         count = self.counts[topic] = self.counts[topic] + 1
         if count < self._next_progress and count < self.config.expected_steps and topic in LOCKSTEP_TOPICS:
             return  # the common case: nothing to announce or check yet
@@ -195,12 +258,56 @@ class RecorderNode(Node):
             self.get_logger().info(f"recorded {n} steps: closing {self.config.output}")
             self.done = True
 
+    def _note_abort(self, data: bytes) -> None:
+        try:
+            found = diagnostics.aborted(data)
+        except (CdrError, ValueError, IndexError, struct.error):
+            return
+        if found is not None:
+            self.aborted = found
+
+    def run_status(self) -> runstatus.RunStatus:
+        """The status the bag is closed with (see the module docstring)."""
+        cfg = self.config
+        lockstep = [t for t in LOCKSTEP_TOPICS if t in self.counts]
+        recorded = self.counts.get("/controller_state", min((self.counts[t] for t in lockstep), default=0))
+        last = max((self.last_stamp.get(t, 0) for t in lockstep), default=0) * 1e-9
+        over = [t for t in lockstep if cfg.expected_steps and self.counts[t] > cfg.expected_steps]
+        status, time_s, detail = runstatus.COMPLETE, last, ""
+        if self.write_error is not None:
+            status, detail = runstatus.FAILED, f"write error: {self.write_error}"
+        elif self.disordered or over:
+            status = runstatus.FAILED
+            detail = (f"cross-talk: {self.disordered} message(s) out of stamp order"
+                      + "".join(f", {self.counts[t]} on {t} for {cfg.expected_steps} steps" for t in over)
+                      + " (another graph on the ROS domain?)")
+        elif self.aborted is not None:
+            status, time_s, detail = self.aborted
+        elif cfg.expected_steps and not self.done:
+            status = runstatus.INTERRUPTED
+            detail = "closed by a signal before every step was recorded"
+        return runstatus.RunStatus(
+            status=status, time_s=time_s, planned_steps=cfg.expected_steps, recorded_steps=recorded, detail=detail,
+            controller=cfg.controller_type, trajectory=cfg.trajectory, seed=cfg.seed,
+            duration_s=cfg.duration or None,
+        )
+
     def close(self) -> None:
         if self.writer is not None:
-            self.writer.close()
-            self.writer = None
+            writer, self.writer = self.writer, None
+            status = self.run_status()
+            writer.set_status(status)
+            try:
+                writer.close()
+            except OSError as exc:
+                writer.abort()
+                self.exit_code = self.exit_code or EXIT_WRITE_FAILED
+                self.get_logger().error(
+                    f"bag not closed: {describe_os_error(exc)}; what was written is recoverable with "
+                    f"arm-bag-recover {self.config.output}")
+                return
             counts = ", ".join(f"{t} {c}" for t, c in self.counts.items())
-            self.get_logger().info(f"bag closed: {counts}; {self.skipped} re-sent message(s) skipped"
+            self.get_logger().info(f"bag closed ({status.status}): {counts}; {self.skipped} re-sent message(s) skipped"
                                    + (f", {self.unstamped} unstamped message(s) kept" if self.unstamped else ""))
 
 

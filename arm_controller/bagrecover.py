@@ -13,24 +13,46 @@ times, topics, types, offered QoS) into a new, complete rosbag2 bag.
 
 ``RECOVERED_BAG`` defaults to ``BROKEN_BAG-recovered``. Prints one line: the messages
 recovered per topic and why reading stopped. Exit status 0 when something was recovered,
-1 when nothing could be, 2 on bad arguments. The broken bag is left untouched.
+1 when nothing could be, 2 on bad arguments or an output that cannot be written (one
+line). The broken bag is left untouched.
+
+The new bag is written under a temporary directory beside the target
+(``.<name>.recovering-<pid>/<name>``) and renamed into place at the end, so a failure
+(unwritable place, full disk, a signal) leaves nothing behind and a retry works. It
+carries chunk CRCs and a run status (:mod:`arm_controller.runstatus`): the source's own
+status when it had one and every message it counted was recovered, else
+``interrupted`` with the detail "recovered by arm-bag-recover", the recorded steps
+(its /controller_state messages) and the planned ones (from the run's
+``params/<name>-recorder.yaml``, when it is beside the bag).
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+import shutil
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
+
+from arm_controller import runstatus
+from arm_controller.bagwrite import CrcWriter
+
+PROG = "arm-bag-recover"
+STATE_TOPIC = "/controller_state"
 
 
 class RecoveryError(RuntimeError):
     """Nothing could be recovered (one line naming the file)."""
+
+
+class OutputError(RecoveryError):
+    """The recovered bag cannot be written where asked (one line; exit status 2)."""
 
 
 @dataclass
@@ -39,6 +61,9 @@ class Recovery:
     output: Path
     counts: dict[str, int] = field(default_factory=dict)
     stopped: str = "end of file"
+    controller: str = ""
+    last_state_ns: int = 0
+    status: runstatus.RunStatus | None = None
 
     @property
     def messages(self) -> int:
@@ -67,24 +92,45 @@ def _typestore() -> object:
 
 def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
     """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``."""
-    from mcap.exceptions import McapError
-    from mcap.records import Channel, Message, Schema
-    from mcap.stream_reader import StreamReader
-
     source = Path(source)
     if not source.exists():
         raise RecoveryError(f"{source}: no such bag")
     mcap = _mcap_file(source)
     bag_dir = source if source.is_dir() else source.parent
     output = Path(output) if output is not None else bag_dir.with_name(bag_dir.name + "-recovered")
-    if output.exists():
-        raise RecoveryError(f"{output}: exists already")
+    if output.exists() or output.is_symlink():
+        raise OutputError(f"{output}: exists already")
+    if not output.parent.is_dir():
+        raise OutputError(f"{output.parent}: no such directory")
+    staging = output.parent / f".{output.name}.recovering-{os.getpid()}"
+    try:
+        staging.mkdir()
+    except OSError as exc:
+        from arm_controller.cli import describe_os_error
+
+        raise OutputError(f"cannot write {output}: {describe_os_error(exc)}") from None
+    try:
+        result = _recover_into(source, bag_dir, mcap, staging / output.name)
+        (staging / output.name).rename(output)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    staging.rmdir()
+    result.output = output
+    return result
+
+
+def _recover_into(source: Path, bag_dir: Path, mcap: Path, output: Path) -> Recovery:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
     result = Recovery(source, output)
     store = _typestore()
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     pending: list[Message] = []  # the messages of the chunk being read (kept only when it is complete)
-    writer = Writer(output, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = CrcWriter(output, version=9, storage_plugin=StoragePlugin.MCAP)
     connections: dict[int, object] = {}
     writer.open()
     try:
@@ -103,17 +149,37 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
             except (McapError, EOFError, ValueError, OSError) as exc:
                 result.stopped = f"{type(exc).__name__} ({exc or 'a record runs past the end of the file'})"
         _write(writer, store, schemas, channels, connections, pending, result)
-    finally:
-        writer.close()
+        if result.messages:
+            result.status = recovered_status(bag_dir, result)
+            writer.set_status(result.status)
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
     if not result.messages:
-        import shutil
-
-        shutil.rmtree(output, ignore_errors=True)
         raise RecoveryError(f"{source}: no complete chunk to recover ({result.stopped})")
     return result
 
 
-def _write(writer: Writer, store: object, schemas: dict[int, Any], channels: dict[int, Any],
+def recovered_status(bag_dir: Path, result: Recovery) -> runstatus.RunStatus:
+    """The recovered bag's run status (see the module docstring)."""
+    from arm_controller.runinfo import planned_steps
+
+    recorded = result.counts.get(STATE_TOPIC, 0)
+    original = runstatus.read_status(bag_dir)
+    if original is not None and original.recorded_steps == recorded:
+        return original
+    planned = planned_steps(bag_dir, original)
+    return runstatus.RunStatus(
+        runstatus.INTERRUPTED, result.last_state_ns * 1e-9, planned, recorded,
+        detail=f"recovered by arm-bag-recover from {result.source} (reading stopped at: {result.stopped})",
+        controller=result.controller or (original.controller if original else ""),
+        trajectory=original.trajectory if original else "", seed=original.seed if original else -1,
+        duration_s=original.duration_s if original else None,
+    )
+
+
+def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: dict[int, Any],
            connections: dict[int, object], messages: list[Any], result: Recovery) -> None:
     """Messages decoded from chunks the reader finished (a chunk is yielded only when whole)."""
     for msg in messages:
@@ -131,18 +197,40 @@ def _write(writer: Writer, store: object, schemas: dict[int, Any], channels: dic
         writer.write(conn, msg.log_time, msg.data)  # type: ignore[arg-type]
         topic = channels[msg.channel_id].topic
         result.counts[topic] = result.counts.get(topic, 0) + 1
+        if topic == STATE_TOPIC:
+            result.last_state_ns = max(result.last_state_ns, msg.log_time)
+            if not result.controller:
+                result.controller = _controller_type(msg.data)
     messages.clear()
 
 
+def _controller_type(data: bytes) -> str:
+    from arm_controller.cdr import CONTROLLER_STATE, CdrError, decode
+
+    try:
+        return str(decode(CONTROLLER_STATE, bytes(data))["controller_type"])
+    except (CdrError, ValueError, KeyError, IndexError):
+        return ""
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="arm-bag-recover", description=__doc__.split("\n")[0])
+    from arm_controller.cli import guard
+
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("bag", type=Path, help="the broken bag (directory or .mcap file)")
     parser.add_argument("output", type=Path, nargs="?", help="the new bag (default: BAG-recovered)")
     args = parser.parse_args(argv)
     try:
         result = recover(args.bag, args.output)
+    except OutputError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return 2
     except RecoveryError as exc:
-        print(f"arm-bag-recover: {exc}", file=sys.stderr)
+        print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     print(result.summary())
     return 0

@@ -14,14 +14,20 @@ with the controller and parameters that produced it gives identical commands.
 
 Configuration: ``--config FILE`` (a ROS 2 parameter file of the controller), else the
 run's own ``params/<name>-controller.yaml`` when TYPE is the recorded controller, else
-the package's ``config/<TYPE>.yaml``; the trajectory is always the original run's
-(``--trajectory`` when the bag does not say). Bad input exits with status 2 and one line.
+the package's ``config/<TYPE>.yaml``; the trajectory is always the original run's, as
+the bag recorded it (:mod:`arm_controller.runinfo`). ``--trajectory`` names it only when
+the bag does not say; one that disagrees with the recorded reference is refused, as is a
+bag whose name or parameter files disagree with its content. Only complete runs are
+replayed, unless ``--partial``. The new bag carries chunk CRCs and a run status (the
+source's, with this controller). Bad input, a bag that did not complete, or an output
+that cannot be written exits with status 2 and one line.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import shutil
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -33,16 +39,16 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 
 from arm_controller.bag import BagError
 from arm_controller.bagwrite import COMMAND_TOPIC, JOINT_TOPIC, STATE_TOPIC, RunBagWriter
+from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
 from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
 from arm_controller.controllers import make_controller
 from arm_controller.paths import config_dir
-from arm_controller.runinfo import RunInfo, is_bag, match_trajectory, run_info
+from arm_controller.runinfo import RunInfo, is_bag, load_run, match_trajectory
 from arm_controller.trajectories import TRAJECTORIES, make_reference
 from arm_sim import params
 from arm_sim.params import ConfigError
 
 PROG = "arm-replay"
-EXIT_BAD_INPUT = 2
 
 
 @dataclass
@@ -171,68 +177,103 @@ def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | Non
         return None
 
 
-def replay(bag: Path, controller_type: str, output: Path | None = None, config_file: Path | None = None,
-           trajectory: str | None = None) -> ReplayReport:
-    """Replay ``bag`` through ``controller_type``; write ``output``; compare the commands."""
-    bag = Path(bag)
-    recorded = read_recorded(bag)
-    info = run_info(bag)
+def _trajectory(bag: Path, info: RunInfo, recorded: Recorded, given: str | None) -> str:
+    """The run's trajectory: what the bag recorded; ``given`` only where it says nothing."""
+    if given is not None and given not in TRAJECTORIES:
+        raise ConfigError("--trajectory", f"got {given!r}; expected one of {', '.join(TRAJECTORIES)}")
+    content = match_trajectory(*recorded.reference) if recorded.reference is not None else None
+    known = content or (info.trajectory if info.known else None)
+    if given is not None and known is not None and given != known:
+        where = "the recorded reference" if content else f"the bag's {info.source}"
+        raise ConfigError("--trajectory", f"got {given!r}, but {where} of {bag} is {known!r}; "
+                                          "a replay follows the recorded run")
+    trajectory = known or given
     if trajectory is None:
-        trajectory = info.trajectory if info.known else None
-        if trajectory is None and recorded.reference is not None:
-            trajectory = match_trajectory(*recorded.reference)
-        if trajectory is None:
-            raise ConfigError(
-                "--trajectory", f"the trajectory of {bag} is unknown; give one of {', '.join(TRAJECTORIES)}"
-            )
-    elif trajectory not in TRAJECTORIES:
-        raise ConfigError("--trajectory", f"got {trajectory!r}; expected one of {', '.join(TRAJECTORIES)}")
-    config = replay_config(controller_type, info, trajectory, config_file)
+        raise ConfigError("--trajectory", f"the trajectory of {bag} is unknown; give one of {', '.join(TRAJECTORIES)}")
+    return trajectory
+
+
+def _output(bag: Path, controller_type: str, output: Path | None) -> Path:
+    """The new bag's path, its parent created; ConfigError when it cannot be."""
     if output is None:
         output = bag.parent / "replay" / f"{bag.name}-{controller_type}"
-    if output.exists():
+    if output.exists() or output.is_symlink():
         raise ConfigError("--output", f"{output} exists already; choose another")
-    output.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("--output", f"cannot create {output}: {describe_os_error(exc)}") from None
+    if not output.parent.is_dir():
+        raise ConfigError("--output", f"cannot create {output}: {output.parent} is not a directory")
+    return output
 
+
+def replay(bag: Path, controller_type: str, output: Path | None = None, config_file: Path | None = None,
+           trajectory: str | None = None, partial: bool = False) -> ReplayReport:
+    """Replay ``bag`` through ``controller_type``; write ``output``; compare the commands."""
+    bag = Path(bag)
+    _result, info = load_run(bag, partial=partial)
+    recorded = read_recorded(bag)
+    trajectory = _trajectory(bag, info, recorded, trajectory)
+    config = replay_config(controller_type, info, trajectory, config_file)
+    output = _output(bag, controller_type, output)
+
+    try:
+        with RunBagWriter(output) as writer:
+            efforts, skipped = _write_replay(writer, bag, config, recorded)
+            if info.status is not None:
+                n = len(efforts)
+                planned = n if info.status.complete else info.status.planned_steps
+                writer.set_status(info.status.with_(controller=controller_type, trajectory=trajectory,
+                                                    recorded_steps=n, planned_steps=planned))
+    except BaseException:
+        shutil.rmtree(output, ignore_errors=True)  # it did not exist: leave nothing half-written
+        raise
+    return _compare(bag, output, config, recorded, efforts=efforts, skipped=skipped)
+
+
+def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
+                  recorded: Recorded) -> tuple[dict[int, tuple[float, float]], int]:
+    """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
+    controller_type = config.controller_type
     law = make_controller(config)
-    reference = make_reference(trajectory)
+    reference = make_reference(config.trajectory)
     names = tuple(config.joint_names)
     index: list[int] | None = None
     last: int | None = None
     skipped = 0
     efforts: dict[int, tuple[float, float]] = {}
-    with RunBagWriter(output) as writer:
-        writer.add_connection(JOINT_TOPIC, offered_qos_profiles=recorded.joint_qos)
-        writer.add_connection(COMMAND_TOPIC)
-        writer.add_connection(STATE_TOPIC)
-        for (stamp, raw), msg_names, position in zip(
-            recorded.joint_raw, recorded.joint_names, recorded.positions, strict=True
-        ):
-            writer.write_raw(JOINT_TOPIC, stamp, raw)
-            if last is not None and stamp <= last:
-                skipped += 1
-                continue
+    writer.add_connection(JOINT_TOPIC, offered_qos_profiles=recorded.joint_qos)
+    writer.add_connection(COMMAND_TOPIC)
+    writer.add_connection(STATE_TOPIC)
+    for (stamp, raw), msg_names, position in zip(
+        recorded.joint_raw, recorded.joint_names, recorded.positions, strict=True
+    ):
+        writer.write_raw(JOINT_TOPIC, stamp, raw)
+        if last is not None and stamp <= last:
+            skipped += 1
+            continue
+        if index is None:
+            index = _joint_order(msg_names, names) if msg_names else [0, 1]
             if index is None:
-                index = _joint_order(msg_names, names) if msg_names else [0, 1]
-                if index is None:
-                    raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
-            if len(position) < 2:
-                skipped += 1
-                continue
-            q = (position[index[0]], position[index[1]])
-            if not (math.isfinite(q[0]) and math.isfinite(q[1])):
-                skipped += 1
-                continue
-            ref = reference.sample(stamp * 1e-9)
-            out = law.step(stamp, q, ref)
-            last = stamp
-            writer.write_command(stamp, names, out.effort)
-            writer.write_controller_state(
-                stamp, controller_type=controller_type, step=len(efforts), names=names, position=q,
-                reference=ref, out=out, nn_weights=law.nn_weights(),
-            )
-            efforts[stamp] = out.effort
-    return _compare(bag, output, config, recorded, efforts=efforts, skipped=skipped)
+                raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
+        if len(position) < 2:
+            skipped += 1
+            continue
+        q = (position[index[0]], position[index[1]])
+        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
+            skipped += 1
+            continue
+        ref = reference.sample(stamp * 1e-9)
+        out = law.step(stamp, q, ref)
+        last = stamp
+        writer.write_command(stamp, names, out.effort)
+        writer.write_controller_state(
+            stamp, controller_type=controller_type, step=len(efforts), names=names, position=q,
+            reference=ref, out=out, nn_weights=law.nn_weights(),
+        )
+        efforts[stamp] = out.effort
+    return efforts, skipped
 
 
 def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Recorded, *,
@@ -264,13 +305,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--output", type=Path, default=None, metavar="NEWBAG",
                         help="the new bag (default <bag dir>/replay/<bag name>-<TYPE>)")
     parser.add_argument("--trajectory", default=None, help="reference, when the bag does not say")
+    parser.add_argument("--partial", action="store_true", help="also replay a run that did not complete")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        report = replay(args.bag, args.controller, args.output, args.config, args.trajectory)
+        report = replay(args.bag, args.controller, args.output, args.config, args.trajectory, args.partial)
     except (BagError, ConfigError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -74,12 +74,23 @@ def test_replay_with_another_controller_differs(recorded: Path, tmp_path: Path,
     assert len(_topic_raw(out, "/robot_joint_commands")) == STEPS
 
 
-def test_config_file_and_trajectory_override(recorded: Path, tmp_path: Path) -> None:
-    # A gain in a config file changes the commands; --trajectory replaces the run's reference.
+def test_config_file_changes_the_commands(recorded: Path, tmp_path: Path) -> None:
+    # A gain in a config file changes the commands; the trajectory stays the recorded one.
     config = tmp_path / "pid.yaml"
     config.write_text("controller:\n  ros__parameters:\n    controller_type: pid\n    kp: [1.0, 1.0]\n")
-    report = replay.replay(recorded, "pid", tmp_path / "cfg", config_file=config, trajectory="periodic")
-    assert report.trajectory == "periodic" and report.identical == 0
+    report = replay.replay(recorded, "pid", tmp_path / "cfg", config_file=config, trajectory="aperiodic")
+    assert report.trajectory == "aperiodic" and report.identical == 0
+
+
+def test_trajectory_that_disagrees_with_the_recording_is_refused(recorded: Path, tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    # The bag recorded the aperiodic reference: --trajectory periodic would relabel it.
+    code = replay.main([str(recorded), "--controller", "pid", "--trajectory", "periodic",
+                        "--output", str(tmp_path / "x")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1
+    assert "'periodic'" in err[0] and "'aperiodic'" in err[0] and "recorded reference" in err[0]
+    assert not (tmp_path / "x").exists()
 
 
 @pytest.mark.parametrize(

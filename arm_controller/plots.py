@@ -17,6 +17,12 @@ Figures (PNG, and PDF with ``--pdf``), numbered as in the paper where it has the
 Other trajectories (e.g. pick_and_place) get the same figures without a number.
 Every controller has one colour in every figure (:data:`COLOURS`). Matplotlib runs with
 the Agg backend (no display needed).
+
+Only complete runs are drawn unless ``--partial`` (then a run that did not complete is
+labelled with its status, e.g. ``Proposed (diverged at t = 0.0014 s)``). Any bag of two
+samples or more is drawn: short runs get windows and averages that fit them, values
+that are not finite are cut (left out of the curves and the axis limits). A bag that
+cannot be used, or an ``--out`` that cannot be written, is one line and exit status 2.
 """
 
 from __future__ import annotations
@@ -38,14 +44,15 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from arm_controller.bag import BagError
+from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
 from arm_controller.config import CONTROLLER_TYPES
 from arm_controller.engine import RunResult
 from arm_controller.metrics import lowpass
 from arm_controller.paper import LABELS
 from arm_controller.runinfo import UNKNOWN, expand_bags, load_run
+from arm_controller.runstatus import RunStatus
 
 PROG = "arm-plot"
-EXIT_BAD_INPUT = 2
 
 # One colour per controller in every figure (and the reference in black).
 COLOURS = {
@@ -98,8 +105,21 @@ def _order(run: Run) -> tuple[int, str]:
     return (CONTROLLER_TYPES.index(c) if c in CONTROLLER_TYPES else len(CONTROLLER_TYPES), run.label)
 
 
-def label_runs(results: Sequence[tuple[RunResult, Path]]) -> list[Run]:
-    """Legend labels: the paper's controller names; the bag's parent when one repeats."""
+def finite(y: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
+    """``y`` with every value that is not finite replaced by NaN (a gap in the curve)."""
+    y = np.asarray(y, dtype=float)
+    return np.where(np.isfinite(y), y, np.nan)
+
+
+def _limits(y: np.ndarray[Any, Any]) -> tuple[float, float] | None:
+    good = y[np.isfinite(y)]
+    return (float(good.min()), float(good.max())) if good.size else None
+
+
+def label_runs(results: Sequence[tuple[RunResult, Path]],
+               statuses: dict[Path, RunStatus] | None = None) -> list[Run]:
+    """Legend labels: the paper's controller names; the bag's parent when one repeats;
+    the status of a run that did not complete."""
     counts: dict[tuple[str, str], int] = {}
     for result, _ in results:
         key = (result.controller, result.trajectory)
@@ -109,6 +129,9 @@ def label_runs(results: Sequence[tuple[RunResult, Path]]) -> list[Run]:
         label = LABELS.get(result.controller, result.controller)
         if counts[(result.controller, result.trajectory)] > 1:
             label += f" ({bag.parent.name}/{bag.name})"
+        status = (statuses or {}).get(bag)
+        if status is not None and not status.complete:
+            label += f" ({status.describe()})"
         runs.append(Run(result, label, bag))
     return sorted(runs, key=_order)
 
@@ -149,8 +172,8 @@ def plot_reference(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Pa
         r = run.result
         fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
         for joint, ax in enumerate(axes):
-            ax.plot(r.time, r["reference_position"][:, joint], color="#1f77b4", label="position $q_d$ [rad]")
-            ax.plot(r.time, r["reference_velocity"][:, joint], color="#d62728", ls="--",
+            ax.plot(r.time, finite(r["reference_position"][:, joint]), color="#1f77b4", label="position $q_d$ [rad]")
+            ax.plot(r.time, finite(r["reference_velocity"][:, joint]), color="#d62728", ls="--",
                     label="velocity $\\dot q_d$ [rad/s]")
             ax.set_ylabel(f"joint {joint + 1}\n[rad], [rad/s]")
             ax.set_title(f"({'ab'[joint]}) joint {joint + 1}", loc="left", fontsize=10)
@@ -186,15 +209,18 @@ def _enlargement(ax: Axes, full: Axes, curves: Sequence[Curve], window: tuple[fl
         if not mask.any():
             continue
         ax.plot(t[mask], y[mask], **style)
+        span = _limits(y[mask])
+        if span is None:
+            continue
         if fits:
-            lo, hi = min(lo, float(y[mask].min())), max(hi, float(y[mask].max()))
+            lo, hi = min(lo, span[0]), max(hi, span[1])
         else:
-            clipped.append((style.get("label", ""), y[mask]))
+            clipped.append((style.get("label", ""), span))
     ax.set_xlim(*window)
     if np.isfinite(lo) and np.isfinite(hi):
         pad = 0.1 * (hi - lo) if hi > lo else max(abs(hi), 1e-9) * 1e-3
         ax.set_ylim(lo - pad, hi + pad)
-        off = [name for name, y in clipped if float(y.max()) < lo - pad or float(y.min()) > hi + pad]
+        off = [name for name, (ymin, ymax) in clipped if ymax < lo - pad or ymin > hi + pad]
         if off:
             ax.text(0.01, 0.97, f"off scale here: {', '.join(off)}", transform=ax.transAxes, fontsize=8,
                     va="top", color="0.3")
@@ -213,13 +239,17 @@ def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, o
     ref_name = "reference_position" if kind == "position" else "reference_velocity"
     first = runs[0].result
     curves: list[Curve] = [
-        (first.time, first[ref_name][:, joint],
+        (first.time, finite(first[ref_name][:, joint]),
          {"color": COLOURS["reference"], "ls": "--", "lw": 1.4, "label": "reference", "zorder": 5}, True)
     ]
     others = any(r.controller != "pid" for r in runs)
     for run in runs:
         r = run.result
-        y = r["position"][:, joint] if kind == "position" else lowpass(r["velocity"], r.dt)[:, joint]
+        if kind == "position":
+            y = finite(r["position"][:, joint])
+        else:
+            with np.errstate(all="ignore"):
+                y = finite(lowpass(r["velocity"], r.dt)[:, joint]) if r.dt > 0 else finite(r["velocity"][:, joint])
         style = {"color": colour(run.controller), "lw": 1.1, "label": run.label}
         # The enlargement fits the controllers near the reference; PID (errors 100x larger) may leave it.
         curves.append((r.time, y, style, not (others and run.controller == "pid")))
@@ -256,13 +286,16 @@ def plot_error(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fals
     fig, axes = _grid(runs)
     for row, run in enumerate(runs):
         r = run.result
-        e = r["position"] - r["reference_position"]
+        with np.errstate(all="ignore"):
+            e = r["position"] - r["reference_position"]
         for joint in range(2):
             ax = axes[row, joint]
-            ax.plot(r.time, e[:, joint], color=colour(run.controller), lw=0.7, rasterized=True)
+            ax.plot(r.time, finite(e[:, joint]), color=colour(run.controller), lw=0.7, rasterized=True)
             ax.axhline(0.0, color="0.5", lw=0.6)
-            rms = float(np.sqrt(np.mean(e[:, joint] ** 2)))
-            ax.set_title(f"{run.label}, joint {joint + 1}: RMSE {rms:.3g} rad", fontsize=9, loc="left")
+            with np.errstate(all="ignore"):
+                rms = float(np.sqrt(np.mean(e[:, joint] ** 2)))
+            text = f"{rms:.3g} rad" if np.isfinite(rms) else "not finite"
+            ax.set_title(f"{run.label}, joint {joint + 1}: RMSE {text}", fontsize=9, loc="left")
             ax.set_ylabel("e [rad]")
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
             ax.grid(alpha=0.3)
@@ -273,8 +306,9 @@ def plot_error(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fals
 
 
 def moving_average(x: np.ndarray[Any, Any], n: int) -> np.ndarray[Any, Any]:
-    """Centred moving average over ``n`` samples (shorter at the ends)."""
-    if n <= 1 or len(x) == 0:
+    """Centred moving average over ``n`` samples (shorter at the ends; at most the whole run)."""
+    n = min(n, len(x))
+    if n <= 1:
         return x
     kernel = np.ones(n)
     return np.convolve(x, kernel, "same") / np.convolve(np.ones(len(x)), kernel, "same")
@@ -291,7 +325,7 @@ def plot_effort(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fal
         n = max(1, round(EFFORT_AVERAGE_S / r.dt)) if r.dt > 0 else 1
         for joint in range(2):
             ax = axes[row, joint]
-            u = r["effort"][:, joint]
+            u = finite(r["effort"][:, joint])
             ax.plot(r.time, u, color=colour(run.controller), lw=0.5, alpha=0.35, label="U, every sample",
                     rasterized=True)
             ax.plot(r.time, moving_average(u, n), color=colour(run.controller), lw=1.2,
@@ -319,8 +353,10 @@ def plot_weights(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path
         r = run.result
         tcol = TRAJECTORY_COLOURS.get(run.trajectory, _FALLBACK[i % len(_FALLBACK)])
         label = _title(run.trajectory) + (run.label[len(LABELS["nftsmc_arbnn"]):] if "(" in run.label else "")
-        axes[0].plot(r.time, r.nn_weight_norm, color=tcol, lw=1.0, label=label)
-        positive = np.where(r.nn_weight_norm > 0, r.nn_weight_norm, np.nan)
+        norm = finite(r.nn_weight_norm)
+        axes[0].plot(r.time, norm, color=tcol, lw=1.0, label=label)
+        with np.errstate(invalid="ignore"):
+            positive = np.where(norm > 0, norm, np.nan)
         axes[1].semilogy(r.time, positive, color=tcol, lw=1.0, label=label)
     axes[0].set_title("(a) weight norm", loc="left", fontsize=10)
     axes[1].set_title("(b) the same, logarithmic", loc="left", fontsize=10)
@@ -354,25 +390,34 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("bags", nargs="+", metavar="BAG_OR_DIR", help="bags, or directories of bags (runs/<time>/)")
     parser.add_argument("--out", type=Path, required=True, help="directory for the figures (created)")
     parser.add_argument("--pdf", action="store_true", help="also write PDF")
+    parser.add_argument("--partial", action="store_true",
+                        help="also draw runs that did not complete (labelled with their status)")
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(argv)
     loaded: list[tuple[RunResult, Path]] = []
+    statuses: dict[Path, RunStatus] = {}
     try:
         for bag in expand_bags(args.bags):
-            result, info = load_run(bag)
+            result, info = load_run(bag, partial=args.partial)
             if not info.known:
                 print(f"{PROG}: {bag}: trajectory unknown; its figures are named '{UNKNOWN}'", file=sys.stderr)
             loaded.append((result, bag))
+            if info.status is not None:
+                statuses[bag] = info.status
     except BagError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        paths = make_figures(label_runs(loaded), args.out, args.pdf)
+        paths = make_figures(label_runs(loaded, statuses), args.out, args.pdf)
     except OSError as exc:
-        print(f"{PROG}: {args.out}: cannot write figures ({exc.strerror or exc})", file=sys.stderr)
+        print(f"{PROG}: --out {args.out}: cannot write figures ({describe_os_error(exc)})", file=sys.stderr)
         return EXIT_BAD_INPUT
     for path in paths:
         print(path)

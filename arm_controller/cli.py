@@ -34,6 +34,7 @@ __all__ = [
     "Interrupted",
     "describe_os_error",
     "guard",
+    "require_stdout",
     "signals_raise",
 ]
 
@@ -122,3 +123,14 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     except OSError as exc:
         print(f"{prog}: {describe_os_error(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+def require_stdout() -> None:
+    """Raise OSError (one line through :func:`guard`, exit 2) when stdout was closed at start.
+
+    With ``>&-`` Python sets ``sys.stdout`` to None and ``print`` drops the results
+    silently; fd 1 is also free, so the next file opened would take it. Call this before
+    any work, in tools whose results go to stdout.
+    """
+    if sys.stdout is None:
+        raise OSError(errno.EBADF, "standard output is closed; the results would be lost (use > FILE)")

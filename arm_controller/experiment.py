@@ -14,25 +14,27 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
-from datetime import datetime
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from arm_sim import params
-from arm_sim.params import ConfigError
-from arm_sim.plant import PlantConfig
-
+from arm_controller import budget, paths
+from arm_controller.cli import require_stdout
 from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
 from arm_controller.engine import RunFailed, run_inprocess
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.trajectories import TRAJECTORIES
+from arm_sim import params
+from arm_sim.params import ConfigError
+from arm_sim.plant import PlantConfig
 
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 1
@@ -94,11 +96,41 @@ def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
     return names
 
 
-def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
-    """``--set TARGET.KEY=VALUE`` (VALUE in YAML) -> {TARGET: {KEY: VALUE}}.
+# Keys a run's configuration gets from the command line or the engine, never from --set or
+# a parameter file: (target kind, key) -> what to do instead.
+CLI_OWNED = {
+    ("plant", "seed"): "the command line sets the seed: use --seed",
+    ("plant", "duration"): "the command line sets the duration: use --duration",
+    ("plant", "initial_position"): "the engines start the arm on the reference (q(0) = qd(0)); it cannot be set",
+    ("plant", "initial_velocity"): "the engines start the arm on the reference (q'(0) = qd'(0)); it cannot be set",
+    ("controller", "trajectory"): "the command line sets the trajectory: use --trajectories",
+    ("controller", "controller_type"): "the command line sets the controller: use --controllers",
+}
+# In a parameter file these are honoured: plant.yaml's seed and duration are the defaults
+# of --seed and --duration (the options win); <type>.yaml's controller_type must be <type>.
+FILE_HONOURED = frozenset({("plant", "seed"), ("plant", "duration"), ("controller", "controller_type")})
 
-    TARGET is ``plant``, ``controller`` (every controller) or a controller type."""
-    out: dict[str, dict[str, Any]] = {}
+
+@dataclass(frozen=True)
+class Override:
+    """One ``--set TARGET.KEY=VALUE``: VALUE parsed as YAML 1.2 (``1e6`` is a number)."""
+
+    target: str
+    key: str
+    value: Any
+    text: str
+
+    @property
+    def source(self) -> str:
+        return f"--set {self.text}"
+
+
+def parse_overrides(items: Sequence[str]) -> list[Override]:
+    """``--set TARGET.KEY=VALUE`` items, refusing keys the command line owns.
+
+    TARGET is ``plant``, ``controller`` (every planned controller that has KEY) or a
+    controller type."""
+    out: list[Override] = []
     targets = ("plant", "controller", *CONTROLLER_TYPES)
     for item in items:
         name, sep, text = item.partition("=")
@@ -106,11 +138,48 @@ def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, Any]]:
         if not sep or not dot or target not in targets or not key:
             raise ConfigError("--set", f"got {item!r}; expected TARGET.KEY=VALUE with TARGET in {', '.join(targets)}")
         try:
-            value = yaml.safe_load(text)
+            value = params.load_yaml(text)
         except yaml.YAMLError:
             raise ConfigError("--set", f"got {item!r}; VALUE is not valid YAML") from None
-        out.setdefault(target, {})[key] = value
+        owner = CLI_OWNED.get(("plant" if target == "plant" else "controller", key))
+        if owner is not None:
+            raise ConfigError(key, owner, f"--set {item}")
+        out.append(Override(target, key, value, item))
     return out
+
+
+def _settable(kind: str, names: Iterable[str]) -> list[str]:
+    return [n for n in names if (kind, n) not in CLI_OWNED]
+
+
+def resolve_overrides(overrides: Sequence[Override], controllers: Sequence[str]
+                      ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """(plant values, values per planned controller), each checked against its config.
+
+    A key no planned run uses is refused: a controller type not planned, or a key that
+    is not a parameter of the target (the closest valid one is named)."""
+    plant_params = {p.name: p for p in params.schema(PlantConfig)}
+    plant: dict[str, Any] = {}
+    per: dict[str, dict[str, Any]] = {c: {} for c in controllers}
+    for o in overrides:
+        if o.target == "plant":
+            if o.key not in plant_params:
+                raise ConfigError(o.key, params.unknown_message(o.key, _settable("plant", plant_params)), o.source)
+            plant[o.key] = plant_params[o.key].check(o.value, o.source)
+            continue
+        if o.target != "controller" and o.target not in controllers:
+            raise ConfigError(o.key, f"{o.target} is not among the planned controllers ({', '.join(controllers)}): "
+                              f"no run uses it; add it to --controllers or drop this --set", o.source)
+        aimed = controllers if o.target == "controller" else [o.target]
+        schemas = {c: {p.name: p for p in params.schema(CONFIG_CLASSES[c])} for c in aimed}
+        users = [c for c in aimed if o.key in schemas[c]]
+        if not users:
+            known = sorted({name for s in schemas.values() for name in _settable("controller", s)})
+            what = f"not a parameter of {' or '.join(aimed)}"
+            raise ConfigError(o.key, params.unknown_message(o.key, known, what), o.source)
+        for c in users:
+            per[c][o.key] = schemas[c][o.key].check(o.value, o.source)
+    return plant, per
 
 
 def load_plant(directory: Path, overrides: Mapping[str, Any]) -> PlantConfig:
@@ -126,44 +195,118 @@ def load_controller(directory: Path, controller_type: str, overrides: Mapping[st
     return params.parse(CONFIG_CLASSES[controller_type], values, str(path))
 
 
+def check_files(directory: Path, controllers: Sequence[str]) -> None:
+    """Refuse a parameter file that sets what the command line or the engine owns.
+
+    A file is honoured completely or refused: plant.yaml's ``seed`` and ``duration`` are
+    honoured (as defaults of --seed and --duration); a ``trajectory`` or
+    ``initial_position`` in a file would be silently replaced, so it is refused."""
+    files = [("plant", directory / "plant.yaml", "plant")]
+    files += [("controller", directory / f"{c}.yaml", "controller") for c in controllers]
+    for kind, path, node in files:
+        for key in params.read_parameter_file(path, node):
+            owner = CLI_OWNED.get((kind, key))
+            if owner is not None and (kind, key) not in FILE_HONOURED:
+                raise ConfigError(key, f"{owner}; remove it from the file", str(path))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
-    parser.add_argument("--engine", default=DEFAULT_ENGINE, help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
+    parser.add_argument("--engine", default=DEFAULT_ENGINE,
+                        help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=",".join(CONTROLLER_TYPES), help="comma list (default: all)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
-    parser.add_argument("--duration", type=float, default=10.0, help="seconds of simulated time (default 10)")
-    parser.add_argument("--seed", type=int, default=0, help="disturbance seed (default 0)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="seconds of simulated time (default: plant.yaml's duration, 10); "
+                             "given, it wins over the file")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="disturbance seed (default: plant.yaml's seed, 0); given, it wins over the file")
     parser.add_argument("--format", default="table", help="table or json (default table)")
-    parser.add_argument("--config-dir", type=Path, default=None, help="parameter files (default: the package's config/)")
-    parser.add_argument("--output-dir", type=Path, default=None, help="where graph runs put their bags (default runs/<date-time>)")
+    parser.add_argument("--config-dir", type=Path, default=None,
+                        help="parameter files (default: the package's config/)")
+    parser.add_argument("--output-dir", type=Path, default=None,
+                        help="where graph and composed runs put their bags, created if missing "
+                             "(default: a new runs/<date-time>[-N])")
     parser.add_argument("--set", action="append", default=[], metavar="TARGET.KEY=VALUE",
-                        help="override a parameter: TARGET is plant, controller or a controller type")
+                        help="override a parameter: TARGET is plant, controller (every planned controller with KEY) "
+                             "or a planned controller type; seed, duration, trajectory have their own options")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     return parser
 
 
+def _output_error(path: Path, exc: OSError) -> ConfigError:
+    return ConfigError("--output-dir", f"{path}: cannot write run files there ({exc.strerror or exc})")
+
+
+def check_output(engine: str, output_dir: Path | None, runs: Sequence[str]) -> Path | None:
+    """Where the invocation's files will go, checked but not yet created (None: inprocess).
+
+    An explicit --output-dir must be (or be creatable as) a writable directory that holds
+    none of the planned runs (``<controller>-<trajectory>``); the default is a new
+    directory under ``runs/``."""
+    if engine not in budget.RECORDING_ENGINES:
+        if output_dir is not None:
+            raise ConfigError("--output-dir", f"the {engine} engine writes no files; use --engine graph or composed")
+        return None
+    target = output_dir if output_dir is not None else Path("runs")
+    try:
+        paths.check_writable(target)
+    except OSError as exc:
+        raise _output_error(target, exc) from None
+    if output_dir is not None:
+        taken = [name for name in runs
+                 if (output_dir / name).exists() or (output_dir / "params" / f"{name}-plant.yaml").exists()]
+        if taken:
+            raise ConfigError("--output-dir", f"{output_dir} already holds run {taken[0]}: choose a new directory")
+    return target
+
+
+def make_output(output_dir: Path | None) -> Path:
+    """Create the invocation's directory: the explicit one (parents too), else a new
+    ``runs/<date-time>`` made exclusively (``-2``, ``-3``... when another invocation
+    took the name), never an existing one."""
+    target = output_dir if output_dir is not None else Path("runs")
+    try:
+        if output_dir is None:
+            return paths.new_run_dir(target, datetime.now().strftime("%Y%m%d-%H%M%S"))
+        return paths.writable_dir(output_dir)
+    except OSError as exc:
+        raise _output_error(target, exc) from None
+
+
 def plan(args: argparse.Namespace) -> list[RunSpec]:
-    """Validate every input and build the run list, before anything runs."""
+    """Validate every input and build the run list, before anything runs.
+
+    Bad input, a run too short to score or too long for the memory or disk at hand, and
+    an output directory that cannot be written all raise ConfigError here; a closed
+    stdout raises OSError."""
+    require_stdout()  # OSError: one line and exit 2 through cli.guard
     if args.engine not in ENGINES:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
     controllers = _names(args.controllers, CONTROLLER_TYPES, "--controllers")
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
-    if not args.duration > 0:
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
-    if args.seed < 0:
+    if args.seed is not None and args.seed < 0:
         raise ConfigError("--seed", f"got {args.seed!r}; expected an integer >= 0")
     directory = args.config_dir or config_dir()
-    output = args.output_dir or Path("runs") / datetime.now().strftime("%Y%m%d-%H%M%S")
-    overrides = parse_overrides(args.set)
-    plant = load_plant(directory, {**overrides.get("plant", {}), "duration": args.duration, "seed": args.seed})
-    specs = []
-    for trajectory in trajectories:
-        for ctype in controllers:
-            values = {**overrides.get("controller", {}), **overrides.get(ctype, {}), "trajectory": trajectory}
-            specs.append(RunSpec(plant, load_controller(directory, ctype, values), directory, output))
-    return specs
+    plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
+    check_files(directory, controllers)
+    given = {k: v for k, v in (("duration", args.duration), ("seed", args.seed)) if v is not None}
+    plant = load_plant(directory, {**plant_set, **given})
+    key, source = ("--duration", "") if args.duration is not None else ("duration", str(directory / "plant.yaml"))
+    budget.check_samples(plant.steps, plant.dt, plant.duration, key, source)
+    budget.check_memory(args.engine, plant.steps, key, budget.memory_available())
+    runs = [f"{c}-{t}" for t in trajectories for c in controllers]
+    target = check_output(args.engine, args.output_dir, runs)
+    if target is not None:
+        budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
+    controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
+                for t in trajectories for c in controllers}
+    output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
+    return [RunSpec(plant, controls[c, t], directory, output) for t in trajectories for c in controllers]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

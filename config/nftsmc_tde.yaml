@@ -13,7 +13,7 @@ controller:
     i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
     g: 9.81  # Gravity [m/s^2]
     controller_type: nftsmc_tde  # Control law
-    trajectory: periodic  # Reference trajectory
+    # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
     initial_velocity: zero  # Velocity assumed before a second sample exists (paper silent)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)

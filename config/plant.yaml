@@ -31,5 +31,5 @@ plant:
     enable_disturbance: true  # Apply the white-noise disturbance
     enable_payload: true  # Apply the payload torque
     enable_backlash: true  # Apply backlash to the command
-    initial_position: [0.0, 0.0]  # q(0) [rad] (the experiment starts on the reference)
-    initial_velocity: [0.0, 0.0]  # q'(0) [rad/s]
+    # initial_position, initial_velocity (default [0.0, 0.0]): arm-experiment starts the arm on the reference;
+    # a plant node started alone takes -p initial_position:=[q1, q2]

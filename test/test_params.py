@@ -17,6 +17,7 @@ from arm_controller.config import (
     PIDConfig,
     ProposedConfig,
 )
+from arm_controller.experiment import CLI_OWNED, FILE_HONOURED
 from arm_controller.paths import config_dir
 from arm_sim import params
 from arm_sim.params import ConfigError, parse, read_parameter_file, schema, to_parameters
@@ -118,10 +119,14 @@ def test_config_files_all_parse_and_equal_the_defaults():
     assert files == {"plant.yaml", *(f"{t}.yaml" for t in CONTROLLER_TYPES)}
     pairs = [("plant.yaml", "plant", PlantConfig)] + [
         (f"{t}.yaml", "controller", CONFIG_CLASSES[t]) for t in CONTROLLER_TYPES]
+    kinds = {"plant": "plant", "controller": "controller"}
     for name, node, cls in pairs:
         values = read_parameter_file(directory / name, node)
-        # Every parameter is written out (no silent default), none unknown...
-        assert set(values) == {p.name for p in schema(cls)}, name
+        # Every parameter is written out (no silent default), none unknown, except those
+        # arm-experiment sets itself and refuses in a file (trajectory, initial state)...
+        owned = {key for (kind, key) in CLI_OWNED if kind == kinds[node]} - {k for _, k in FILE_HONOURED}
+        assert set(values) == {p.name for p in schema(cls)} - owned, name
+        assert owned & {"trajectory", "initial_position"}, name
         # ...and each equals the dataclass default (guards drift between files and code).
         assert params.load(cls, directory / name, node) == cls(), name
         raw = yaml.safe_load((directory / name).read_text())

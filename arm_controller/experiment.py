@@ -310,33 +310,67 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        specs = plan(args)
-    except ConfigError as exc:
-        print(f"arm-experiment: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    engine = ENGINES[args.engine]
-    if args.engine in ("graph", "composed"):
-        print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
-    summaries: list[RunSummary] = []
-    failed = 0
-    for spec in specs:
-        label = f"{spec.controller.controller_type}/{spec.controller.trajectory}"
-        progress = None if args.no_progress else Progress(label, spec.plant.duration)
+    """Plan, run and print the experiment; see the README for the exit statuses.
+
+    SIGINT, SIGTERM and SIGHUP stop the current run (a graph within 2 s, its bag closed
+    and marked interrupted) and end the tool with one line and 130, 143 or 129; no free
+    ROS domain ends it with one line and 2.
+    """
+    import io
+
+    from arm_controller.cli import Interrupted, guard
+    from arm_controller.isolation import NoFreeDomainError
+
+    def experiment() -> int:
+        args = build_parser().parse_args(argv)
         try:
-            summaries.append(engine(spec, progress))
-        except RunFailed as exc:
-            failed += 1
-            print(f"arm-experiment: run failed: {exc}", file=sys.stderr)
-        finally:
-            if progress is not None:
-                progress.close()
-    if args.format == "json":
-        print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
-    elif summaries:
-        print(format_tables(summaries))
-    return EXIT_RUN_FAILED if failed else 0
+            specs = plan(args)
+        except ConfigError as exc:
+            print(f"arm-experiment: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        engine = ENGINES[args.engine]
+        if args.engine in ("graph", "composed"):
+            print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
+        summaries: list[RunSummary] = []
+        finished: list[str] = []
+        failed = 0
+        for spec in specs:
+            label = f"{spec.controller.controller_type}/{spec.controller.trajectory}"
+            # Without a display the progress is still followed, for the line on a signal.
+            progress = Progress(label, spec.plant.duration, stream=io.StringIO() if args.no_progress else None)
+            show = not args.no_progress
+            try:
+                summaries.append(engine(spec, progress))
+                finished.append(label)
+            except RunFailed as exc:
+                failed += 1
+                finished.append(f"{label} (failed)")
+                print(f"arm-experiment: run failed: {exc}", file=sys.stderr)
+            except NoFreeDomainError as exc:
+                show = False
+                print(f"arm-experiment: {exc}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            except Interrupted as exc:
+                show = False
+                if progress.stream.isatty():
+                    progress.stream.write("\r\033[K")
+                where = (str(exc) if str(exc) != f"interrupted by {exc.name}" else
+                         f"{label} interrupted by {exc.name} at sim t = {progress.fraction * spec.plant.duration:.3f}"
+                         f" of {spec.plant.duration:g} s")
+                done = f"finished {len(finished)} of {len(specs)} run(s)" + (
+                    f" ({', '.join(finished)})" if finished else "")
+                print(f"arm-experiment: {where}; {done}", file=sys.stderr)
+                return exc.exit_code
+            finally:
+                if show:
+                    progress.close()
+        if args.format == "json":
+            print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
+        elif summaries:
+            print(format_tables(summaries))
+        return EXIT_RUN_FAILED if failed else 0
+
+    return guard("arm-experiment", experiment)
 
 
 if __name__ == "__main__":

@@ -1,20 +1,37 @@
 """The graph engine: plant, controller and recorder as separate ROS 2 processes.
 
 One run = one private ROS domain (a :class:`DomainLease`, discovery limited to
-localhost), three processes started with their effective parameter files, the plant
-driving the lockstep until ``duration``, the recorder closing the bag after the last
-step, the controller stopped by PID. The bag is then scored like an in-process run.
+localhost, never a domain where DDS ports are already bound), three processes started
+with their effective parameter files, the plant driving the lockstep until
+``duration``, the recorder closing the bag after the last step, the controller stopped
+by PID. The bag is then scored like an in-process run.
+
+Integrity (issue 9):
+
+* every node inherits the lease's lock socket (so the domain stays leased while any node
+  lives) and dies with this process (:class:`ManagedProcess`: parent-death signal);
+* a signal (SIGINT, SIGTERM, SIGHUP, raised as :class:`~arm_controller.cli.Interrupted`)
+  stops every node at once (SIGTERM to all groups, SIGKILL after 1.5 s): the recorder
+  closes the bag marked *interrupted*, and :class:`RunInterrupted` says which run, how
+  far it got and where the partial bag is;
+* the plant aborts (exit 5) when a node that is not one of the graph's joins the domain,
+  and a failed run names any foreign DDS participant found on the domain;
+* a run never writes into another run's files: its parameter files and logs are created
+  exclusively, and an existing one fails the run before anything is written or started;
+* a run is good only when its bag's status (arm_controller.runstatus) is ``complete``
+  and holds every planned step.
 
 Layout of an experiment directory (``runs/<date-time>/`` by default)::
 
     <controller>-<trajectory>/         the rosbag2 bag: metadata.yaml, *.mcap
-    params/<controller>-<trajectory>-{plant,controller}.yaml   effective parameters
-    logs/<controller>-<trajectory>-{plant,controller,recorder}.log
+    params/<controller>-<trajectory>-{plant,controller,recorder}.yaml   effective parameters
+    logs/<controller>-<trajectory>-{plant,controller,recorder}.log (composed: -composed.log)
 """
 
 from __future__ import annotations
 
 import re
+import signal
 import subprocess
 import sys
 import threading
@@ -25,14 +42,15 @@ from typing import Any
 
 import yaml
 
-from arm_sim.params import to_parameters
-from arm_sim.plant import PlantConfig
-
 from arm_controller.bag import read_run
+from arm_controller.cli import Interrupted
 from arm_controller.config import ControllerConfig
 from arm_controller.engine import RunFailed, RunResult, start_on_reference
-from arm_controller.isolation import DomainLease
-from arm_controller.processes import ManagedProcess
+from arm_controller.isolation import DomainLease, dds_sockets, describe_participants
+from arm_controller.processes import ManagedProcess, stop_all
+from arm_controller.runstatus import read_status
+from arm_sim.params import to_parameters
+from arm_sim.plant import PlantConfig
 
 NODE_MODULES = {
     "plant": "arm_controller.nodes.plant_node",
@@ -43,13 +61,34 @@ _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well
 # inside the publishers' history depth (1000), so a lagging recorder loses nothing.
 MAX_LEAD_STEPS = 500
-EXIT_MEANINGS = {2: "bad parameters", 3: "timeout (a command never came)", 4: "the plant state diverged"}
+EXIT_MEANINGS = {
+    2: "bad parameters", 3: "timeout (a command never came)", 4: "the plant state diverged",
+    5: "a foreign node on the run's domain",
+}
+STOP_TIMEOUT = 1.5  # wall s: after a signal, how long the nodes get before SIGKILL (all at once)
 
 
-def write_parameter_file(path: Path, node: str, values: Mapping[str, Any]) -> Path:
+class RunInterrupted(Interrupted):
+    """A signal stopped a graph run: which run, how far it got, where its partial bag is."""
+
+    def __init__(self, signum: int, run: str, detail: str, bag: Path, stop_s: float) -> None:
+        super().__init__(signum)
+        self.run = run
+        self.detail = detail
+        self.bag = bag
+        self.stop_s = stop_s
+
+    def __str__(self) -> str:
+        return (f"{self.run} interrupted by {self.name} {self.detail}; partial bag {self.bag} "
+                f"(graph stopped {self.stop_s:.2f} s after the signal)")
+
+
+def write_parameter_file(path: Path, node: str, values: Mapping[str, Any], exclusive: bool = False) -> Path:
+    """Write ``values`` as ``node``'s ROS parameter file; ``exclusive`` refuses an existing file."""
     path.parent.mkdir(parents=True, exist_ok=True)
     plain = {k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}
-    path.write_text(yaml.safe_dump({node: {"ros__parameters": plain}}, sort_keys=False))
+    with path.open("x" if exclusive else "w") as handle:
+        handle.write(yaml.safe_dump({node: {"ros__parameters": plain}}, sort_keys=False))
     return path
 
 
@@ -81,7 +120,9 @@ def run_graph(
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
     ``composed`` runs the same three nodes in one process on one executor
-    (arm_controller.nodes.composed) instead of three processes.
+    (arm_controller.nodes.composed) instead of three processes. Raises
+    :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
+    :class:`~arm_controller.isolation.NoFreeDomainError`.
     """
     name = f"{controller.controller_type}-{controller.trajectory}"
     bag = output_dir / name
@@ -92,7 +133,7 @@ def run_graph(
     node_params: dict[str, dict[str, Any]] = {
         "plant": {
             **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
-            "max_lead_steps": MAX_LEAD_STEPS,
+            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(NODE_MODULES),
         },
         "controller": to_parameters(controller),
         "recorder": {
@@ -101,111 +142,190 @@ def run_graph(
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },
     }
-    files = {
-        node: write_parameter_file(output_dir / "params" / f"{name}-{node}.yaml", node, values)
-        for node, values in node_params.items()
-    }
+    paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
     logs = output_dir / "logs"
-    logs.mkdir(parents=True, exist_ok=True)
+    nodes = ("composed",) if composed else tuple(NODE_MODULES)
+    log = {n: logs / f"{name}-{n}.log" for n in nodes}
+    for path in (*paths.values(), *log.values()):
+        if path.exists():
+            raise RunFailed(f"{name}: {path} exists already (another run's file); choose another --output-dir")
     # A stalled graph must not hang the experiment: bound the run from outside too.
     budget = 60.0 + steps / 200.0
     started = time.perf_counter()
     with DomainLease() as lease:
-        env = lease.env()
+        try:
+            files = {node: write_parameter_file(paths[node], node, values, exclusive=True)
+                     for node, values in node_params.items()}
+        except FileExistsError as exc:
+            raise RunFailed(f"{name}: {exc.filename} exists already (another run's file); "
+                            "choose another --output-dir") from None
+        logs.mkdir(parents=True, exist_ok=True)
+        run = _GraphRun(name, bag, lease, log, budget, progress, steps, plant.dt)
         if composed:
-            log = {"plant": logs / f"{name}-composed.log"}
-            cmd = [sys.executable, "-m", "arm_controller.nodes.composed", "--plant-params", str(files["plant"]),
-                   "--controller-params", str(files["controller"]), "--recorder-params", str(files["recorder"])]
-            with ManagedProcess(cmd, env=env, stdout=log["plant"], stderr=subprocess.PIPE) as proc:
-                code = _run_plant(proc, {}, budget, log, name, progress)
-            if code != 0:
-                raise RunFailed(f"{name}: composed graph exited with status {code} "
-                                f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(log['plant'], 2)}")
+            run.composed(files)
         else:
-            log = {n: logs / f"{name}-{n}.log" for n in NODE_MODULES}
-            _run_processes(files, env, log, budget, name, progress, steps)
+            run.processes(files)
     wall = time.perf_counter() - started
     if progress is not None:
         progress(steps, steps)
+    status = read_status(bag)
+    if status is not None and not status.complete:
+        raise RunFailed(f"{name}: the bag's run status is {status.summary()}{run.foreign_note()}")
     result = read_run(bag)
     result.trajectory = controller.trajectory
     result.seed = plant.seed
     result.wall_s = wall
     result.engine = "composed" if composed else "graph"
     if result.steps != steps:
-        raise RunFailed(f"{name}: the bag holds {result.steps} controller states, expected {steps}")
+        raise RunFailed(f"{name}: the bag holds {result.steps} controller states, expected {steps}"
+                        f"{run.foreign_note()}")
     return result, bag
 
 
-def _run_processes(
-    files: Mapping[str, Path], env: Mapping[str, str], log: Mapping[str, Path], budget: float, name: str,
-    progress: Callable[[int, int], None] | None, steps: int,
-) -> None:
-    """Recorder, controller and plant as three processes; every one ended by PID."""
-    def start(node: str, **streams: Any) -> ManagedProcess:
-        cmd = _node_command(node, files[node], {})
-        return ManagedProcess(cmd, env=env, stdout=log[node], stderr=streams.get("stderr", log[node]))
+class _GraphRun:
+    """The processes of one run on one leased domain; all of them ended however the run ends."""
 
-    with start("recorder") as recorder, start("controller") as ctrl:
-        with start("plant", stderr=subprocess.PIPE) as plant_proc:
-            plant_code = _run_plant(plant_proc, {"controller": ctrl, "recorder": recorder}, budget, log, name, progress)
-        if plant_code != 0:
-            meaning = EXIT_MEANINGS.get(plant_code, "see log")
-            raise RunFailed(f"{name}: plant exited with status {plant_code} ({meaning}): {_tail(log['plant'], 2)}")
+    def __init__(self, name: str, bag: Path, lease: DomainLease, log: Mapping[str, Path], budget: float,
+                 progress: Callable[[int, int], None] | None, steps: int, dt: float) -> None:
+        self.name = name
+        self.bag = bag
+        self.domain_id = lease.domain_id
+        self.env = lease.env()
+        self.lock_fd = lease.lock_fd
+        self.log = log
+        self.budget = budget
+        self.progress = progress
+        self.steps = steps
+        self.dt = dt
+        self.step = 0  # the last step the plant reported (progress lines, "stopped at step k/N")
+        self.procs: dict[str, ManagedProcess] = {}
+        self.reader: threading.Thread | None = None
+        self._own_pids: set[int] = set()
+
+    # -- starting and ending ------------------------------------------------------------
+
+    def start(self, node: str, cmd: list[str], stderr: int | None = None) -> ManagedProcess:
+        """Start ``cmd`` with the lease inherited, its output in its own (new) log."""
+        proc = ManagedProcess(cmd, env=self.env, stdout=self.log[node],
+                              stderr=self.log[node] if stderr is None else stderr,
+                              pass_fds=(self.lock_fd,), exclusive=True, name=node)
+        self.procs[node] = proc
+        self._own_pids.add(proc.pid)
+        return proc
+
+    def processes(self, files: Mapping[str, Path]) -> None:
+        """Recorder, controller and plant as three processes."""
         try:
-            recorder_code = recorder.wait(timeout=30.0)
-        except subprocess.TimeoutExpired:
-            recorder.stop()
-            raise RunFailed(
-                f"{name}: the recorder did not receive all {steps} steps: {_tail(log['recorder'], 2)}"
-            ) from None
-        if recorder_code != 0:
-            raise RunFailed(f"{name}: recorder exited with status {recorder_code}: {_tail(log['recorder'], 2)}")
-        ctrl.stop()
+            recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}))
+            ctrl = self.start("controller", _node_command("controller", files["controller"], {}))
+            plant = self.start("plant", _node_command("plant", files["plant"], {}), stderr=subprocess.PIPE)
+            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder})
+            if code != 0:
+                meaning = EXIT_MEANINGS.get(code, "see log")
+                raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
+            try:
+                recorder_code = recorder.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                raise self.failed(
+                    f"the recorder did not receive all {self.steps} steps: {_tail(self.log['recorder'], 2)}"
+                ) from None
+            if recorder_code != 0:
+                raise self.failed(f"recorder exited with status {recorder_code}: {_tail(self.log['recorder'], 2)}")
+        except Interrupted as exc:
+            raise self.interrupted(exc) from None
+        finally:
+            self.stop_rest()
 
-
-def _run_plant(
-    proc: ManagedProcess, others: Mapping[str, ManagedProcess], budget: float, log: Mapping[str, Path], name: str,
-    progress: Callable[[int, int], None] | None,
-) -> int:
-    """Follow the plant's stderr (log and progress) while waiting for it to end the run."""
-    reader = threading.Thread(target=_follow, args=(proc, log["plant"], progress), daemon=True)
-    reader.start()
-    try:
-        return _wait_plant(proc, others, budget, log, name)
-    finally:
-        reader.join(timeout=5.0)
-
-
-def _wait_plant(
-    plant: ManagedProcess, others: Mapping[str, ManagedProcess], budget: float, log: Mapping[str, Path], name: str
-) -> int:
-    """Wait for the plant to end the run; fail fast when another node dies first."""
-    deadline = time.monotonic() + budget
-    while True:
+    def composed(self, files: Mapping[str, Path]) -> None:
+        """The three nodes in one process (arm_controller.nodes.composed)."""
+        cmd = [sys.executable, "-m", "arm_controller.nodes.composed", "--plant-params", str(files["plant"]),
+               "--controller-params", str(files["controller"]), "--recorder-params", str(files["recorder"])]
         try:
-            return plant.wait(timeout=0.2)
-        except subprocess.TimeoutExpired:
-            pass
-        for node, proc in others.items():
-            code = proc.returncode
-            # The recorder ends by itself (status 0) once it has every step, possibly
-            # while the plant is still waiting for its last samples to be acknowledged.
-            if code is not None and not (node == "recorder" and code == 0):
-                plant.stop()
-                raise RunFailed(f"{name}: the {node} exited early with status {code}: {_tail(log[node], 2)}")
-        if time.monotonic() > deadline:
-            plant.stop()
-            raise RunFailed(f"{name}: the plant did not finish within {budget:.0f} s")
+            proc = self.start("composed", cmd, stderr=subprocess.PIPE)
+            code = self.follow_plant(proc, {})
+            if code != 0:
+                raise self.failed(f"composed graph exited with status {code} "
+                                  f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(self.log['composed'], 2)}")
+        except Interrupted as exc:
+            raise self.interrupted(exc) from None
+        finally:
+            self.stop_rest()
 
+    def stop_rest(self) -> None:
+        """End what still runs (the controller after a good run; everything after a failure), at once."""
+        running = [p for p in self.procs.values() if p.running()]
+        if running:
+            stop_all(running, signal.SIGINT, timeout=5.0, kill_timeout=1.0)
+        self.join_reader(1.0)  # before the pipes close: the plant is gone, its stderr at EOF
+        for proc in self.procs.values():
+            proc.stop()  # reaps and closes files; a no-op for an ended process
 
-def _follow(proc: ManagedProcess, log: Path, progress: Callable[[int, int], None] | None) -> None:
-    """Copy the plant's stderr to its log and turn its progress lines into callbacks."""
-    stream = proc.popen.stderr
-    assert stream is not None
-    with log.open("ab") as out:
-        for line in stream:
-            out.write(line)
-            match = _PROGRESS.search(line)
-            if match and progress is not None:
-                progress(int(match.group(1)), int(match.group(2)))
+    def interrupted(self, exc: Interrupted) -> RunInterrupted:
+        """Stop every node at once after ``exc``'s signal and say how far the run got."""
+        times = stop_all(self.procs.values(), signal.SIGTERM, timeout=STOP_TIMEOUT, kill_timeout=0.5)
+        stop_s = max(times.values(), default=0.0)
+        self.join_reader(0.5)
+        killed = [n for n, p in self.procs.items() if p.returncode == -signal.SIGKILL]
+        status = read_status(self.bag)
+        if not self.procs:
+            detail = "before its nodes started"
+        elif status is not None:
+            detail = (f"at sim t = {status.time_s:.4f} s ({status.recorded_steps}/{status.planned_steps or self.steps}"
+                      f" steps recorded, bag marked {status.status})")
+        else:
+            detail = f"at sim t = {self.step * self.dt:.4f} s (step {self.step}/{self.steps})"
+            if not (self.bag / "metadata.yaml").exists():
+                detail += ", bag not closed (arm-bag-recover can rebuild it)"
+        if killed:
+            detail += f"; {', '.join(killed)} killed after {STOP_TIMEOUT:g} s"
+        return RunInterrupted(exc.signum, self.name, detail, self.bag, stop_s)
+
+    def failed(self, message: str) -> RunFailed:
+        return RunFailed(f"{self.name}: {message}{self.foreign_note()}")
+
+    def foreign_note(self) -> str:
+        """``; foreign DDS participant(s) on ROS_DOMAIN_ID d: ...`` when the domain holds others."""
+        sockets = dds_sockets(self.domain_id, exclude_pids=self._own_pids)
+        return f"; {describe_participants(self.domain_id, sockets)}" if sockets else ""
+
+    # -- following the plant --------------------------------------------------------------
+
+    def follow_plant(self, plant: ManagedProcess, others: Mapping[str, ManagedProcess]) -> int:
+        """Follow the plant's stderr (log, progress) and wait for it to end the run; fail fast
+        when another node dies first or the run overruns its budget."""
+        self.reader = threading.Thread(target=self._follow, args=(plant,), daemon=True)
+        self.reader.start()
+        deadline = time.monotonic() + self.budget
+        while True:
+            try:
+                code = plant.wait(timeout=0.2)
+                break
+            except subprocess.TimeoutExpired:
+                pass
+            for node, proc in others.items():
+                other = proc.returncode
+                # The recorder ends by itself (status 0) once it has every step, possibly
+                # while the plant is still waiting for its last samples to be acknowledged.
+                if other is not None and not (node == "recorder" and other == 0):
+                    raise self.failed(f"the {node} exited early with status {other}: {_tail(self.log[node], 2)}")
+            if time.monotonic() > deadline:
+                raise self.failed(f"the plant did not finish within {self.budget:.0f} s")
+        self.join_reader(5.0)
+        return code
+
+    def join_reader(self, timeout: float) -> None:
+        if self.reader is not None:
+            self.reader.join(timeout=timeout)
+
+    def _follow(self, proc: ManagedProcess) -> None:
+        """Copy the plant's stderr to its log and turn its progress lines into callbacks."""
+        stream = proc.popen.stderr
+        assert stream is not None
+        with self.log[proc.name].open("ab") as out:
+            for line in stream:
+                out.write(line)
+                match = _PROGRESS.search(line)
+                if match:
+                    self.step = int(match.group(1))
+                    if self.progress is not None:
+                        self.progress(self.step, int(match.group(2)))

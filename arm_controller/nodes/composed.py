@@ -29,11 +29,10 @@ from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
 from arm_controller.nodes.recorder_node import RecorderNode
 from arm_controller.nodes.runtime import (
-    SPIN_SLICE,
     StopFlag,
     close_nodes,
     init_rclpy,
-    spin_for,
+    spin_while,
 )
 from arm_sim import params
 from arm_sim.params import ConfigError
@@ -75,10 +74,9 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         for node in nodes:
             executor.add_node(node)
         # After the plant's last step the recorder may still be draining the bag's tail.
-        while rclpy.ok() and not stop.requested and not (plant.done and recorder.done):
-            spin_for(executor, SPIN_SLICE)
-            if plant.done and plant.exit_code != 0:
-                break
+        # An aborted run (plant exit status != 0) ends at once; the recorder closes in close().
+        spin_while(executor, plant, lambda: rclpy.ok() and not stop.requested and not (
+            plant.done and (recorder.done or plant.exit_code != 0)))
         code = plant.exit_code
     except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
         print(f"composed: {exc}", file=sys.stderr)

@@ -29,6 +29,8 @@ from typing import Protocol
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
@@ -52,8 +54,31 @@ def spin_for(executor: Executor, seconds: float) -> None:
     One ``spin_once`` per callback would return to Python, and re-check rclpy.ok(), for
     every message: at 10 kHz that loop costs more than a third of a step. Spinning on a
     future that never completes keeps the dispatch in the executor for the whole slice.
+    Under a steady stream of events the EventsExecutor does not honour that timeout
+    (a composed lockstep never returns): use :func:`spin_while` to be able to stop.
     """
     executor.spin_until_future_complete(Future(), timeout_sec=seconds)
+
+
+def spin_while(executor: Executor, node: Node, keep_going: Callable[[], bool], period: float = SPIN_SLICE) -> None:
+    """Spin inside the executor while ``keep_going()``, looked at every ``period`` s even under load.
+
+    A steady-clock timer of ``node`` evaluates ``keep_going`` between callbacks and
+    completes the future the executor spins on, which ends the spin at once (a signal
+    handler cannot do that safely: the future's lock may be held when it runs).
+    """
+    future: Future[None] = Future()
+
+    def check() -> None:
+        if not future.done() and not keep_going():
+            future.set_result(None)
+
+    timer = node.create_timer(period, check, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    try:
+        while keep_going():
+            executor.spin_until_future_complete(future, timeout_sec=period)
+    finally:
+        node.destroy_timer(timer)
 
 
 class Closable(Protocol):
@@ -192,8 +217,8 @@ def run_node(make: Callable[[], Node], args: Sequence[str] | None = None, period
             ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default
             executor = EventsExecutor()
             executor.add_node(node)
-            while rclpy.ok() and not stop.requested and not getattr(node, "done", False):
-                spin_for(executor, period)
+            spin_while(executor, node, lambda: rclpy.ok() and not stop.requested and not getattr(node, "done", False),
+                       period)
             code = int(getattr(node, "exit_code", 0))
         except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
             print(f"{prog_name()}: {exc}", file=sys.stderr)

@@ -21,12 +21,18 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
+from arm_controller.cli import EXIT_BAD_INPUT, guard, require_stdout
+from arm_controller.config import NFTSMCTDEConfig
+from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_sim import params
 from arm_sim.dynamics import solve2
 from arm_sim.friction import friction
+from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig
 
-from arm_controller.trajectories import make_reference
+PROG = "arm-gains"
 
 Pair = tuple[float, float]
 
@@ -70,14 +76,40 @@ def stability_bounds(plant: PlantConfig, trajectory: str, delay: int = 1, sample
     return {"eta": (eta[0], eta[1]), "rho": (rho[0], rho[1]), "varphi": (varphi[0], varphi[1])}
 
 
+def parse_trajectories(text: str) -> list[str]:
+    """``--trajectories`` as names of references (ConfigError naming the allowed ones)."""
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    allowed = ", ".join(TRAJECTORIES)
+    for name in names:
+        if name not in TRAJECTORIES:
+            raise ConfigError("--trajectories", f"got {name!r}; expected a comma list of {allowed}")
+    if not names:
+        raise ConfigError("--trajectories", f"got an empty list; expected a comma list of {allowed}")
+    return names
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="arm-gains", description=__doc__.split("\n")[0])
-    parser.add_argument("--trajectories", default="periodic,aperiodic")
-    parser.add_argument("--delay", type=int, default=1, help="TDE delay L in samples")
+    """``arm-gains``; bad input or a closed stdout: one line and exit 2 (cli.guard)."""
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
+    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
+    parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
+    parser.add_argument("--delay", type=int, default=1, help="TDE delay L in samples (1-1000, default 1)")
     args = parser.parse_args(argv)
-    out = {
-        name: stability_bounds(PlantConfig(), name, args.delay)
-        for name in args.trajectories.split(",")
-    }
+    try:
+        require_stdout()
+        names = parse_trajectories(args.trajectories)
+        # The delay's limits are the controller's (tde_delay).
+        next(p for p in params.schema(NFTSMCTDEConfig) if p.name == "tde_delay").check(args.delay, "--delay")
+    except ConfigError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = {name: stability_bounds(PlantConfig(), name, args.delay) for name in names}
     print(json.dumps(out, indent=2))
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -18,7 +18,9 @@ worker processes:
 It writes ``<out>/results.md`` (generated; the command that made it at the top),
 ``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
 smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
-graph spot check failed or disagreed, 2 on bad input.
+graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
+cannot be written, a study too short to score or too big for the memory or disk at hand,
+all refused before any run; a closed stdout), 128 + N on signal N.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import multiprocessing
 import os
 import shlex
@@ -40,8 +43,10 @@ from typing import Any
 
 import numpy as np
 
+from arm_controller import budget, paths
+from arm_controller.cli import describe_os_error, guard, require_stdout
 from arm_controller.config import CONTROLLER_TYPES, ProposedConfig
-from arm_controller.engine import RunFailed, RunResult, run_inprocess
+from arm_controller.engine import SIGNALS, RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
 from arm_controller.trajectories import PickAndPlaceReference
@@ -347,16 +352,56 @@ def settings_from(args: argparse.Namespace) -> Settings:
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if seeds < 2:
         raise ConfigError("--seeds", f"got {seeds}; expected an integer >= 2 (an interval needs two seeds)")
-    if not duration > 0:
+    if not (duration > 0 and math.isfinite(duration)):
         raise ConfigError("--duration", f"got {duration!r}; expected a number of seconds > 0")
     if not 0 <= cells <= len(GRAPH_CELLS):
         raise ConfigError("--graph-cells", f"got {cells}; expected 0..{len(GRAPH_CELLS)}")
-    if not graph_duration > 0:
+    if not (graph_duration > 0 and math.isfinite(graph_duration)):
         raise ConfigError("--graph-duration", f"got {graph_duration!r}; expected a number of seconds > 0")
     if jobs < 1:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick)
+
+
+# What a run kept for the figures holds per step: the engine's 15 signals x 2 joints, the
+# time and the NN weight norm, as float64 (exact, from RunResult's arrays).
+KEPT_BYTES_PER_STEP = (2 * len(SIGNALS) + 2) * 8
+
+
+def check_budget(settings: Settings, tasks: Sequence[Task], memory: int | None, tmp_free: int) -> None:
+    """Refuse up front a study too short to score or too big for the memory or disk at hand.
+
+    ``jobs`` workers run at once (each an in-process run); the parent keeps the runs
+    marked for the figures; the graph spot check reads its bags back and writes them
+    under the temporary directory (``tmp_free`` bytes free)."""
+    plant = load_plant(settings.config, {"duration": settings.duration})
+    budget.check_samples(plant.steps, plant.dt, settings.duration, "--duration")
+    jobs = min(settings.jobs, len(tasks))
+    kept = sum(1 for t in tasks if t.keep)
+    if memory is not None:
+        need = jobs * budget.memory_estimate("inprocess", plant.steps) + int(
+            budget.MARGIN * kept * KEPT_BYTES_PER_STEP * plant.steps)
+        if need > memory:
+            raise ConfigError(
+                "--duration",
+                f"{jobs} run(s) of {plant.steps:,} steps at once, and {kept} kept for the figures, need about "
+                f"{budget.size(need)} of memory (margin {budget.MARGIN:g}); {budget.size(memory)} available: "
+                "choose a shorter duration or fewer --jobs",
+            )
+    if settings.graph_cells:
+        graph = load_plant(settings.config, {"duration": settings.graph_duration})
+        budget.check_samples(graph.steps, graph.dt, settings.graph_duration, "--graph-duration")
+        budget.check_memory("graph", graph.steps, "--graph-duration", memory)
+        budget.check_disk([graph.steps], Path(tempfile.gettempdir()), "--graph-duration", tmp_free)
+
+
+def check_output(out: Path) -> None:
+    """Refuse an --out that is a file, lies under one or cannot be written (before any run)."""
+    try:
+        paths.check_writable(out)
+    except OSError as exc:
+        raise ConfigError("--out", f"{out}: cannot write the results there ({exc.strerror or exc})") from None
 
 
 def _progress(done: int, total: int, elapsed: float) -> None:
@@ -368,11 +413,19 @@ def _progress(done: int, total: int, elapsed: float) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """The study; one line and exit 2 on bad input or a bad environment (cli.guard)."""
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
     arguments = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(arguments)
     try:
+        require_stdout()
         settings = settings_from(args)
+        check_output(settings.out)
         tasks = plan(settings)
+        check_budget(settings, tasks, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -390,7 +443,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = write_report(settings, results, checks, command=command, wall_s=wall, jobs=jobs,
                                provenance=provenance())
     except OSError as exc:
-        print(f"{PROG}: {settings.out}: cannot write the results ({exc.strerror or exc})", file=sys.stderr)
+        print(f"{PROG}: {settings.out}: cannot write the results ({describe_os_error(exc)})", file=sys.stderr)
         return EXIT_BAD_INPUT
     for path in written:
         print(path)

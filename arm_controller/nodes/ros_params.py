@@ -8,8 +8,9 @@ reason=...)``). ``read(node, cls)`` builds the validated config object.
 Overrides (``-p``, ``--params-file``, ``parameter_overrides``) meet the same rules as the
 YAML loader: a float parameter takes an integer or a string that spells a float (rcl's
 parser reads ``1e6`` as a double but ``2`` as an integer and ``"2.5"``/``1_000.0`` as
-strings). ``refuse_undeclared(node)``, called once the node has declared everything,
-refuses an override the node did not declare (a typo would otherwise run the default).
+strings). ``refuse_undeclared(node)``, called by ``read`` (nodes declare everything before they
+read) and again by the spin loop, refuses an override the node did not declare (a typo
+would otherwise run the default).
 """
 
 from __future__ import annotations
@@ -112,7 +113,13 @@ def values(node: Node, cls: type[Any]) -> dict[str, Any]:
 
 
 def read(node: Node, cls: type[T]) -> T:
-    """The validated config of ``cls`` from ``node``'s parameters (ConfigError if invalid)."""
+    """The validated config of ``cls`` from ``node``'s parameters (ConfigError if invalid).
+
+    A node declares all its parameters before it reads any, so an override still
+    undeclared here is a mistake: refused (:func:`refuse_undeclared`) before the node
+    does anything with its configuration.
+    """
+    refuse_undeclared(node)
     return params.parse(cls, values(node, cls), f"node '{node.get_name()}'")
 
 

@@ -31,6 +31,7 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
+import struct
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -146,7 +147,7 @@ def _recover_into(source: Path, bag_dir: Path, mcap: Path, output: Path) -> Reco
                         pending.append(record)
                         if len(pending) >= 4096:
                             _write(writer, store, schemas, channels, connections, pending, result)
-            except (McapError, EOFError, ValueError, OSError) as exc:
+            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
                 result.stopped = f"{type(exc).__name__} ({exc or 'a record runs past the end of the file'})"
         _write(writer, store, schemas, channels, connections, pending, result)
         if result.messages:
@@ -233,6 +234,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return 1
     print(result.summary())
+    sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0
 
 

@@ -144,16 +144,21 @@ class CrcWriter(Writer):
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         try:
             super().write(connection, timestamp, data)
-        except OSError:
+        except OSError as exc:
+            self.counts[connection.id] += 1  # this message is among the dropped ones, not yet counted
             self._take_back_dropped()
-            raise
+            raise self._named(exc) from exc
 
     def close(self) -> None:
         try:
             super().close()
-        except OSError:
+        except OSError as exc:
             self._take_back_dropped()
-            raise
+            raise self._named(exc) from exc
+
+    def _named(self, exc: OSError) -> OSError:
+        """``exc`` with the bag as its file name when it has none (a write on an open file)."""
+        return exc if exc.filename is not None else OSError(exc.errno, exc.strerror, str(self.path))
 
     def abort(self) -> None:
         """Close the file as it is (no summary, no metadata.yaml): what arm-bag-recover reads."""

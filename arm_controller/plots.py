@@ -421,6 +421,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_BAD_INPUT
     for path in paths:
         print(path)
+    sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0
 
 

@@ -321,6 +321,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     print("\n".join(report.lines()))
+    sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0
 
 

@@ -102,6 +102,7 @@ def _main(argv: Sequence[str] | None) -> int:
         print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
     else:
         print(format_tables(summaries))
+    sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0
 
 

@@ -47,7 +47,7 @@ ABORT_STATUSES = (DIVERGED, TIMED_OUT, FAILED)
 def abort_values(values: Mapping[str, Any], status: str, sim_time_s: float) -> dict[str, Any]:
     """``values`` plus the run status of an aborted run (one of :data:`ABORT_STATUSES`) and
     the sim time it stopped at."""
-    return {**values, RUN_STATUS: status, SIM_TIME: repr(float(sim_time_s))}
+    return {**values, RUN_STATUS: status, SIM_TIME: repr(round(float(sim_time_s), 9))}
 
 
 def aborted(data: bytes) -> tuple[str, float, str] | None:

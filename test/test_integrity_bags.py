@@ -521,11 +521,12 @@ def test_plot_of_a_diverged_bag(tmp_path: Path, capsys: pytest.CaptureFixture[st
 # -- the recorder (short graph runs) -----------------------------------------------------------------
 
 
-def _graph(tmp_path: Path, g: Graph, output: Path, duration: float, **recorder: object) -> int:
+def _graph(tmp_path: Path, g: Graph, output: Path, duration: float, controller_type: str = "nftsmc",
+           **gains: object) -> int:
     plant = start_on_reference(load_plant(config_dir(), {"duration": duration, "seed": 2}), "periodic")
-    controller = load_controller(config_dir(), "nftsmc", {})
-    g.start("recorder", {"output": str(output), "expected_steps": plant.steps, "controller_type": "nftsmc",
-                         "trajectory": "periodic", "seed": 2, "duration": duration, **recorder})
+    controller = load_controller(config_dir(), controller_type, dict(gains))
+    g.start("recorder", {"output": str(output), "expected_steps": plant.steps, "controller_type": controller_type,
+                         "trajectory": "periodic", "seed": 2, "duration": duration})
     g.start("controller", to_parameters(controller))
     g.start("plant", plant_values(plant, expected_subscribers=2, max_lead_steps=500))
     return plant.steps
@@ -552,6 +553,21 @@ def test_recorder_sigint_marks_the_bag_interrupted(tmp_path: Path, capsys: pytes
     run = json.loads(capsys.readouterr().out)["runs"][0]
     assert run["status"] == INTERRUPTED and run["steps"] == read_run(bag).steps < planned
     assert run["seed"] == 2
+
+
+def test_recorder_marks_a_diverged_run(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = tmp_path / "pid-periodic"
+    with DomainLease() as lease, Graph(tmp_path / "logs", lease) as g:
+        _graph(tmp_path, g, bag, 0.5, "pid", kp=[1e9, 1e9])  # diverges within a millisecond
+        assert g.wait_exit("plant") == 4, g.log("plant")
+        g.stop("recorder")
+    status = read_status(bag)
+    assert status is not None and status.status == DIVERGED, g.log("recorder")
+    assert "non-finite" in status.detail and 0 < status.time_s < 0.01
+    assert status.recorded_steps == read_run(bag).steps < status.planned_steps
+    one_line(capsys, score.main([str(bag)]), "arm-score", f"diverged at t = {status.time_s:.6g} s")
+    assert score.main([str(bag), "--partial"]) == 0
+    assert _row(capsys.readouterr().out, "PID ").count(f"diverged at t = {status.time_s:.6g} s") == 4
 
 
 def test_recorder_output_that_cannot_be_created_is_exit_2(tmp_path: Path) -> None:

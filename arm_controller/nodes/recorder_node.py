@@ -266,12 +266,16 @@ class RecorderNode(Node):
         if found is not None:
             self.aborted = found
 
-    def run_status(self) -> runstatus.RunStatus:
+    def run_status(self, writer: CrcWriter) -> runstatus.RunStatus:
         """The status the bag is closed with (see the module docstring)."""
         cfg = self.config
         lockstep = [t for t in LOCKSTEP_TOPICS if t in self.counts]
         recorded = self.counts.get("/controller_state", min((self.counts[t] for t in lockstep), default=0))
-        last = max((self.last_stamp.get(t, 0) for t in lockstep), default=0) * 1e-9
+        last = round(max((self.last_stamp.get(t, 0) for t in lockstep), default=0) * 1e-9, 9)
+        state = self.connections.get("/controller_state")
+        if self.write_error is not None and state is not None:  # what the file holds, not what came
+            recorded = writer.counts.get(state.id, 0)  # type: ignore[attr-defined]
+            last = round(writer.max_timestamp * 1e-9, 9) if recorded else 0.0
         over = [t for t in lockstep if cfg.expected_steps and self.counts[t] > cfg.expected_steps]
         status, time_s, detail = runstatus.COMPLETE, last, ""
         if self.write_error is not None:
@@ -295,7 +299,7 @@ class RecorderNode(Node):
     def close(self) -> None:
         if self.writer is not None:
             writer, self.writer = self.writer, None
-            status = self.run_status()
+            status = self.run_status(writer)
             writer.set_status(status)
             try:
                 writer.close()

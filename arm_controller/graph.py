@@ -324,6 +324,7 @@ class _GraphRun:
         with self.log[proc.name].open("ab") as out:
             for line in stream:
                 out.write(line)
+                out.flush()  # a live log: a few lines per simulated second
                 match = _PROGRESS.search(line)
                 if match:
                     self.step = int(match.group(1))

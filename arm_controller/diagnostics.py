@@ -19,7 +19,9 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
-from arm_controller.runstatus import DIVERGED, FAILED, TIMED_OUT
+from arm_controller.runstatus import DIVERGED as DIVERGED
+from arm_controller.runstatus import FAILED as FAILED
+from arm_controller.runstatus import TIMED_OUT as TIMED_OUT
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}

@@ -19,9 +19,13 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
-from arm_controller.runstatus import DIVERGED as DIVERGED
-from arm_controller.runstatus import FAILED as FAILED
-from arm_controller.runstatus import TIMED_OUT as TIMED_OUT
+from arm_controller.runstatus import DIVERGED, FAILED, TIMED_OUT
+
+__all__ = [
+    "ABORT_STATUSES", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "MSGTYPE", "NAME", "OK",
+    "RUN_STATUS", "SIM_TIME", "STALE", "TIMED_OUT", "TOPIC", "WARN",
+    "abort_values", "aborted", "encode", "plant_status", "read_bag",
+]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}

@@ -11,7 +11,7 @@ Exit statuses (documented in the README, "Exit statuses"):
 
 :func:`guard` runs a tool's ``main`` so that it never ends in a traceback for a
 reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`` on
-a path (named with its reason), or a signal. While it runs, SIGINT, SIGTERM and SIGHUP
+a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a signal. While it runs, SIGINT, SIGTERM and SIGHUP
 raise :class:`Interrupted` in the main thread, so ``with`` blocks (processes, bags,
 leases) unwind and close what they hold before the tool exits with ``128 + signal``.
 """
@@ -25,6 +25,8 @@ import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from types import FrameType
+
+from arm_controller.isolation import NoFreeDomainError
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -122,6 +124,9 @@ def guard(prog: str, main: Callable[[], int]) -> int:
         return EXIT_BAD_INPUT
     except OSError as exc:
         print(f"{prog}: {describe_os_error(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except NoFreeDomainError as exc:  # every ROS domain leased or in use: the environment, not the input
+        print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
 
 

@@ -11,9 +11,9 @@ Exit statuses (documented in the README, "Exit statuses"):
 
 :func:`guard` runs a tool's ``main`` so that it never ends in a traceback for a
 reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`` on
-a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a signal. While it runs, SIGINT, SIGTERM and SIGHUP
-raise :class:`Interrupted` in the main thread, so ``with`` blocks (processes, bags,
-leases) unwind and close what they hold before the tool exits with ``128 + signal``.
+a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a
+signal. While it runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the
+main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they hold before the tool exits with ``128 + signal``.
 """
 
 from __future__ import annotations

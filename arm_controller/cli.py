@@ -13,7 +13,8 @@ Exit statuses (documented in the README, "Exit statuses"):
 reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`` on
 a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a
 signal. While it runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the
-main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they hold before the tool exits with ``128 + signal``.
+main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they
+hold before the tool exits with ``128 + signal``.
 """
 
 from __future__ import annotations

@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -19,7 +20,7 @@ from arm_controller.isolation import (
     isolated_env,
     restore_env,
 )
-from arm_controller.processes import ManagedProcess
+from arm_controller.processes import PARENT_PID_ENV, ManagedProcess, stop_all
 
 # Test leases use their own lock ports so they neither block nor depend on real
 # experiments running on this machine at the same time.
@@ -214,3 +215,74 @@ def test_process_that_exits_by_itself() -> None:
     with ManagedProcess([sys.executable, "-c", "raise SystemExit(7)"]) as proc:
         assert proc.wait(timeout=30) == 7
     assert proc.stop() == 7
+
+
+def test_stop_all_signals_every_group_at_once() -> None:
+    procs = [_start_ignoring("SIGINT") for _ in range(3)]  # each ends on SIGTERM only
+    start = time.monotonic()
+    times = stop_all(procs, signal.SIGTERM, timeout=2.0)
+    elapsed = time.monotonic() - start
+    assert set(times) == set(procs)
+    assert all(p.returncode == -signal.SIGTERM for p in procs)
+    assert elapsed < 1.0  # not one timeout per process in turn
+    assert all(_group_gone(p.pid) for p in procs)
+
+
+def test_stop_all_kills_what_ignores_the_signal() -> None:
+    stubborn = _start_ignoring("SIGINT", "SIGTERM")
+    polite = ManagedProcess(["sleep", "60"])
+    times = stop_all([stubborn, polite], signal.SIGTERM, timeout=0.3, kill_timeout=2.0)
+    assert stubborn.returncode == -signal.SIGKILL and polite.returncode == -signal.SIGTERM
+    assert times[polite] < times[stubborn] < 2.5
+
+
+_PARENT_OF_SLEEP = (
+    "import sys, time\n"
+    "from arm_controller.processes import ManagedProcess\n"
+    "child = ManagedProcess(['sleep', '60'])\n"
+    "print(child.pid, flush=True)\n"
+    "time.sleep(60)\n"
+)
+
+
+def test_child_dies_with_its_sigkilled_parent() -> None:
+    # Any command, not only our nodes: the parent-death signal is armed between fork and exec.
+    root = Path(__file__).resolve().parent.parent
+    parent = subprocess.Popen([sys.executable, "-c", _PARENT_OF_SLEEP], cwd=root, stdout=subprocess.PIPE)
+    try:
+        assert parent.stdout is not None
+        child = int(parent.stdout.readline())
+        environ = Path(f"/proc/{child}/environ").read_bytes().split(b"\0")
+        assert f"{PARENT_PID_ENV}={parent.pid}".encode() in environ
+        parent.kill()
+        parent.wait(timeout=10)
+        deadline = time.monotonic() + 2.0
+        while _running(child) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not _running(child)
+    finally:
+        parent.kill()
+        parent.wait(timeout=10)
+        if _running(child):
+            os.kill(child, signal.SIGKILL)
+
+
+def _running(pid: int) -> bool:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_lock_is_inherited_only_through_pass_fds() -> None:
+    with DomainLease((62, 62), port_base=TEST_PORT_BASE) as lease:
+        port = lease.lock_port
+        plain = ManagedProcess(["sleep", "30"])  # close-on-exec: does not hold the lock
+        holder = ManagedProcess(["sleep", "30"], pass_fds=(lease.lock_fd,))
+    try:
+        assert not _port_free(port)  # the holder keeps the domain leased
+        holder.stop()
+        assert _port_free(port)
+    finally:
+        plain.stop()
+        holder.stop()

@@ -26,18 +26,21 @@ all refused before any run; a closed stdout), 128 + N on signal N.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import dataclasses
 import json
 import math
 import multiprocessing
 import os
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
+from multiprocessing import resource_tracker
 from pathlib import Path
 from typing import Any
 
@@ -234,6 +237,19 @@ def _run_packed(args: tuple[Task, float, Path]) -> TaskResult:
     return run_task(*args)
 
 
+def _worker_init() -> None:
+    """A worker leaves SIGINT and SIGHUP (Ctrl-C, a closed terminal reach the whole group) to
+    the parent, which stops the pool (SIGTERM) and prints the one line; and it gets SIGTERM
+    when the parent dies, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def execute(tasks: Sequence[Task], settings: Settings,
             progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
     """Run ``tasks`` on ``settings.jobs`` processes; results in task order."""
@@ -250,7 +266,14 @@ def execute(tasks: Sequence[Task], settings: Settings,
             if progress:
                 progress(n, len(packed), time.perf_counter() - started)
     else:
-        with multiprocessing.get_context("spawn").Pool(settings.jobs) as pool:
+        # multiprocessing's resource tracker ignores SIGINT and SIGTERM but dies of a SIGHUP
+        # to the group and is relaunched with tracebacks: started here, it inherits SIG_IGN.
+        previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+        try:
+            resource_tracker.ensure_running()
+        finally:
+            signal.signal(signal.SIGHUP, previous)
+        with multiprocessing.get_context("spawn").Pool(settings.jobs, initializer=_worker_init) as pool:
             for n, r in enumerate(pool.imap_unordered(_run_packed, packed), 1):
                 results[r.task] = r
                 if progress:

@@ -17,7 +17,9 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -501,3 +503,49 @@ def test_stdout_closed_by_the_reader_is_one_line_exit_2(module, prog, args):
 def test_gains_bad_input_is_one_line():
     assert "'circle'" in one_line(tool("arm_controller.gains", "--trajectories", "circle"), "arm-gains")
     assert "[1, 1000]" in one_line(tool("arm_controller.gains", "--delay", "0"), "arm-gains")
+
+
+def _group_alive(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return False
+    for entry in Path("/proc").iterdir():  # zombies awaiting their reaper do not count
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(stat[2]) == pgid and stat[0] != "Z":
+                return True
+    return False
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP, signal.SIGTERM])
+def test_study_stops_its_workers_on_a_signal_to_the_group(tmp_path, sig):
+    """Ctrl-C (SIGINT), a closed terminal (SIGHUP) or SIGTERM reach the whole group: the study
+    ends with one line and 128 + N, its worker processes with it, no traceback from any."""
+    err = tmp_path / "err"
+    with err.open("w") as handle:
+        proc = subprocess.Popen([PY, "-m", "arm_controller.study", "--seeds", "2", "--duration", "1", "--jobs", "2",
+                                 "--graph-cells", "0", "--out", str(tmp_path / "out")],
+                                stdout=subprocess.DEVNULL, stderr=handle, start_new_session=True)
+    try:
+        deadline = time.monotonic() + WAIT
+        while "runs, " not in err.read_text():  # the workers are running
+            assert proc.poll() is None and time.monotonic() < deadline, err.read_text()
+            time.sleep(0.05)
+        sent = time.monotonic()
+        os.killpg(proc.pid, sig)
+        assert proc.wait(timeout=10) == 128 + sig
+        while _group_alive(proc.pid):
+            assert time.monotonic() - sent < 2.0, "a worker outlived the study by 2 s"
+            time.sleep(0.02)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = err.read_text()
+    assert "Traceback" not in text and "Process SpawnPoolWorker" not in text, text
+    assert text.strip().splitlines()[-1] == f"arm-study: interrupted by {sig.name}", text
+    assert not (tmp_path / "out").exists()

@@ -91,6 +91,8 @@ def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
     for name in names:
         if name not in allowed:
             raise ConfigError(option, f"got {name!r}; expected a comma list of {', '.join(allowed)}")
+        if names.count(name) > 1:
+            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
     if not names:
         raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
     return names
@@ -289,8 +291,8 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
-    if args.seed is not None and args.seed < 0:
-        raise ConfigError("--seed", f"got {args.seed!r}; expected an integer >= 0")
+    if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
+        raise ConfigError("--seed", f"got {args.seed!r}; expected an integer in [0, {params.INT64_MAX}] (int64)")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)

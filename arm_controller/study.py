@@ -390,27 +390,32 @@ def settings_from(args: argparse.Namespace) -> Settings:
 # What a run kept for the figures holds per step: the engine's 15 signals x 2 joints, the
 # time and the NN weight norm, as float64 (exact, from RunResult's arrays).
 KEPT_BYTES_PER_STEP = (2 * len(SIGNALS) + 2) * 8
+# Every run's Task and TaskResult stay in memory, and results.json is built from them:
+# 270 B + 1,820 B measured (tracemalloc), doubled for the report.
+BYTES_PER_RUN = 4_200
 
 
-def check_budget(settings: Settings, tasks: Sequence[Task], memory: int | None, tmp_free: int) -> None:
+def check_budget(settings: Settings, memory: int | None, tmp_free: int) -> None:
     """Refuse up front a study too short to score or too big for the memory or disk at hand.
 
     ``jobs`` workers run at once (each an in-process run); the parent keeps the runs
-    marked for the figures; the graph spot check reads its bags back and writes them
-    under the temporary directory (``tmp_free`` bytes free)."""
+    marked for the figures and every run's numbers; the graph spot check reads its bags
+    back and writes them under the temporary directory (``tmp_free`` bytes free)."""
     plant = load_plant(settings.config, {"duration": settings.duration})
     budget.check_samples(plant.steps, plant.dt, settings.duration, "--duration")
-    jobs = min(settings.jobs, len(tasks))
-    kept = sum(1 for t in tasks if t.keep)
+    two = plan(dataclasses.replace(settings, seeds=2))  # the plan's shape, without building it all
+    runs = len(two) // 2 * settings.seeds
+    jobs = min(settings.jobs, runs)
+    kept = sum(1 for t in two if t.keep)
     if memory is not None:
         need = jobs * budget.memory_estimate("inprocess", plant.steps) + int(
-            budget.MARGIN * kept * KEPT_BYTES_PER_STEP * plant.steps)
+            budget.MARGIN * (kept * KEPT_BYTES_PER_STEP * plant.steps + runs * BYTES_PER_RUN))
         if need > memory:
             raise ConfigError(
-                "--duration",
-                f"{jobs} run(s) of {plant.steps:,} steps at once, and {kept} kept for the figures, need about "
-                f"{budget.size(need)} of memory (margin {budget.MARGIN:g}); {budget.size(memory)} available: "
-                "choose a shorter duration or fewer --jobs",
+                "--duration" if runs * BYTES_PER_RUN < need / 2 else "--seeds",
+                f"{runs:,} runs ({jobs} at once) of {plant.steps:,} steps, {kept} kept for the figures, need "
+                f"about {budget.size(need)} of memory (margin {budget.MARGIN:g}); {budget.size(memory)} available: "
+                "choose a shorter duration, fewer --seeds or fewer --jobs",
             )
     if settings.graph_cells:
         graph = load_plant(settings.config, {"duration": settings.graph_duration})
@@ -447,8 +452,8 @@ def _main(argv: Sequence[str] | None) -> int:
         require_stdout()
         settings = settings_from(args)
         check_output(settings.out)
+        check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
         tasks = plan(settings)
-        check_budget(settings, tasks, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

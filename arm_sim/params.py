@@ -25,6 +25,7 @@ import yaml
 ParamValue = bool | int | float | str | tuple[float, ...] | tuple[str, ...]
 
 _SPEC_KEY = "arm_param"
+INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1  # a ROS integer parameter is an int64
 
 
 # YAML 1.2 (core schema) and Python spell floats that PyYAML's YAML 1.1 resolver reads as
@@ -177,6 +178,9 @@ class Parameter:
             raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
         if kind is str and self.spec.choices and value not in self.spec.choices:
             raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
+        if kind is int and not INT64_MIN <= value <= INT64_MAX:
+            raise ConfigError(self.name, f"got {value!r}; expected {allowed} (a ROS integer is 64-bit: "
+                              f"at most {INT64_MAX})", source)
         if kind in (int, float) and not self.spec.in_range(float(value)):
             raise ConfigError(self.name, f"got {value!r}; expected {allowed}", source)
         return value  # type: ignore[no-any-return]

@@ -268,6 +268,20 @@ def test_set_refuses_cli_owned_and_unused_keys(item, controllers, fragments):
         assert fragment in text, (fragment, text)
 
 
+@pytest.mark.parametrize(("argv", "fragments"), [
+    (["--controllers", "pid,pid"], ["--controllers", "'pid' twice"]),
+    (["--trajectories", "periodic,periodic"], ["--trajectories", "'periodic' twice"]),
+    (["--seed", str(2**63)], ["--seed", "int64"]),
+    (["--set", f"plant.seed={2**63}"], ["'seed'", "use --seed"]),
+    (["--set", f"nftsmc.p={2**64 + 1}"], ["'p'", "64-bit"]),
+])
+def test_other_inputs_no_run_could_honour_are_refused(argv, fragments):
+    with pytest.raises(ConfigError) as info:
+        experiment.plan(_args("--duration", "0.01", *argv))
+    for fragment in fragments:
+        assert fragment in str(info.value), (fragment, str(info.value))
+
+
 def test_set_controller_applies_to_the_planned_controllers_that_have_the_key():
     specs = experiment.plan(_args("--controllers", "pid,nftsmc", "--trajectories", "periodic", "--duration", "0.01",
                                   "--set", "controller.kp=[7.0, 8.0]", "--set", "controller.m1=2.5"))
@@ -384,15 +398,17 @@ def test_real_free_space_figure_is_the_output_disk():
     assert available is not None and available > 0
 
 
-def test_study_bounds(monkeypatch, tmp_path):
+def test_study_bounds(tmp_path):
     settings = study.Settings(seeds=2, duration=1e5, out=tmp_path, jobs=2, graph_cells=0)
-    tasks = study.plan(settings)
-    with pytest.raises(ConfigError, match=r"2 run\(s\) of 1,000,000,000 steps at once"):
-        study.check_budget(settings, tasks, 64 * 2**30, 10**12)
+    with pytest.raises(ConfigError, match=r"--duration.*\(2 at once\) of 1,000,000,000 steps"):
+        study.check_budget(settings, 64 * 2**30, 10**12)
+    many = study.Settings(seeds=10**8, duration=0.2, out=tmp_path, jobs=2, graph_cells=0)
+    with pytest.raises(ConfigError, match=r"--seeds.*4,700,000,000 runs"):
+        study.check_budget(many, 64 * 2**30, 10**12)  # refused before building 4.7e9 tasks
     small = study.Settings(seeds=2, duration=0.2, out=tmp_path, jobs=2, graph_cells=1, graph_duration=10.0)
-    study.check_budget(small, study.plan(small), 64 * 2**30, 10**12)
+    study.check_budget(small, 64 * 2**30, 10**12)
     with pytest.raises(ConfigError, match=r"--graph-duration.*on disk"):
-        study.check_budget(small, study.plan(small), 64 * 2**30, 10**6)
+        study.check_budget(small, 64 * 2**30, 10**6)
 
 
 # --- output directories ----------------------------------------------------------------------

@@ -236,8 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _output_error(path: Path, exc: OSError) -> ConfigError:
-    return ConfigError("--output-dir", f"{path}: cannot write run files there ({exc.strerror or exc})")
+def _output_error(path: Path, exc: OSError, given: bool) -> ConfigError:
+    key = "--output-dir" if given else "output directory (default runs/, or give --output-dir)"
+    return ConfigError(key, f"{path}: cannot write run files there ({exc.strerror or exc})")
 
 
 def check_output(engine: str, output_dir: Path | None, runs: Sequence[str]) -> Path | None:
@@ -254,7 +255,7 @@ def check_output(engine: str, output_dir: Path | None, runs: Sequence[str]) -> P
     try:
         paths.check_writable(target)
     except OSError as exc:
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc, output_dir is not None) from None
     if output_dir is not None:
         taken = [name for name in runs
                  if (output_dir / name).exists() or (output_dir / "params" / f"{name}-plant.yaml").exists()]
@@ -273,7 +274,7 @@ def make_output(output_dir: Path | None) -> Path:
             return paths.new_run_dir(target, datetime.now().strftime("%Y%m%d-%H%M%S"))
         return paths.writable_dir(output_dir)
     except OSError as exc:
-        raise _output_error(target, exc) from None
+        raise _output_error(target, exc, output_dir is not None) from None
 
 
 def plan(args: argparse.Namespace) -> list[RunSpec]:

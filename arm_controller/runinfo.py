@@ -123,17 +123,19 @@ def name_parts(name: str) -> tuple[str, str] | None:
 
 
 def match_trajectory(time: np.ndarray[Any, Any], reference_position: np.ndarray[Any, Any]) -> str | None:
-    """The registered trajectory whose samples equal the recorded reference, if one does."""
+    """The registered trajectory whose samples equal the recorded reference, if exactly one does
+    (a very short run may fit several: then the content does not say)."""
     n = min(len(time), _MATCH_SAMPLES)
     if n == 0:
         return None
     idx = np.unique(np.linspace(0, len(time) - 1, n).astype(int))
+    found = []
     for name in TRAJECTORIES:
         ref = make_reference(name)
         sampled = np.array([ref.sample(float(time[i])).position for i in idx])
         if np.all(np.abs(sampled - reference_position[idx]) <= _MATCH_TOLERANCE):
-            return name
-    return None
+            found.append(name)
+    return found[0] if len(found) == 1 else None
 
 
 def _agree(bag: Path, what: str, truth: tuple[str, Any] | None, claims: list[tuple[str, Any]]) -> Any:

@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
@@ -396,3 +396,27 @@ def test_exclusive_parameter_file(tmp_path: Path) -> None:
     with pytest.raises(FileExistsError):
         graph.write_parameter_file(path, "plant", {"seed": 2}, exclusive=True)
     assert "seed: 1" in path.read_text()
+
+
+def test_graph_run_names_a_foreign_node_that_joined_its_domain(tmp_path: Path,
+                                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    """A participant that appears after the lease: the run fails naming it and the domain."""
+    stack = ExitStack()
+    leased: list[int] = []
+
+    class JoinedLease(DomainLease):
+        def __enter__(self) -> JoinedLease:
+            super().__enter__()
+            leased.append(self.domain_id)
+            stack.enter_context(probe(self))  # /test_probe, in this process, joins the run's domain
+            return self
+
+    monkeypatch.setattr(graph, "DomainLease", JoinedLease)
+    plant = load_plant(config_dir(), {"duration": 1.0, "seed": 0})  # node discovery takes ~1-2 s
+    controller = load_controller(config_dir(), "pid", {"trajectory": "periodic"})
+    with stack, pytest.raises(RunFailed) as failure:
+        graph.run_graph(plant, controller, tmp_path)
+    message = str(failure.value)
+    assert "plant exited with status 5 (a foreign node on the run's domain)" in message, message
+    assert f"foreign node(s) /test_probe on ROS_DOMAIN_ID {leased[0]}" in message, message
+    assert f"foreign DDS participant(s) on ROS_DOMAIN_ID {leased[0]}: pid {os.getpid()} (" in message, message

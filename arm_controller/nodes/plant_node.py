@@ -59,7 +59,7 @@ EXIT_TIMEOUT = 3
 EXIT_DIVERGED = 4
 EXIT_FOREIGN = 5  # another node shares the domain of an exclusive graph (graph_nodes)
 INTERRUPTED_ACK_WAIT = 0.3  # wall s: on a signal, how long close() waits for readers' acks in all
-GRAPH_CHECK_PERIOD = 1.0  # wall s: how often a running plant looks for foreign nodes
+GRAPH_CHECK_PERIOD = 0.25  # wall s: how often a running plant looks for foreign nodes (discovery takes ~1-2 s)
 
 # Lockstep traffic: reliable, and deep enough that a slower recorder never loses a sample.
 LOCKSTEP_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
@@ -385,7 +385,8 @@ class PlantNode(Node):
         if self._progress_every and k % self._progress_every == 0:
             self.get_logger().info(f"sim t = {self.plant.time:.3f} s, step {k}/{self.steps}")
         if k >= self.steps:
-            self._complete()
+            if not self._check_graph(time.monotonic(), final=True):
+                self._complete()
             return
         lead = self.node_config.max_lead_steps
         if lead and k - self.recorded > lead:
@@ -577,9 +578,12 @@ class PlantNode(Node):
         return (f"{' and '.join(found)} on ROS_DOMAIN_ID {self.context.get_domain_id()}: another graph or a "
                 f"user's node shares this run's domain")
 
-    def _check_graph(self, now: float) -> bool:
-        """Abort an exclusive graph that a foreign participant joined; True when it did."""
-        if now < self._next_graph_check:
+    def _check_graph(self, now: float, final: bool = False) -> bool:
+        """Abort an exclusive graph that a foreign participant joined; True when it did.
+
+        Checked at the start, every GRAPH_CHECK_PERIOD, and (``final``) before a run is
+        declared complete, so a polluted run never ends as a good one."""
+        if now < self._next_graph_check and not final:
             return False
         self._next_graph_check = now + GRAPH_CHECK_PERIOD
         foreign = self._foreign()
@@ -620,7 +624,9 @@ class PlantNode(Node):
                 return
             self.started = True
             self._last_progress = now
-            self.get_logger().info("graph matched: starting the run")
+            nodes = sorted(f"{ns.rstrip('/')}/{n}" for n, ns in self.get_node_names_and_namespaces())
+            self.get_logger().info(f"graph matched: starting the run (nodes on ROS_DOMAIN_ID "
+                                   f"{self.context.get_domain_id()}: {', '.join(nodes)})")
             if self.free is not None:
                 if cfg.stamp_clock == "system":
                     self._stamp_offset = time.time_ns()

@@ -212,6 +212,7 @@ def test_inprocess_engine_sigint_is_one_line(tmp_path: Path) -> None:
         stop_s = time.monotonic() - t0
         _, err = proc.communicate(timeout=5)
     stderr = err.decode(errors="replace")
+    print(f"inprocess SIGINT: exit {code} {stop_s:.2f} s after the signal")
     assert code == 130
     assert stop_s <= TOOL_STOP_S
     line = _one_line(stderr)

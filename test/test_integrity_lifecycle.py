@@ -176,9 +176,13 @@ def test_experiment_signal_stops_the_graph(sig: signal.Signals, tmp_path: Path, 
     line = _one_line(stderr, allowed_before=("arm-experiment: bags go to",))
     assert line.startswith(f"arm-experiment: pid-periodic interrupted by {sig.name} at sim t = "), line
     assert str(bag) in line and "finished 0 of 1 run(s)" in line
+    assert "killed" not in line  # every node ended by itself on SIGTERM
     status = read_status(bag)
     assert status is not None and status.status == "interrupted", status
     assert 0 < status.recorded_steps < status.planned_steps == 20000
+    for log in (bag.parent / "logs").glob("*.log"):
+        text = log.read_text()
+        assert "Traceback" not in text and "stopping: SIGTERM" in text, (log, text)
 
 
 def test_experiment_sigkill_takes_the_graph_with_it(tmp_path: Path, record_property: object) -> None:

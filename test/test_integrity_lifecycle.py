@@ -425,3 +425,21 @@ def test_graph_run_names_a_foreign_node_that_joined_its_domain(tmp_path: Path,
     assert "plant exited with status 5 (a foreign node on the run's domain)" in message, message
     assert f"foreign node(s) /test_probe on ROS_DOMAIN_ID {leased[0]}" in message, message
     assert f"foreign DDS participant(s) on ROS_DOMAIN_ID {leased[0]}: pid {os.getpid()} (" in message, message
+
+
+def test_interrupt_during_the_second_run_names_the_finished_one(tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    cmd = [sys.executable, "-m", "arm_controller.experiment", "--engine", "graph", "--controllers", "pid,nftsmc",
+           "--trajectories", "periodic", "--duration", "0.5", "--no-progress", "--output-dir", str(out)]
+    second = out / "logs" / "nftsmc-periodic-plant.log"
+    with _tool(cmd) as proc:
+        _wait_for("second run", lambda: second.exists() and "starting the run" in second.read_text(), proc)
+        proc.send_signal(signal.SIGTERM)
+        code = proc.wait(timeout=10)
+        _, err = proc.communicate(timeout=5)
+    assert code == 143
+    line = _one_line(err.decode(errors="replace"), allowed_before=("arm-experiment: bags go to",))
+    assert "nftsmc-periodic interrupted by SIGTERM" in line, line
+    assert line.endswith("finished 1 of 2 run(s) (pid/periodic)"), line
+    status = read_status(out / "pid-periodic")
+    assert status is not None and status.complete  # the finished run's bag is untouched

@@ -229,7 +229,7 @@ class DomainLease:
             raise ValueError(f"invalid domain id range {id_range!r} (must be within 0..{_MAX_DOMAIN_ID})")
         if preferred is not None and not 0 <= preferred <= _MAX_DOMAIN_ID:
             raise ValueError(f"preferred domain id {preferred} outside 0..{_MAX_DOMAIN_ID}")
-        if not (1024 <= port_base + low and port_base + high <= 65535):
+        if not (port_base + low >= 1024 and port_base + high <= 65535):
             raise ValueError(f"lock ports {port_base + low}..{port_base + high} outside 1024..65535")
         self._range = (low, high)
         self._preferred = preferred

@@ -25,6 +25,7 @@ import signal
 import sys
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
 
 from arm_controller.isolation import NoFreeDomainError
@@ -47,8 +48,11 @@ EXIT_BAD_INPUT = 2
 HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
-class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt, not caught by `except Exception`
-    """A signal asked the tool to stop; ``exit_code`` is ``128 + signum``."""
+class Interrupted(BaseException):
+    """A signal asked the tool to stop; ``exit_code`` is ``128 + signum``.
+
+    A BaseException, like KeyboardInterrupt, so ``except Exception`` does not swallow it.
+    """
 
     def __init__(self, signum: int) -> None:
         self.signum = signum
@@ -93,12 +97,12 @@ def describe_os_error(exc: OSError) -> str:
 
 
 def _mount_point(path: str) -> str:
-    path = os.path.abspath(path)
-    while not os.path.exists(path):
-        path = os.path.dirname(path)
-    while not os.path.ismount(path):
-        path = os.path.dirname(path)
-    return path
+    where = Path(path).absolute()
+    while not where.exists():
+        where = where.parent
+    while not where.is_mount():
+        where = where.parent
+    return str(where)
 
 
 def _quiet_stdout() -> None:
@@ -115,7 +119,10 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     """Run ``main()`` and turn what ends it from outside into one line and an exit status."""
     try:
         with signals_raise():
-            return main()
+            code = main()
+            if sys.stdout is not None:
+                sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+            return code
     except Interrupted as exc:
         print(f"{prog}: {exc}", file=sys.stderr)
         return exc.exit_code

@@ -63,7 +63,7 @@ _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 MAX_LEAD_STEPS = 500
 EXIT_MEANINGS = {
     2: "bad parameters", 3: "timeout (a command never came)", 4: "the plant state diverged",
-    5: "a foreign node on the run's domain",
+    5: "a foreign node on the run's domain", 6: "the recorder could not write the bag (disk full?)",
 }
 STOP_TIMEOUT = 1.5  # wall s: after a signal, how long the nodes get before SIGKILL (all at once)
 
@@ -138,6 +138,9 @@ def run_graph(
         "controller": to_parameters(controller),
         "recorder": {
             "output": str(bag), "expected_steps": steps,
+            # What the run is, written into the bag's run status (arm_controller.runstatus).
+            "controller_type": controller.controller_type, "trajectory": controller.trajectory,
+            "seed": plant.seed, "duration": plant.duration,
             # /clock at steps 0, p, 2p, ... below `steps`; it may come after the lockstep.
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },

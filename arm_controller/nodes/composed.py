@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -77,6 +78,12 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         # An aborted run (plant exit status != 0) ends at once; the recorder closes in close().
         spin_while(executor, plant, lambda: rclpy.ok() and not stop.requested and not (
             plant.done and (recorder.done or plant.exit_code != 0)))
+        if plant.exit_code != 0 and not stop.requested:
+            # Let the plant's abort diagnostic reach the recorder, so the bag's run status
+            # says why (diverged, timed out) instead of "interrupted".
+            deadline = time.monotonic() + 0.5
+            spin_while(executor, plant, lambda: rclpy.ok() and recorder.aborted is None
+                       and time.monotonic() < deadline)
         code = plant.exit_code
     except (ConfigError, ParameterException, InvalidParameterTypeException) as exc:
         print(f"composed: {exc}", file=sys.stderr)

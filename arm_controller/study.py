@@ -25,17 +25,11 @@ all refused before any run; a closed stdout), 128 + N on signal N.
 
 from __future__ import annotations
 
-import argparse
 import ctypes
 import dataclasses
 import json
-import math
 import multiprocessing
-import os
-import shlex
 import signal
-import subprocess
-import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Sequence
@@ -46,8 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from arm_controller import budget, paths
-from arm_controller.cli import describe_os_error, guard, require_stdout
+from arm_controller import budget
 from arm_controller.config import CONTROLLER_TYPES, ProposedConfig
 from arm_controller.engine import SIGNALS, RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
@@ -338,55 +331,6 @@ def graph_spot_check(settings: Settings) -> list[GraphCheck]:
 # ---------------------------------------------------------------- provenance and CLI
 
 
-def provenance() -> dict[str, str]:
-    """git commit (and whether the tree had changes) of the code that ran, when known."""
-    root = Path(__file__).resolve().parents[1]
-    out = {"commit": "unknown", "dirty": ""}
-    try:
-        out["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
-                                       text=True, check=True, timeout=10).stdout.strip()
-        # Changed or new (untracked) files of the code and its configuration count.
-        status = subprocess.run(["git", "status", "--porcelain", "--", "arm_controller", "arm_sim", "config"],
-                                cwd=root, capture_output=True, text=True, check=True, timeout=10).stdout
-        out["dirty"] = "with uncommitted changes" if status.strip() else ""
-    except (OSError, subprocess.SubprocessError):
-        pass
-    return out
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
-    parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
-    parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
-    parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
-    parser.add_argument("--graph-cells", type=int, default=None, help="cells of the graph spot check (0-2)")
-    parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
-    parser.add_argument("--quick", action="store_true", help="smoke run: 2 seeds, 0.2 s, 1 graph cell of 0.05 s")
-    return parser
-
-
-def settings_from(args: argparse.Namespace) -> Settings:
-    quick = bool(args.quick)
-    seeds = args.seeds if args.seeds is not None else (2 if quick else 20)
-    duration = args.duration if args.duration is not None else (0.2 if quick else 10.0)
-    cells = args.graph_cells if args.graph_cells is not None else (1 if quick else 2)
-    graph_duration = args.graph_duration if args.graph_duration is not None else (0.05 if quick else 0.5)
-    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
-    if seeds < 2:
-        raise ConfigError("--seeds", f"got {seeds}; expected an integer >= 2 (an interval needs two seeds)")
-    if not (duration > 0 and math.isfinite(duration)):
-        raise ConfigError("--duration", f"got {duration!r}; expected a number of seconds > 0")
-    if not 0 <= cells <= len(GRAPH_CELLS):
-        raise ConfigError("--graph-cells", f"got {cells}; expected 0..{len(GRAPH_CELLS)}")
-    if not (graph_duration > 0 and math.isfinite(graph_duration)):
-        raise ConfigError("--graph-duration", f"got {graph_duration!r}; expected a number of seconds > 0")
-    if jobs < 1:
-        raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
-    return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
-                    graph_duration=graph_duration, quick=quick)
-
-
 # What a run kept for the figures holds per step: the engine's 15 signals x 2 joints, the
 # time and the NN weight norm, as float64 (exact, from RunResult's arrays).
 KEPT_BYTES_PER_STEP = (2 * len(SIGNALS) + 2) * 8
@@ -424,67 +368,7 @@ def check_budget(settings: Settings, memory: int | None, tmp_free: int) -> None:
         budget.check_disk([graph.steps], Path(tempfile.gettempdir()), "--graph-duration", tmp_free)
 
 
-def check_output(out: Path) -> None:
-    """Refuse an --out that is a file, lies under one or cannot be written (before any run)."""
-    try:
-        paths.check_writable(out)
-    except OSError as exc:
-        raise ConfigError("--out", f"{out}: cannot write the results there ({exc.strerror or exc})") from None
-
-
-def _progress(done: int, total: int, elapsed: float) -> None:
-    step = max(1, total // 20)
-    if done == total or done % step == 0:
-        left = elapsed / done * (total - done)
-        print(f"{PROG}: {done}/{total} runs, {elapsed / 60:.1f} min, ~{left / 60:.1f} min left",
-              file=sys.stderr, flush=True)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """The study; one line and exit 2 on bad input or a bad environment (cli.guard)."""
-    return guard(PROG, lambda: _main(argv))
-
-
-def _main(argv: Sequence[str] | None) -> int:
-    arguments = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(arguments)
-    try:
-        require_stdout()
-        settings = settings_from(args)
-        check_output(settings.out)
-        check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
-        tasks = plan(settings)
-    except ConfigError as exc:
-        print(f"{PROG}: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    command = shlex.join([PROG, *arguments])
-    started = time.perf_counter()
-    jobs = min(settings.jobs, len(tasks))
-    print(f"{PROG}: {len(tasks)} in-process runs of {settings.duration:g} s on {jobs} process(es)", file=sys.stderr)
-    results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress)
-    checks = graph_spot_check(settings) if settings.graph_cells else []
-    wall = time.perf_counter() - started
-
-    from arm_controller.study_report import write_report  # matplotlib: only once the workers are done
-
-    try:
-        written = write_report(settings, results, checks, command=command, wall_s=wall, jobs=jobs,
-                               provenance=provenance())
-    except OSError as exc:
-        print(f"{PROG}: {settings.out}: cannot write the results ({describe_os_error(exc)})", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    for path in written:
-        print(path)
-    failed = [c for c in checks if c.error or not c.identical]
-    for c in failed:
-        print(f"{PROG}: graph spot check {c.controller}/{c.trajectory}: "
-              f"{c.error or 'graph and in-process samples differ'}", file=sys.stderr)
-    return EXIT_CHECK_FAILED if failed else 0
-
-
 def dump_results(results: Sequence[TaskResult]) -> str:
     return json.dumps([r.as_json() for r in results], indent=1)
 
 
-if __name__ == "__main__":
-    sys.exit(main())

@@ -11,7 +11,6 @@ Student-t interval of the mean paired difference.
 
 from __future__ import annotations
 
-import json
 import math
 import platform
 from collections.abc import Sequence
@@ -19,7 +18,6 @@ from dataclasses import dataclass
 from datetime import UTC, datetime
 from itertools import combinations
 from pathlib import Path
-from typing import Any
 
 from arm_controller.config import CONTROLLER_TYPES
 from arm_controller.paper import LABELS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
@@ -34,7 +32,6 @@ from arm_controller.study import (
     GraphCheck,
     Settings,
     TaskResult,
-    dump_results,
 )
 
 METRICS = ("position", "velocity")
@@ -756,27 +753,3 @@ def render(settings: Settings, results: Sequence[TaskResult], checks: Sequence[G
                  f"{r.error}" for r in runs.failures()]
         tail.append("")
     return "\n".join(head + body + tail)
-
-
-def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,
-                 wall_s: float, jobs: int, provenance: dict[str, str]) -> list[Path]:
-    """results.md, results.json and the figures under ``settings.out``; returns the files."""
-    from arm_controller.study_figures import write_figures  # matplotlib
-
-    out = settings.out
-    out.mkdir(parents=True, exist_ok=True)
-    # A smoke run leaves out the paper's figures (arm-plot makes them; they cost most of its time).
-    figures = write_figures(Runs(results), out / "figures", paper_figures=not settings.quick)
-    data = out / "results.json"
-    payload: dict[str, Any] = {
-        "command": command, "provenance": provenance, "settings": {
-            "seeds": settings.seeds, "duration_s": settings.duration, "graph_cells": settings.graph_cells,
-            "graph_duration_s": settings.graph_duration, "quick": settings.quick},
-        "runs": json.loads(dump_results(results)),
-        "graph_check": [c.__dict__ for c in checks],
-    }
-    data.write_text(json.dumps(payload, indent=1, default=str) + "\n")
-    md = out / "results.md"
-    md.write_text(render(settings, results, checks, command=command, wall_s=wall_s, jobs=jobs, provenance=provenance,
-                         figures=figures))
-    return [md, data, *figures]

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import pytest
 
-from arm_controller import budget, experiment, paths, study
+from arm_controller import budget, experiment, paths, study, study_cli
 from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
 from arm_sim.params import ConfigError, as_float, load_yaml, parse
@@ -351,7 +351,7 @@ def test_a_run_too_short_to_score_is_refused_up_front(duration, steps):
 def test_too_short_through_the_cli_is_one_line_not_a_traceback():
     proc = tool("arm_controller.experiment", "--engine", "inprocess", "--no-progress", "--duration", "1e-9")
     assert "at least 2 samples" in one_line(proc, "arm-experiment")
-    proc = tool("arm_controller.study", "--duration", "1e-9", "--graph-cells", "0")
+    proc = tool("arm_controller.study_cli", "--duration", "1e-9", "--graph-cells", "0")
     assert "at least 2 samples" in one_line(proc, "arm-study")
 
 
@@ -479,8 +479,8 @@ def test_bad_output_paths_are_one_line_exit_2_before_any_run(tmp_path):
         assert "bags go to" not in proc.stderr  # refused in plan(), nothing started
         assert time.monotonic() - started < 20
         with pytest.raises(ConfigError):
-            study.check_output(path)
-    proc = tool("arm_controller.study", "--quick", "--graph-cells", "0", "--out", str(tmp_path / "a-file"))
+            study_cli.check_output(path)
+    proc = tool("arm_controller.study_cli", "--quick", "--graph-cells", "0", "--out", str(tmp_path / "a-file"))
     line = one_line(proc, "arm-study")
     assert "--out" in line and "it is a file" in line and "runs of" not in proc.stderr
 
@@ -489,7 +489,7 @@ def test_bad_output_paths_are_one_line_exit_2_before_any_run(tmp_path):
     ("arm_controller.experiment", "arm-experiment",
      ["--engine", "inprocess", "--controllers", "pid", "--trajectories", "periodic", "--duration", "0.01",
       "--no-progress"]),
-    ("arm_controller.study", "arm-study", ["--quick", "--graph-cells", "0", "--out", "{tmp}/study"]),
+    ("arm_controller.study_cli", "arm-study", ["--quick", "--graph-cells", "0", "--out", "{tmp}/study"]),
     ("arm_controller.gains", "arm-gains", ["--trajectories", "periodic"]),
 ])
 def test_closed_stdout_is_one_line_exit_2(tmp_path, module, prog, args):
@@ -543,7 +543,7 @@ def test_study_stops_its_workers_on_a_signal_to_the_group(tmp_path, sig):
     ends with one line and 128 + N, its worker processes with it, no traceback from any."""
     err = tmp_path / "err"
     with err.open("w") as handle:
-        proc = subprocess.Popen([PY, "-m", "arm_controller.study", "--seeds", "2", "--duration", "1", "--jobs", "2",
+        proc = subprocess.Popen([PY, "-m", "arm_controller.study_cli", "--seeds", "2", "--duration", "1", "--jobs", "2",
                                  "--graph-cells", "0", "--out", str(tmp_path / "out")],
                                 stdout=subprocess.DEVNULL, stderr=handle, start_new_session=True)
     try:

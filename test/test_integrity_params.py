@@ -134,34 +134,46 @@ def node_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int |
     Refused cases must exit by themselves; accepted ones are stopped (by PID) once the
     plant's ready line is out."""
     root = tmp_path_factory.mktemp("nodes")
-    procs: dict[str, tuple[subprocess.Popen[str], Path]] = {}
+    cases = [(k, m, a, f) for k, (m, a, f, _, _) in REFUSED_NODE_CASES.items()]
+    cases += [(k, PLANT, ["--ros-args", *a], f) for k, (a, f, _) in ACCEPTED_NODE_CASES.items()]
     out: dict[str, tuple[int | None, str, Path]] = {}
     with DomainLease() as lease:
-        try:
-            cases = [(k, m, a, f) for k, (m, a, f, _, _) in REFUSED_NODE_CASES.items()]
-            cases += [(k, PLANT, ["--ros-args", *a], f) for k, (a, f, _) in ACCEPTED_NODE_CASES.items()]
-            for n, (key, module, args, files) in enumerate(cases):
-                directory = root / f"case{n}"
-                argv = _prepare(directory, args, files)
-                log = (directory / "out.log").open("w")
-                procs[key] = (subprocess.Popen([PY, "-m", module, *argv], env=lease.env(), cwd=directory,
-                                               stdout=log, stderr=subprocess.STDOUT, text=True), directory)
-                log.close()
-            deadline = time.monotonic() + WAIT
-            pending = dict(procs)
-            while pending and time.monotonic() < deadline:
-                for key, (proc, directory) in list(pending.items()):
-                    text = (directory / "out.log").read_text()
-                    if proc.poll() is not None or (key in ACCEPTED_NODE_CASES and "plant ready" in text):
-                        _stop(proc)
-                        out[key] = (proc.returncode if key in REFUSED_NODE_CASES else None,
-                                    (directory / "out.log").read_text(), directory)
-                        del pending[key]
-                time.sleep(0.05)
-        finally:
-            for proc, _ in procs.values():
-                _stop(proc)
+        hung = _run_node_cases(cases, root / "all", lease.env(), out)
+        # Fast DDS's shared-memory transport can, rarely, stall a participant that is created
+        # while a dozen others start at once (seen once in CI: no output for 40 s); such a
+        # case gets one more try on its own, so what is tested is the node, not that race.
+        if hung:
+            _run_node_cases([c for c in cases if c[0] in hung], root / "retry", lease.env(), out)
     return out
+
+
+def _run_node_cases(cases: Sequence[tuple[str, str, list[str], dict[str, str]]], root: Path,
+                    env: dict[str, str], out: dict[str, tuple[int | None, str, Path]]) -> list[str]:
+    """Start ``cases`` at once, fill ``out`` as they end (or are ready); return the keys that did neither."""
+    procs: dict[str, tuple[subprocess.Popen[str], Path]] = {}
+    try:
+        for n, (key, module, args, files) in enumerate(cases):
+            directory = root / f"case{n}"
+            argv = _prepare(directory, args, files)
+            log = (directory / "out.log").open("w")
+            procs[key] = (subprocess.Popen([PY, "-m", module, *argv], env=env, cwd=directory,
+                                           stdout=log, stderr=subprocess.STDOUT, text=True), directory)
+            log.close()
+        deadline = time.monotonic() + WAIT
+        pending = dict(procs)
+        while pending and time.monotonic() < deadline:
+            for key, (proc, directory) in list(pending.items()):
+                text = (directory / "out.log").read_text()
+                if proc.poll() is not None or (key in ACCEPTED_NODE_CASES and "plant ready" in text):
+                    _stop(proc)
+                    out[key] = (proc.returncode if key in REFUSED_NODE_CASES else None,
+                                (directory / "out.log").read_text(), directory)
+                    del pending[key]
+            time.sleep(0.05)
+    finally:
+        for proc, _ in procs.values():
+            _stop(proc)
+    return list(pending)
 
 
 @pytest.mark.parametrize("case", list(REFUSED_NODE_CASES))

@@ -99,6 +99,12 @@ class ControllerNodeConfig:
     )
 
 
+# Fixed once the node runs: the codecs, publishers and QoS are built from them.
+LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
+NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time"})
+REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
+
+
 class ControllerNode(Node):
     def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
         super().__init__("controller", **node_options)
@@ -116,9 +122,8 @@ class ControllerNode(Node):
             defaults = params.read_parameter_file(path, "controller")
             defaults.pop("controller_type", None)
         defaults["controller_type"] = ctype
-        ros_params.declare(self, self.config_class, defaults, read_only=frozenset({"controller_type"}))
-        ros_params.declare(self, ControllerNodeConfig, defaults,
-                           read_only=frozenset({"command_interface", "command_joints", "qos_profile"}))
+        ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
+        ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
         self.node_config = ros_params.read(self, ControllerNodeConfig)
         self._configure(ros_params.read(self, self.config_class))
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
@@ -175,18 +180,44 @@ class ControllerNode(Node):
             else:
                 tde.use_delay_time(ncfg.tde_delay_time, max_age=ncfg.max_sample_gap)
 
-    def _reconfigure(self, config: ControllerConfig) -> None:
-        self.get_logger().warning("parameters changed: the controller restarts with the new configuration")
-        self._configure(config)
-        self._last_stamp = None
-        self._origin = None
+    def _reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
+        """Apply an accepted change of the law's parameters (post-set) to the part it concerns.
 
-    def _reconfigure_node(self, node_config: ControllerNodeConfig) -> None:
-        if sorted(node_config.command_joints) != sorted(self.config.joint_names):
-            return  # refused by _configure at start-up; the joint order is read-only at run time
+        A new ``trajectory`` replaces the reference and keeps the law with its state. Any
+        other field (gains, nominal model, surface) rebuilds the law from the new config:
+        its integral, NN weights and TDE history start afresh, and the log says so. The
+        node's own history (last stamp, reference origin, counters) stays.
+        """
+        names = ", ".join(sorted(changed))
+        if changed <= REFERENCE_FIELDS:
+            self.config = config
+            self.reference = make_reference(config.trajectory)
+            self.get_logger().info(f"{names} changed: reference '{config.trajectory}'; the law keeps its state")
+            return
+        self._configure(config)
+        self.get_logger().warning(f"{names} changed: the law is rebuilt with the new configuration (its "
+                                  "integral, NN weights and TDE history start afresh)")
+
+    def _reconfigure_node(self, node_config: ControllerNodeConfig, changed: frozenset[str]) -> None:
+        """Apply an accepted change of the node's own parameters (post-set) to the part it concerns.
+
+        ``effort_limit`` replaces the limiter (the clamp count goes on); ``max_sample_gap``
+        alone sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while it is
+        in use (the TDE's sample age), configure the TDE, which rebuilds the law (logged).
+        """
         self.node_config = node_config
-        self.limiter = EffortLimiter(node_config.effort_limit)
-        self._reconfigure(self.config)
+        names = ", ".join(sorted(changed))
+        if "effort_limit" in changed:
+            clamped = self.limiter.clamped
+            self.limiter = EffortLimiter(node_config.effort_limit)
+            self.limiter.clamped = clamped
+        if "tde_delay_time" in changed or ("max_sample_gap" in changed and node_config.tde_delay_time):
+            self._configure(self.config)
+            self.get_logger().warning(f"{names} changed: the law is rebuilt with the new TDE delay (its "
+                                      "integral, NN weights and TDE history start afresh)")
+            return
+        self._gap_ns = round(node_config.max_sample_gap * 1e9)
+        self.get_logger().info(f"{names} changed; the law keeps its state")
 
     def _reset_estimators(self) -> None:
         """Forget the sample history (differentiator, TDE); gains, integral and NN weights stay."""

@@ -197,7 +197,7 @@ class PlantNode(Node):
         self.config = ros_params.read(self, PlantConfig)
         self.node_config = cfg = ros_params.read(self, PlantNodeConfig)
         # The physics is fixed for a run: refuse changes instead of applying them half-way.
-        self.add_on_set_parameters_callback(self._refuse_changes)
+        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         self.plant = ArmPlant(self.config)
         self.steps = self.config.steps
         self.done = False
@@ -272,12 +272,6 @@ class PlantNode(Node):
     @property
     def refused(self) -> int:
         return self.refusals.total
-
-    def _refuse_changes(self, changes: Sequence[object]) -> object:
-        from rcl_interfaces.msg import SetParametersResult
-
-        names = ", ".join(getattr(c, "name", "?") for c in changes)
-        return SetParametersResult(successful=False, reason=f"plant parameters are fixed during a run ({names})")
 
     # -- refusals, limits and diagnostics -------------------------------------------------------
 

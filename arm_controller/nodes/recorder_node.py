@@ -149,6 +149,8 @@ class RecorderNode(Node):
         super().__init__("recorder", **node_options)
         ros_params.declare(self, RecorderConfig)
         self.config = ros_params.read(self, RecorderConfig)
+        # The bag's path, topics and plan are fixed once it is open.
+        ros_params.refuse_changes(self, "recorder parameters are fixed during a recording")
         unknown = [t for t in self.config.topics if t not in RUN_TOPICS]
         if unknown:
             from arm_sim.params import ConfigError

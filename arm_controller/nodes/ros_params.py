@@ -1,9 +1,12 @@
 """ROS parameters from the same specs as the YAML loader (arm_sim.params).
 
 ``declare(node, cls, defaults)`` declares one ROS parameter per config field, with a
-descriptor carrying the description and range, and installs an on-set callback that
-refuses a value the config would refuse (``SetParametersResult(successful=False,
-reason=...)``). ``read(node, cls)`` builds the validated config object.
+descriptor carrying the description and range; ``read(node, cls)`` builds the validated
+config object. At run time ``validate_on_set(node, cls, apply)`` refuses, in the on-set
+callback, a value the config would refuse (``SetParametersResult(successful=False,
+reason=...)``: nothing changes) and applies an accepted one in the post-set callback,
+naming the fields that changed, so a node rebuilds only what depends on them;
+``refuse_changes(node, why)`` is for a node whose parameters are fixed once it runs.
 
 Overrides (``-p``, ``--params-file``, ``parameter_overrides``) meet the same rules as the
 YAML loader: a float parameter takes an integer or a string that spells a float (rcl's
@@ -109,6 +112,7 @@ def declare(node: Node, cls: type[Any], defaults: Mapping[str, Any] | None = Non
 
 
 def values(node: Node, cls: type[Any]) -> dict[str, Any]:
+    """The current values of ``cls``'s parameters on ``node``, arrays as tuples (unvalidated)."""
     return {p.name: _python_value(node.get_parameter(p.name).value) for p in params.schema(cls)}
 
 
@@ -123,22 +127,57 @@ def read(node: Node, cls: type[T]) -> T:
     return params.parse(cls, values(node, cls), f"node '{node.get_name()}'")
 
 
-def validate_on_set(node: Node, cls: type[Any], apply: Callable[[Any], None] | None = None) -> None:
-    """Refuse parameter changes that make the config invalid; hand valid ones to ``apply``."""
-    names = {p.name for p in params.schema(cls)}
+def changed_names(before: Any, after: Any, cls: type[Any]) -> frozenset[str]:
+    """Names of the fields of ``cls`` whose value differs between configs ``before`` and ``after``."""
+    return frozenset(p.name for p in params.schema(cls) if getattr(before, p.name) != getattr(after, p.name))
 
-    def callback(changes: list[RosParameter[Any]]) -> SetParametersResult:
+
+def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]], None] | None = None) -> None:
+    """Refuse a set that makes ``cls``'s config invalid; after an accepted one, ``apply`` what changed.
+
+    Two rclpy callbacks: the on-set callback only validates (a refused set changes
+    nothing: no parameter, no state of the node); the post-set callback, run once the
+    values are stored, calls ``apply(config, changed)`` with the new config and the
+    names of the fields whose value changed, and only when there is one (setting a
+    parameter to its current value, or one that is not ``cls``'s such as
+    ``use_sim_time``, applies nothing).
+    """
+    names = {p.name for p in params.schema(cls)}
+    source = f"node '{node.get_name()}'"
+    applied: list[T] = [params.parse(cls, values(node, cls), source)]
+
+    def on_set(changes: list[RosParameter[Any]]) -> SetParametersResult:
+        mine = [change for change in changes if change.name in names]
+        if not mine:
+            return SetParametersResult(successful=True)
         current = values(node, cls)
-        for change in changes:
-            if change.name in names:
-                current[change.name] = _python_value(change.value)
+        for change in mine:
+            current[change.name] = _python_value(change.value)
         try:
-            config = params.parse(cls, current, f"node '{node.get_name()}'")
+            params.parse(cls, current, source)
         except params.ConfigError as exc:
             node.get_logger().warning(f"refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))
-        if apply is not None:
-            apply(config)
         return SetParametersResult(successful=True)
 
-    node.add_on_set_parameters_callback(callback)
+    def post_set(changes: list[RosParameter[Any]]) -> None:
+        if not any(change.name in names for change in changes):
+            return
+        config = params.parse(cls, values(node, cls), source)
+        changed = changed_names(applied[0], config, cls)
+        applied[0] = config
+        if changed and apply is not None:
+            apply(config, changed)
+
+    node.add_on_set_parameters_callback(on_set)
+    node.add_post_set_parameters_callback(post_set)
+
+
+def refuse_changes(node: Node, why: str) -> None:
+    """Refuse every parameter set on ``node`` at run time (its parameters are read once, at start-up)."""
+
+    def on_set(changes: list[RosParameter[Any]]) -> SetParametersResult:
+        names = ", ".join(change.name for change in changes)
+        return SetParametersResult(successful=False, reason=f"{why} ({names})")
+
+    node.add_on_set_parameters_callback(on_set)

@@ -287,6 +287,42 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     return out
 
 
+SHARED_FILE = "model.yaml"  # beside the nodes' files: the '/**' section of what several nodes share
+
+
+def read_shared(directory: str | Path, shared: type) -> dict[str, Any]:
+    """The ``/**`` section of ``directory/model.yaml`` ({} when there is no such file).
+
+    Every key must be a field of ``shared`` (the nominal model): a mistyped name is
+    refused (ConfigError naming the file and the closest field), never dropped.
+    """
+    path = Path(directory) / SHARED_FILE
+    if not path.exists():
+        return {}
+    values = read_parameter_file(path, "/**")
+    known = [p.name for p in schema(shared)]
+    for key in values:
+        if key not in known:
+            raise ConfigError(key, unknown_message(key, known, f"not a parameter of {shared.__name__}"), str(path))
+    return values
+
+
+def read_node_file(path: str | Path, node: str, cls: type, shared: type,
+                   directory: str | Path | None = None) -> dict[str, Any]:
+    """``node``'s parameters for ``cls``: the shared section of ``directory``, then ``path``'s own.
+
+    Of the shared section (:func:`read_shared`; ``directory`` defaults to ``path``'s)
+    only ``cls``'s fields are taken, so a config without a model (PID) takes none of it;
+    a value in ``path`` wins over it.
+    """
+    path = Path(path)
+    names = {p.name for p in schema(cls)}
+    shared_values = read_shared(path.parent if directory is None else directory, shared)
+    values = {k: v for k, v in shared_values.items() if k in names}
+    values.update(read_parameter_file(path, node))
+    return values
+
+
 def load(cls: type[T], path: str | Path, node: str, overrides: Mapping[str, Any] | None = None) -> T:
     """Read ``node``'s parameters from ``path``, apply ``overrides``, and parse into ``cls``."""
     values = read_parameter_file(path, node)

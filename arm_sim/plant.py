@@ -36,7 +36,8 @@ class PlantConfig(ArmParameters):
         metadata=param("Integration step [s]; a whole number of ns", minimum=1e-6, maximum=0.01),
     )
     duration: float = field(
-        default=10.0, metadata=param("Length of a run [s] (the graph plant stops after it)", minimum=0.0, minimum_open=True)
+        default=10.0,
+        metadata=param("Length of a run [s] (the graph plant stops after it)", minimum=0.0, minimum_open=True),
     )
     seed: int = field(default=0, metadata=param("Seed of the disturbance generator", minimum=0))
     model_error: float = field(

@@ -1,16 +1,8 @@
-# Simulated arm (arm_sim.plant.PlantConfig): Table 1 and Section 4.1 of the paper.
+# Simulated arm (arm_sim.plant.PlantConfig): Section 4.1 of the paper; the nominal model (Table 1)
+# is model.yaml's, scaled by model_error.
 # Loaded by the plant node (--ros-args --params-file) and by arm-experiment.
 plant:
   ros__parameters:
-    m1: 2.0  # Mass of link 1 [kg]
-    m2: 0.85  # Mass of link 2 [kg]
-    l1: 0.35  # Length of link 1 [m]
-    l2: 0.31  # Length of link 2 [m]
-    lc1: 0.175  # Centre of mass of link 1 [m]
-    lc2: 0.155  # Centre of mass of link 2 [m]
-    i1: 0.06125  # Inertia of link 1 about its CoM [kg m^2]
-    i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
-    g: 9.81  # Gravity [m/s^2]
     dt: 0.0001  # Integration step [s]; a whole number of ns
     duration: 10.0  # Length of a run [s] (the graph plant stops after it)
     seed: 0  # Seed of the disturbance generator

@@ -1,0 +1,17 @@
+# Nominal model M0, C0, G0 of the arm (arm_sim.dynamics.ArmParameters): Table 1 of the paper.
+# One '/**' section, shared by every node whose configuration has a model: the plant (which
+# scales it by model_error to make the true arm) and the model-based laws (nftsmc, nftsmc_tde,
+# nftsmc_arbnn). A law without a model (pid) takes none of it. A value in a node's own file wins.
+# Loaded by arm-experiment, by the per-type controller executables and by the launch file;
+# a node started by hand takes it first: --ros-args --params-file model.yaml --params-file plant.yaml
+/**:
+  ros__parameters:
+    m1: 2.0  # Mass of link 1 [kg]
+    m2: 0.85  # Mass of link 2 [kg]
+    l1: 0.35  # Length of link 1 [m]
+    l2: 0.31  # Length of link 2 [m]
+    lc1: 0.175  # Centre of mass of link 1 [m]
+    lc2: 0.155  # Centre of mass of link 2 [m]
+    i1: 0.06125  # Inertia of link 1 about its CoM [kg m^2]
+    i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
+    g: 9.81  # Gravity [m/s^2]

@@ -25,6 +25,7 @@ PACKAGE = "arm_controller"
 CONTROLLERS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # executables; config/<name>.yaml each
 DEFAULT_CONTROLLER = "nftsmc_arbnn"
 PLANT_PARAMS = "plant.yaml"
+MODEL_PARAMS = "model.yaml"
 DEFAULT_BAG = "arm_experiment_bag"
 CLOCK_PERIOD_STEPS = 10  # /clock every 10 steps (1 ms of sim time)
 
@@ -78,6 +79,7 @@ def generate_launch_description() -> LaunchDescription:
         name="plant",
         output="screen",
         parameters=[
+            str(config / MODEL_PARAMS),  # the shared nominal model ('/**'); plant.yaml's values win
             str(plant_params),
             {
                 "duration": PythonExpression(["float(", duration, ")"]),

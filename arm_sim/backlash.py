@@ -22,6 +22,7 @@ class Backlash:
         self.output = [initial] * joints
 
     def reset(self) -> None:
+        """Back to the initial output on every joint."""
         self.output = [self.initial] * len(self.output)
 
     def __call__(self, command: tuple[float, float]) -> tuple[float, float]:

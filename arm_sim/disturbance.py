@@ -23,11 +23,13 @@ class UniformDisturbance:
         self.reset()
 
     def reset(self) -> None:
+        """Restart the sequence from ``seed`` (the same samples again)."""
         self._rng = np.random.Generator(np.random.PCG64(self.seed))
         self._buffer: list[tuple[float, float]] = []
         self._index = 0
 
     def next(self) -> tuple[float, float]:
+        """The next sample d per joint, uniform in [-bound, bound] (drawn ``block`` at a time)."""
         if self._index >= len(self._buffer):
             raw = self._rng.uniform(-1.0, 1.0, size=(self.block, 2)) * np.asarray(self.bound)
             self._buffer = [(float(a), float(b)) for a, b in raw]

@@ -121,6 +121,7 @@ class ParamSpec:
         return f"{article} {name}{bounds}"
 
     def in_range(self, x: float) -> bool:
+        """Whether ``x`` is finite and within [minimum, maximum] (open ends as specified)."""
         if not math.isfinite(x):
             return False
         if self.minimum is not None and (x < self.minimum or (self.minimum_open and x == self.minimum)):

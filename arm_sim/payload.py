@@ -13,11 +13,18 @@ from typing import Protocol
 
 
 class Payload(Protocol):
-    def torque(self, t: float) -> tuple[float, float]: ...
+    """A payload torque Up(t) per joint."""
+
+    def torque(self, t: float) -> tuple[float, float]:
+        """Up at time ``t`` [N m]."""
+        ...
 
 
 class NoPayload:
+    """No payload (``enable_payload`` false)."""
+
     def torque(self, t: float) -> tuple[float, float]:
+        """Zero at every ``t``."""
         return 0.0, 0.0
 
 
@@ -32,6 +39,7 @@ class SinusoidalPayload:
         self.frequency = frequency
 
     def torque(self, t: float) -> tuple[float, float]:
+        """Up(t) = a sin(frequency t) per joint."""
         s = math.sin(self.frequency * t)
         return self.a1 * s, self.a2 * s
 
@@ -45,4 +53,5 @@ class SwitchedPayload:
         self.release = release
 
     def torque(self, t: float) -> tuple[float, float]:
+        """The torque pair between grasp and release, zero outside."""
         return self._torque if self.grasp <= t < self.release else (0.0, 0.0)

@@ -81,6 +81,7 @@ class PlantConfig(ArmParameters):
 
     @property
     def dt_ns(self) -> int:
+        """The step in nanoseconds (``dt`` is a whole number of them)."""
         return round(self.dt * 1e9)
 
     @property
@@ -89,6 +90,7 @@ class PlantConfig(ArmParameters):
         return round(self.duration / self.dt)
 
     def validate(self) -> None:
+        """Relations between fields: dt in whole ns, lc within l, payload times in order."""
         if abs(self.dt * 1e9 - self.dt_ns) > 1e-6:
             raise ConfigError("dt", f"got {self.dt!r}; expected a whole number of nanoseconds")
         if self.lc1 > self.l1:
@@ -125,6 +127,7 @@ class ArmPlant:
 
     def reset(self, position: tuple[float, float] | None = None,
               velocity: tuple[float, float] | None = None) -> None:
+        """Back to step 0 at ``position``/``velocity`` (default: the config's initial state)."""
         q = self.config.initial_position if position is None else position
         v = self.config.initial_velocity if velocity is None else velocity
         self.state: State = (q[0], q[1], v[0], v[1])
@@ -135,10 +138,12 @@ class ArmPlant:
 
     @property
     def time(self) -> float:
+        """Simulated time of the current step [s]."""
         return self.step_index * self.dt
 
     @property
     def stamp_ns(self) -> int:
+        """Stamp of the current step [ns]: step index times dt, exact."""
         return self.step_index * self.config.dt_ns
 
     def acceleration(self, t: float, x: State, tau1: float, tau2: float) -> tuple[float, float]:

@@ -49,6 +49,8 @@ class SensorModel:
 
 @dataclass(frozen=True)
 class Sample:
+    """One sensor reading of the free-running arm, as the driver would publish it."""
+
     step: int  # plant step index of the sample
     position: Pair
     velocity: Pair
@@ -57,6 +59,8 @@ class Sample:
 
 @dataclass(frozen=True)
 class WatchdogEvent:
+    """The command watchdog tripped (safe action from here) or recovered (commands again)."""
+
     kind: str  # "trip" or "recover"
     step: int  # first step with the safe action (trip) or with the command again (recover)
     wall_ns: int  # clock time of that step
@@ -68,6 +72,8 @@ def _quantise(x: float, resolution: float) -> float:
 
 
 class FreeRunningPlant:
+    """The arm advancing on the wall clock, whether or not commands come (the real-time mode)."""
+
     def __init__(
         self,
         plant: ArmPlant,
@@ -106,10 +112,12 @@ class FreeRunningPlant:
     # -- time -----------------------------------------------------------------------------
 
     def start(self, now_ns: int) -> None:
+        """Step 0 is at ``now_ns`` (clock time); the start counts as the first command."""
         self.start_ns = now_ns
         self.last_command_ns = now_ns  # the start counts as a zero command
 
     def step_wall_ns(self, step: int) -> int:
+        """Clock time at which plant step ``step`` is due."""
         assert self.start_ns is not None
         return self.start_ns + step * self.dt_ns
 
@@ -165,6 +173,7 @@ class FreeRunningPlant:
         self.last_command_ns = now_ns
 
     def silence_ns(self, now_ns: int) -> int:
+        """How long no command has come, at clock time ``now_ns``."""
         return now_ns - self.last_command_ns
 
     # -- sensing ------------------------------------------------------------------------------
@@ -191,5 +200,6 @@ class FreeRunningPlant:
         return sample
 
     def take_events(self) -> list[WatchdogEvent]:
+        """The watchdog events since the last call (each handed out once)."""
         events, self.events = self.events, []
         return events

@@ -177,6 +177,7 @@ class PlantNodeConfig:
     )
 
     def validate(self) -> None:
+        """Relations between fields: jitter and command age against the publish period, joint order."""
         period = 1.0 / self.publish_rate
         if self.publish_jitter >= period:
             raise ConfigError("publish_jitter",
@@ -189,6 +190,8 @@ class PlantNodeConfig:
 
 
 class PlantNode(Node):
+    """``plant``: the simulated arm as a node, in lockstep with the controller or free-running (realtime)."""
+
     def __init__(self, **node_options: Any) -> None:
         """``node_options`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__("plant", **node_options)
@@ -271,6 +274,7 @@ class PlantNode(Node):
 
     @property
     def refused(self) -> int:
+        """Commands refused so far (every reason)."""
         return self.refusals.total
 
     # -- refusals, limits and diagnostics -------------------------------------------------------
@@ -630,6 +634,7 @@ class PlantNode(Node):
                 self._publish_state()
 
     def close(self) -> None:
+        """Log where the run stopped and let reliable readers take the writers' last samples."""
         if not self.done:
             self.get_logger().info(f"stopped at step {self.plant.step_index}/{self.steps}")
         # Reliable readers (the recorder) may still be behind: the samples still in the
@@ -644,6 +649,7 @@ class PlantNode(Node):
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """``plant`` executable: run the node until the run ends or a signal comes (exits with its status)."""
     code = run_node(PlantNode, args)
     if args is None:
         sys.exit(code)

@@ -108,6 +108,8 @@ def _to_bag_qos(profile: object) -> Qos:
 
 @dataclass(frozen=True)
 class RecorderConfig:
+    """The recorder's parameters: where the bag goes, what it records and when it is complete."""
+
     output: str = field(default="bag", metadata=param("Bag directory to create (must not exist)"))
     expected_steps: int = field(
         default=0, metadata=param("Exit after this many messages per lockstep topic (0: on SIGINT)", minimum=0)
@@ -145,6 +147,8 @@ def open_bag(output: str) -> CrcWriter:
 
 
 class RecorderNode(Node):
+    """``recorder``: the run's topics, raw, into a rosbag2/MCAP bag with its run status."""
+
     def __init__(self, **node_options: Any) -> None:
         super().__init__("recorder", **node_options)
         ros_params.declare(self, RecorderConfig)
@@ -299,6 +303,7 @@ class RecorderNode(Node):
         )
 
     def close(self) -> None:
+        """Write the run status and close the bag (once); log what was recorded."""
         if self.writer is not None:
             writer, self.writer = self.writer, None
             status = self.run_status(writer)
@@ -324,6 +329,7 @@ def _import_type(name: str) -> type:
 
 
 def main(args: Sequence[str] | None = None) -> int:
+    """``recorder`` executable: record until complete or signalled (exits with its status)."""
     code = run_node(RecorderNode, args)
     if args is None:
         sys.exit(code)

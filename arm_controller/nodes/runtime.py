@@ -82,13 +82,18 @@ def spin_while(executor: Executor, node: Node, keep_going: Callable[[], bool], p
 
 
 class Closable(Protocol):
+    """What the spin loop uses of a node: ``done``, ``exit_code`` and ``close()``."""
+
     done: bool
     exit_code: int
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Finish the node's work (close a bag, log a summary) before it is destroyed."""
+        ...
 
 
 def stamp_to_ns(stamp: object) -> int:
+    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
 
 
@@ -142,6 +147,7 @@ class StopFlag:
 
 
 def prog_name() -> str:
+    """The executable's name, for one-line error messages."""
     return sys.argv[0].rsplit("/", 1)[-1]
 
 

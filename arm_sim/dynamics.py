@@ -1,7 +1,7 @@
 """Rigid-body dynamics of the planar dual-axis arm (paper Section 2, Table 1).
 
 Spong form, ``M(q) q'' + C(q, q') q' + G(q) = tau`` with q1 absolute from the horizontal
-and q2 relative to link 1 (see ../shared/paper/conventions.md):
+and q2 relative to link 1 (see docs/paper-conventions.md):
 
     M11 = m1 lc1^2 + m2 (l1^2 + lc2^2 + 2 l1 lc2 cos q2) + I1 + I2
     M12 = M21 = m2 (lc2^2 + l1 lc2 cos q2) + I2,   M22 = m2 lc2^2 + I2

@@ -1,7 +1,7 @@
 """The one spin loop every node uses, and start-up error handling.
 
 rclpy's EventsExecutor busy-loops and ignores signals when spun without a timeout
-(../shared/ros2-from-pypi.md), so every node spins ``spin_once(timeout_sec=...)`` in a
+(docs/ros2-from-pypi.md), so every node is spun with a timeout (:func:`spin_while`) in a
 loop that also checks ``rclpy.ok()`` and the node's own ``done`` flag. SIGINT, SIGTERM
 and SIGHUP set a flag that ends the loop within one slice (0.1 s), so the node's
 ``close()`` (closing a bag, logging a summary) still runs on a live context before rclpy

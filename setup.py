@@ -26,6 +26,14 @@ TOOLS = [
     "arm-study = arm_controller.study_cli:main",
     "arm-bag-recover = arm_controller.bagrecover:main",
 ]
+# Control laws (arm_controller.controllers.registry): the paper's four, registered exactly
+# as a third-party plugin registers its own law.
+CONTROLLERS = [
+    "pid = arm_controller.controllers.pid:PLUGIN",
+    "nftsmc = arm_controller.controllers.sliding_mode:NFTSMC",
+    "nftsmc_tde = arm_controller.controllers.sliding_mode:NFTSMC_TDE",
+    "nftsmc_arbnn = arm_controller.controllers.sliding_mode:PROPOSED",
+]
 
 setup(
     name=PACKAGE,
@@ -45,5 +53,5 @@ setup(
     description="Dual-axis arm simulation and NFTSMC/TDE/ARBNN controllers as ROS 2 nodes",
     license="Apache-2.0",
     python_requires=">=3.11",
-    entry_points={"console_scripts": NODES + TOOLS},
+    entry_points={"console_scripts": NODES + TOOLS, "arm_controller.controllers": CONTROLLERS},
 )

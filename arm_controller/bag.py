@@ -2,7 +2,9 @@
 
 ``read_run(path)`` returns the same :class:`~arm_controller.engine.RunResult` as the
 in-process engine, from ``/controller_state`` (what the controller saw and did) and
-``/joint_states`` (true velocity, applied torque). A missing, empty, truncated or
+``/joint_states`` (true velocity, applied torque). The law's internal terms come back
+as signals named by the message's ``term_names`` (layout 2; bags of layout 1, with one
+field per paper term, are refused as undecodable). A missing, empty, truncated or
 foreign bag raises :class:`BagError` with one line naming the file and what is wrong;
 so does a chunk whose CRC does not match (rosbags checks every non-zero chunk CRC, and
 every bag written here carries them: :class:`arm_controller.bagwrite.CrcWriter`).
@@ -35,10 +37,9 @@ STATE_TOPIC = "/controller_state"
 JOINT_TOPIC = "/joint_states"
 COMMAND_TOPIC = "/robot_joint_commands"
 
-# RunResult signals taken from ControllerState fields of the same name.
+# RunResult signals taken from ControllerState fields of the same name (the terms follow).
 _FROM_STATE = (
-    "position", "velocity", "reference_position", "reference_velocity", "reference_acceleration",
-    "effort", "sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output",
+    "position", "velocity", "reference_position", "reference_velocity", "reference_acceleration", "effort",
 )
 
 
@@ -78,7 +79,10 @@ def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str,
     for name, kind in schema:
         if kind in ("string", "string[]"):
             continue
-        if kind.endswith("[]"):
+        if name == "terms":  # all of them, as many as the first message has
+            width = len(rows[0][name])
+            out[name] = np.array([(*r[name], *[np.nan] * width)[:width] for r in rows], dtype=float)
+        elif kind.endswith("[]"):
             out[name] = np.array([(*r[name], np.nan, np.nan)[:2] for r in rows], dtype=float)
         else:
             out[name] = np.array([r[name] for r in rows])
@@ -95,7 +99,9 @@ def read_run(path: str | Path) -> RunResult:
     try:
         first = decode(CONTROLLER_STATE, states[0])
         names = first["joint_names"]
-        layout = ControllerStateCodec(first["controller_type"], names).layout(len(first["nn_weights"]))
+        term_names = first["term_names"]
+        codec = ControllerStateCodec(first["controller_type"], names, term_names)
+        layout = codec.layout(len(first["nn_weights"]))
         st = columns(CONTROLLER_STATE, layout, states)
         joints = raw[JOINT_TOPIC]
         js = columns(JOINT_STATE, JointStateCodec(names).layout(2, 2, 2), joints) if joints else None
@@ -103,6 +109,10 @@ def read_run(path: str | Path) -> RunResult:
         raise BagError(f"{path}: undecodable message ({exc})") from None
     stamps = np.asarray(st["stamp"], dtype=np.int64)
     signals = {name: np.asarray(st[name], dtype=float).reshape(-1, 2) for name in _FROM_STATE}
+    if term_names:
+        terms = np.asarray(st["terms"], dtype=float).reshape(len(stamps), -1)
+        for i, name in enumerate(term_names):
+            signals[name] = terms[:, 2 * i:2 * i + 2]
     nan = np.full((len(stamps), 2), np.nan)
     signals["true_velocity"], signals["applied_effort"] = nan, nan.copy()
     if js is not None:

@@ -277,9 +277,9 @@ class RunBagWriter:
     def write_controller_state(
         self, stamp_ns: int, *, controller_type: str, step: int, names: Sequence[str],
         position: Sequence[float], reference: ReferenceSample, out: ControlOutput,
-        nn_weights: Sequence[float] = (),
+        term_names: Sequence[str], nn_weights: Sequence[float] = (),
     ) -> None:
-        """One control step, with the fields the controller node fills in."""
+        """One control step, with the fields the controller node fills in (terms named ``term_names``)."""
         q, v = position, out.velocity
         qd, qd_dot, qdd = reference
         msg = self._ControllerState(
@@ -288,9 +288,7 @@ class RunBagWriter:
             reference_position=_f64(qd), reference_velocity=_f64(qd_dot), reference_acceleration=_f64(qdd),
             error=_f64((q[0] - qd[0], q[1] - qd[1])),
             velocity_error=_f64((v[0] - qd_dot[0], v[1] - qd_dot[1])),
-            sliding_surface=_f64(out.sliding_surface), effort=_f64(out.effort), u_eq=_f64(out.u_eq),
-            u_nn=_f64(out.u_nn), u_tde=_f64(out.u_tde), u_r=_f64(out.u_r),
-            tde_estimate=_f64(out.tde_estimate), nn_output=_f64(out.nn_output),
+            effort=_f64(out.effort), term_names=list(term_names), terms=_f64(out.terms),
             nn_weight_norm=weight_norm(nn_weights), nn_weights=_f64(nn_weights),
         )
         self.write_message(STATE_TOPIC, stamp_ns, msg)

@@ -35,10 +35,11 @@ CONTROLLER_STATE: Schema = (
     ("dt", "float64"), ("joint_names", "string[]"), ("position", "float64[]"), ("velocity", "float64[]"),
     ("reference_position", "float64[]"), ("reference_velocity", "float64[]"),
     ("reference_acceleration", "float64[]"), ("error", "float64[]"), ("velocity_error", "float64[]"),
-    ("sliding_surface", "float64[]"), ("effort", "float64[]"), ("u_eq", "float64[]"), ("u_nn", "float64[]"),
-    ("u_tde", "float64[]"), ("u_r", "float64[]"), ("tde_estimate", "float64[]"), ("nn_output", "float64[]"),
+    ("effort", "float64[]"), ("term_names", "string[]"), ("terms", "float64[]"),
     ("nn_weight_norm", "float64"), ("nn_weights", "float64[]"),
 )
+# ControllerState's per-joint arrays (one value per joint each).
+STATE_ARRAYS = tuple(n for n, kind in CONTROLLER_STATE if kind == "float64[]" and n not in ("terms", "nn_weights"))
 CLOCK: Schema = (("stamp", "time"),)
 
 
@@ -279,7 +280,7 @@ class FixedLayout:
                 names[f"_c{i}"] = self._template[i]
                 args.append(f"_c{i}")
                 i += 1
-        return eval(f"lambda v: _header + _pack({', '.join(args)})", names)  # noqa: S307 - our own code
+        return eval(f"lambda v: _header + _pack({', '.join(args)})", names)
 
     def decode(self, data: bytes) -> dict[str, Any] | None:
         if len(data) != self.size or data[1] != 1:
@@ -335,20 +336,23 @@ def decode_columns(layout: FixedLayout, messages: Sequence[bytes]) -> dict[str, 
 
 
 class ControllerStateCodec:
-    """``arm_msgs/ControllerState`` for one controller: layouts cached per NN weight count."""
+    """``arm_msgs/ControllerState`` for one law: its terms fixed, layouts cached per weight count."""
 
-    def __init__(self, controller_type: str, names: Sequence[str]) -> None:
-        self.shape: dict[str, Any] = {"controller_type": controller_type, "joint_names": tuple(names)}
-        self.shape.update({n: len(names) for n, kind in CONTROLLER_STATE if kind == "float64[]"})
+    def __init__(self, controller_type: str, names: Sequence[str], term_names: Sequence[str]) -> None:
+        self.shape: dict[str, Any] = {"controller_type": controller_type, "joint_names": tuple(names),
+                                      "term_names": tuple(term_names), "terms": len(term_names) * len(names)}
+        self.shape.update({n: len(names) for n in STATE_ARRAYS})
         self._layouts: dict[int, FixedLayout] = {}
 
     def layout(self, weights: int) -> FixedLayout:
+        """The layout of a message with ``weights`` adaptive weights."""
         layout = self._layouts.get(weights)
         if layout is None:
             layout = self._layouts[weights] = FixedLayout(CONTROLLER_STATE, {**self.shape, "nn_weights": weights})
         return layout
 
     def encode(self, values: dict[str, Any]) -> bytes:
+        """CDR bytes of one step (``values`` as for :func:`encode`)."""
         return self.layout(len(values["nn_weights"])).encode(values)
 
 

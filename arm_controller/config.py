@@ -1,6 +1,7 @@
-"""Typed configuration of the four controllers (paper Section 3.2 and 4.1).
+"""Typed configuration of the paper's four controllers (paper Section 3.2 and 4.1).
 
-One frozen dataclass per controller type; each extends the one below it, so a
+One frozen dataclass per controller type (a plugin's config extends
+:class:`ControllerConfig` the same way); each extends the one below it, so a
 parameter is declared once. Every controller knows the nominal model M0, C0, G0 (the
 :class:`~arm_sim.dynamics.ArmParameters` it inherits), never the true plant.
 
@@ -12,16 +13,20 @@ Defaults are the paper's gains (Section 4.1). The switching gains the paper omit
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-
-from arm_sim.dynamics import ArmParameters
-from arm_sim.params import ConfigError, param
+from typing import Any
 
 from arm_controller.tde import ALIGNMENTS
 from arm_controller.trajectories import TRAJECTORIES
+from arm_sim.dynamics import ArmParameters
+from arm_sim.params import ConfigError, param
 
-CONTROLLER_TYPES = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 _NONNEG = {"minimum": 0.0}
 _POS = {"minimum": 0.0, "minimum_open": True}
+
+
+def controller_type_field(name: str) -> Any:
+    """The ``controller_type`` field of a law's config: default and only choice ``name``."""
+    return field(default=name, metadata=param("Control law", choices=(name,)))
 
 
 @dataclass(frozen=True)
@@ -29,7 +34,7 @@ class ControllerConfig(ArmParameters):
     """What every controller has: its type, the reference and the nominal model."""
 
     controller_type: str = field(
-        default="nftsmc_arbnn", metadata=param("Control law", choices=CONTROLLER_TYPES)
+        default="nftsmc_arbnn", metadata=param("Control law: the name of an installed plugin")
     )
     trajectory: str = field(
         default="periodic", metadata=param("Reference trajectory", choices=tuple(TRAJECTORIES))
@@ -46,19 +51,14 @@ class ControllerConfig(ArmParameters):
     )
 
     def validate(self) -> None:
-        expected = _TYPE_OF_CONFIG.get(type(self).__name__)
-        if expected is not None and self.controller_type not in expected:
-            raise ConfigError(
-                "controller_type",
-                f"got {self.controller_type!r}; this configuration is for {', '.join(expected)}",
-            )
+        """Relations between fields (none here; subclasses extend it)."""
 
 
 @dataclass(frozen=True)
 class PIDConfig(ControllerConfig):
     """U = -(P e + I int e + D e') per joint, no model terms (Section 4.1)."""
 
-    controller_type: str = field(default="pid", metadata=param("Control law", choices=CONTROLLER_TYPES))
+    controller_type: str = controller_type_field("pid")
     kp: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("P gain per joint", length=2, **_NONNEG))
     ki: tuple[float, float] = field(default=(50.0, 50.0), metadata=param("I gain per joint", length=2, **_NONNEG))
     kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("D gain per joint", length=2, **_NONNEG))
@@ -69,7 +69,7 @@ class SlidingModeConfig(ControllerConfig):
     """What the three sliding-mode laws share: the surface (Eq. 28) and the switching."""
 
     p: int = field(default=9, metadata=param("Surface exponent numerator p (odd, 1 < p/l < 2)", minimum=1))
-    l: int = field(default=7, metadata=param("Surface exponent denominator l (odd)", minimum=1))  # noqa: E741
+    l: int = field(default=7, metadata=param("Surface exponent denominator l (odd)", minimum=1))
     alpha: float = field(default=1.5, metadata=param("Surface exponent alpha (> p/l)", **_POS))
     c1: tuple[float, float] = field(default=(1120.0, 320.0), metadata=param("c1 = diag(...)", length=2, **_POS))
     c2: tuple[float, float] = field(default=(25.0, 15.0), metadata=param("c2 = diag(...)", length=2, **_POS))
@@ -109,7 +109,7 @@ class SlidingModeConfig(ControllerConfig):
 class NFTSMCConfig(SlidingModeConfig):
     """NFTSMC, Eqs. 28-33: surface, equivalent control, switching gain k = eta + delta."""
 
-    controller_type: str = field(default="nftsmc", metadata=param("Control law", choices=CONTROLLER_TYPES))
+    controller_type: str = controller_type_field("nftsmc")
     lumped_bound: tuple[float, float] = field(
         default=(13.0, 30.0),
         metadata=param("eta: bound on |Delta + N| [rad/s^2] (Eq. 32)", length=2, **_NONNEG),
@@ -124,7 +124,7 @@ class NFTSMCConfig(SlidingModeConfig):
 class NFTSMCTDEConfig(SlidingModeConfig):
     """NFTSMC + TDE; the paper does not write this law out: Eq. 45 without varpi and N_hat."""
 
-    controller_type: str = field(default="nftsmc_tde", metadata=param("Control law", choices=CONTROLLER_TYPES))
+    controller_type: str = controller_type_field("nftsmc_tde")
     tde_delay: int = field(default=1, metadata=param("TDE delay L in samples (Eq. 40)", minimum=1, maximum=1000))
     tde_alignment: str = field(
         default="central", metadata=param("Which measured acceleration stands for a(t-L)", choices=ALIGNMENTS)
@@ -142,10 +142,13 @@ class NFTSMCTDEConfig(SlidingModeConfig):
 class ProposedConfig(NFTSMCTDEConfig):
     """NFTSMC + TDE + ARBNN, Eq. 45 with the adaptive law of Eq. 52."""
 
-    controller_type: str = field(default="nftsmc_arbnn", metadata=param("Control law", choices=CONTROLLER_TYPES))
-    varpi: tuple[float, float] = field(default=(1.0, 1.0), metadata=param("varpi = diag(...) (Eq. 45)", length=2, **_NONNEG))
+    controller_type: str = controller_type_field("nftsmc_arbnn")
+    varpi: tuple[float, float] = field(
+        default=(1.0, 1.0), metadata=param("varpi = diag(...) (Eq. 45)", length=2, **_NONNEG)
+    )
     nn_error_bound: tuple[float, float] = field(
-        default=(1e-4, 1e-3), metadata=param("varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)", length=2, **_NONNEG)
+        default=(1e-4, 1e-3),
+        metadata=param("varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)", length=2, **_NONNEG),
     )
     nn_inputs: str = field(
         default="state",
@@ -170,11 +173,3 @@ class ProposedConfig(NFTSMCTDEConfig):
         d, v, r = self.delta, self.nn_error_bound, self.tde_error_bound
         return (d[0] + v[0] + r[0], d[1] + v[1] + r[1])
 
-
-CONFIG_CLASSES: dict[str, type[ControllerConfig]] = {
-    "pid": PIDConfig,
-    "nftsmc": NFTSMCConfig,
-    "nftsmc_tde": NFTSMCTDEConfig,
-    "nftsmc_arbnn": ProposedConfig,
-}
-_TYPE_OF_CONFIG = {cls.__name__: (name,) for name, cls in CONFIG_CLASSES.items()}

@@ -28,19 +28,18 @@ from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 FloatArray = npt.NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]  # (steps done, steps total)
 
-# Per-step arrays of a run, each (N, 2), in ControllerState's names.
+# Per-step arrays of every run, each (N, 2), in ControllerState's names; the law's
+# internal terms (its plugin's term_names) follow under their own names.
 SIGNALS = (
     "position", "velocity", "true_velocity", "reference_position", "reference_velocity",
-    "reference_acceleration", "effort", "applied_effort", "sliding_surface", "u_eq", "u_nn",
-    "u_tde", "u_r", "tde_estimate", "nn_output",
+    "reference_acceleration", "effort", "applied_effort",
 )
 
 
-# The layout of one engine row: (q1, q2) first, then the true velocity from the state.
+# The layout of one engine row: (q1, q2) first, then the true velocity from the state; the terms follow.
 _ROW = (
     "position", "true_velocity", "velocity", "reference_position", "reference_velocity",
-    "reference_acceleration", "effort", "applied_effort", "sliding_surface", "u_eq", "u_nn", "u_tde",
-    "u_r", "tde_estimate", "nn_output",
+    "reference_acceleration", "effort", "applied_effort",
 )
 
 
@@ -50,7 +49,7 @@ class RunFailed(RuntimeError):
 
 @dataclass
 class RunResult:
-    """Sampled arrays of one run; ``signals[name]`` is (N, 2) for each name in SIGNALS."""
+    """Sampled arrays of one run; ``signals[name]`` is (N, 2) for each name in SIGNALS and each term."""
 
     controller: str
     trajectory: str
@@ -92,7 +91,8 @@ def run_inprocess(
     controller = make_controller(controller_config)
     reference = make_reference(controller_config.trajectory)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
-    network = getattr(controller, "network", None) if record_weights else None
+    norm_of = controller.weight_norm if record_weights and controller.weights() else None
+    row = (*_ROW, *controller.term_names)
 
     # One flat row of doubles per step, in SIGNALS order (2 per signal): the tuples made
     # by the step die at once, and the arrays are a view of the buffer after the loop.
@@ -115,18 +115,17 @@ def run_inprocess(
                 f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
             ) from None
         p, v, a = ref
-        extend((*state, *out.velocity, *p, *v, *a, *out.effort, *applied, *out.sliding_surface,
-                *out.u_eq, *out.u_nn, *out.u_tde, *out.u_r, *out.tde_estimate, *out.nn_output))
-        if network is not None:
-            norms.append(network.weight_norm())
+        extend((*state, *out.velocity, *p, *v, *a, *out.effort, *applied, *out.terms))
+        if norm_of is not None:
+            norms.append(norm_of())
         state = next_state
         if progress is not None and k % chunk == 0:
             progress(k, steps)
     wall = _time.perf_counter() - started
     if progress is not None:
         progress(steps, steps)
-    table = np.frombuffer(rows, dtype=float).reshape(steps, 2 * len(_ROW)).copy()
-    signals = {name: table[:, 2 * i:2 * i + 2] for i, name in enumerate(_ROW)}
+    table = np.frombuffer(rows, dtype=float).reshape(steps, 2 * len(row)).copy()
+    signals = {name: table[:, 2 * i:2 * i + 2] for i, name in enumerate(row)}
     return RunResult(
         controller=controller_config.controller_type,
         trajectory=controller_config.trajectory,

@@ -26,13 +26,15 @@ import yaml
 
 from arm_controller import budget, paths
 from arm_controller.cli import require_stdout
-from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
+from arm_controller.config import ControllerConfig
+from arm_controller.controllers import registry
 from arm_controller.engine import RunFailed, run_inprocess
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.trajectories import TRAJECTORIES
 from arm_sim import params
+from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig
 
@@ -133,7 +135,7 @@ def parse_overrides(items: Sequence[str]) -> list[Override]:
     TARGET is ``plant``, ``controller`` (every planned controller that has KEY) or a
     controller type."""
     out: list[Override] = []
-    targets = ("plant", "controller", *CONTROLLER_TYPES)
+    targets = ("plant", "controller", *registry.controller_types())
     for item in items:
         name, sep, text = item.partition("=")
         target, dot, key = name.partition(".")
@@ -173,7 +175,7 @@ def resolve_overrides(overrides: Sequence[Override], controllers: Sequence[str]
             raise ConfigError(o.key, f"{o.target} is not among the planned controllers ({', '.join(controllers)}): "
                               f"no run uses it; add it to --controllers or drop this --set", o.source)
         aimed = controllers if o.target == "controller" else [o.target]
-        schemas = {c: {p.name: p for p in params.schema(CONFIG_CLASSES[c])} for c in aimed}
+        schemas = {c: {p.name: p for p in params.schema(registry.config_class(c))} for c in aimed}
         users = [c for c in aimed if o.key in schemas[c]]
         if not users:
             known = sorted({name for s in schemas.values() for name in _settable("controller", s)})
@@ -185,16 +187,19 @@ def resolve_overrides(overrides: Sequence[Override], controllers: Sequence[str]
 
 
 def load_plant(directory: Path, overrides: Mapping[str, Any]) -> PlantConfig:
-    values = params.read_parameter_file(directory / "plant.yaml", "plant")
+    """The plant's config from ``directory``'s model.yaml (the shared model) and plant.yaml."""
+    values = params.read_node_file(directory / "plant.yaml", "plant", PlantConfig, ArmParameters)
     values.update(overrides)
     return params.parse(PlantConfig, values, str(directory / "plant.yaml"))
 
 
 def load_controller(directory: Path, controller_type: str, overrides: Mapping[str, Any]) -> ControllerConfig:
-    path = directory / f"{controller_type}.yaml"
-    values = params.read_parameter_file(path, "controller")
+    """The config of ``controller_type`` from ``directory/<type>.yaml`` (else its plugin's file)."""
+    path = registry.parameter_file(directory, controller_type)
+    cls = registry.config_class(controller_type)
+    values = params.read_node_file(path, "controller", cls, ArmParameters, directory)  # + model.yaml's model
     values.update(overrides)
-    return params.parse(CONFIG_CLASSES[controller_type], values, str(path))
+    return params.parse(cls, values, str(path))
 
 
 def check_files(directory: Path, controllers: Sequence[str]) -> None:
@@ -204,7 +209,7 @@ def check_files(directory: Path, controllers: Sequence[str]) -> None:
     honoured (as defaults of --seed and --duration); a ``trajectory`` or
     ``initial_position`` in a file would be silently replaced, so it is refused."""
     files = [("plant", directory / "plant.yaml", "plant")]
-    files += [("controller", directory / f"{c}.yaml", "controller") for c in controllers]
+    files += [("controller", registry.parameter_file(directory, c), "controller") for c in controllers]
     for kind, path, node in files:
         for key in params.read_parameter_file(path, node):
             owner = CLI_OWNED.get((kind, key))
@@ -216,7 +221,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
-    parser.add_argument("--controllers", default=",".join(CONTROLLER_TYPES), help="comma list (default: all)")
+    parser.add_argument("--controllers", default=None,
+                        help="comma list of installed control laws (default: all of them)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--duration", type=float, default=None,
                         help="seconds of simulated time (default: plant.yaml's duration, 10); "
@@ -288,7 +294,9 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
-    controllers = _names(args.controllers, CONTROLLER_TYPES, "--controllers")
+    installed = registry.controller_types()
+    controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
+                         "--controllers")
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")

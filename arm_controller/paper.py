@@ -21,7 +21,8 @@ _TABLE3 = {
     "nftsmc_arbnn": (1.2, 82.6, 3.8, 53.8),
 }
 
-LABELS = {"pid": "PID", "nftsmc": "NFTSMC", "nftsmc_tde": "NFTSMC+TDE", "nftsmc_arbnn": "Proposed"}
+# The laws the paper compares, in its order (their labels come from their plugins).
+PAPER_CONTROLLERS = tuple(_TABLE2)
 
 
 def paper_rmse(trajectory: str, controller: str) -> dict[str, tuple[float, float]] | None:

@@ -15,7 +15,8 @@ Figures (PNG, and PDF with ``--pdf``), numbered as in the paper where it has the
   aperiodic (Fig. 17), linear and logarithmic.
 
 Other trajectories (e.g. pick_and_place) get the same figures without a number.
-Every controller has one colour in every figure (:data:`COLOURS`). Matplotlib runs with
+Every controller has one colour in every figure (:func:`colour`: assigned from
+:data:`PALETTE` in the order of the installed laws). Matplotlib runs with
 the Agg backend (no display needed).
 
 Only complete runs are drawn unless ``--partial`` (then a run that did not complete is
@@ -45,23 +46,19 @@ from matplotlib.figure import Figure
 
 from arm_controller.bag import BagError
 from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers import registry
 from arm_controller.engine import RunResult
 from arm_controller.metrics import lowpass
-from arm_controller.paper import LABELS
 from arm_controller.runinfo import UNKNOWN, expand_bags, load_run
 from arm_controller.runstatus import RunStatus
 
 PROG = "arm-plot"
 
-# One colour per controller in every figure (and the reference in black).
-COLOURS = {
-    "reference": "#000000",
-    "pid": "#d62728",
-    "nftsmc": "#1f77b4",
-    "nftsmc_tde": "#2ca02c",
-    "nftsmc_arbnn": "#ff7f0e",
-}
+# One colour per controller in every figure, assigned in the order of the installed laws
+# (the paper's four first); the reference is black.
+REFERENCE_COLOUR = "#000000"
+PALETTE = ("#d62728", "#1f77b4", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22",
+           "#17becf")
 TRAJECTORY_COLOURS = {"periodic": "#1f77b4", "aperiodic": "#d62728", "pick_and_place": "#2ca02c"}
 _FALLBACK = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
 # Centres of the paper's partial enlargements [s], per joint (Figs. 9b, 10b).
@@ -95,14 +92,16 @@ class Run:
 
 
 def colour(controller: str) -> str:
-    if controller in COLOURS:
-        return COLOURS[controller]
+    """The controller's colour: by its place among the installed laws (a stable hash if not installed)."""
+    installed = registry.controller_types()
+    if controller in installed:
+        return PALETTE[installed.index(controller) % len(PALETTE)]
     return _FALLBACK[sum(map(ord, controller)) % len(_FALLBACK)]
 
 
 def _order(run: Run) -> tuple[int, str]:
     c = run.controller
-    return (CONTROLLER_TYPES.index(c) if c in CONTROLLER_TYPES else len(CONTROLLER_TYPES), run.label)
+    return (registry.rank(c), run.label)
 
 
 def finite(y: np.ndarray[Any, Any]) -> np.ndarray[Any, Any]:
@@ -126,7 +125,7 @@ def label_runs(results: Sequence[tuple[RunResult, Path]],
         counts[key] = counts.get(key, 0) + 1
     runs = []
     for result, bag in results:
-        label = LABELS.get(result.controller, result.controller)
+        label = registry.label(result.controller)
         if counts[(result.controller, result.trajectory)] > 1:
             label += f" ({bag.parent.name}/{bag.name})"
         status = (statuses or {}).get(bag)
@@ -240,7 +239,7 @@ def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, o
     first = runs[0].result
     curves: list[Curve] = [
         (first.time, finite(first[ref_name][:, joint]),
-         {"color": COLOURS["reference"], "ls": "--", "lw": 1.4, "label": "reference", "zorder": 5}, True)
+         {"color": REFERENCE_COLOUR, "ls": "--", "lw": 1.4, "label": "reference", "zorder": 5}, True)
     ]
     others = any(r.controller != "pid" for r in runs)
     for run in runs:
@@ -352,7 +351,7 @@ def plot_weights(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path
     for i, run in enumerate(nn):
         r = run.result
         tcol = TRAJECTORY_COLOURS.get(run.trajectory, _FALLBACK[i % len(_FALLBACK)])
-        label = _title(run.trajectory) + (run.label[len(LABELS["nftsmc_arbnn"]):] if "(" in run.label else "")
+        label = _title(run.trajectory) + (run.label[len(registry.label(run.controller)):] if "(" in run.label else "")
         norm = finite(r.nn_weight_norm)
         axes[0].plot(r.time, norm, color=tcol, lw=1.0, label=label)
         with np.errstate(invalid="ignore"):

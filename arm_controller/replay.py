@@ -40,12 +40,13 @@ from rosbags.highlevel import AnyReader, AnyReaderError
 from arm_controller.bag import BagError
 from arm_controller.bagwrite import COMMAND_TOPIC, JOINT_TOPIC, STATE_TOPIC, RunBagWriter
 from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
-from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
-from arm_controller.controllers import make_controller
+from arm_controller.config import ControllerConfig
+from arm_controller.controllers import registry
 from arm_controller.paths import config_dir
 from arm_controller.runinfo import RunInfo, is_bag, load_run, match_trajectory
 from arm_controller.trajectories import TRAJECTORIES, make_reference
 from arm_sim import params
+from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
 
 PROG = "arm-replay"
@@ -114,8 +115,7 @@ def read_recorded(bag: Path) -> Recorded:
 
 def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_file: Path | None) -> ControllerConfig:
     """The configuration of the replayed controller (see the module docstring)."""
-    if controller_type not in CONFIG_CLASSES:
-        raise ConfigError("--controller", f"got {controller_type!r}; expected one of {', '.join(CONTROLLER_TYPES)}")
+    config_class = registry.get(controller_type, "--controller").config_class
     if config_file is not None:
         values = params.read_parameter_file(config_file, "controller")
         source = str(config_file)
@@ -123,12 +123,12 @@ def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_f
         values = dict(info.controller_params)
         source = "the run's controller parameters"
     else:
-        path = config_dir() / f"{controller_type}.yaml"
-        values = params.read_parameter_file(path, "controller")
+        path = registry.parameter_file(config_dir(), controller_type)
+        values = params.read_node_file(path, "controller", config_class, ArmParameters, config_dir())
         source = str(path)
     values.setdefault("controller_type", controller_type)
     values["trajectory"] = trajectory
-    return params.parse(CONFIG_CLASSES[controller_type], values, source)
+    return params.parse(config_class, values, source)
 
 
 @dataclass
@@ -236,7 +236,7 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
                   recorded: Recorded) -> tuple[dict[int, tuple[float, float]], int]:
     """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
     controller_type = config.controller_type
-    law = make_controller(config)
+    law = registry.make_controller(config)
     reference = make_reference(config.trajectory)
     names = tuple(config.joint_names)
     index: list[int] | None = None
@@ -270,7 +270,7 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
         writer.write_command(stamp, names, out.effort)
         writer.write_controller_state(
             stamp, controller_type=controller_type, step=len(efforts), names=names, position=q,
-            reference=ref, out=out, nn_weights=law.nn_weights(),
+            reference=ref, out=out, term_names=law.term_names, nn_weights=law.weights(),
         )
         efforts[stamp] = out.effort
     return efforts, skipped
@@ -300,7 +300,8 @@ def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Record
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
     parser.add_argument("bag", type=Path, metavar="BAG", help="a recorded bag with /joint_states")
-    parser.add_argument("--controller", required=True, metavar="TYPE", help=f"one of {', '.join(CONTROLLER_TYPES)}")
+    parser.add_argument("--controller", required=True, metavar="TYPE",
+                        help=f"an installed control law: {', '.join(registry.controller_types())}")
     parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="controller parameter file")
     parser.add_argument("--output", type=Path, default=None, metavar="NEWBAG",
                         help="the new bag (default <bag dir>/replay/<bag name>-<TYPE>)")

@@ -13,8 +13,9 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from arm_controller.controllers import registry
 from arm_controller.metrics import Scores
-from arm_controller.paper import LABELS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
+from arm_controller.paper import TABLE_NUMBERS, TABLE_UNITS, paper_rmse
 from arm_controller.runstatus import DIVERGED, RunStatus
 
 CELL = 27  # characters of one table cell (ours, paper, ratio)
@@ -105,7 +106,7 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
                 (paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1])
                 if paper else (None,) * 4
             )
-            label = LABELS.get(r.controller, r.controller)
+            label = registry.label(r.controller)
             text = f"{label:12s}"
             mark = "*" if r.marked else ""
             for o, p in zip(ours, theirs, strict=True):
@@ -116,6 +117,6 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
             lines.append(text)
         for r in rows:
             if r.marked and r.status is not None:
-                lines.append(f"* {LABELS.get(r.controller, r.controller)}: {r.status.summary()} ({r.bag})")
+                lines.append(f"* {registry.label(r.controller)}: {r.status.summary()} ({r.bag})")
         lines.append("")
     return "\n".join(lines)

@@ -40,7 +40,7 @@ import yaml
 
 from arm_controller.bag import BagError, read_run
 from arm_controller.bagwrite import STATE_TOPIC
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers import registry
 from arm_controller.engine import RunResult
 from arm_controller.runstatus import COMPLETE, FAILED, RunStatus, read_status
 from arm_controller.runstatus import UNKNOWN as UNKNOWN_STATUS
@@ -115,7 +115,7 @@ def _read_params(path: Path, node: str) -> dict[str, Any] | None:
 
 def name_parts(name: str) -> tuple[str, str] | None:
     """(controller, trajectory) of a bag named ``<controller>-<trajectory>``, if it is one."""
-    for controller in CONTROLLER_TYPES:
+    for controller in registry.controller_types():
         prefix = controller + "-"
         if name.startswith(prefix) and name[len(prefix):] in TRAJECTORIES:
             return controller, name[len(prefix):]

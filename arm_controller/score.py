@@ -37,7 +37,7 @@ import numpy as np
 
 from arm_controller.bag import BagError
 from arm_controller.cli import EXIT_BAD_INPUT, guard
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers import registry
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.runinfo import duration_of, expand_bags, load_run, unknown_trajectory_note
 from arm_controller.trajectories import TRAJECTORIES
@@ -65,11 +65,10 @@ def score_bag(bag: Path, partial: bool = False) -> tuple[RunSummary, str | None]
 
 
 def paper_order(summary: RunSummary) -> tuple[int, int]:
-    """Tables' order: trajectories as registered, controllers as in the paper; others last."""
+    """Tables' order: trajectories as registered, controllers as installed (the paper's first); others last."""
     names = list(TRAJECTORIES)
     t = names.index(summary.trajectory) if summary.trajectory in names else len(names)
-    c = CONTROLLER_TYPES.index(summary.controller) if summary.controller in CONTROLLER_TYPES else len(CONTROLLER_TYPES)
-    return t, c
+    return t, registry.rank(summary.controller)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -41,7 +41,9 @@ from typing import Any
 import numpy as np
 
 from arm_controller import budget
-from arm_controller.config import CONTROLLER_TYPES, ProposedConfig
+from arm_controller.config import ProposedConfig
+from arm_controller.controllers import registry
+from arm_controller.controllers.base import PAPER_TERMS
 from arm_controller.engine import SIGNALS, RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
@@ -113,6 +115,7 @@ class Settings:
     graph_duration: float = 0.5
     quick: bool = False
     config: Path = field(default_factory=config_dir)
+    controllers: tuple[str, ...] = field(default_factory=registry.controller_types)  # of the mc and pick groups
 
     @property
     def seed_list(self) -> list[int]:
@@ -156,7 +159,7 @@ def plan(settings: Settings) -> list[Task]:
                     tasks.append(Task(group, variant, controller, trajectory, seed, _pairs(plant or {}),
                                       _pairs(control or {}), keep_first and seed == first))
 
-    add("mc", "paper", CONTROLLER_TYPES, PAPER_TRAJECTORIES, keep_first=True)
+    add("mc", "paper", settings.controllers, PAPER_TRAJECTORIES, keep_first=True)
     proposed = ("nftsmc_arbnn",)
     add("ablation", "nn_off", proposed, PAPER_TRAJECTORIES, control={"enable_nn": False})
     add("ablation", "varpi_0", proposed, PAPER_TRAJECTORIES, control={"varpi": (0.0, 0.0)})
@@ -171,7 +174,7 @@ def plan(settings: Settings) -> list[Task]:
         if scale != 1.0:
             add("ablation", f"payload_x{scale:g}", ("nftsmc_tde", "nftsmc_arbnn"), PAPER_TRAJECTORIES,
                 plant={"payload_scale": scale})
-    add("pick_and_place", "switched_payload", CONTROLLER_TYPES, ("pick_and_place",), plant=pick_and_place_plant(),
+    add("pick_and_place", "switched_payload", settings.controllers, ("pick_and_place",), plant=pick_and_place_plant(),
         keep_first=True)
     # The payload is what the ARBNN is for (the paper's Sec. 3): the same scenario with the network off.
     add("pick_and_place", "switched_payload_nn_off", proposed, ("pick_and_place",), plant=pick_and_place_plant(),
@@ -316,7 +319,7 @@ def graph_spot_check(settings: Settings) -> list[GraphCheck]:
         same = graph.steps == local.steps
         worst = 0.0
         if same:
-            for name in COMPARED_SIGNALS:
+            for name in (n for n in COMPARED_SIGNALS if n in local.signals):  # a plugin's terms differ
                 a, b = graph[name], local[name]
                 same = same and bool(np.array_equal(a.view(np.int64), b.view(np.int64)))
                 worst = max(worst, float(np.max(np.abs(a - b))) if a.size else 0.0)
@@ -331,9 +334,10 @@ def graph_spot_check(settings: Settings) -> list[GraphCheck]:
 # ---------------------------------------------------------------- provenance and CLI
 
 
-# What a run kept for the figures holds per step: the engine's 15 signals x 2 joints, the
-# time and the NN weight norm, as float64 (exact, from RunResult's arrays).
-KEPT_BYTES_PER_STEP = (2 * len(SIGNALS) + 2) * 8
+# What a run kept for the figures holds per step: the engine's 8 signals and the paper's 7
+# terms x 2 joints, the time and the NN weight norm, as float64 (exact, from RunResult's
+# arrays; a plugin with more terms keeps a little more).
+KEPT_BYTES_PER_STEP = (2 * (len(SIGNALS) + len(PAPER_TERMS)) + 2) * 8
 # Every run's Task and TaskResult stay in memory, and results.json is built from them:
 # 270 B + 1,820 B measured (tracemalloc), doubled for the report.
 BYTES_PER_RUN = 4_200

@@ -23,6 +23,7 @@ from typing import Any
 
 from arm_controller import budget, paths, study
 from arm_controller.cli import describe_os_error, guard, require_stdout
+from arm_controller.controllers import registry
 from arm_controller.study import (
     EXIT_BAD_INPUT,
     EXIT_CHECK_FAILED,
@@ -65,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
     parser.add_argument("--graph-cells", type=int, default=None, help="cells of the graph spot check (0-2)")
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
+    parser.add_argument("--controllers", default=None,
+                        help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
+                             "groups (default: all installed)")
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 seeds, 0.2 s, 1 graph cell of 0.05 s")
     return parser
 
@@ -86,8 +90,17 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise ConfigError("--graph-duration", f"got {graph_duration!r}; expected a number of seconds > 0")
     if jobs < 1:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
+    installed = registry.controller_types()
+    controllers = installed
+    if args.controllers is not None:
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        for c in controllers:
+            registry.get(c, "--controllers")
+        if not controllers or len(set(controllers)) != len(controllers):
+            raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
+                                               f"names among {', '.join(installed)}")
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
-                    graph_duration=graph_duration, quick=quick)
+                    graph_duration=graph_duration, quick=quick, controllers=controllers)
 
 
 def check_output(out: Path) -> None:

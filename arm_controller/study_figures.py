@@ -22,10 +22,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers.registry import label as law_label
+from arm_controller.controllers.registry import rank as law_rank
 from arm_controller.engine import RunResult
-from arm_controller.paper import LABELS, paper_rmse
-from arm_controller.plots import COLOURS, label_runs, make_figures
+from arm_controller.paper import paper_rmse
+from arm_controller.plots import colour, label_runs, make_figures
 from arm_controller.study import GAIN_SCALES, PAPER_TRAJECTORIES, PAYLOAD_SCALES, PICK, TDE_DELAYS
 from arm_controller.study_report import CELLS, MC, Runs, cell_name, unit_of
 
@@ -51,21 +52,21 @@ def montecarlo_figure(runs: Runs, trajectory: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, 4, figsize=(14, 4.2), layout="constrained")
     rng = np.random.default_rng(0)  # jitter only
     for ax, (metric, joint) in zip(axes, CELLS, strict=True):
-        for i, ctrl in enumerate(CONTROLLER_TYPES):
+        for i, ctrl in enumerate(runs.controllers()):
             values = np.array(runs.values((*MC, ctrl), trajectory, metric, joint)) / unit
             if values.size == 0:
                 continue
             iv = runs.interval((*MC, ctrl), trajectory, metric, joint)
             assert iv is not None
             x = i + rng.uniform(-0.12, 0.12, values.size)
-            ax.scatter(x, values, s=10, color=COLOURS[ctrl], alpha=0.5, lw=0)
+            ax.scatter(x, values, s=10, color=colour(ctrl), alpha=0.5, lw=0)
             ax.errorbar(i + 0.3, iv.mean / unit, yerr=[[(iv.mean - iv.low) / unit], [(iv.high - iv.mean) / unit]],
-                        fmt="o", color=COLOURS[ctrl], ms=4, capsize=3)
+                        fmt="o", color=colour(ctrl), ms=4, capsize=3)
             paper = paper_rmse(trajectory, ctrl)
             if paper:
                 ax.scatter([i], [paper[metric][joint] / unit], marker="*", s=120, color="k", zorder=5,
                            label="paper" if i == 0 else None)
-        ax.set_xticks(range(len(CONTROLLER_TYPES)), [LABELS[c] for c in CONTROLLER_TYPES], rotation=20)
+        ax.set_xticks(range(len(runs.controllers())), [law_label(c) for c in runs.controllers()], rotation=20)
         if metric == "position":
             ax.set_yscale("log")
         ax.set_ylabel(f"RMSE [{unit:g} {'rad' if metric == 'position' else 'rad/s'}]")
@@ -94,8 +95,8 @@ def _sweep(ax: Any, runs: Runs, xs: Sequence[float], variants: Sequence[tuple[st
     for ctrl in controllers:
         for joint, style in ((0, "-o"), (1, "--s")):
             m, lo, hi = _series(runs, variants, ctrl, trajectory, joint)
-            ax.plot(xs, m, style, color=COLOURS[ctrl], ms=4, label=f"{LABELS[ctrl]} J{joint + 1}")
-            ax.fill_between(xs, lo, hi, color=COLOURS[ctrl], alpha=0.15, lw=0)
+            ax.plot(xs, m, style, color=colour(ctrl), ms=4, label=f"{law_label(ctrl)} J{joint + 1}")
+            ax.fill_between(xs, lo, hi, color=colour(ctrl), alpha=0.15, lw=0)
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
@@ -114,7 +115,7 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
             iv = runs.interval((*variant, ctrl), trajectory, "position", joint)
             if iv is None:
                 continue
-            ax.bar(i + (joint - 0.5) * width, iv.mean / unit, width, color=COLOURS[ctrl],
+            ax.bar(i + (joint - 0.5) * width, iv.mean / unit, width, color=colour(ctrl),
                    alpha=1.0 if joint == 0 else 0.55, capsize=3,
                    yerr=[[(iv.mean - iv.low) / unit], [(iv.high - iv.mean) / unit]],
                    label=f"J{joint + 1}" if i == 0 else None, edgecolor="k", lw=0.5)
@@ -163,12 +164,12 @@ def pick_and_place_figure(runs: Runs, out: Path) -> Path | None:
     axes[0].legend(fontsize=8)
     for joint in (0, 1):
         ax = axes[joint + 1]
-        for ctrl in CONTROLLER_TYPES:
+        for ctrl in sorted(kept, key=lambda c: (law_rank(c), c)):
             r = kept.get(ctrl)
             if r is None:
                 continue
             e = np.abs(r["position"][:, joint] - r["reference_position"][:, joint])
-            ax.semilogy(r.time, np.maximum(e, 1e-8), color=COLOURS[ctrl], lw=0.8, label=LABELS[ctrl], rasterized=True)
+            ax.semilogy(r.time, np.maximum(e, 1e-8), color=colour(ctrl), lw=0.8, label=law_label(ctrl), rasterized=True)
         ax.set_ylabel(f"|e{joint + 1}| [rad]")
         ax.set_ylim(bottom=1e-7)  # the zero crossings of e dip further; they carry no information
         ax.grid(alpha=0.3, which="both")

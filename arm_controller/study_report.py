@@ -19,8 +19,9 @@ from datetime import UTC, datetime
 from itertools import combinations
 from pathlib import Path
 
-from arm_controller.config import CONTROLLER_TYPES
-from arm_controller.paper import LABELS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
+from arm_controller.controllers.registry import label as law_label
+from arm_controller.controllers.registry import rank as law_rank
+from arm_controller.paper import PAPER_CONTROLLERS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
 from arm_controller.stats import Interval, Paired, mean_interval, paired
 from arm_controller.study import (
     GAIN_SCALES,
@@ -89,6 +90,11 @@ class Runs:
         for rows in self.index.values():
             rows.sort(key=lambda r: r.task.seed)
 
+    def controllers(self, group: str = MC[0]) -> list[str]:
+        """The controllers of ``group``'s runs, in the installed laws' order (others last)."""
+        names = {r.task.controller for r in self.all if r.task.group == group}
+        return sorted(names, key=lambda c: (law_rank(c), c))
+
     def get(self, key: Key, trajectory: str) -> list[TaskResult]:
         """The runs of (group, variant, controller) ``key`` on ``trajectory``."""
         return self.index.get((*key, trajectory), [])
@@ -143,12 +149,12 @@ class Claim:
 
 def _all_better(best: str, trajectory: str, metric: str, joint: int, others: Sequence[str] | None = None
                 ) -> tuple[Comparison, ...]:
-    rest = others if others is not None else [c for c in CONTROLLER_TYPES if c != best]
+    rest = others if others is not None else [c for c in PAPER_CONTROLLERS if c != best]
     return tuple(Comparison(best, o, trajectory, metric, joint) for o in rest)
 
 
 def _all_worse(worst: str, trajectory: str, metric: str, joint: int) -> tuple[Comparison, ...]:
-    return tuple(Comparison(o, worst, trajectory, metric, joint) for o in CONTROLLER_TYPES if o != worst)
+    return tuple(Comparison(o, worst, trajectory, metric, joint) for o in PAPER_CONTROLLERS if o != worst)
 
 
 CLAIMS = (
@@ -199,7 +205,7 @@ def claim_verdict(runs: Runs, claim: Claim) -> tuple[str, list[str]]:
         outcomes.append(outcome)
         if p is not None:
             lines.append(
-                f"{LABELS[c.better]} vs {LABELS[c.worse]} ({c.trajectory}, {cell_name(c.metric, c.joint)}): "
+                f"{law_label(c.better)} vs {law_label(c.worse)} ({c.trajectory}, {cell_name(c.metric, c.joint)}): "
                 f"ratio of means {fmt_ratio(p.ratio)}, lower in {p.a_smaller}/{p.n} seeds: {outcome}"
             )
     if all(o == "holds" for o in outcomes):
@@ -237,9 +243,9 @@ def section_tables(runs: Runs, settings: Settings) -> list[str]:
         lines.append("")
         header = ["controller"] + [f"{cell_name(m, j)}" for m, j in CELLS]
         rows = []
-        for ctrl in CONTROLLER_TYPES:
+        for ctrl in runs.controllers():
             paper = paper_rmse(trajectory, ctrl)
-            row = [LABELS[ctrl]]
+            row = [law_label(ctrl)]
             for metric, joint in CELLS:
                 iv = runs.interval((*MC, ctrl), trajectory, metric, joint)
                 if iv is None:
@@ -254,7 +260,7 @@ def section_tables(runs: Runs, settings: Settings) -> list[str]:
             rows.append(row)
         lines += _table(header, rows)
         spread = []
-        for ctrl in CONTROLLER_TYPES:
+        for ctrl in runs.controllers():
             for metric, joint in CELLS:
                 iv = runs.interval((*MC, ctrl), trajectory, metric, joint)
                 if iv is not None and iv.mean > 0:
@@ -274,7 +280,7 @@ def _median(values: Sequence[float]) -> float:
 
 def ranking(runs: Runs, trajectory: str, metric: str, joint: int) -> list[str]:
     means = {}
-    for c in CONTROLLER_TYPES:
+    for c in runs.controllers():
         iv = runs.interval((*MC, c), trajectory, metric, joint)
         if iv is not None:
             means[c] = iv.mean
@@ -282,7 +288,7 @@ def ranking(runs: Runs, trajectory: str, metric: str, joint: int) -> list[str]:
 
 
 def paper_ranking(trajectory: str, metric: str, joint: int) -> list[str]:
-    values = {c: paper_rmse(trajectory, c) for c in CONTROLLER_TYPES}
+    values = {c: paper_rmse(trajectory, c) for c in PAPER_CONTROLLERS}
     return sorted((c for c in values if values[c]), key=lambda c: values[c][metric][joint])  # type: ignore[index]
 
 
@@ -307,8 +313,8 @@ def section_ranking(runs: Runs) -> list[str]:
                 if outcome in counts:
                     counts[outcome] += 1
             same = "yes" if ours and theirs and ours[0] == theirs[0] else "no"
-            rows.append([trajectory, cell_name(metric, joint), " < ".join(LABELS[c] for c in theirs),
-                         " < ".join(LABELS[c] for c in ours), same, " / ".join(str(v) for v in counts.values())])
+            rows.append([trajectory, cell_name(metric, joint), " < ".join(law_label(c) for c in theirs),
+                         " < ".join(law_label(c) for c in ours), same, " / ".join(str(v) for v in counts.values())])
     return lines + _table(header, rows)
 
 
@@ -430,7 +436,7 @@ def section_ablations(runs: Runs) -> list[str]:
         for delay in TDE_DELAYS:
             variant = MC if delay == 1 else ("ablation", f"delay_{delay}")
             for ctrl in ("nftsmc_tde", "nftsmc_arbnn"):
-                rows.append(_variant_row(runs, f"L = {delay}, {LABELS[ctrl]}", variant, ctrl, trajectory=trajectory,
+                rows.append(_variant_row(runs, f"L = {delay}, {law_label(ctrl)}", variant, ctrl, trajectory=trajectory,
                                          baseline=MC))
         lines += _table(header, rows)
         lines.append("Payload scale (Up = scale x [0.5 sin t, 0.3 sin t] N m):")
@@ -439,7 +445,7 @@ def section_ablations(runs: Runs) -> list[str]:
         for scale in PAYLOAD_SCALES:
             variant = MC if scale == 1.0 else ("ablation", f"payload_x{scale:g}")
             for ctrl in ("nftsmc_tde", "nftsmc_arbnn"):
-                rows.append(_variant_row(runs, f"x {scale:g}, {LABELS[ctrl]}", variant, ctrl, trajectory=trajectory,
+                rows.append(_variant_row(runs, f"x {scale:g}, {law_label(ctrl)}", variant, ctrl, trajectory=trajectory,
                                          baseline=MC))
         lines += _table(header, rows)
         payload_lines = []
@@ -474,7 +480,8 @@ def section_pick_and_place(runs: Runs) -> list[str]:
     rows = []
     key = ("pick_and_place", "switched_payload")
     nn_off = ("pick_and_place", "switched_payload_nn_off")
-    cases = [(LABELS[c], (*key, c)) for c in CONTROLLER_TYPES] + [("Proposed, NN off", (*nn_off, "nftsmc_arbnn"))]
+    cases = [(law_label(c), (*key, c)) for c in runs.controllers(key[0])]
+    cases.append(("Proposed, NN off", (*nn_off, "nftsmc_arbnn")))
     for label, case in cases:
         pos = [runs.interval(case, "pick_and_place", "position", j) for j in (0, 1)]
         if pos[0] is None or pos[1] is None:
@@ -554,10 +561,10 @@ def section_graph(checks: Sequence[GraphCheck]) -> list[str]:
     rows = []
     for c in checks:
         if c.error:
-            rows.append([f"{LABELS.get(c.controller, c.controller)} / {c.trajectory}", f"{c.duration:g} s", "-",
+            rows.append([f"{law_label(c.controller)} / {c.trajectory}", f"{c.duration:g} s", "-",
                          f"**failed**: {c.error}", "-", "-", f"{c.wall_s:.1f} s"])
             continue
-        rows.append([f"{LABELS.get(c.controller, c.controller)} / {c.trajectory}", f"{c.duration:g} s", str(c.steps),
+        rows.append([f"{law_label(c.controller)} / {c.trajectory}", f"{c.duration:g} s", str(c.steps),
                      "yes" if c.identical else "**no**", f"{c.max_abs_difference:.3g}", f"{c.score_difference:.3g}",
                      f"{c.wall_s:.1f} s"])
     return lines + _table(header, rows)
@@ -625,7 +632,7 @@ def summary_ablations(runs: Runs) -> list[str]:
         if effort and base:
             ratio = (sum(effort) / len(effort)) / (sum(base) / len(base))
             if ratio > 5.0:
-                blown.append(f"{name} {LABELS[controller]} {trajectory} ({fmt(sum(effort) / len(effort))} N m, "
+                blown.append(f"{name} {law_label(controller)} {trajectory} ({fmt(sum(effort) / len(effort))} N m, "
                              f"x{fmt(ratio)})")
     if blown:
         lines.append("- Commanded torque RMS (joint 1) above 5x the baseline, i.e. a chattering control loop that no "
@@ -691,7 +698,7 @@ def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_v
     outside = 0
     total = 0
     for trajectory in PAPER_TRAJECTORIES:
-        for ctrl in CONTROLLER_TYPES:
+        for ctrl in runs.controllers():
             paper = paper_rmse(trajectory, ctrl)
             for metric, joint in CELLS:
                 iv = runs.interval((*MC, ctrl), trajectory, metric, joint)

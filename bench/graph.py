@@ -38,7 +38,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a script: make `arm_controller` and `bench` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers.registry import controller_types
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
 from arm_controller.paths import config_dir
@@ -174,7 +174,7 @@ def _print_table(b: GraphBench) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
-    parser.add_argument("--controller", choices=CONTROLLER_TYPES, default="nftsmc_arbnn")
+    parser.add_argument("--controller", choices=controller_types(), default="nftsmc_arbnn")
     parser.add_argument("--trajectory", choices=tuple(TRAJECTORIES), default="periodic")
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per graph run (default 2)")
     parser.add_argument("--repeats", type=int, default=3, help="graph runs and ping-pong repeats (default 3)")

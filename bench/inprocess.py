@@ -26,8 +26,8 @@ import sys
 import time
 from collections.abc import Sequence
 
-from arm_controller.config import CONTROLLER_TYPES, ControllerConfig
-from arm_controller.controllers import make_controller
+from arm_controller.config import ControllerConfig
+from arm_controller.controllers.registry import controller_types, make_controller
 from arm_controller.engine import run_inprocess, start_on_reference
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
@@ -82,7 +82,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
     parser.add_argument("--repeats", type=int, default=3, help="runs per controller; the median is shown (default 3)")
-    parser.add_argument("--controllers", default=",".join(CONTROLLER_TYPES), help="comma list (default: all)")
+    parser.add_argument("--controllers", default=",".join(controller_types()), help="comma list (default: all)")
     parser.add_argument("--trajectory", default="periodic", help="reference (default periodic)")
     parser.add_argument("--split", default="nftsmc_arbnn", help="controller to split plant/controller for")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")

@@ -36,7 +36,7 @@ from pathlib import Path
 if __package__ in (None, ""):  # run as a script: make `arm_controller` importable
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers.registry import controller_types
 from arm_controller.engine import start_on_reference
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import MAX_LEAD_STEPS, NODE_MODULES, write_parameter_file
@@ -224,7 +224,7 @@ def soak(steps: int, controller_type: str, directory: Path, sample_period: float
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--steps", type=int, default=1_000_000)
-    parser.add_argument("--controller", default="nftsmc_arbnn", choices=CONTROLLER_TYPES)
+    parser.add_argument("--controller", default="nftsmc_arbnn", choices=controller_types())
     parser.add_argument("--sample-period", type=float, default=0.5, help="RSS sampling period [wall s]")
     parser.add_argument("--keep", type=Path, help="keep the bag and logs in this (new) directory")
     parser.add_argument("--json", action="store_true")

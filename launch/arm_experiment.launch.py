@@ -4,6 +4,10 @@
     ros2 launch arm_controller arm_experiment.launch.py controller:=pid trajectory:=aperiodic \
         duration:=2.0 bag:=runs/pid-aperiodic
 
+``controller`` is any installed control law (entry-point group ``arm_controller.controllers``),
+run by the ``controller`` executable with its ``config/<controller>.yaml`` (or the file its
+plugin ships).
+
 The same graph that ``arm-experiment --engine graph`` starts, with the installed
 parameter files (``share/arm_controller/config``): the plant starts on the reference
 (q(0) = qd(0), q'(0) = qd'(0)) and waits for the controller and the recorder; the
@@ -22,7 +26,6 @@ from launch.substitutions import LaunchConfiguration, PythonExpression
 from launch_ros.actions import Node
 
 PACKAGE = "arm_controller"
-CONTROLLERS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # executables; config/<name>.yaml each
 DEFAULT_CONTROLLER = "nftsmc_arbnn"
 PLANT_PARAMS = "plant.yaml"
 MODEL_PARAMS = "model.yaml"
@@ -44,9 +47,11 @@ def generate_launch_description() -> LaunchDescription:
     config = Path(get_package_share_directory(PACKAGE)) / "config"
     plant_params = config / PLANT_PARAMS
 
+    from arm_controller.controllers import registry
     from arm_sim.params import read_parameter_file
 
     plant_defaults = read_parameter_file(plant_params, "plant")
+    law_files = {name: str(registry.parameter_file(config, name)) for name in registry.controller_types()}
     position, velocity = _initial_states()
 
     controller = LaunchConfiguration("controller")
@@ -59,8 +64,8 @@ def generate_launch_description() -> LaunchDescription:
 
     arguments = [
         DeclareLaunchArgument(
-            "controller", default_value=DEFAULT_CONTROLLER, choices=list(CONTROLLERS),
-            description="Control law (its executable and config/<controller>.yaml)",
+            "controller", default_value=DEFAULT_CONTROLLER, choices=list(law_files),
+            description="Control law: an installed plugin (its config/<controller>.yaml or its own file)",
         ),
         DeclareLaunchArgument(
             "trajectory", default_value="periodic", choices=sorted(position),
@@ -93,12 +98,12 @@ def generate_launch_description() -> LaunchDescription:
     )
     control = Node(
         package=PACKAGE,
-        executable=controller,
+        executable="controller",
         name="controller",
         output="screen",
         parameters=[
-            [str(config) + "/", controller, ".yaml"],
-            {"trajectory": trajectory, "use_sim_time": True},
+            [PythonExpression([repr(law_files), "['", controller, "']"])],
+            {"controller_type": controller, "trajectory": trajectory, "use_sim_time": True},
         ],
     )
     recorder = Node(

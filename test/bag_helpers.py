@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 
 from arm_controller.bagwrite import RunBagWriter
-from arm_controller.controllers.base import ControlOutput
-from arm_controller.engine import RunResult
+from arm_controller.controllers.base import PAPER_TERMS, ControlOutput
+from arm_controller.engine import SIGNALS, RunResult
 from arm_controller.runstatus import COMPLETE, RunStatus
 from arm_controller.trajectories import ReferenceSample
 
@@ -44,6 +44,7 @@ def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE
     """A bag with the three lockstep topics of an in-process run, as the graph records them."""
     dt_ns = round(result.dt * 1e9)
     s = result.signals
+    terms = tuple(n for n in s if n not in SIGNALS)  # the law's terms, in the order it reports them
     with RunBagWriter(path) as w:
         run_status = make_status(status, result.steps, result.dt, result.controller, result.trajectory,
                                  result.seed, planned)
@@ -53,17 +54,15 @@ def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE
             stamp = k * dt_ns
             q = _pair(s["position"], k)
             w.write_joint_state(stamp, NAMES, q, _pair(s["true_velocity"], k), _pair(s["applied_effort"], k))
-            out = ControlOutput(
-                _pair(s["effort"], k), result.dt if k else 0.0, _pair(s["velocity"], k),
-                _pair(s["sliding_surface"], k), _pair(s["u_eq"], k), _pair(s["u_nn"], k), _pair(s["u_tde"], k),
-                _pair(s["u_r"], k), _pair(s["tde_estimate"], k), _pair(s["nn_output"], k),
-            )
+            out = ControlOutput(_pair(s["effort"], k), result.dt if k else 0.0, _pair(s["velocity"], k),
+                                tuple(x for n in terms for x in _pair(s[n], k)))
             ref = ReferenceSample(_pair(s["reference_position"], k), _pair(s["reference_velocity"], k),
                                   _pair(s["reference_acceleration"], k))
             w.write_command(stamp, NAMES, out.effort)
             # Only the norm of the weights is in a RunResult: one weight of that size has it.
             w.write_controller_state(stamp, controller_type=result.controller, step=k, names=NAMES, position=q,
-                                     reference=ref, out=out, nn_weights=[float(result.nn_weight_norm[k])])
+                                     reference=ref, out=out, term_names=terms,
+                                     nn_weights=[float(result.nn_weight_norm[k])])
     return path
 
 
@@ -86,9 +85,9 @@ def write_synthetic_bag(
             ref = reference(t)
             e = position_error(t)
             q = (ref.position[0] + e[0], ref.position[1] + e[1])
-            out = ControlOutput(zero, dt if k else 0.0, velocity, zero, zero, zero, zero, zero, zero, zero)
+            out = ControlOutput(zero, dt if k else 0.0, velocity, (0.0,) * (2 * len(PAPER_TERMS)))
             w.write_joint_state(stamp, NAMES, q, velocity, zero)
             w.write_command(stamp, NAMES, zero)
             w.write_controller_state(stamp, controller_type=controller, step=k, names=NAMES, position=q,
-                                     reference=ref, out=out)
+                                     reference=ref, out=out, term_names=PAPER_TERMS)
     return path

@@ -19,9 +19,10 @@ N_HIDDEN = 7  # nn_weights: hidden x joints = 14 values
 
 ARRAY_FIELDS = [
     'position', 'velocity', 'reference_position', 'reference_velocity',
-    'reference_acceleration', 'error', 'velocity_error', 'sliding_surface',
-    'effort', 'u_eq', 'u_nn', 'u_tde', 'u_r', 'tde_estimate', 'nn_output',
+    'reference_acceleration', 'error', 'velocity_error', 'effort',
 ]
+# The paper's terms, named in term_names; terms holds them term-major (2 values each).
+TERM_NAMES = ['sliding_surface', 'u_eq', 'u_nn', 'u_tde', 'u_r', 'tde_estimate', 'nn_output']
 
 # .msg type -> type name reported by the generated Python class
 ROSIDL_TYPE_NAMES = {
@@ -72,6 +73,8 @@ def populated_state():
     msg.joint_names = ['joint1', 'joint2']
     for i, name in enumerate(ARRAY_FIELDS):
         setattr(msg, name, [0.25 * i - 1.0, math.pi * (i + 1) * 1e-3])
+    msg.term_names = list(TERM_NAMES)
+    msg.terms = [0.5 * i - 3.0 for i in range(2 * len(TERM_NAMES))]
     msg.nn_weights = list(np.linspace(-1.0, 1.0, N_HIDDEN * N_JOINTS))
     msg.nn_weight_norm = float(np.linalg.norm(msg.nn_weights))
     return msg
@@ -85,9 +88,10 @@ def assert_same_values(decoded, msg):
     assert decoded.step == msg.step
     assert decoded.dt == msg.dt
     assert list(decoded.joint_names) == list(msg.joint_names)
-    for name in ARRAY_FIELDS + ['nn_weights']:
+    for name in [*ARRAY_FIELDS, 'terms', 'nn_weights']:
         np.testing.assert_array_equal(np.asarray(getattr(decoded, name)),
                                       np.asarray(getattr(msg, name)), err_msg=name)
+    assert list(decoded.term_names) == list(msg.term_names)
     assert decoded.nn_weight_norm == msg.nn_weight_norm
 
 
@@ -134,8 +138,8 @@ def test_empty_sequences_rclpy_prefix_decodes():
     from rclpy.serialization import serialize_message
 
     msg = populated_state()
-    msg.u_nn = []
-    msg.nn_output = []
+    msg.term_names = []
+    msg.terms = []
     msg.nn_weights = []
     msg.nn_weight_norm = 0.0
     data = serialize_message(msg)
@@ -146,9 +150,10 @@ def test_empty_sequences_rclpy_prefix_decodes():
                                                    nanosec=msg.header.stamp.nanosec),
         frame_id=msg.header.frame_id)
     values = {name: np.asarray(getattr(msg, name), dtype=np.float64)
-              for name in ARRAY_FIELDS + ['nn_weights']}
+              for name in [*ARRAY_FIELDS, 'terms', 'nn_weights']}
     reference = types[MSG_TYPE](header=header, controller_type=msg.controller_type,
                                 step=msg.step, dt=msg.dt, joint_names=list(msg.joint_names),
+                                term_names=list(msg.term_names),
                                 nn_weight_norm=msg.nn_weight_norm, **values)
     size = len(store.serialize_cdr(reference, MSG_TYPE))
     assert len(data) >= size

@@ -6,23 +6,25 @@ import random
 
 import numpy as np
 import pytest
-from arm_msgs.msg import ControllerState
 from rclpy.serialization import deserialize_message, serialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
+from arm_controller.bagwrite import run_typestore
 from arm_controller.cdr import (
     CLOCK,
     CONTROLLER_STATE,
     JOINT_STATE,
+    STATE_ARRAYS,
     CdrError,
     ControllerStateCodec,
     FixedLayout,
     JointStateCodec,
     decode,
+    decode_columns,
     encode,
 )
-from arm_controller.bagwrite import run_typestore
+from arm_msgs.msg import ControllerState
 
 STORE = run_typestore()
 NAMES = ("joint1", "joint2")
@@ -40,15 +42,18 @@ def bag_joint_state(stamp: int, names, pos, vel, eff) -> bytes:
     return bytes(STORE.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
 
 
-def controller_values(rng: random.Random, weights: int) -> dict[str, object]:
+TERMS = ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")
+
+
+def controller_values(rng: random.Random, weights: int, terms: tuple[str, ...] = TERMS) -> dict[str, object]:
     values: dict[str, object] = {
         "stamp": rng.randrange(0, 10**12), "frame_id": "", "controller_type": "nftsmc_arbnn",
         "step": rng.randrange(0, 10**6), "dt": 1e-4, "joint_names": NAMES,
         "nn_weight_norm": rng.random(), "nn_weights": [rng.uniform(-1, 1) for _ in range(weights)],
+        "term_names": terms, "terms": [rng.uniform(-10, 10) for _ in range(2 * len(terms))],
     }
-    for name, kind in CONTROLLER_STATE:
-        if kind == "float64[]" and name != "nn_weights":
-            values[name] = (rng.uniform(-10, 10), rng.uniform(-10, 10))
+    for name in STATE_ARRAYS:
+        values[name] = (rng.uniform(-10, 10), rng.uniform(-10, 10))
     return values
 
 
@@ -94,10 +99,12 @@ def test_codec_falls_back_for_other_names_and_sizes() -> None:
     assert decoded["effort"] == (4.0, 5.0, 6.0)
 
 
+@pytest.mark.parametrize("terms", [TERMS, (), ("u_ct", "a_ct")])
 @pytest.mark.parametrize("weights", [0, 10, 14])
-def test_controller_state_bytes_equal_rosbags_and_rclpy(weights: int) -> None:
-    values = controller_values(random.Random(weights), weights)
-    ours = ControllerStateCodec("nftsmc_arbnn", NAMES).encode(values)
+def test_controller_state_bytes_equal_rosbags_and_rclpy(weights: int, terms: tuple[str, ...]) -> None:
+    values = controller_values(random.Random(weights), weights, terms)
+    codec = ControllerStateCodec("nftsmc_arbnn", NAMES, terms)
+    ours = codec.encode(values)
     assert ours == encode(CONTROLLER_STATE, values)
     decoded = STORE.deserialize_cdr(ours, "arm_msgs/msg/ControllerState")
     assert STORE.serialize_cdr(decoded, "arm_msgs/msg/ControllerState").tobytes() == ours
@@ -105,7 +112,13 @@ def test_controller_state_bytes_equal_rosbags_and_rclpy(weights: int) -> None:
     assert msg.controller_type == "nftsmc_arbnn"
     assert msg.step == values["step"]
     assert list(msg.nn_weights) == list(values["nn_weights"])  # type: ignore[call-overload]
-    assert list(msg.u_tde) == list(values["u_tde"])  # type: ignore[call-overload]
+    assert list(msg.term_names) == list(terms)
+    assert list(msg.terms) == list(values["terms"])  # type: ignore[call-overload]
+    assert codec.layout(weights).decode(ours) is not None
+    columns = decode_columns(codec.layout(weights), [ours, ours])
+    assert columns is not None
+    if terms:
+        assert columns["terms"].tolist() == [list(values["terms"])] * 2  # type: ignore[call-overload]
     assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == values["stamp"]
 
 

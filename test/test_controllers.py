@@ -13,20 +13,21 @@ import numpy as np
 import pytest
 
 from arm_controller.config import (
-    CONFIG_CLASSES,
     NFTSMCConfig,
     NFTSMCTDEConfig,
     PIDConfig,
     ProposedConfig,
 )
-from arm_controller.controllers import make_controller
+from arm_controller.controllers import ControlOutput, registry
 from arm_controller.engine import run_inprocess
 from arm_controller.measurement import BackwardDifference
 from arm_controller.paper import paper_rmse
 from arm_controller.trajectories import ReferenceSample, make_reference
 from arm_sim.dynamics import ArmParameters, coriolis, gravity, mass_matrix
+from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig
 
+CONFIG_CLASSES = {name: registry.config_class(name) for name in ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")}
 M0 = ArmParameters().scaled(1.0)
 DT_NS = 100_000
 DT = 1e-4
@@ -39,6 +40,41 @@ NOMINAL = PlantConfig(
     enable_payload=False,
     enable_backlash=False,
 )
+
+
+class Step:
+    """A ControlOutput with its terms as attributes (``out.u_eq``), as the law names them."""
+
+    def __init__(self, out: ControlOutput, names: tuple[str, ...]) -> None:
+        self.out = out
+        self.effort, self.dt, self.velocity = out.effort, out.dt, out.velocity
+        for i, name in enumerate(names):
+            setattr(self, name, out.terms[2 * i:2 * i + 2])
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Step) and self.out == other.out
+
+    def __hash__(self) -> int:
+        return hash(self.out)
+
+
+class Law:
+    """A law from the registry whose steps are :class:`Step` (every other attribute: the law's)."""
+
+    def __init__(self, config) -> None:
+        self.law = registry.make_controller(config)
+
+    def step(self, stamp_ns, position, reference) -> Step:
+        return Step(self.law.step(stamp_ns, position, reference), self.law.term_names)
+
+    def nn_weights(self) -> list[float]:
+        return self.law.weights()
+
+    def __getattr__(self, name: str):
+        return getattr(self.law, name)
+
+
+make_controller = Law
 
 
 def ref(qd, vd, ad) -> ReferenceSample:
@@ -257,8 +293,39 @@ def test_reset_replays_the_same_commands():
 def test_make_controller_rejects_unknown_config():
     from arm_controller.config import ControllerConfig
 
-    with pytest.raises(TypeError, match="no controller"):
-        make_controller(ControllerConfig())
+    with pytest.raises(TypeError, match="is not a config of 'nftsmc_arbnn'"):
+        registry.make_controller(ControllerConfig())
+
+
+def test_registry_lists_the_paper_laws_in_order_with_labels():
+    names = registry.controller_types()
+    assert names[:4] == ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
+    assert [registry.label(n) for n in names[:4]] == ["PID", "NFTSMC", "NFTSMC+TDE", "Proposed"]
+    assert registry.label("not_installed") == "not_installed"
+    assert registry.rank("not_installed") == len(names)
+    for name in names[:4]:
+        plugin = registry.get(name)
+        assert plugin.term_names == ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")
+        assert plugin.config_class().controller_type == name
+    with pytest.raises(ConfigError, match="expected one of pid, nftsmc, nftsmc_tde, nftsmc_arbnn"):
+        registry.get("fuzzy")
+
+
+def test_hooks_sample_gap_keeps_what_was_learnt():
+    """sample_gap forgets the differentiator and TDE history; PID keeps its integral, ARBNN its weights."""
+    pid = registry.make_controller(PIDConfig())
+    for k in range(5):
+        pid.step(k * DT_NS, (0.01 * k, -0.02 * k), ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
+    smc, _ = _closed_loop(ProposedConfig(), 50)
+    integral, weights = pid.integral, smc.weights()
+    assert integral != (0.0, 0.0) and any(weights)
+    pid.sample_gap()
+    smc.sample_gap()
+    assert pid.integral == integral and smc.weights() == weights
+    assert pid.step(10 * DT_NS, (0.0, 0.0), ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0])).dt == 0.0
+    assert smc.use_delay_time(1e-3, 0.05) and not pid.use_delay_time(1e-3, 0.05)
+    assert pid.weights() == [] and pid.weight_norm() == 0.0
+    assert smc.weight_norm() == pytest.approx(math.hypot(*weights))
 
 
 def test_switching_gains_follow_the_equations():

@@ -15,7 +15,8 @@ import sys
 import numpy as np
 import pytest
 
-from arm_controller.config import CONTROLLER_TYPES, PIDConfig
+from arm_controller.config import PIDConfig
+from arm_controller.controllers.registry import controller_types
 from arm_controller.engine import RunFailed, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.paper import paper_rmse
@@ -44,7 +45,7 @@ def test_json_contract(json_run):
     runs = json_run["runs"]
     assert len(runs) == 8
     pairs = {(r["controller"], r["trajectory"]) for r in runs}
-    assert pairs == {(c, t) for c in CONTROLLER_TYPES for t in ("periodic", "aperiodic")}
+    assert pairs == {(c, t) for c in controller_types() for t in ("periodic", "aperiodic")}
     for r in runs:
         assert set(r) == RUN_KEYS
         assert set(r["rmse"]) == {"position", "velocity"}

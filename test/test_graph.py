@@ -29,7 +29,7 @@ from graph_helpers import probe
 from rosbags.highlevel import AnyReader
 
 from arm_controller.bag import BagError, read_run
-from arm_controller.config import CONTROLLER_TYPES
+from arm_controller.controllers.registry import controller_types
 from arm_controller.engine import RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
@@ -37,6 +37,7 @@ from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
 from arm_controller.processes import ManagedProcess
 
+PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # the paper's four (plugins may add more)
 DURATION = 0.2  # s of simulated time: 2000 steps at dt = 1e-4 s
 CLOCK_PERIOD_STEPS = 10
 LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
@@ -150,7 +151,7 @@ def _run_node(
 # -- graph == in-process ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("controller_type", CONTROLLER_TYPES)
+@pytest.mark.parametrize("controller_type", PAPER_LAWS)
 def test_graph_samples_bit_identical_to_inprocess(graph_runs: Callable[..., GraphRun], controller_type: str) -> None:
     run = graph_runs(controller_type)
     graph, ref = run.result, run.inprocess
@@ -183,7 +184,7 @@ def test_same_seed_gives_same_bag_contents(graph_runs: Callable[..., GraphRun], 
     print(f"fraction of raw CDR messages identical between the two runs: {raw_identical}")
 
 
-@pytest.mark.parametrize("controller_type", CONTROLLER_TYPES)
+@pytest.mark.parametrize("controller_type", PAPER_LAWS)
 def test_bag_scores_equal_inprocess_scores(graph_runs: Callable[..., GraphRun], controller_type: str) -> None:
     run = graph_runs(controller_type)
     assert read_run(run.bag).scores() == run.inprocess.scores()
@@ -192,7 +193,7 @@ def test_bag_scores_equal_inprocess_scores(graph_runs: Callable[..., GraphRun], 
 # -- what the bag holds ----------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("controller_type", CONTROLLER_TYPES)
+@pytest.mark.parametrize("controller_type", PAPER_LAWS)
 def test_bag_message_counts_and_stamps(graph_runs: Callable[..., GraphRun], controller_type: str) -> None:
     run = graph_runs(controller_type)
     msgs = _read_bag(run.bag)
@@ -277,7 +278,7 @@ def test_bag_readable_with_mcap_package(graph_runs: Callable[..., GraphRun]) -> 
     ("module", "ros_args", "names"),
     [
         (PLANT_MODULE, ["-p", "m1:=-1.0"], ["'m1'", "-1.0", "(0, inf)"]),
-        (CONTROLLER_MODULE, ["-p", "controller_type:=nosuch"], ["'controller_type'", "nosuch", *CONTROLLER_TYPES]),
+        (CONTROLLER_MODULE, ["-p", "controller_type:=nosuch"], ["'controller_type'", "nosuch", *controller_types()]),
         (
             CONTROLLER_MODULE,
             ["-p", "controller_type:=nftsmc", "-p", "alpha:=1.1"],

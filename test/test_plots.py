@@ -9,6 +9,7 @@ import pytest
 from bag_helpers import write_result_bag
 
 from arm_controller import plots
+from arm_controller.controllers import registry
 from arm_controller.engine import run_inprocess
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
@@ -59,9 +60,13 @@ def test_pdf_on_request(run_dir: Path, tmp_path: Path) -> None:
     assert all(p.read_bytes().startswith(b"%PDF") for p in written if p.suffix == ".pdf")
 
 
-def test_colours_are_fixed_per_controller() -> None:
-    assert set(plots.COLOURS) >= {"reference", "pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn"}
-    assert len(set(plots.COLOURS.values())) == len(plots.COLOURS)
+def test_colours_are_assigned_per_installed_law() -> None:
+    """One colour per installed law, in the registry's order (the paper's four keep theirs)."""
+    paper = [plots.colour(c) for c in ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")]
+    assert paper == ["#d62728", "#1f77b4", "#2ca02c", "#ff7f0e"]
+    installed = [plots.colour(c) for c in registry.controller_types()]
+    assert len(set(installed)) == len(installed) and plots.REFERENCE_COLOUR not in installed
+    assert plots.colour("not_installed") == plots.colour("not_installed")  # stable, no KeyError
 
 
 def test_bad_bag_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

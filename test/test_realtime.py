@@ -8,8 +8,8 @@ import math
 
 import pytest
 
-from arm_controller.config import CONFIG_CLASSES
-from arm_controller.controllers import make_controller
+from arm_controller.controllers import registry
+from arm_controller.controllers.registry import make_controller
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, check_command
 from arm_controller.tde import TimeDelayEstimator
 from arm_controller.trajectories import make_reference
@@ -215,9 +215,9 @@ def test_delay_in_time_refuses_stale_history() -> None:
 @pytest.mark.parametrize("ctype", ["nftsmc_tde", "nftsmc_arbnn"])
 def test_controller_with_delay_time_equals_delay_samples(ctype: str) -> None:
     """The law with tde_delay_time = L dt gives the lockstep law's commands bit for bit."""
-    config = dataclasses.replace(CONFIG_CLASSES[ctype](), tde_delay=2)
+    config = dataclasses.replace(registry.config_class(ctype)(), tde_delay=2)
     a, b = make_controller(config), make_controller(config)
-    b.tde.use_delay_time(2e-4)  # type: ignore[attr-defined]
+    assert b.use_delay_time(2e-4, 0.0)  # the law's hook (0: no sample age limit)
     reference = make_reference(config.trajectory)
     for k in range(300):
         t = k * DT_NS

@@ -232,17 +232,17 @@ def test_launch_file_names_executables_and_configs() -> None:
     assert "get_package_share_directory" in {n.id for n in ast.walk(tree) if isinstance(n, ast.Name)}
     constants = _module_constants(tree)
 
-    # The `controller` argument: default nftsmc_arbnn, one choice per controller executable.
+    # The `controller` argument: default nftsmc_arbnn, its choices the installed plugins (no list by hand).
     (argument,) = [c for c in _calls(tree, "DeclareLaunchArgument")
                    if isinstance(c.args[0], ast.Constant) and c.args[0].value == "controller"]
     default = _keyword(argument, "default_value")
     assert isinstance(default, ast.Name)
     assert constants[default.id] == "nftsmc_arbnn"
-    controllers = constants["CONTROLLERS"]
-    assert isinstance(controllers, tuple)
-    assert set(controllers) == set(NODE_EXECUTABLES) - {"plant", "controller", "recorder"}
+    assert "CONTROLLERS" not in constants
+    assert "registry.controller_types" in ast.unparse(tree)
+    controllers = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 
-    # Three Node actions: plant, the chosen controller, recorder; all installed executables.
+    # Three Node actions: plant, the generic controller (controller_type:=<controller>), recorder.
     nodes = _calls(tree, "Node")
     assert len(nodes) == 3
     executables: list[str] = []
@@ -250,14 +250,13 @@ def test_launch_file_names_executables_and_configs() -> None:
         exe = _keyword(node, "executable")
         package = _keyword(node, "package")
         assert isinstance(package, ast.Name) and constants[package.id] == PACKAGE
-        if isinstance(exe, ast.Constant):
-            executables.append(exe.value)
-        else:
-            assert isinstance(exe, ast.Name) and exe.id == "controller", ast.dump(node)
-            executables.append("<controller>")
-    assert sorted(executables) == ["<controller>", "plant", "recorder"]
-    for name in ("plant", "recorder"):
+        assert isinstance(exe, ast.Constant), ast.dump(node)
+        executables.append(exe.value)
+    assert sorted(executables) == ["controller", "plant", "recorder"]
+    for name in executables:
         assert name in NODE_EXECUTABLES
+    (law,) = [n for n in nodes if ast.unparse(_keyword(n, "executable") or ast.Constant(None)) == "'controller'"]
+    assert "'controller_type': controller" in ast.unparse(law)
 
     # use_sim_time true for the controller and the recorder.
     for node in nodes:
@@ -272,5 +271,5 @@ def test_launch_file_names_executables_and_configs() -> None:
     for name in controllers:
         assert (config / f"{name}.yaml").is_file(), name
     yaml_names = {n.value for n in ast.walk(tree) if isinstance(n, ast.Constant) and str(n.value).endswith(".yaml")}
-    assert yaml_names == {"plant.yaml", ".yaml"}, yaml_names
+    assert yaml_names <= {"plant.yaml", "model.yaml"}, yaml_names
 

@@ -1,19 +1,12 @@
-"""The four control laws of the paper, selectable by ``controller_type``."""
+"""Control laws as plugins: the contract (:mod:`.base`), the registry (:mod:`.registry`)
+and the paper's four laws (:mod:`.pid`, :mod:`.sliding_mode`), registered like any plugin."""
 
 from __future__ import annotations
 
-from arm_controller.config import ControllerConfig, PIDConfig, SlidingModeConfig
-from arm_controller.controllers.base import ControlOutput, Controller
-from arm_controller.controllers.pid import PIDController
-from arm_controller.controllers.sliding_mode import SlidingModeController
+from arm_controller.controllers.base import Controller, ControllerBase, ControllerPlugin, ControlOutput
+from arm_controller.controllers.registry import PluginError, controller_types, make_controller
 
-__all__ = ["ControlOutput", "Controller", "PIDController", "SlidingModeController", "make_controller"]
-
-
-def make_controller(config: ControllerConfig) -> Controller:
-    """The controller for ``config`` (its class decides the law)."""
-    if isinstance(config, PIDConfig):
-        return PIDController(config)
-    if isinstance(config, SlidingModeConfig):
-        return SlidingModeController(config)
-    raise TypeError(f"no controller for {type(config).__name__}")
+__all__ = [
+    "ControlOutput", "Controller", "ControllerBase", "ControllerPlugin", "PluginError", "controller_types",
+    "make_controller",
+]

@@ -1,41 +1,127 @@
-"""What every control law returns and how an engine or node talks to it."""
+"""The contract between a control law and the nodes, engines and tools that run it.
+
+A law is a plugin: an object :class:`ControllerPlugin` named in the entry-point group
+``arm_controller.controllers`` (see :mod:`arm_controller.controllers.registry`). It gives
+the law's config dataclass (parameter specs with :func:`arm_sim.params.param`), the names
+of the internal terms it reports and a factory. The law itself (:class:`Controller`) has
+``reset`` and ``step`` plus optional hooks; :class:`ControllerBase` gives every hook a
+default, so no node or engine reaches into a law's attributes.
+"""
 
 from __future__ import annotations
 
-from typing import NamedTuple, Protocol
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
 
+from arm_controller.config import ControllerConfig
+from arm_controller.rbf import weight_norm
 from arm_controller.trajectories import ReferenceSample
 
 Pair = tuple[float, float]
 ZERO: Pair = (0.0, 0.0)
 
+# The internal terms the paper's four laws report, in this order (ControllerState.term_names).
+PAPER_TERMS: tuple[str, ...] = ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")
+
 
 class ControlOutput(NamedTuple):
-    """One control step. Torques in N m; the effort parts add up to ``effort``."""
+    """One control step. Torques in N m.
+
+    ``terms`` holds the law's internal terms, term-major: (term 0 joint 1, term 0 joint 2,
+    term 1 joint 1, ...) in the order of the law's ``term_names``.
+    """
 
     effort: Pair  # U, the commanded torque (before backlash)
     dt: float  # seconds since the previous sample (0 on the first)
-    velocity: Pair  # v, backward difference of q
-    sliding_surface: Pair  # s, Eq. 28 (zero for PID)
-    u_eq: Pair  # equivalent control (PID: the whole PID torque)
-    u_nn: Pair  # -M0 N_hat
-    u_tde: Pair  # -M0 Delta_hat
-    u_r: Pair  # -M0 k sign(s)
-    tde_estimate: Pair  # Delta_hat [rad/s^2]
-    nn_output: Pair  # N_hat [rad/s^2]
+    velocity: Pair  # v, the law's velocity estimate (backward difference of q)
+    terms: tuple[float, ...]
 
 
 class Controller(Protocol):
     """A control law: plain Python, no ROS. The in-process engine and the node both call it."""
 
     controller_type: str
+    term_names: tuple[str, ...]
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Back to the state after construction (history, integrals, weights)."""
+        ...
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
         """Answer the state measured at ``stamp_ns`` with reference ``reference``."""
         ...
 
-    def nn_weights(self) -> list[float]:
-        """W_hat flattened row-major; empty for laws without a network."""
+    def sample_gap(self) -> None:
+        """The stamps jumped (a lost link): forget the sample history, keep what was learnt."""
         ...
+
+    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
+        """``commanded`` was clamped to ``sent`` before it reached the arm."""
+        ...
+
+    def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
+        """Define a time delay in seconds instead of samples; False if the law has none."""
+        ...
+
+    def weights(self) -> list[float]:
+        """Adaptive weights to record (ControllerState.nn_weights), flattened; empty if none."""
+        ...
+
+    def weight_norm(self) -> float:
+        """Norm of :meth:`weights` (ControllerState.nn_weight_norm)."""
+        ...
+
+
+class ControllerBase:
+    """Defaults of the optional hooks; a law may subclass it and override what it needs."""
+
+    controller_type: str
+    term_names: tuple[str, ...] = ()
+
+    def reset(self) -> None:
+        """Nothing to forget (override in a law with state)."""
+
+    def sample_gap(self) -> None:
+        """Default: start over, as after construction."""
+        self.reset()
+
+    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
+        """Default: nothing to amend."""
+
+    def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
+        """Default: the law has no time delay."""
+        return False
+
+    def weights(self) -> list[float]:
+        """Default: no weights to record."""
+        return []
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of :meth:`weights` (0 for none)."""
+        return weight_norm(self.weights())
+
+
+@dataclass(frozen=True)
+class ControllerPlugin:
+    """What an entry point of ``arm_controller.controllers`` names.
+
+    ``name`` is the controller type (the entry point's name too), ``config_class`` its
+    frozen config dataclass, ``factory`` builds the law from a parsed config,
+    ``term_names`` the internal terms every step reports, ``label`` its name in tables
+    and legends, ``defaults`` the YAML parameter file used when the config directory has
+    no ``<name>.yaml``, ``rank`` its place in listings (then the name).
+    """
+
+    name: str
+    config_class: type[ControllerConfig]
+    factory: Callable[[Any], Controller]
+    term_names: tuple[str, ...]
+    label: str = ""
+    defaults: str | None = None
+    rank: int = 100
+
+    @property
+    def title(self) -> str:
+        """The label, or the name when there is none."""
+        return self.label or self.name

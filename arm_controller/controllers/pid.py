@@ -7,13 +7,16 @@ difference velocity, like the other laws.
 from __future__ import annotations
 
 from arm_controller.config import PIDConfig
-from arm_controller.controllers.base import ZERO, ControlOutput, Pair
+from arm_controller.controllers.base import PAPER_TERMS, ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
 from arm_controller.measurement import BackwardDifference
 from arm_controller.trajectories import ReferenceSample
 
 
-class PIDController:
+class PIDController(ControllerBase):
+    """PID per joint; reports the paper's terms (u_eq is the whole PID torque, the rest zero)."""
+
     controller_type = "pid"
+    term_names = PAPER_TERMS
 
     def __init__(self, config: PIDConfig) -> None:
         self.config = config
@@ -21,8 +24,13 @@ class PIDController:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the sample history and the integral."""
         self.differentiator.reset()
         self.integral: Pair = (0.0, 0.0)
+
+    def sample_gap(self) -> None:
+        """Forget the sample history; the integral stays."""
+        self.differentiator.reset()
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
         qd, qd_dot, _ = reference
@@ -35,7 +43,7 @@ class PIDController:
         self.integral = (i1, i2)
         kp, ki, kd = self.config.kp, self.config.ki, self.config.kd
         u = (-(kp[0] * e1 + ki[0] * i1 + kd[0] * ed1), -(kp[1] * e2 + ki[1] * i2 + kd[1] * ed2))
-        return ControlOutput(u, dt, v, ZERO, u, ZERO, ZERO, ZERO, ZERO, ZERO)
+        return ControlOutput(u, dt, v, (0.0, 0.0, *u, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
-    def nn_weights(self) -> list[float]:
-        return []
+
+PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0)

@@ -14,8 +14,8 @@ with F = -M0^-1 (C0 q' + G0) from the nominal model and the measured velocity.
 
 from __future__ import annotations
 
-from arm_controller.config import NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
-from arm_controller.controllers.base import ZERO, ControlOutput, Pair
+from arm_controller.config import NFTSMCConfig, NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
+from arm_controller.controllers.base import PAPER_TERMS, ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
 from arm_controller.measurement import BackwardDifference
 from arm_controller.rbf import RadialBasisNetwork, grid_centres
 from arm_controller.sliding_surface import surface_terms
@@ -24,8 +24,10 @@ from arm_controller.trajectories import ReferenceSample
 from arm_sim.dynamics import solve2
 
 
-class SlidingModeController:
+class SlidingModeController(ControllerBase):
     """The NFTSMC family; which terms are active follows the config's type."""
+
+    term_names = PAPER_TERMS
 
     def __init__(self, config: SlidingModeConfig) -> None:
         self.config = config
@@ -54,11 +56,31 @@ class SlidingModeController:
         self._inv_layer = 1.0 / config.boundary_layer
 
     def reset(self) -> None:
+        """Forget the sample history, the TDE history and the NN weights."""
         self.differentiator.reset()
         if self.tde is not None:
             self.tde.reset()
         if self.network is not None:
             self.network.reset()
+
+    def sample_gap(self) -> None:
+        """Forget the sample history (differentiator, TDE); gains and NN weights stay."""
+        self.differentiator.reset()
+        if self.tde is not None:
+            self.tde.reset()
+
+    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
+        """The TDE must pair the measured acceleration with the torque actually sent."""
+        if self.tde is not None:
+            m11, m12, m22, _, _ = self.model.terms(position[0], position[1], velocity[0], velocity[1])
+            self.tde.amend(solve2(m11, m12, m22, sent[0] - commanded[0], sent[1] - commanded[1]))
+
+    def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
+        """The TDE delay as a time (laws with a TDE)."""
+        if self.tde is None:
+            return False
+        self.tde.use_delay_time(delay_s, max_age=max_age_s)
+        return True
 
     def _switch(self, s: float) -> float:
         if self._saturate:
@@ -109,19 +131,31 @@ class SlidingModeController:
             o2s = (o21 * s1, o22 * s2)
             network.adapt(mu, o2s, dt)
 
-        return ControlOutput(
-            effort,
-            dt,
-            v,
-            (s1, s2),
-            (m11 * eq1 + m12 * eq2, m12 * eq1 + m22 * eq2),
-            (-(m11 * nn[0] + m12 * nn[1]), -(m12 * nn[0] + m22 * nn[1])),
-            (-(m11 * delta[0] + m12 * delta[1]), -(m12 * delta[0] + m22 * delta[1])),
-            (m11 * r1 + m12 * r2, m12 * r1 + m22 * r2),
-            delta,
-            nn,
-        )
+        # PAPER_TERMS, term-major.
+        return ControlOutput(effort, dt, v, (
+            s1, s2,
+            m11 * eq1 + m12 * eq2, m12 * eq1 + m22 * eq2,
+            -(m11 * nn[0] + m12 * nn[1]), -(m12 * nn[0] + m22 * nn[1]),
+            -(m11 * delta[0] + m12 * delta[1]), -(m12 * delta[0] + m22 * delta[1]),
+            m11 * r1 + m12 * r2, m12 * r1 + m22 * r2,
+            *delta,
+            *nn,
+        ))
 
-    def nn_weights(self) -> list[float]:
+    def weights(self) -> list[float]:
+        """W_hat flattened row-major; empty without a network."""
         return self.network.flat_weights() if self.network is not None else []
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of W_hat (0 without a network)."""
+        return self.network.weight_norm() if self.network is not None else 0.0
+
+
+PLUGINS = (
+    NFTSMC := ControllerPlugin("nftsmc", NFTSMCConfig, SlidingModeController, PAPER_TERMS, label="NFTSMC", rank=1),
+    NFTSMC_TDE := ControllerPlugin("nftsmc_tde", NFTSMCTDEConfig, SlidingModeController, PAPER_TERMS,
+                                   label="NFTSMC+TDE", rank=2),
+    PROPOSED := ControllerPlugin("nftsmc_arbnn", ProposedConfig, SlidingModeController, PAPER_TERMS,
+                                 label="Proposed", rank=3),
+)
 

@@ -36,18 +36,17 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from arm_controller.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
-from arm_controller.config import CONFIG_CLASSES, CONTROLLER_TYPES, ControllerConfig
-from arm_controller.controllers import Controller, make_controller
+from arm_controller.config import ControllerConfig
+from arm_controller.controllers import Controller, registry
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant_node import EFFORT_TOPIC, LOCKSTEP_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.rbf import weight_norm
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
 from arm_controller.trajectories import Reference, make_reference
 from arm_msgs.msg import ControllerState
 from arm_sim import params
-from arm_sim.dynamics import solve2
+from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError, param
 
 # Realtime commands: reliable (what ros2_control's controllers subscribe with), newest only.
@@ -110,16 +109,17 @@ class ControllerNode(Node):
         super().__init__("controller", **node_options)
         self.declare_parameter(
             "controller_type", default_type,
-            ParameterDescriptor(description=f"Control law: one of {', '.join(CONTROLLER_TYPES)}", read_only=True),
+            ParameterDescriptor(description="Control law: an installed plugin, one of "
+                                            f"{', '.join(registry.controller_types())}", read_only=True),
         )
         ctype = self.get_parameter("controller_type").value
-        if ctype not in CONFIG_CLASSES:
-            raise ConfigError("controller_type", f"got {ctype!r}; expected one of {', '.join(CONTROLLER_TYPES)}")
-        self.config_class = CONFIG_CLASSES[ctype]
+        plugin = registry.get(ctype)
+        self.config_class = plugin.config_class
         defaults: dict[str, Any] = {}
         if preload:
-            path = config_dir() / f"{ctype}.yaml"
-            defaults = params.read_parameter_file(path, "controller")
+            path = registry.parameter_file(config_dir(), ctype)
+            # The shared nominal model (config/model.yaml, the fields this law has), then its file.
+            defaults = params.read_node_file(path, "controller", self.config_class, ArmParameters, config_dir())
             defaults.pop("controller_type", None)
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
@@ -142,7 +142,8 @@ class ControllerNode(Node):
         self._last_command = b""
         self._type = ctype
         self._commands = JointStateCodec(self.config.joint_names)
-        self._states = ControllerStateCodec(ctype, self.config.joint_names)
+        self._terms = plugin.term_names
+        self._states = ControllerStateCodec(ctype, self.config.joint_names, plugin.term_names)
         ncfg = self.node_config
         realtime = ncfg.qos_profile == "realtime"
         # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
@@ -168,17 +169,13 @@ class ControllerNode(Node):
             raise ConfigError("command_joints", f"got {list(ncfg.command_joints)}; expected a permutation of "
                                                 f"joint_names {list(config.joint_names)}")
         self.config = config
-        self.law: Controller = make_controller(config)
+        self.law: Controller = registry.make_controller(config)
         self.reference: Reference = make_reference(config.trajectory)
         self._index: list[int] | None = None
         self._array_order = [list(config.joint_names).index(j) for j in ncfg.command_joints]
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
-        tde = getattr(self.law, "tde", None)
-        if ncfg.tde_delay_time:
-            if tde is None:
-                self.get_logger().warning(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
-            else:
-                tde.use_delay_time(ncfg.tde_delay_time, max_age=ncfg.max_sample_gap)
+        if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
+            self.get_logger().warning(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
 
     def _reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
         """Apply an accepted change of the law's parameters (post-set) to the part it concerns.
@@ -220,11 +217,8 @@ class ControllerNode(Node):
         self.get_logger().info(f"{names} changed; the law keeps its state")
 
     def _reset_estimators(self) -> None:
-        """Forget the sample history (differentiator, TDE); gains, integral and NN weights stay."""
-        for part in ("differentiator", "tde"):
-            estimator = getattr(self.law, part, None)
-            if estimator is not None:
-                estimator.reset()
+        """Forget the sample history (the law's sample-gap hook); what it learnt stays."""
+        self.law.sample_gap()
 
     @property
     def refused(self) -> int:
@@ -299,7 +293,7 @@ class ControllerNode(Node):
         self.command_pub.publish(command)
         self._last_command = command
         v = out.velocity
-        weights = self.law.nn_weights()
+        weights = self.law.weights()
         self.state_pub.publish(self._states.encode({
             "stamp": stamp, "controller_type": self._type, "step": self.answered, "dt": out.dt,
             "joint_names": self.config.joint_names, "position": q, "velocity": v,
@@ -307,9 +301,8 @@ class ControllerNode(Node):
             "reference_acceleration": ref.acceleration,
             "error": (q[0] - ref.position[0], q[1] - ref.position[1]),
             "velocity_error": (v[0] - ref.velocity[0], v[1] - ref.velocity[1]),
-            "sliding_surface": out.sliding_surface, "effort": effort, "u_eq": out.u_eq, "u_nn": out.u_nn,
-            "u_tde": out.u_tde, "u_r": out.u_r, "tde_estimate": out.tde_estimate, "nn_output": out.nn_output,
-            "nn_weight_norm": weight_norm(weights), "nn_weights": weights,
+            "effort": effort, "term_names": self._terms, "terms": out.terms,
+            "nn_weight_norm": self.law.weight_norm(), "nn_weights": weights,
         }))
         self.answered += 1
 
@@ -320,13 +313,9 @@ class ControllerNode(Node):
             return effort
         self._log("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
                              f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
-        tde = getattr(self.law, "tde", None)
-        model = getattr(self.law, "model", None)
-        if tde is not None and model is not None:
-            # The TDE must pair the measured acceleration with the torque actually sent.
-            m11, m12, m22, _, _ = model.terms(q[0], q[1], v[0], v[1])
-            tde.amend(solve2(m11, m12, m22, limited[0] - effort[0], limited[1] - effort[1]))
-        return limited[0], limited[1]
+        sent = (limited[0], limited[1])
+        self.law.effort_limited(effort, sent, q, v)  # e.g. the TDE pairs the acceleration with what was sent
+        return sent
 
     def close(self) -> None:
         extra = f" ({self.refusals.summary()})" if self.refusals.total else ""

@@ -4,24 +4,28 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
 from pathlib import Path
 
 import pytest
 import yaml
 
 from arm_controller.config import (
-    CONFIG_CLASSES,
-    CONTROLLER_TYPES,
     NFTSMCConfig,
     NFTSMCTDEConfig,
     PIDConfig,
     ProposedConfig,
 )
-from arm_controller.experiment import CLI_OWNED, FILE_HONOURED
+from arm_controller.controllers import registry
+from arm_controller.experiment import CLI_OWNED, FILE_HONOURED, load_controller, load_plant
 from arm_controller.paths import config_dir
 from arm_sim import params
-from arm_sim.params import ConfigError, parse, read_parameter_file, schema, to_parameters
+from arm_sim.dynamics import ArmParameters
+from arm_sim.params import ConfigError, parse, read_node_file, read_parameter_file, read_shared, schema, to_parameters
 from arm_sim.plant import PlantConfig
+
+PAPER_TYPES = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # the laws config/ ships a file for
+MODEL = {p.name for p in schema(ArmParameters)}
 
 # (class, values, key the error must name, fragments the message must contain)
 BAD = [
@@ -53,7 +57,7 @@ BAD = [
     (NFTSMCConfig, {"trajectory": "circle"}, "trajectory", ["'circle'", "one of periodic, aperiodic"]),
     (NFTSMCConfig, {"switching": "tanh"}, "switching", ["'tanh'", "one of sign, saturation"]),
     (NFTSMCConfig, {"controller_type": "pid"}, "controller_type", ["'pid'", "nftsmc"]),
-    (NFTSMCConfig, {"controller_type": "fuzzy"}, "controller_type", ["one of " + ", ".join(CONTROLLER_TYPES)]),
+    (NFTSMCConfig, {"controller_type": "fuzzy"}, "controller_type", ["'fuzzy'", "nftsmc"]),
     (NFTSMCTDEConfig, {"tde_alignment": "forward"}, "tde_alignment", ["one of central, backward"]),
     (NFTSMCTDEConfig, {"tde_delay": 0}, "tde_delay", ["[1, 1000]"]),
     (ProposedConfig, {"nn_inputs": "both"}, "nn_inputs", ["one of state, error"]),
@@ -100,7 +104,7 @@ def test_good_values_parse(cls, values):
     assert isinstance(parse(PlantConfig, {"initial_position": [0, 1]}).initial_position[0], float)
 
 
-@pytest.mark.parametrize("cls", [PlantConfig, *CONFIG_CLASSES.values()])
+@pytest.mark.parametrize("cls", [PlantConfig, *(registry.config_class(t) for t in PAPER_TYPES)])
 def test_to_parameters_round_trips(cls):
     obj = cls()
     assert parse(cls, to_parameters(obj)) == obj
@@ -116,21 +120,49 @@ def test_to_parameters_round_trips(cls):
 def test_config_files_all_parse_and_equal_the_defaults():
     directory = config_dir()
     files = {f.name for f in directory.glob("*.yaml")}
-    assert files == {"plant.yaml", *(f"{t}.yaml" for t in CONTROLLER_TYPES)}
+    assert files == {"model.yaml", "plant.yaml", *(f"{t}.yaml" for t in PAPER_TYPES)}
+    # The nominal model is written once, in model.yaml's '/**' section, and nowhere else.
+    assert set(read_shared(directory, ArmParameters)) == MODEL
+    assert list(yaml.safe_load((directory / "model.yaml").read_text())) == ["/**"]
     pairs = [("plant.yaml", "plant", PlantConfig)] + [
-        (f"{t}.yaml", "controller", CONFIG_CLASSES[t]) for t in CONTROLLER_TYPES]
+        (f"{t}.yaml", "controller", registry.config_class(t)) for t in PAPER_TYPES]
     kinds = {"plant": "plant", "controller": "controller"}
     for name, node, cls in pairs:
-        values = read_parameter_file(directory / name, node)
+        assert not set(read_parameter_file(directory / name, node)) & MODEL, name
+        values = read_node_file(directory / name, node, cls, ArmParameters)
         # Every parameter is written out (no silent default), none unknown, except those
         # arm-experiment sets itself and refuses in a file (trajectory, initial state)...
         owned = {key for (kind, key) in CLI_OWNED if kind == kinds[node]} - {k for _, k in FILE_HONOURED}
         assert set(values) == {p.name for p in schema(cls)} - owned, name
         assert owned & {"trajectory", "initial_position"}, name
         # ...and each equals the dataclass default (guards drift between files and code).
-        assert params.load(cls, directory / name, node) == cls(), name
+        assert parse(cls, values) == cls(), name
         raw = yaml.safe_load((directory / name).read_text())
         assert list(raw) == [node], name
+
+
+def test_the_shared_model_reaches_the_configs_that_have_one(tmp_path):
+    directory = tmp_path / "config"
+    shutil.copytree(config_dir(), directory)
+    text = (directory / "model.yaml").read_text().replace("m2: 0.85", "m2: 0.9")
+    (directory / "model.yaml").write_text(text)
+    assert load_plant(directory, {}).m2 == 0.9  # the plant scales it by model_error
+    assert load_controller(directory, "nftsmc_tde", {}).m2 == 0.9  # type: ignore[attr-defined]
+    pid = read_node_file(directory / "pid.yaml", "controller", registry.config_class("pid"), ArmParameters)
+    assert set(pid) & MODEL == MODEL & {p.name for p in schema(PIDConfig)}  # none once PID has no model
+    with (directory / "plant.yaml").open("a") as handle:  # a node's own value wins
+        handle.write("    m2: 1.5\n")
+    assert load_plant(directory, {}).m2 == 1.5
+    (directory / "model.yaml").unlink()  # no shared file: the classes' defaults (Table 1)
+    assert load_controller(directory, "nftsmc", {}).m2 == 0.85  # type: ignore[attr-defined]
+
+
+def test_a_mistyped_shared_parameter_is_refused_not_dropped(tmp_path):
+    write(tmp_path, {"/**": {"ros__parameters": {"m1": 2.0, "mass2": 0.85}}}, "model.yaml")
+    path = write(tmp_path, {"controller": {"ros__parameters": {"kp": [1.0, 1.0]}}}, "pid.yaml")
+    with pytest.raises(ConfigError) as info:
+        read_node_file(path, "controller", PIDConfig, ArmParameters)
+    assert info.value.key == "mass2" and "model.yaml" in str(info.value) and "m2" in str(info.value)
 
 
 def test_config_dir_env_override(tmp_path, monkeypatch):

@@ -334,7 +334,7 @@ def test_config_dir_seed_and_duration_are_honoured_unless_the_option_is_given(tm
 
 @pytest.mark.parametrize(("name", "line", "key", "fragment"), [
     ("pid.yaml", "    controller_type: pid  # Control law\n", "trajectory", "use --trajectories"),
-    ("plant.yaml", "    g: 9.81", "initial_position", "on the reference"),
+    ("plant.yaml", "    seed: 0  # Seed of the disturbance generator", "initial_position", "on the reference"),
 ])
 def test_config_dir_file_that_would_be_overridden_is_refused(tmp_path, name, line, key, fragment):
     directory = _config_copy(tmp_path)

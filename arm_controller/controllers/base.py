@@ -41,8 +41,15 @@ class ControlOutput(NamedTuple):
 class Controller(Protocol):
     """A control law: plain Python, no ROS. The in-process engine and the node both call it."""
 
-    controller_type: str
-    term_names: tuple[str, ...]
+    @property
+    def controller_type(self) -> str:
+        """The plugin's name."""
+        ...
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """Names of the internal terms each step reports (ControlOutput.terms), fixed for the law."""
+        ...
 
     def reset(self) -> None:
         """Back to the state after construction (history, integrals, weights)."""

@@ -148,6 +148,20 @@ def controller(context: Context, ctype: str) -> ControllerNode:
     return ControllerNode(ctype, preload=True, context=context, start_parameter_services=False)
 
 
+def test_controller_tde_delay_keeps_the_nn_weights(context: Context) -> None:
+    node = controller(context, "nftsmc_arbnn")
+    try:
+        law = node.law
+        network = law.network  # type: ignore[attr-defined]
+        network.weights[0][0] = 0.5  # as if it had learnt something
+        assert set_one(node, "tde_delay_time", 0.002).successful
+        assert node.law is law and law.network is network  # type: ignore[attr-defined]
+        assert network.weights[0][0] == 0.5
+        assert set_one(node, "tde_delay_time", 0.002).successful  # its value already: nothing to do
+    finally:
+        node.destroy_node()
+
+
 def test_controller_refused_set_keeps_the_law_and_its_state(context: Context) -> None:
     node = controller(context, "pid")
     try:
@@ -187,8 +201,11 @@ def test_controller_gain_change_rebuilds_only_the_law(context: Context) -> None:
         assert node.law is law and node.limiter.limits == (5.0, 5.0)
         assert set_one(node, "max_sample_gap", 0.1).successful  # the gap threshold only
         assert node.law is law and node._gap_ns == 100_000_000
-        assert set_one(node, "tde_delay_time", 0.001).successful  # configures the TDE: a new law
-        assert node.law is not law
+        assert set_one(node, "tde_delay_time", 0.001).successful  # through the law's hook: the same law
+        assert node.law is law and law.tde.delay_ns == 1_000_000  # type: ignore[attr-defined]
+        assert law.tde.max_age_ns == 100_000_000  # type: ignore[attr-defined]
+        assert set_one(node, "tde_delay_time", 0.0).successful  # back to tde_delay samples
+        assert node.law is law and law.tde.delay_ns == 0  # type: ignore[attr-defined]
     finally:
         node.destroy_node()
 

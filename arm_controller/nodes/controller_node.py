@@ -199,8 +199,9 @@ class ControllerNode(Node):
         """Apply an accepted change of the node's own parameters (post-set) to the part it concerns.
 
         ``effort_limit`` replaces the limiter (the clamp count goes on); ``max_sample_gap``
-        alone sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while it is
-        in use (the TDE's sample age), configure the TDE, which rebuilds the law (logged).
+        sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while a delay time
+        is in use (the TDE's sample age), go to the law's ``use_delay_time`` hook: the TDE
+        history starts afresh, the integral and the NN weights stay. The law is never rebuilt.
         """
         self.node_config = node_config
         names = ", ".join(sorted(changed))
@@ -208,12 +209,15 @@ class ControllerNode(Node):
             clamped = self.limiter.clamped
             self.limiter = EffortLimiter(node_config.effort_limit)
             self.limiter.clamped = clamped
-        if "tde_delay_time" in changed or ("max_sample_gap" in changed and node_config.tde_delay_time):
-            self._configure(self.config)
-            self.get_logger().warning(f"{names} changed: the law is rebuilt with the new TDE delay (its "
-                                      "integral, NN weights and TDE history start afresh)")
-            return
         self._gap_ns = round(node_config.max_sample_gap * 1e9)
+        delay = node_config.tde_delay_time
+        if "tde_delay_time" in changed or ("max_sample_gap" in changed and delay):
+            if self.law.use_delay_time(delay, node_config.max_sample_gap if delay else 0.0):
+                self.get_logger().warning(f"{names} changed: the TDE delay is set anew (its history starts "
+                                          "afresh; the rest of the law's state stays)")
+                return
+            if delay:
+                self.get_logger().warning(f"tde_delay_time is ignored: '{self.config.controller_type}' has no TDE")
         self.get_logger().info(f"{names} changed; the law keeps its state")
 
     def _reset_estimators(self) -> None:

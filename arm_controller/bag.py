@@ -100,13 +100,16 @@ def read_run(path: str | Path) -> RunResult:
         first = decode(CONTROLLER_STATE, states[0])
         names = first["joint_names"]
         term_names = first["term_names"]
+        if len(first["terms"]) != len(term_names) * len(names):
+            raise CdrError(f"{len(first['terms'])} term values for {len(term_names)} terms x {len(names)} joints")
         codec = ControllerStateCodec(first["controller_type"], names, term_names)
         layout = codec.layout(len(first["nn_weights"]))
         st = columns(CONTROLLER_STATE, layout, states)
         joints = raw[JOINT_TOPIC]
         js = columns(JOINT_STATE, JointStateCodec(names).layout(2, 2, 2), joints) if joints else None
     except CdrError as exc:
-        raise BagError(f"{path}: undecodable message ({exc})") from None
+        raise BagError(f"{path}: undecodable message ({exc}; bags of ControllerState layout 1, recorded "
+                       "before controller plugins, are not readable)") from None
     stamps = np.asarray(st["stamp"], dtype=np.int64)
     signals = {name: np.asarray(st[name], dtype=float).reshape(-1, 2) for name in _FROM_STATE}
     if term_names:

@@ -160,6 +160,8 @@ def decode(schema: Schema, data: bytes) -> dict[str, Any]:
                     out[name] = ()
     except struct.error as exc:
         raise CdrError(f"truncated message ({exc})") from None
+    except UnicodeDecodeError as exc:  # e.g. bytes of another layout read as a string
+        raise CdrError(f"not a string where the layout has one ({exc.reason})") from None
     return out
 
 

@@ -20,6 +20,7 @@ from arm_controller.cdr import (
     ControllerStateCodec,
     FixedLayout,
     JointStateCodec,
+    Schema,
     decode,
     decode_columns,
     encode,
@@ -147,3 +148,16 @@ def test_truncated_bytes_raise(cut: int) -> None:
     data = bag_joint_state(5, NAMES, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])[:cut]
     with pytest.raises(CdrError):
         decode(JOINT_STATE, data)
+
+
+def test_controller_state_of_layout_1_is_refused() -> None:
+    """A message of the layout before named terms (one field per paper term) does not decode."""
+    old: Schema = (
+        *CONTROLLER_STATE[:13], ("sliding_surface", "float64[]"), ("effort", "float64[]"), ("u_eq", "float64[]"),
+        ("u_nn", "float64[]"), ("u_tde", "float64[]"), ("u_r", "float64[]"), ("tde_estimate", "float64[]"),
+        ("nn_output", "float64[]"), ("nn_weight_norm", "float64"), ("nn_weights", "float64[]"),
+    )
+    values = {name: (0.1, -0.2) for name, kind in old if kind == "float64[]"}
+    data = encode(old, {**values, "stamp": 5, "controller_type": "pid", "joint_names": NAMES, "nn_weights": ()})
+    with pytest.raises(CdrError):
+        decode(CONTROLLER_STATE, data)

@@ -1,7 +1,8 @@
 # Nominal model M0, C0, G0 of the arm (arm_sim.dynamics.ArmParameters): Table 1 of the paper.
-# One '/**' section, shared by every node whose configuration has a model: the plant (which
-# scales it by model_error to make the true arm) and the model-based laws (nftsmc, nftsmc_tde,
-# nftsmc_arbnn). A law without a model (pid) takes none of it. A value in a node's own file wins.
+# One '/**' section, shared by the nodes that use a model: the plant (which scales it by
+# model_error to make the true arm) and the model-based laws (nftsmc, nftsmc_tde, nftsmc_arbnn).
+# The loaders give each config only the fields it has; PID's law uses no model terms. A value in
+# a node's own file wins. A key that is not a model field is refused.
 # Loaded by arm-experiment, by the per-type controller executables and by the launch file;
 # a node started by hand takes it first: --ros-args --params-file model.yaml --params-file plant.yaml
 /**:

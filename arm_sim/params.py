@@ -313,7 +313,7 @@ def read_node_file(path: str | Path, node: str, cls: type, shared: type,
     """``node``'s parameters for ``cls``: the shared section of ``directory``, then ``path``'s own.
 
     Of the shared section (:func:`read_shared`; ``directory`` defaults to ``path``'s)
-    only ``cls``'s fields are taken, so a config without a model (PID) takes none of it;
+    only ``cls``'s fields are taken, so a config without model fields takes none of it;
     a value in ``path`` wins over it.
     """
     path = Path(path)

@@ -23,6 +23,7 @@ from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
 from arm_controller.nodes.recorder_node import RecorderNode
+from arm_controller.paths import config_dir
 from arm_sim.params import ConfigError, param
 
 
@@ -234,3 +235,31 @@ def test_plant_and_recorder_refuse_changes_at_run_time(context: Context, tmp_pat
         plant.destroy_node()
         recorder.close()
         recorder.destroy_node()
+
+
+def test_the_shared_model_file_reaches_the_plant_and_is_refused_by_the_recorder(tmp_path: Path) -> None:
+    """rcl's own '/**' handling: config/model.yaml given with --params-file (the documented rule:
+    it goes to the nodes that use a model; a node without one refuses it like any undeclared key)."""
+    model = tmp_path / "model.yaml"
+    model.write_text((config_dir() / "model.yaml").read_text().replace("m2: 0.85", "m2: 0.9"))
+    with DomainLease() as lease:
+        ctx = Context()
+        previous = apply_to_current_process(lease)
+        try:
+            rclpy.init(args=["prog", "--ros-args", "--params-file", str(model)], context=ctx,
+                       domain_id=lease.domain_id)
+        finally:
+            restore_env(previous)
+        try:
+            plant = PlantNode(context=ctx, start_parameter_services=False)
+            try:
+                assert plant.config.m2 == 0.9
+                ros_params.refuse_undeclared(plant)
+            finally:
+                plant.destroy_node()
+            with pytest.raises(ConfigError) as info:
+                RecorderNode(context=ctx, start_parameter_services=False,
+                             parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+            assert "not a parameter of node 'recorder'" in str(info.value)
+        finally:
+            ctx.try_shutdown()

@@ -73,11 +73,23 @@ def test_plugin_is_found_by_name_with_its_parameters(installed: Path) -> None:
         params.parse(plugin.config_class, {"kd": [-1.0, 0.0]}, "test")
 
 
+def _experiment(engine: str, out: Path | None) -> dict[str, object]:
+    """``arm-experiment`` with the plugin alone, 0.1 s of the periodic trajectory: its JSON run."""
+    where = ["--output-dir", str(out)] if out is not None else []
+    text = _run(sys.executable, "-m", "arm_controller.experiment", "--engine", engine, "--controllers", LAW,
+                "--trajectories", "periodic", "--duration", "0.1", *where, "--format", "json",
+                "--no-progress").stdout
+    (run,) = json.loads(text)["runs"]
+    assert run["controller"] == LAW
+    return dict(run)
+
+
 def test_plugin_through_graph_score_replay_plot_and_study(installed: Path, tmp_path: Path) -> None:
     out = tmp_path / "runs"
-    _run(sys.executable, "-m", "arm_controller.experiment", "--engine", "graph", "--controllers", LAW,
-         "--trajectories", "periodic", "--duration", "0.1", "--output-dir", str(out), "--format", "json",
-         "--no-progress")
+    # Every engine takes the plugin by name, with the same scores.
+    runs = {engine: _experiment(engine, where)
+            for engine, where in (("graph", out), ("composed", tmp_path / "composed"), ("inprocess", None))}
+    assert runs["graph"]["rmse"] == runs["composed"]["rmse"] == runs["inprocess"]["rmse"]
     bag = out / f"{LAW}-periodic"
     graph = read_run(bag)
     assert graph.controller == LAW and graph.steps == 1000
@@ -104,5 +116,5 @@ def test_plugin_through_graph_score_replay_plot_and_study(installed: Path, tmp_p
          "--graph-cells", "0", "--jobs", "1", "--out", str(study))
     report = (study / "results.md").read_text()
     assert "| Comp. torque |" in report
-    runs = json.loads((study / "results.json").read_text())["runs"]
-    assert {r["controller"] for r in runs if r["group"] == "mc"} == {"pid", LAW}
+    study_runs = json.loads((study / "results.json").read_text())["runs"]
+    assert {r["controller"] for r in study_runs if r["group"] == "mc"} == {"pid", LAW}

@@ -87,9 +87,11 @@ class SlidingModeConfig(ControllerConfig):
 
     @property
     def ratio(self) -> float:
+        """p / l, the surface's exponent ratio."""
         return self.p / self.l
 
     def validate(self) -> None:
+        """p and l odd, 1 < p/l < 2, alpha > p/l."""
         super().validate()
         if self.p % 2 == 0:
             raise ConfigError("p", f"got {self.p}; expected an odd integer")
@@ -164,6 +166,7 @@ class ProposedConfig(NFTSMCTDEConfig):
     enable_nn: bool = field(default=True, metadata=param("Use the ARBNN term (ablation switch)"))
 
     def validate(self) -> None:
+        """At least one NN centre level."""
         super().validate()
         if not self.nn_centres:
             raise ConfigError("nn_centres", "got an empty list; expected at least one centre level")

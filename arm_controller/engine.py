@@ -64,12 +64,14 @@ class RunResult:
 
     @property
     def steps(self) -> int:
+        """Number of samples."""
         return int(self.time.shape[0])
 
     def __getitem__(self, name: str) -> FloatArray:
         return self.signals[name]
 
     def scores(self) -> Scores:
+        """RMSE of the run (position and low-passed velocity, per joint)."""
         s = self.signals
         return score(self.time, s["position"], s["velocity"], s["reference_position"], s["reference_velocity"])
 

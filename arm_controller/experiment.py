@@ -126,6 +126,7 @@ class Override:
 
     @property
     def source(self) -> str:
+        """Where the value came from, for error messages."""
         return f"--set {self.text}"
 
 
@@ -218,6 +219,7 @@ def check_files(directory: Path, controllers: Sequence[str]) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-experiment``."""
     parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")

@@ -84,10 +84,12 @@ class Run:
 
     @property
     def controller(self) -> str:
+        """The run's controller type."""
         return self.result.controller
 
     @property
     def trajectory(self) -> str:
+        """The run's reference trajectory."""
         return self.result.trajectory
 
 
@@ -385,6 +387,7 @@ def make_figures(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-plot``."""
     parser = argparse.ArgumentParser(prog=PROG, description="The paper's figures (Figs. 8-17) from recorded bags.")
     parser.add_argument("bags", nargs="+", metavar="BAG_OR_DIR", help="bags, or directories of bags (runs/<time>/)")
     parser.add_argument("--out", type=Path, required=True, help="directory for the figures (created)")
@@ -395,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``arm-plot``: the figures of the given bags; the exit status."""
     return guard(PROG, lambda: _main(argv))
 
 

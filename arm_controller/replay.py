@@ -133,12 +133,16 @@ def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_f
 
 @dataclass
 class JointDifference:
+    """Replayed minus recorded command of one joint [N m]."""
+
     max_abs: float
     rms: float
 
 
 @dataclass
 class ReplayReport:
+    """What a replay did and how its commands compare with the recorded ones."""
+
     bag: Path
     output: Path
     controller: str
@@ -152,6 +156,7 @@ class ReplayReport:
     recorded_controller: str
 
     def lines(self) -> list[str]:
+        """The report as printed by ``arm-replay``."""
         out = [
             f"replayed {self.replayed} joint states of {self.bag} "
             f"(recorded controller {self.recorded_controller or 'unknown'}, trajectory {self.trajectory}) "
@@ -298,6 +303,7 @@ def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Record
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-replay``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
     parser.add_argument("bag", type=Path, metavar="BAG", help="a recorded bag with /joint_states")
     parser.add_argument("--controller", required=True, metavar="TYPE",
@@ -311,6 +317,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``arm-replay``: replay a bag through a controller; the exit status."""
     return guard(PROG, lambda: _main(argv))
 
 

@@ -38,14 +38,17 @@ class RunSummary:
 
     @property
     def marked(self) -> bool:
+        """True when the row needs a footnote (a run that did not complete)."""
         return self.status is not None and not self.status.complete
 
     def rmse_json(self) -> dict[str, list[float | None]] | None:
+        """RMSE per metric and joint for JSON (None for a diverged run)."""
         if self.status is not None and self.status.status == DIVERGED:
             return None
         return {k: [x if math.isfinite(x) else None for x in v] for k, v in self.scores.as_dict().items()}
 
     def as_json(self) -> dict[str, Any]:
+        """The summary as a JSON-ready dict (``--format json``)."""
         out: dict[str, Any] = {
             "controller": self.controller,
             "trajectory": self.trajectory,

@@ -53,6 +53,7 @@ _MATCH_TOLERANCE = 1e-9  # rad; the recorded reference is the sampled one, to th
 
 
 def is_bag(path: Path) -> bool:
+    """True when ``path`` is a bag directory (metadata.yaml or MCAP files in it)."""
     return path.is_dir() and ((path / "metadata.yaml").is_file() or any(path.glob("*.mcap")))
 
 
@@ -92,6 +93,7 @@ class RunInfo:
 
     @property
     def known(self) -> bool:
+        """True unless the trajectory is unknown."""
         return self.trajectory != UNKNOWN
 
 
@@ -243,6 +245,7 @@ def effective_status(bag: Path, result: RunResult, info: RunInfo | None = None) 
 
 
 def unknown_trajectory_note(bag: Path) -> str:
+    """The note printed for a bag whose trajectory cannot be told."""
     return (
         f"{bag}: trajectory unknown (no {params_path(bag, 'controller')}, the bag name is not "
         f"<controller>-<trajectory>, and the recorded reference matches none of {', '.join(TRAJECTORIES)}); "

@@ -72,6 +72,7 @@ def paper_order(summary: RunSummary) -> tuple[int, int]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-score``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
     parser.add_argument("bags", nargs="+", metavar="BAG_OR_DIR", help="bags, or directories of bags (runs/<time>/)")
     parser.add_argument("--format", default="table", choices=("table", "json"), help="table (default) or json")
@@ -81,6 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``arm-score``: Tables 2 and 3 from bags; the exit status."""
     return guard(PROG, lambda: _main(argv))
 
 

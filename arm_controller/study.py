@@ -81,11 +81,14 @@ class Task:
 
     @property
     def key(self) -> tuple[str, str, str, str, int]:
+        """(group, variant, controller, trajectory, seed)."""
         return self.group, self.variant, self.controller, self.trajectory, self.seed
 
 
 @dataclass
 class TaskResult:
+    """The outcome of one study run: RMSE, extras, and the arrays if kept."""
+
     task: Task
     position: tuple[float, float]
     velocity: tuple[float, float]
@@ -96,6 +99,7 @@ class TaskResult:
     result: RunResult | None = None
 
     def as_json(self) -> dict[str, Any]:
+        """The result as a JSON-ready dict (results.json)."""
         t = self.task
         return {
             "group": t.group, "variant": t.variant, "controller": t.controller, "trajectory": t.trajectory,
@@ -107,6 +111,8 @@ class TaskResult:
 
 @dataclass(frozen=True)
 class Settings:
+    """What ``arm-study`` runs: seeds, duration, jobs, graph spot check, controllers."""
+
     seeds: int = 20
     duration: float = 10.0
     out: Path = Path("docs")
@@ -119,6 +125,7 @@ class Settings:
 
     @property
     def seed_list(self) -> list[int]:
+        """Seeds 0 .. seeds-1."""
         return list(range(self.seeds))
 
 
@@ -282,6 +289,8 @@ def execute(tasks: Sequence[Task], settings: Settings,
 
 @dataclass
 class GraphCheck:
+    """One cell run through the graph and in process, and how they compare."""
+
     controller: str
     trajectory: str
     duration: float
@@ -373,6 +382,7 @@ def check_budget(settings: Settings, memory: int | None, tmp_free: int) -> None:
 
 
 def dump_results(results: Sequence[TaskResult]) -> str:
+    """The results as JSON text (results.json's ``runs``)."""
     return json.dumps([r.as_json() for r in results], indent=1)
 
 

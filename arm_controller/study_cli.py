@@ -59,6 +59,7 @@ def provenance() -> dict[str, str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-study``."""
     parser = argparse.ArgumentParser(prog=PROG, description=(study.__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
@@ -74,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def settings_from(args: argparse.Namespace) -> Settings:
+    """Validated Settings from the parsed command line (ConfigError otherwise)."""
     quick = bool(args.quick)
     seeds = args.seeds if args.seeds is not None else (2 if quick else 20)
     duration = args.duration if args.duration is not None else (0.2 if quick else 10.0)

@@ -48,6 +48,7 @@ def _kept(runs: Runs, group: str) -> list[tuple[RunResult, Path]]:
 
 
 def montecarlo_figure(runs: Runs, trajectory: str, out: Path) -> Path:
+    """Per-seed RMSE of each controller on ``trajectory``, with the paper's values."""
     unit = unit_of(trajectory)
     fig, axes = plt.subplots(1, 4, figsize=(14, 4.2), layout="constrained")
     rng = np.random.default_rng(0)  # jitter only
@@ -103,6 +104,7 @@ def _sweep(ax: Any, runs: Runs, xs: Sequence[float], variants: Sequence[tuple[st
 
 
 def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
+    """RMSE of the ablations (NN off, varpi, gains, delay, payload) on ``trajectory``."""
     unit = unit_of(trajectory)
     fig, axes = plt.subplots(1, 4, figsize=(16, 4.2), layout="constrained")
     # (a) terms of the law
@@ -151,6 +153,7 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
 
 
 def pick_and_place_figure(runs: Runs, out: Path) -> Path | None:
+    """Tracking error of each controller on the pick-and-place run (None without runs)."""
     kept = {r.task.controller: r.result for r in runs.all
             if r.task.group == "pick_and_place" and r.result is not None}
     if not kept:

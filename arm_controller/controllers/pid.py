@@ -33,6 +33,7 @@ class PIDController(ControllerBase):
         self.differentiator.reset()
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
+        """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order."""
         qd, qd_dot, _ = reference
         guess = qd_dot if self.config.initial_velocity == "reference" else ZERO
         dt, v, _ = self.differentiator.update(stamp_ns, position, guess)

@@ -88,6 +88,7 @@ class SlidingModeController(ControllerBase):
         return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
+        """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order."""
         qd, qd_dot, qdd = reference
         guess = qd_dot if self._reference_guess else ZERO
         dt, v, a = self.differentiator.update(stamp_ns, position, guess)

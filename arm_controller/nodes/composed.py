@@ -40,11 +40,13 @@ from arm_sim.params import ConfigError
 
 
 def overrides(path: Path, node: str) -> list[Parameter[Any]]:
+    """``node``'s parameters in the file ``path``, as rclpy parameter overrides."""
     values = params.read_parameter_file(path, node)
     return [Parameter(k, value=list(v) if isinstance(v, tuple) else v) for k, v in values.items()]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run plant, controller and recorder in this process; the exit status."""
     parser = argparse.ArgumentParser(prog="composed", description=__doc__.split("\n")[0])
     parser.add_argument("--plant-params", type=Path, required=True)
     parser.add_argument("--controller-params", type=Path, required=True)

@@ -82,6 +82,7 @@ class _WriteAll:
         return int(self.raw.truncate(size))
 
     def close(self) -> None:
+        """Close the file."""
         self.raw.close()
 
 
@@ -138,10 +139,12 @@ class CrcWriter(Writer):
     STORAGE_PLUGINS = MappingProxyType({**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: CrcMcapWriter})
 
     def set_status(self, status: RunStatus) -> None:
+        """Store ``status`` in the bag's custom data (written when the bag closes)."""
         for key, value in to_custom_data(status).items():
             self.set_custom_data(key, value)
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """Write one message; a failed write names the bag and leaves the counts right."""
         try:
             super().write(connection, timestamp, data)
         except OSError as exc:
@@ -150,6 +153,7 @@ class CrcWriter(Writer):
             raise self._named(exc) from exc
 
     def close(self) -> None:
+        """Close the bag; a failed close names the bag."""
         try:
             super().close()
         except OSError as exc:
@@ -231,6 +235,7 @@ class RunBagWriter:
         self._writer.set_status(status)
 
     def add_connection(self, topic: str, msgtype: str | None = None, offered_qos_profiles: Sequence[Any] = ()) -> None:
+        """Add ``topic`` (its type from TOPIC_TYPES unless given) with the offered QoS."""
         self._connections[topic] = self._writer.add_connection(
             topic, msgtype or TOPIC_TYPES[topic], typestore=self.typestore,
             offered_qos_profiles=list(offered_qos_profiles),
@@ -253,6 +258,7 @@ class RunBagWriter:
         self, stamp_ns: int, names: Sequence[str], position: Sequence[float] = (),
         velocity: Sequence[float] = (), effort: Sequence[float] = (),
     ) -> Any:
+        """A ``sensor_msgs/JointState`` message object of the run's typestore."""
         return self._JointState(
             header=self._header(stamp_ns), name=list(names), position=_f64(position),
             velocity=_f64(velocity), effort=_f64(effort),
@@ -268,6 +274,7 @@ class RunBagWriter:
         self, stamp_ns: int, names: Sequence[str], position: Sequence[float],
         velocity: Sequence[float], effort: Sequence[float],
     ) -> None:
+        """One ``/joint_states`` message, as the plant publishes it."""
         self.write_message(JOINT_TOPIC, stamp_ns, self.joint_state(stamp_ns, names, position, velocity, effort))
 
     def write_command(self, stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> None:

@@ -258,6 +258,7 @@ class FixedLayout:
         self._encode = self._compile_encoder()
 
     def encode(self, values: dict[str, Any]) -> bytes:
+        """CDR bytes of ``values`` (one struct.pack; the same bytes as :func:`encode`)."""
         data: bytes = self._encode(values)
         return data
 
@@ -285,6 +286,7 @@ class FixedLayout:
         return eval(f"lambda v: _header + _pack({', '.join(args)})", names)
 
     def decode(self, data: bytes) -> dict[str, Any] | None:
+        """The fields of ``data`` if it has this shape, else None."""
         if len(data) != self.size or data[1] != 1:
             return None
         row = self.struct.unpack_from(data, 4)
@@ -369,6 +371,7 @@ class JointStateCodec:
         self._decoders = (self.layout(n, n, n), self.layout(0, 0, n))
 
     def layout(self, n1: int, n2: int, n3: int) -> FixedLayout:
+        """The layout with n1 positions, n2 velocities and n3 efforts (cached)."""
         key = (n1, n2, n3)
         layout = self._layouts.get(key)
         if layout is None:
@@ -378,6 +381,7 @@ class JointStateCodec:
 
     def encode(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
                effort: Sequence[float]) -> bytes:
+        """CDR bytes of one JointState with the codec's names."""
         return self.layout(len(position), len(velocity), len(effort)).encode(
             {"stamp": stamp_ns, "position": position, "velocity": velocity, "effort": effort}
         )
@@ -413,6 +417,7 @@ class Float64MultiArrayCodec:
         self.size = 4 + self._fast.size
 
     def encode(self, data: Sequence[float]) -> bytes:
+        """CDR bytes of a Float64MultiArray holding ``data`` (no dimensions)."""
         if len(data) != self.n:
             return encode_float64_multi_array(data)
         return _HEADER + self._fast.pack(0, 0, self.n, *data)

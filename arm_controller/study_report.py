@@ -44,6 +44,7 @@ Key = tuple[str, str, str]  # (group, variant, controller)
 
 
 def cell_name(metric: str, joint: int) -> str:
+    """A table cell's name, e.g. ``J1 position``."""
     return f"J{joint + 1} {metric}"
 
 
@@ -71,10 +72,12 @@ def fmt_ratio(r: float) -> str:
 
 
 def fmt_interval(iv: Interval, unit: float = 1.0) -> str:
+    """``mean [low, high]`` of ``iv`` in ``unit``."""
     return f"{fmt(iv.mean / unit)} [{fmt(iv.low / unit)}, {fmt(iv.high / unit)}]"
 
 
 def unit_of(trajectory: str) -> float:
+    """The unit of ``trajectory``'s table (the paper's, 1e-4 for others)."""
     return TABLE_UNITS.get(trajectory, 1e-4)
 
 
@@ -104,9 +107,11 @@ class Runs:
         return [getattr(r, metric)[joint] for r in self.get(key, trajectory) if r.error is None]
 
     def extra(self, key: Key, trajectory: str, name: str) -> list[float]:
+        """Per-seed values of the extra metric ``name``."""
         return [r.extra[name] for r in self.get(key, trajectory) if name in r.extra]
 
     def interval(self, key: Key, trajectory: str, metric: str, joint: int) -> Interval | None:
+        """Mean and 95 % t-interval over the seeds (None without runs)."""
         v = self.values(key, trajectory, metric, joint)
         return mean_interval(v) if v else None
 
@@ -120,9 +125,11 @@ class Runs:
         return paired([ra[s] for s in seeds], [rb[s] for s in seeds])
 
     def mc_paired(self, a: str, b: str, trajectory: str, metric: str, joint: int) -> Paired | None:
+        """Controller ``a`` minus ``b`` in the Monte Carlo group, paired by seed."""
         return self.paired((*MC, a), (*MC, b), trajectory, metric, joint)
 
     def failures(self) -> list[TaskResult]:
+        """The runs that failed."""
         return [r for r in self.all if r.error is not None]
 
 
@@ -142,6 +149,8 @@ class Comparison:
 
 @dataclass(frozen=True)
 class Claim:
+    """One claim of the paper: where it is, its text, and the comparisons that test it."""
+
     where: str
     text: str
     comparisons: tuple[Comparison, ...]
@@ -229,6 +238,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> list[str]:
 
 
 def section_tables(runs: Runs, settings: Settings) -> list[str]:
+    """Section 1: Tables 2 and 3 over the seeds, beside the paper's values."""
     lines = ["## 1. Tables 2 and 3 over the seeds", ""]
     lines.append(
         f"Mean [95 % t-interval of the mean] over {settings.seeds} seeds, in the paper's units; `paper` is the "
@@ -279,6 +289,7 @@ def _median(values: Sequence[float]) -> float:
 
 
 def ranking(runs: Runs, trajectory: str, metric: str, joint: int) -> list[str]:
+    """The controllers of the Monte Carlo group, best (lowest mean RMSE) first."""
     means = {}
     for c in runs.controllers():
         iv = runs.interval((*MC, c), trajectory, metric, joint)
@@ -288,11 +299,13 @@ def ranking(runs: Runs, trajectory: str, metric: str, joint: int) -> list[str]:
 
 
 def paper_ranking(trajectory: str, metric: str, joint: int) -> list[str]:
+    """The paper's laws ranked by its table, best first."""
     values = {c: paper_rmse(trajectory, c) for c in PAPER_CONTROLLERS}
     return sorted((c for c in values if values[c]), key=lambda c: values[c][metric][joint])  # type: ignore[index]
 
 
 def section_ranking(runs: Runs) -> list[str]:
+    """Section 2: our ranking against the paper's, per trajectory and cell."""
     lines = ["## 2. Ranking of the controllers, per trajectory and joint", ""]
     lines.append(
         "Best first. `ours` ranks by the mean over the seeds. `pairs` counts, of the 6 pairwise orderings of the "
@@ -319,6 +332,7 @@ def section_ranking(runs: Runs) -> list[str]:
 
 
 def section_claims(runs: Runs) -> tuple[list[str], list[tuple[Claim, str]]]:
+    """Section 3: each claim of Sec. 4.2 tested; (lines, verdict per claim)."""
     lines = ["## 3. The paper's claims, checked", ""]
     lines.append(
         "Each claim of the paper's Section 4.2 as comparisons between controllers (paired by seed). `holds`: "
@@ -337,6 +351,7 @@ def section_claims(runs: Runs) -> tuple[list[str], list[tuple[Claim, str]]]:
 
 
 def section_arbnn(runs: Runs) -> list[str]:
+    """Section 4: what the ARBNN adds (proposed against NN off, paired by seed)."""
     lines = ["## 4. What the ARBNN adds over TDE alone", ""]
     lines.append(
         "Proposed (NFTSMC + TDE + ARBNN, with varpi s) against NFTSMC+TDE, and the proposed controller with its "
@@ -401,6 +416,7 @@ def _variant_row(runs: Runs, label: str, variant: tuple[str, str], controller: s
 
 
 def section_ablations(runs: Runs) -> list[str]:
+    """Section 5: the ablations (varpi, gains, TDE delay, payload)."""
     lines = ["## 5. Ablations of the proposed controller", ""]
     lines.append(
         "Mean [95 % t-interval] in the paper's units (Table 2: 1e-4, Table 3: 1e-3); `xR (k/n lower)` = ratio of "
@@ -465,6 +481,7 @@ def section_ablations(runs: Runs) -> list[str]:
 
 
 def section_pick_and_place(runs: Runs) -> list[str]:
+    """Section 6: the pick-and-place scenario with the switched payload."""
     lines = ["## 6. Pick and place (after the paper's Fig. 2)", ""]
     lines.append(
         f"Reference `pick_and_place`: at rest on q = {list(PICK.pick)} rad, grasp at t = {PICK.grasp:g} s (the "
@@ -511,6 +528,7 @@ def section_pick_and_place(runs: Runs) -> list[str]:
 
 
 def section_weights(runs: Runs) -> tuple[list[str], str]:
+    """Section 7: the NN weight norm (Fig. 17); (lines, verdict)."""
     lines = ["## 7. NN weights (the paper's Fig. 17)", ""]
     lines.append(
         "||W_hat|| of the proposed controller: final value, maximum, range after t = 1 s and the variation rate "
@@ -546,6 +564,7 @@ def section_weights(runs: Runs) -> tuple[list[str], str]:
 
 
 def section_graph(checks: Sequence[GraphCheck]) -> list[str]:
+    """Section 8: the graph spot check against the in-process engine."""
     lines = ["## 8. Graph spot check", ""]
     if not checks:
         return [*lines, "Not run (`--graph-cells 0`).", ""]
@@ -662,6 +681,7 @@ def summary_ablations(runs: Runs) -> list[str]:
 
 def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_verdict: str,
                     checks: Sequence[GraphCheck]) -> list[str]:
+    """The summary at the top of the report."""
     lines = ["## Summary", ""]
     held = [c for c, v in verdicts if v == "**holds**"]
     lines.append(f"- Of the paper's {len(verdicts)} ranking claims of Section 4.2, {len(held)} hold significantly "
@@ -723,6 +743,7 @@ def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_v
 
 def render(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,
            wall_s: float, jobs: int, provenance: dict[str, str], figures: Sequence[Path]) -> str:
+    """The whole results.md."""
     runs = Runs(results)
     commit = provenance.get("commit", "unknown")
     dirty = provenance.get("dirty", "")

@@ -105,6 +105,8 @@ REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the r
 
 
 class ControllerNode(Node):
+    """A control law from the registry as a node: /joint_states in, commands and /controller_state out."""
+
     def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
         super().__init__("controller", **node_options)
         self.declare_parameter(
@@ -226,6 +228,7 @@ class ControllerNode(Node):
 
     @property
     def refused(self) -> int:
+        """States refused so far (all reasons)."""
         return self.refusals.total
 
     def _joint_order(self, names: Sequence[str]) -> list[int] | None:
@@ -322,6 +325,7 @@ class ControllerNode(Node):
         return sent
 
     def close(self) -> None:
+        """Log what the node answered, refused, clamped and did not send."""
         extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
         if self.limiter.clamped:
             extra += f", {self.limiter.clamped} clamped"
@@ -343,18 +347,22 @@ def main() -> None:
 
 
 def main_pid() -> None:
+    """``pid``: the PID law with config/pid.yaml as defaults."""
     _main("pid", preload=True)
 
 
 def main_nftsmc() -> None:
+    """``nftsmc``: the NFTSMC law with config/nftsmc.yaml as defaults."""
     _main("nftsmc", preload=True)
 
 
 def main_nftsmc_tde() -> None:
+    """``nftsmc_tde``: NFTSMC + TDE with config/nftsmc_tde.yaml as defaults."""
     _main("nftsmc_tde", preload=True)
 
 
 def main_nftsmc_arbnn() -> None:
+    """``nftsmc_arbnn``: the proposed law with config/nftsmc_arbnn.yaml as defaults."""
     _main("nftsmc_arbnn", preload=True)
 
 

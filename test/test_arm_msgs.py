@@ -46,8 +46,8 @@ def controller_state_class():
 def msg_fields():
     """(type, name) pairs of ControllerState.msg, in order."""
     fields = []
-    for line in MSG_FILE.read_text().splitlines():
-        line = line.split('#', 1)[0].strip()
+    for raw in MSG_FILE.read_text().splitlines():
+        line = raw.split('#', 1)[0].strip()
         if line:
             ftype, name = line.split()[:2]
             fields.append((ftype, name))
@@ -55,7 +55,7 @@ def msg_fields():
 
 
 def rosbags_typestore():
-    from rosbags.typesys import Stores, get_typestore, get_types_from_msg
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_KILTED)
     store.register(get_types_from_msg(MSG_FILE.read_text(), MSG_TYPE))

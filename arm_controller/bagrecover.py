@@ -58,6 +58,8 @@ class OutputError(RecoveryError):
 
 @dataclass
 class Recovery:
+    """What :func:`recover` got out of a broken bag: messages per topic and why reading stopped."""
+
     source: Path
     output: Path
     counts: dict[str, int] = field(default_factory=dict)
@@ -68,9 +70,11 @@ class Recovery:
 
     @property
     def messages(self) -> int:
+        """Messages recovered, all topics."""
         return sum(self.counts.values())
 
     def summary(self) -> str:
+        """The one line the tool prints: source, output, messages per topic, where reading stopped."""
         per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.counts.items())) or "nothing"
         return (f"{self.source} -> {self.output}: {self.messages} message(s) ({per_topic}); "
                 f"reading stopped at: {self.stopped}")
@@ -215,6 +219,7 @@ def _controller_type(data: bytes) -> str:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """``arm-bag-recover``: recover a broken bag; the exit status (see the module docstring)."""
     from arm_controller.cli import guard
 
     return guard(PROG, lambda: _main(argv))

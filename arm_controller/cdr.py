@@ -1,7 +1,7 @@
 """Fast CDR (XCDR1, little endian) for the run's fixed-layout messages, without rclpy.
 
 Converting between Python message objects and C costs about two thirds of a lockstep
-round trip (../shared/ros2-from-pypi.md). The nodes therefore publish and subscribe raw
+round trip (docs/ros2-from-pypi.md). The nodes therefore publish and subscribe raw
 CDR bytes and use these codecs, built from the message definitions as field lists:
 ``sensor_msgs/JointState``, ``arm_msgs/ControllerState`` and ``rosgraph_msgs/Clock``.
 

@@ -61,6 +61,7 @@ class Interrupted(BaseException):
 
     @property
     def exit_code(self) -> int:
+        """The tool's exit status, ``128 + signum`` (the shell's convention)."""
         return 128 + self.signum
 
 

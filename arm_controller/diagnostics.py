@@ -70,6 +70,7 @@ def aborted(data: bytes) -> tuple[str, float, str] | None:
 
 
 def encode(stamp_ns: int, *statuses: DiagnosticStatusTuple) -> bytes:
+    """CDR bytes of a /diagnostics DiagnosticArray stamped ``stamp_ns`` holding ``statuses``."""
     return encode_diagnostic_array(stamp_ns, statuses)
 
 

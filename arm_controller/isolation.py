@@ -101,6 +101,7 @@ class DdsSocket:
     command: str = ""
 
     def describe(self) -> str:
+        """The socket in one phrase: its owner's pid and command and the port."""
         if self.pid is None:
             return f"port {self.port} (owner not visible)"
         return f"pid {self.pid} ({self.command or '?'}, port {self.port})"

@@ -15,12 +15,15 @@ Pair = tuple[float, float]
 
 
 class BackwardDifference:
+    """v_k and a_k of both joints from sampled positions (see the module docstring)."""
+
     __slots__ = ("_count", "_q", "_stamp_ns", "_v")
 
     def __init__(self) -> None:
         self.reset()
 
     def reset(self) -> None:
+        """Forget every sample: the next one is the first again."""
         self._count = 0
         self._stamp_ns = 0
         self._q: Pair = (0.0, 0.0)

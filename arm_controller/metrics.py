@@ -28,6 +28,7 @@ class Scores:
     velocity: tuple[float, float]
 
     def as_dict(self) -> dict[str, list[float]]:
+        """``{"position": [J1, J2], "velocity": [J1, J2]}`` (JSON-ready)."""
         return {"position": list(self.position), "velocity": list(self.velocity)}
 
 

@@ -13,6 +13,8 @@ from typing import TextIO
 
 
 class Progress:
+    """The progress of one run of ``duration`` simulated seconds on ``stream`` (stderr by default)."""
+
     def __init__(self, label: str, duration: float, stream: TextIO | None = None, delay: float = 1.0) -> None:
         self.label = label
         self.duration = duration
@@ -24,6 +26,7 @@ class Progress:
         self._drawn = False
 
     def update(self, done: int, total: int) -> None:
+        """``done`` of ``total`` steps run; on a terminal, redraw the bar (once ``delay`` has passed)."""
         self.fraction = done / total if total else 1.0
         if not self._tty:
             return
@@ -39,6 +42,7 @@ class Progress:
         self._drawn = True
 
     def close(self) -> None:
+        """Clear the bar, if drawn, and print the run's one line: simulated time and wall time."""
         elapsed = time.perf_counter() - self.started
         if self._tty:
             if self._drawn:

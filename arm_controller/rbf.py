@@ -47,9 +47,11 @@ class RadialBasisNetwork:
 
     @property
     def nodes(self) -> int:
+        """k, the number of hidden nodes."""
         return len(self.centres)
 
     def reset(self) -> None:
+        """W_hat = 0, the initial weights."""
         # W_hat(0) = 0: rows are hidden nodes, columns joints.
         self.weights = [[0.0, 0.0] for _ in self.centres]
 

@@ -51,6 +51,7 @@ class RunStatus:
 
     @property
     def complete(self) -> bool:
+        """Whether every planned step was recorded (status ``complete``)."""
         return self.status == COMPLETE
 
     def describe(self) -> str:
@@ -64,6 +65,7 @@ class RunStatus:
         return f"{self.describe()}, {self.recorded_steps}{planned} steps recorded{detail}"
 
     def with_(self, **changes: object) -> RunStatus:
+        """A copy with the given fields changed."""
         return replace(self, **changes)  # type: ignore[arg-type]
 
 

@@ -102,6 +102,7 @@ class Refusals:
         self.total = 0
 
     def add(self, reason: str) -> int:
+        """Count one refusal for ``reason`` (a key of :data:`REASONS`); the total so far."""
         if reason not in REASONS:
             raise KeyError(f"unknown refusal reason {reason!r}")
         self.counts[reason] = self.counts.get(reason, 0) + 1
@@ -109,6 +110,7 @@ class Refusals:
         return self.total
 
     def summary(self) -> str:
+        """``reason count`` per reason, sorted (``none`` when nothing was refused)."""
         return ", ".join(f"{k} {v}" for k, v in sorted(self.counts.items())) or "none"
 
 
@@ -124,6 +126,7 @@ class RateLimitedLog:
         self._held: dict[str, int] = {}
 
     def __call__(self, key: str, message: str) -> bool:
+        """Emit ``message`` unless ``key`` was logged within ``period``; whether it was emitted."""
         now = self.clock()
         last = self._last.get(key)
         if last is not None and now - last < self.period:

@@ -86,10 +86,12 @@ class Interval:
     maximum: float
 
     def contains(self, x: float) -> bool:
+        """Whether ``x`` lies in [low, high]."""
         return self.low <= x <= self.high
 
     @property
     def excludes_zero(self) -> bool:
+        """Whether the interval lies wholly on one side of 0 (a significant difference)."""
         return self.low > 0.0 or self.high < 0.0
 
 
@@ -118,6 +120,7 @@ class Paired:
 
 
 def paired(a: Sequence[float], b: Sequence[float], level: float = 0.95) -> Paired:
+    """a - b paired by index (seed): the t-interval of the mean difference at ``level``."""
     if len(a) != len(b) or not a:
         raise ValueError("paired samples need the same, non-zero length")
     diff = [x - y for x, y in zip(a, b, strict=True)]

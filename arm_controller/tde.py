@@ -59,6 +59,7 @@ class TimeDelayEstimator:
         self.reset()
 
     def reset(self) -> None:
+        """Forget the history of a and g: Delta_hat is zero until enough of it exists again."""
         self._measured: deque[Pair | None] = deque(maxlen=self.delay + 1)  # a_{k-L} .. a_k
         self._model: deque[Pair] = deque(maxlen=self.delay)  # g_{k-L} .. g_{k-1}
         # Time mode: [t_j, a centred on t_j, a backward at t_j, g_j], oldest first.

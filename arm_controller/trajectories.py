@@ -20,13 +20,18 @@ class ReferenceSample(NamedTuple):
 
 
 class Reference(Protocol):
-    def sample(self, t: float) -> ReferenceSample: ...
+    """A reference trajectory: anything with ``sample(t)``."""
+
+    def sample(self, t: float) -> ReferenceSample:
+        """qd, qd', qd'' at time ``t`` [s]."""
+        ...
 
 
 TRAJECTORIES: dict[str, Callable[[], Reference]] = {}
 
 
 def register(name: str) -> Callable[[type], type]:
+    """Class decorator: make the reference selectable as ``name`` (:data:`TRAJECTORIES`)."""
     def add(cls: type) -> type:
         TRAJECTORIES[name] = cls
         return cls
@@ -49,6 +54,7 @@ class PeriodicReference:
     """qd = [0.5 sin t, 0.5 cos t] (Section 4.1)."""
 
     def sample(self, t: float) -> ReferenceSample:
+        """qd, qd', qd'' at time ``t`` [s]."""
         s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
         return ReferenceSample((s, c), (c, -s), (-s, -c))
 
@@ -82,6 +88,7 @@ class AperiodicReference:
     amplitude = (0.5, 0.3)
 
     def sample(self, t: float) -> ReferenceSample:
+        """qd, qd', qd'' at time ``t`` [s] (the sinc's derivatives exact at t = 0)."""
         f, d1, d2 = sinc_derivatives(math.pi * t)
         a1, a2 = self.amplitude
         w, w2 = math.pi, math.pi * math.pi  # chain rule: d/dt = pi d/dx
@@ -123,6 +130,7 @@ class PickAndPlaceReference:
     back = (6.0, 9.0)  # s
 
     def sample(self, t: float) -> ReferenceSample:
+        """qd, qd', qd'' at time ``t`` [s]: the carry move before ``back[0]``, the move back after."""
         if t < self.back[0]:
             (t0, t1), a, b = self.carry, self.pick, self.place
         else:

@@ -1,6 +1,6 @@
 """The package as ROS 2 tools see it: colcon build, `ros2 run` lookup, the launch file.
 
-ros2cli and launch are not installable here (../shared/ros2-from-pypi.md), so `ros2 run`
+ros2cli and launch are not installable here (docs/ros2-from-pypi.md), so `ros2 run`
 is done exactly as it does it: ``get_package_prefix(pkg)`` from ament_index_python, then
 exec ``<prefix>/lib/<pkg>/<executable>``.
 

@@ -2,8 +2,9 @@
 
 One frozen dataclass per controller type (a plugin's config extends
 :class:`ControllerConfig` the same way); each extends the one below it, so a
-parameter is declared once. Every controller knows the nominal model M0, C0, G0 (the
-:class:`~arm_sim.dynamics.ArmParameters` it inherits), never the true plant.
+parameter is declared once. A law that uses the nominal model M0, C0, G0 extends
+:class:`ModelBasedConfig` (it inherits :class:`~arm_sim.dynamics.ArmParameters`, read
+from ``config/model.yaml``); no law ever sees the true plant. PID uses no model.
 
 Defaults are the paper's gains (Section 4.1). The switching gains the paper omits
 (eta, delta, varphi, rho) are chosen from its stability conditions: see README,
@@ -30,8 +31,8 @@ def controller_type_field(name: str) -> Any:
 
 
 @dataclass(frozen=True)
-class ControllerConfig(ArmParameters):
-    """What every controller has: its type, the reference and the nominal model."""
+class ControllerConfig:
+    """What every controller has: its type, the reference, the joints."""
 
     controller_type: str = field(
         default="nftsmc_arbnn", metadata=param("Control law: the name of an installed plugin")
@@ -65,7 +66,12 @@ class PIDConfig(ControllerConfig):
 
 
 @dataclass(frozen=True)
-class SlidingModeConfig(ControllerConfig):
+class ModelBasedConfig(ControllerConfig, ArmParameters):
+    """A law that uses the nominal model M0, C0, G0 (Table 1; ``config/model.yaml``)."""
+
+
+@dataclass(frozen=True)
+class SlidingModeConfig(ModelBasedConfig):
     """What the three sliding-mode laws share: the surface (Eq. 28) and the switching."""
 
     p: int = field(default=9, metadata=param("Surface exponent numerator p (odd, 1 < p/l < 2)", minimum=1))

@@ -298,8 +298,8 @@ def test_set_controller_applies_to_the_planned_controllers_that_have_the_key():
     specs = experiment.plan(_args("--controllers", "pid,nftsmc", "--trajectories", "periodic", "--duration", "0.01",
                                   "--set", "controller.kp=[7.0, 8.0]", "--set", "controller.m1=2.5"))
     pid, nftsmc = (s.controller for s in specs)
-    assert pid.kp == (7.0, 8.0) and pid.m1 == 2.5  # type: ignore[attr-defined]
-    assert nftsmc.m1 == 2.5 and not hasattr(nftsmc, "kp")
+    assert pid.kp == (7.0, 8.0) and not hasattr(pid, "m1")  # type: ignore[attr-defined]  # PID has no model
+    assert nftsmc.m1 == 2.5 and not hasattr(nftsmc, "kp")  # type: ignore[attr-defined]
 
 
 def _config_copy(tmp_path: Path) -> Path:

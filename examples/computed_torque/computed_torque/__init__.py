@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from arm_controller.config import ControllerConfig, controller_type_field
+from arm_controller.config import ModelBasedConfig, controller_type_field
 from arm_controller.controllers.base import ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
 from arm_controller.measurement import BackwardDifference
 from arm_controller.trajectories import ReferenceSample
@@ -23,8 +23,8 @@ TERMS = ("u_model", "u_feedback")
 
 
 @dataclass(frozen=True)
-class ComputedTorqueConfig(ControllerConfig):
-    """Gains of the outer PD loop; the nominal model is the inherited ArmParameters."""
+class ComputedTorqueConfig(ModelBasedConfig):
+    """Gains of the outer PD loop; the nominal model comes from ModelBasedConfig."""
 
     controller_type: str = controller_type_field("computed_torque")
     kp: tuple[float, float] = field(default=(2500.0, 2500.0),

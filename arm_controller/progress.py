@@ -44,9 +44,8 @@ class Progress:
     def close(self) -> None:
         """Clear the bar, if drawn, and print the run's one line: simulated time and wall time."""
         elapsed = time.perf_counter() - self.started
-        if self._tty:
-            if self._drawn:
-                self.stream.write("\r" + " " * 90 + "\r")
+        if self._tty and self._drawn:
+            self.stream.write("\r" + " " * 90 + "\r")
         self.stream.write(
             f"{self.label}: {self.fraction * self.duration:.2f} s simulated in {elapsed:.1f} s\n"
         )

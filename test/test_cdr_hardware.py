@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message, serialize_message
 from std_msgs.msg import Float64MultiArray
 
+from arm_controller.bagwrite import run_typestore
 from arm_controller.cdr import (
     CdrError,
     Float64MultiArrayCodec,
@@ -22,7 +23,6 @@ from arm_controller.cdr import (
     encode_diagnostic_array,
     encode_float64_multi_array,
 )
-from arm_controller.bagwrite import run_typestore
 
 STORE = run_typestore()
 T = STORE.types

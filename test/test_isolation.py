@@ -76,7 +76,7 @@ def test_preferred_and_exhausted() -> None:
         assert first.domain_id == 41
         with DomainLease((40, 41), preferred=41, port_base=TEST_PORT_BASE) as second:
             assert second.domain_id == 40  # preferred taken: falls back to the range
-            with pytest.raises(NoFreeDomainError, match="no free ROS_DOMAIN_ID in 40..41"):
+            with pytest.raises(NoFreeDomainError, match=r"no free ROS_DOMAIN_ID in 40\.\.41"):
                 DomainLease((40, 41), port_base=TEST_PORT_BASE).acquire()
 
 
@@ -90,7 +90,7 @@ def test_lease_is_exclusive_across_processes() -> None:
             "except NoFreeDomainError:\n"
             "    sys.exit(3)\n"
         )
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        root = Path(__file__).resolve().parents[1]
         result = subprocess.run([sys.executable, "-c", code], check=False, cwd=root, timeout=60)
         assert result.returncode == 3
         assert lease.domain_id == 50

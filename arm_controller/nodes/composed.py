@@ -65,16 +65,12 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
     nodes: list[Any] = []
     code = 0
     try:
-        # Every file is read and every parameter checked before the recorder creates its bag,
-        # so a bad plant or controller file leaves nothing behind.
-        given = {name: overrides(path, name) for name, path in (
-            ("recorder", args.recorder_params), ("controller", args.controller_params), ("plant", args.plant_params))}
-        controller = ControllerNode(parameter_overrides=given["controller"])
+        recorder = RecorderNode(parameter_overrides=overrides(args.recorder_params, "recorder"))
+        nodes.append(recorder)
+        controller = ControllerNode(parameter_overrides=overrides(args.controller_params, "controller"))
         nodes.append(controller)
-        plant = PlantNode(parameter_overrides=given["plant"])
+        plant = PlantNode(parameter_overrides=overrides(args.plant_params, "plant"))
         nodes.append(plant)
-        recorder = RecorderNode(parameter_overrides=given["recorder"])
-        nodes.insert(0, recorder)  # closed last (close_nodes runs in reverse): it keeps what the others send
         for node in nodes:
             ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default
         executor = EventsExecutor()

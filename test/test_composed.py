@@ -6,7 +6,6 @@ discovery), as the composed engine runs it in a child; a run of 50 steps is shor
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +18,7 @@ from arm_controller.cli import EXIT_BAD_INPUT
 from arm_controller.engine import start_on_reference
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import MAX_LEAD_STEPS, write_parameter_file
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.isolation import DomainLease
 from arm_controller.nodes import composed
 from arm_controller.paths import config_dir
 from arm_sim.params import to_parameters
@@ -27,14 +26,6 @@ from arm_sim.params import to_parameters
 STEPS = 50
 
 
-@pytest.fixture
-def leased() -> Iterator[DomainLease]:
-    with DomainLease() as lease:
-        previous = apply_to_current_process(lease)
-        try:
-            yield lease
-        finally:
-            restore_env(previous)
 
 
 def files(directory: Path, controller: dict[str, Any] | None = None) -> tuple[list[str], Path]:

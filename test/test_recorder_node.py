@@ -8,11 +8,9 @@ a leased domain (DomainLease, LOCALHOST discovery).
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-import rclpy
 from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
@@ -23,7 +21,6 @@ from std_msgs.msg import UInt64
 
 from arm_controller import runstatus
 from arm_controller.cdr import JointStateCodec
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
 from arm_controller.nodes.plant_node import LOCKSTEP_QOS
 from arm_controller.nodes.recorder_node import RecorderNode, stamp_of
 from arm_controller.nodes.runtime import spin_while
@@ -34,19 +31,6 @@ CODEC = JointStateCodec(("joint1", "joint2"))
 MS = 1_000_000
 
 
-@pytest.fixture(scope="module")
-def context() -> Iterator[Context]:
-    with DomainLease() as lease:
-        ctx = Context()
-        previous = apply_to_current_process(lease)
-        try:
-            rclpy.init(context=ctx, domain_id=lease.domain_id)
-        finally:
-            restore_env(previous)
-        try:
-            yield ctx
-        finally:
-            ctx.try_shutdown()
 
 
 def recorder(context: Context, output: Path, **values: object) -> RecorderNode:

@@ -7,7 +7,6 @@ and post-set callbacks as the ``set_parameters`` service.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -40,19 +39,6 @@ class Sample:
             raise ConfigError("pair", f"got {list(self.pair)}; expected pair[0] <= pair[1]")
 
 
-@pytest.fixture(scope="module")
-def context() -> Iterator[Context]:
-    with DomainLease() as lease:
-        ctx = Context()
-        previous = apply_to_current_process(lease)
-        try:
-            rclpy.init(context=ctx, domain_id=lease.domain_id)
-        finally:
-            restore_env(previous)
-        try:
-            yield ctx
-        finally:
-            ctx.try_shutdown()
 
 
 def make_node(context: Context, overrides: dict[str, Any] | None = None) -> Node:

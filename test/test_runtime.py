@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -23,21 +22,10 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 
 from arm_controller.cli import EXIT_BAD_INPUT
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.isolation import DomainLease
 from arm_controller.nodes import runtime
 from arm_controller.processes import PARENT_PID_ENV
 from arm_sim.params import ConfigError
-
-
-@pytest.fixture
-def leased() -> Iterator[DomainLease]:
-    """This process's environment on a leased domain while the test runs."""
-    with DomainLease() as lease:
-        previous = apply_to_current_process(lease)
-        try:
-            yield lease
-        finally:
-            restore_env(previous)
 
 
 def test_stamp_to_ns() -> None:

@@ -20,6 +20,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
+from arm_controller import wire
 from arm_controller.cdr import (
     CONTROLLER_STATE,
     JOINT_STATE,
@@ -32,10 +33,6 @@ from arm_controller.cdr import (
     decode_columns,
 )
 from arm_controller.engine import RunResult
-
-STATE_TOPIC = "/controller_state"
-JOINT_TOPIC = "/joint_states"
-COMMAND_TOPIC = "/robot_joint_commands"
 
 # RunResult signals taken from ControllerState fields of the same name (the terms follow).
 _FROM_STATE = (
@@ -92,10 +89,10 @@ def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str,
 def read_run(path: str | Path) -> RunResult:
     """The run recorded in the bag at ``path``, as arrays (what the in-process engine returns)."""
     path = Path(path)
-    raw = read_raw(path, (STATE_TOPIC, JOINT_TOPIC))
-    states = raw[STATE_TOPIC]
+    raw = read_raw(path, (wire.CONTROLLER_STATE, wire.JOINT_STATES))
+    states = raw[wire.CONTROLLER_STATE]
     if not states:
-        raise BagError(f"{path}: no {STATE_TOPIC} messages (not a run recorded by arm_controller?)")
+        raise BagError(f"{path}: no {wire.CONTROLLER_STATE} messages (not a run recorded by arm_controller?)")
     try:
         first = decode(CONTROLLER_STATE, states[0])
         names = first["joint_names"]
@@ -105,7 +102,7 @@ def read_run(path: str | Path) -> RunResult:
         codec = ControllerStateCodec(first["controller_type"], names, term_names)
         layout = codec.layout(len(first["nn_weights"]))
         st = columns(CONTROLLER_STATE, layout, states)
-        joints = raw[JOINT_TOPIC]
+        joints = raw[wire.JOINT_STATES]
         js = columns(JOINT_STATE, JointStateCodec(names).layout(2, 2, 2), joints) if joints else None
     except CdrError as exc:
         raise BagError(f"{path}: undecodable message ({exc}; bags of ControllerState layout 1, recorded "

@@ -41,11 +41,10 @@ from typing import Any
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
 
-from arm_controller import runstatus
+from arm_controller import runstatus, wire
 from arm_controller.bagwrite import CrcWriter
 
 PROG = "arm-bag-recover"
-STATE_TOPIC = "/controller_state"
 
 
 class RecoveryError(RuntimeError):
@@ -170,7 +169,7 @@ def recovered_status(bag_dir: Path, result: Recovery) -> runstatus.RunStatus:
     """The recovered bag's run status (see the module docstring)."""
     from arm_controller.runinfo import planned_steps
 
-    recorded = result.counts.get(STATE_TOPIC, 0)
+    recorded = result.counts.get(wire.CONTROLLER_STATE, 0)
     original = runstatus.read_status(bag_dir)
     if original is not None and original.recorded_steps == recorded:
         return original
@@ -202,7 +201,7 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
         writer.write(conn, msg.log_time, msg.data)  # type: ignore[arg-type]
         topic = channels[msg.channel_id].topic
         result.counts[topic] = result.counts.get(topic, 0) + 1
-        if topic == STATE_TOPIC:
+        if topic == wire.CONTROLLER_STATE:
             result.last_state_ns = max(result.last_state_ns, msg.log_time)
             if not result.controller:
                 result.controller = _controller_type(msg.data)
@@ -234,10 +233,10 @@ def _main(argv: Sequence[str] | None) -> int:
         result = recover(args.bag, args.output)
     except OutputError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
-        return 2
+        return wire.EXIT_BAD_INPUT
     except RecoveryError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
-        return 1
+        return wire.EXIT_RUN_FAILED
     print(result.summary())
     sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0

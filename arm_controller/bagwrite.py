@@ -40,17 +40,13 @@ from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from arm_controller import wire
 from arm_controller.controllers.base import ControlOutput
 from arm_controller.rbf import weight_norm
 from arm_controller.runstatus import RunStatus, to_custom_data
 from arm_controller.trajectories import ReferenceSample
 
-JOINT_TOPIC = "/joint_states"
-COMMAND_TOPIC = "/robot_joint_commands"
-STATE_TOPIC = "/controller_state"
-JOINT_STATE = "sensor_msgs/msg/JointState"
-CONTROLLER_STATE = "arm_msgs/msg/ControllerState"
-TOPIC_TYPES = {JOINT_TOPIC: JOINT_STATE, COMMAND_TOPIC: JOINT_STATE, STATE_TOPIC: CONTROLLER_STATE}
+TOPIC_TYPES = {t: wire.TOPIC_TYPES[t] for t in wire.LOCKSTEP_TOPICS}  # the topics a RunBagWriter writes
 _EMPTY = np.zeros(0, dtype=np.float64)
 
 
@@ -198,7 +194,7 @@ def controller_state_msgdef() -> str:
 def run_typestore() -> Typestore:
     """The Kilted typestore plus arm_msgs/ControllerState."""
     store = get_typestore(Stores.ROS2_KILTED)
-    store.register(get_types_from_msg(controller_state_msgdef(), CONTROLLER_STATE))
+    store.register(get_types_from_msg(controller_state_msgdef(), wire.CONTROLLER_STATE_TYPE))
     return store
 
 
@@ -218,8 +214,8 @@ class RunBagWriter:
         self._writer = CrcWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._connections: dict[str, Connection] = {}
         t = self.typestore.types
-        self._JointState = t[JOINT_STATE]
-        self._ControllerState = t[CONTROLLER_STATE]
+        self._JointState = t[wire.JOINT_STATE_TYPE]
+        self._ControllerState = t[wire.CONTROLLER_STATE_TYPE]
         self._Header = t["std_msgs/msg/Header"]
         self._Time = t["builtin_interfaces/msg/Time"]
 
@@ -275,11 +271,11 @@ class RunBagWriter:
         velocity: Sequence[float], effort: Sequence[float],
     ) -> None:
         """One ``/joint_states`` message, as the plant publishes it."""
-        self.write_message(JOINT_TOPIC, stamp_ns, self.joint_state(stamp_ns, names, position, velocity, effort))
+        self.write_message(wire.JOINT_STATES, stamp_ns, self.joint_state(stamp_ns, names, position, velocity, effort))
 
     def write_command(self, stamp_ns: int, names: Sequence[str], effort: Sequence[float]) -> None:
         """The controller's command: names and effort only, as the controller node sends it."""
-        self.write_message(COMMAND_TOPIC, stamp_ns, self.joint_state(stamp_ns, names, (), (), effort))
+        self.write_message(wire.COMMANDS, stamp_ns, self.joint_state(stamp_ns, names, (), (), effort))
 
     def write_controller_state(
         self, stamp_ns: int, *, controller_type: str, step: int, names: Sequence[str],
@@ -298,4 +294,4 @@ class RunBagWriter:
             effort=_f64(out.effort), term_names=list(term_names), terms=_f64(out.terms),
             nn_weight_norm=weight_norm(nn_weights), nn_weights=_f64(nn_weights),
         )
-        self.write_message(STATE_TOPIC, stamp_ns, msg)
+        self.write_message(wire.CONTROLLER_STATE, stamp_ns, msg)

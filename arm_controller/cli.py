@@ -29,6 +29,7 @@ from pathlib import Path
 from types import FrameType
 
 from arm_controller.isolation import NoFreeDomainError
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -42,9 +43,6 @@ __all__ = [
     "signals_raise",
 ]
 
-EXIT_OK = 0
-EXIT_RUN_FAILED = 1
-EXIT_BAD_INPUT = 2
 HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 

@@ -18,19 +18,18 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from arm_controller import wire
 from arm_controller.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
 from arm_controller.runstatus import DIVERGED, FAILED, TIMED_OUT
 
 __all__ = [
-    "ABORT_STATUSES", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "MSGTYPE", "NAME", "OK",
-    "RUN_STATUS", "SIM_TIME", "STALE", "TIMED_OUT", "TOPIC", "WARN",
+    "ABORT_STATUSES", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "NAME", "OK",
+    "RUN_STATUS", "SIM_TIME", "STALE", "TIMED_OUT", "WARN",
     "abort_values", "aborted", "encode", "plant_status", "read_bag",
 ]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
-TOPIC = "/diagnostics"
-MSGTYPE = "diagnostic_msgs/msg/DiagnosticArray"
 NAME = "plant"
 HARDWARE_ID = "arm_sim"
 
@@ -80,7 +79,7 @@ def read_bag(path: str | Path) -> list[dict[str, Any]]:
 
     out = []
     with AnyReader([Path(path)]) as reader:
-        conns = [c for c in reader.connections if c.topic == TOPIC]
+        conns = [c for c in reader.connections if c.topic == wire.DIAGNOSTICS]
         for _conn, _t, raw in reader.messages(connections=conns):
             msg = decode_diagnostic_array(bytes(raw))
             for level, name, message, _hw, values in msg["status"]:

@@ -33,13 +33,11 @@ from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.trajectories import TRAJECTORIES
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig
-
-EXIT_BAD_INPUT = 2
-EXIT_RUN_FAILED = 1
 
 
 @dataclass(frozen=True)

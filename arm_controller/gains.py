@@ -23,9 +23,10 @@ import argparse
 import json
 import sys
 
-from arm_controller.cli import EXIT_BAD_INPUT, guard, require_stdout
+from arm_controller.cli import guard, require_stdout
 from arm_controller.config import NFTSMCTDEConfig
 from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim import params
 from arm_sim.dynamics import solve2
 from arm_sim.friction import friction

@@ -49,6 +49,7 @@ from arm_controller.engine import RunFailed, RunResult, start_on_reference
 from arm_controller.isolation import DomainLease, dds_sockets, describe_participants
 from arm_controller.processes import ManagedProcess, stop_all
 from arm_controller.runstatus import read_status
+from arm_controller.wire import EXIT_MEANINGS
 from arm_sim.params import to_parameters
 from arm_sim.plant import PlantConfig
 
@@ -61,10 +62,6 @@ _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well
 # inside the publishers' history depth (1000), so a lagging recorder loses nothing.
 MAX_LEAD_STEPS = 500
-EXIT_MEANINGS = {
-    2: "bad parameters", 3: "timeout (a command never came)", 4: "the plant state diverged",
-    5: "a foreign node on the run's domain", 6: "the recorder could not write the bag (disk full?)",
-}
 STOP_TIMEOUT = 1.5  # wall s: after a signal, how long the nodes get before SIGKILL (all at once)
 
 

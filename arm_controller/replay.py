@@ -37,14 +37,17 @@ from typing import Any
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
+from arm_controller import wire
 from arm_controller.bag import BagError
-from arm_controller.bagwrite import COMMAND_TOPIC, JOINT_TOPIC, STATE_TOPIC, RunBagWriter
-from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
+from arm_controller.bagwrite import RunBagWriter
+from arm_controller.cli import describe_os_error, guard
 from arm_controller.config import ControllerConfig
 from arm_controller.controllers import registry
 from arm_controller.paths import config_dir
 from arm_controller.runinfo import RunInfo, is_bag, load_run, match_trajectory
+from arm_controller.safety import joint_order
 from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
@@ -83,17 +86,17 @@ def read_recorded(bag: Path) -> Recorded:
     qos: list[Any] = []
     try:
         with AnyReader([bag]) as reader:
-            conns = [c for c in reader.connections if c.topic in (JOINT_TOPIC, COMMAND_TOPIC, STATE_TOPIC)]
+            conns = [c for c in reader.connections if c.topic in wire.LOCKSTEP_TOPICS]
             for conn in conns:
-                if conn.topic == JOINT_TOPIC:
+                if conn.topic == wire.JOINT_STATES:
                     qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
             for conn, stamp, raw in reader.messages(connections=conns):
                 msg: Any = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == JOINT_TOPIC:
+                if conn.topic == wire.JOINT_STATES:
                     joints.append((stamp, bytes(raw)))
                     names.append(list(msg.name))
                     positions.append(tuple(float(x) for x in msg.position))
-                elif conn.topic == COMMAND_TOPIC:
+                elif conn.topic == wire.COMMANDS:
                     commands[stamp] = tuple(float(x) for x in msg.effort)
                 else:
                     state_efforts[stamp] = tuple(float(x) for x in msg.effort)
@@ -105,8 +108,8 @@ def read_recorded(bag: Path) -> Recorded:
     except Exception as exc:  # truncated or corrupt data, whatever the decoder raises
         raise BagError(f"{bag}: truncated or corrupt bag ({exc.__class__.__name__}: {exc})") from None
     if not joints:
-        raise BagError(f"{bag}: no {JOINT_TOPIC} messages (nothing to replay)")
-    source = COMMAND_TOPIC if commands else (STATE_TOPIC if state_efforts else None)
+        raise BagError(f"{bag}: no {wire.JOINT_STATES} messages (nothing to replay)")
+    source = wire.COMMANDS if commands else (wire.CONTROLLER_STATE if state_efforts else None)
     reference = None
     if ref_q and all(len(r) >= 2 for r in ref_q):
         reference = (np.array(ref_t), np.array([r[:2] for r in ref_q]))
@@ -175,13 +178,6 @@ class ReplayReport:
         return out
 
 
-def _joint_order(names: Sequence[str], wanted: Sequence[str]) -> list[int] | None:
-    try:
-        return [list(names).index(n) for n in wanted]
-    except ValueError:
-        return None
-
-
 def _trajectory(bag: Path, info: RunInfo, recorded: Recorded, given: str | None) -> str:
     """The run's trajectory: what the bag recorded; ``given`` only where it says nothing."""
     if given is not None and given not in TRAJECTORIES:
@@ -248,18 +244,18 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
     last: int | None = None
     skipped = 0
     efforts: dict[int, tuple[float, float]] = {}
-    writer.add_connection(JOINT_TOPIC, offered_qos_profiles=recorded.joint_qos)
-    writer.add_connection(COMMAND_TOPIC)
-    writer.add_connection(STATE_TOPIC)
+    writer.add_connection(wire.JOINT_STATES, offered_qos_profiles=recorded.joint_qos)
+    writer.add_connection(wire.COMMANDS)
+    writer.add_connection(wire.CONTROLLER_STATE)
     for (stamp, raw), msg_names, position in zip(
         recorded.joint_raw, recorded.joint_names, recorded.positions, strict=True
     ):
-        writer.write_raw(JOINT_TOPIC, stamp, raw)
+        writer.write_raw(wire.JOINT_STATES, stamp, raw)
         if last is not None and stamp <= last:
             skipped += 1
             continue
         if index is None:
-            index = _joint_order(msg_names, names) if msg_names else [0, 1]
+            index = joint_order(msg_names, names, exact=False) if msg_names else [0, 1]
             if index is None:
                 raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
         if len(position) < 2:
@@ -305,7 +301,7 @@ def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Record
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-replay``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
-    parser.add_argument("bag", type=Path, metavar="BAG", help="a recorded bag with /joint_states")
+    parser.add_argument("bag", type=Path, metavar="BAG", help=f"a recorded bag with {wire.JOINT_STATES}")
     parser.add_argument("--controller", required=True, metavar="TYPE",
                         help=f"an installed control law: {', '.join(registry.controller_types())}")
     parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="controller parameter file")

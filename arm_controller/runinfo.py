@@ -39,12 +39,12 @@ import numpy as np
 import yaml
 
 from arm_controller.bag import BagError, read_run
-from arm_controller.bagwrite import STATE_TOPIC
 from arm_controller.controllers import registry
 from arm_controller.engine import RunResult
 from arm_controller.runstatus import COMPLETE, FAILED, RunStatus, read_status
 from arm_controller.runstatus import UNKNOWN as UNKNOWN_STATUS
 from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_controller.wire import CONTROLLER_STATE as STATE_TOPIC
 
 UNKNOWN = "unknown"
 # Samples compared when identifying a trajectory by its recorded reference.

@@ -64,11 +64,20 @@ class EffortLimiter:
         return tuple(out), hit
 
 
-def joint_order(names: Sequence[str], joints: Sequence[str]) -> list[int] | None:
-    """Index in ``names`` of each of ``joints`` (None if a name is unknown or one is missing)."""
-    if len(names) != len(joints) or set(names) != set(joints) or len(set(names)) != len(names):
+def joint_order(names: Sequence[str], joints: Sequence[str], *, exact: bool = True) -> list[int] | None:
+    """Index in ``names`` of each of ``joints`` (the first, if one is repeated), or None.
+
+    ``exact``: ``names`` must be ``joints`` in some order (None if a name is unknown,
+    missing or repeated); otherwise ``names`` may hold more (None only if one of
+    ``joints`` is missing).
+    """
+    if exact and (len(names) != len(joints) or set(names) != set(joints) or len(set(names)) != len(names)):
         return None
-    return [list(names).index(j) for j in joints]
+    listed = list(names)
+    try:
+        return [listed.index(j) for j in joints]
+    except ValueError:
+        return None
 
 
 def check_command(names: Sequence[str], effort: Sequence[float],

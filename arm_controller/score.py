@@ -36,11 +36,12 @@ from pathlib import Path
 import numpy as np
 
 from arm_controller.bag import BagError
-from arm_controller.cli import EXIT_BAD_INPUT, guard
+from arm_controller.cli import guard
 from arm_controller.controllers import registry
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.runinfo import duration_of, expand_bags, load_run, unknown_trajectory_note
 from arm_controller.trajectories import TRAJECTORIES
+from arm_controller.wire import EXIT_BAD_INPUT
 
 PROG = "arm-score"
 ENGINE = "bag"

@@ -51,8 +51,6 @@ from arm_controller.trajectories import PickAndPlaceReference
 from arm_sim.params import ConfigError
 
 PROG = "arm-study"
-EXIT_BAD_INPUT = 2
-EXIT_CHECK_FAILED = 1
 PAPER_TRAJECTORIES = ("periodic", "aperiodic")
 GAIN_SCALES = (0.25, 0.5, 1.0, 2.0)
 TDE_DELAYS = (1, 2, 5, 10)

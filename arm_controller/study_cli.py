@@ -25,8 +25,6 @@ from arm_controller import budget, paths, study
 from arm_controller.cli import describe_os_error, guard, require_stdout
 from arm_controller.controllers import registry
 from arm_controller.study import (
-    EXIT_BAD_INPUT,
-    EXIT_CHECK_FAILED,
     GRAPH_CELLS,
     PROG,
     GraphCheck,
@@ -39,6 +37,7 @@ from arm_controller.study import (
     plan,
 )
 from arm_controller.study_report import Runs, render
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_CHECK_FAILED
 from arm_sim.params import ConfigError
 
 

@@ -52,7 +52,7 @@ from arm_controller.cdr import JOINT_STATE, Float64MultiArrayCodec, JointStateCo
 from arm_controller.engine import run_inprocess, start_on_reference
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.isolation import DomainLease
-from arm_controller.nodes.plant_node import LOCKSTEP_QOS
+from arm_controller.nodes.qos import LOCKSTEP_QOS
 from arm_controller.paths import config_dir
 from arm_controller.safety import EffortLimiter
 from arm_sim.params import to_parameters

@@ -36,17 +36,15 @@ from arm_controller.graph import run_graph
 from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
 from arm_controller.processes import ManagedProcess
+from arm_controller.wire import CLOCK, EXIT_BAD_INPUT, EXIT_TIMEOUT, LOCKSTEP_TOPICS
 
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # the paper's four (plugins may add more)
 DURATION = 0.2  # s of simulated time: 2000 steps at dt = 1e-4 s
 CLOCK_PERIOD_STEPS = 10
-LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
-ALL_TOPICS = (*LOCKSTEP_TOPICS, "/clock")
+ALL_TOPICS = (*LOCKSTEP_TOPICS, CLOCK)
 PROCESS_TIMEOUT = 60.0  # wall s for any single node process started by a test
 PLANT_MODULE = "arm_controller.nodes.plant_node"
 CONTROLLER_MODULE = "arm_controller.nodes.controller_node"
-EXIT_BAD_INPUT = 2
-EXIT_TIMEOUT = 3
 REPO = Path(__file__).resolve().parents[1]
 
 

@@ -21,7 +21,7 @@ from std_msgs.msg import UInt64
 
 from arm_controller import runstatus
 from arm_controller.cdr import JointStateCodec
-from arm_controller.nodes.plant_node import LOCKSTEP_QOS
+from arm_controller.nodes.qos import LOCKSTEP_QOS
 from arm_controller.nodes.recorder_node import RecorderNode, stamp_of
 from arm_controller.nodes.runtime import spin_while
 from arm_sim.params import ConfigError

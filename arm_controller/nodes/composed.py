@@ -24,7 +24,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
 
-from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error
+from arm_controller.cli import describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode
@@ -35,6 +35,7 @@ from arm_controller.nodes.runtime import (
     init_rclpy,
     spin_while,
 )
+from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim import params
 from arm_sim.params import ConfigError
 

@@ -25,32 +25,28 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
-from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
+from arm_controller import wire
 from arm_controller.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
 from arm_controller.config import ControllerConfig
 from arm_controller.controllers import Controller, registry
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.plant_node import EFFORT_TOPIC, LOCKSTEP_QOS, SENSOR_QOS
+from arm_controller.nodes.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
+from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
 from arm_controller.trajectories import Reference, make_reference
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError, param
-
-# Realtime commands: reliable (what ros2_control's controllers subscribe with), newest only.
-COMMAND_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1, reliability=QoSReliabilityPolicy.RELIABLE)
 
 
 @dataclass(frozen=True)
@@ -151,14 +147,15 @@ class ControllerNode(Node):
         # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
         if ncfg.command_interface == "joint_state":
             self.command_pub = self.create_publisher(
-                JointState, "robot_joint_commands", COMMAND_QOS if realtime else LOCKSTEP_QOS)
+                JointState, wire.relative(wire.COMMANDS), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
             self._arrays: Float64MultiArrayCodec | None = None
         else:
             self.command_pub = self.create_publisher(
-                Float64MultiArray, EFFORT_TOPIC, COMMAND_QOS if realtime else LOCKSTEP_QOS)
+                Float64MultiArray, wire.relative(wire.EFFORT_COMMANDS),
+                COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
             self._arrays = Float64MultiArrayCodec(len(self.config.joint_names))
-        self.state_pub = self.create_publisher(ControllerState, "controller_state", LOCKSTEP_QOS)
-        self.create_subscription(JointState, "joint_states", self._on_state,
+        self.state_pub = self.create_publisher(ControllerState, wire.relative(wire.CONTROLLER_STATE), LOCKSTEP_QOS)
+        self.create_subscription(JointState, wire.relative(wire.JOINT_STATES), self._on_state,
                                  SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)
         self.get_logger().info(
             f"controller '{ctype}' ready on trajectory '{self.config.trajectory}'"
@@ -231,12 +228,6 @@ class ControllerNode(Node):
         """States refused so far (all reasons)."""
         return self.refusals.total
 
-    def _joint_order(self, names: Sequence[str]) -> list[int] | None:
-        try:
-            return [list(names).index(n) for n in self.config.joint_names]
-        except ValueError:
-            return None
-
     def _refuse(self, reason: str, message: str) -> None:
         n = self.refusals.add(reason)
         self._log(reason, f"refused state #{n} ({reason}): {message}")
@@ -258,7 +249,7 @@ class ControllerNode(Node):
             return
         names = msg["name"]
         if self._index is None:
-            self._index = self._joint_order(names) if names else [0, 1]
+            self._index = joint_order(names, self.config.joint_names, exact=False) if names else [0, 1]
             if self._index is None:
                 self._refuse("unknown_joint",
                              f"joint names {list(names)} do not contain {list(self.config.joint_names)}")

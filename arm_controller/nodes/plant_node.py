@@ -41,37 +41,22 @@ from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, UInt64
 
-from arm_controller import diagnostics
+from arm_controller import diagnostics, wire
 from arm_controller.cdr import CLOCK, CdrError, Float64MultiArrayCodec, JointStateCodec, encode
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.qos import COMMAND_QOS, DIAGNOSTICS_QOS, LOCKSTEP_QOS, RELIABLE_SENSOR_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, check_command
 from arm_sim.params import ConfigError, param
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 from arm_sim.realtime import SAFE_ACTIONS, FreeRunningPlant, SensorModel
 
-EXIT_TIMEOUT = 3
-EXIT_DIVERGED = 4
-EXIT_FOREIGN = 5  # another node shares the domain of an exclusive graph (graph_nodes)
 INTERRUPTED_ACK_WAIT = 0.3  # wall s: on a signal, how long close() waits for readers' acks in all
 GRAPH_CHECK_PERIOD = 0.25  # wall s: how often a running plant looks for foreign nodes (discovery takes ~1-2 s)
-
-# Lockstep traffic: reliable, and deep enough that a slower recorder never loses a sample.
-LOCKSTEP_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.RELIABLE)
-# Free-running: sensor data as drivers publish it (best effort, newest only) ...
-SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-RELIABLE_SENSOR_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000,
-                                 reliability=QoSReliabilityPolicy.RELIABLE)
-# ... and commands taken best effort (matches reliable and best-effort publishers; the
-# stamps and the watchdog handle losses), a few deep so a burst is not cut to one.
-COMMAND_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-DIAGNOSTICS_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
-EFFORT_TOPIC = "effort_controller/commands"
 
 
 @dataclass(frozen=True)
@@ -225,25 +210,25 @@ class PlantNode(Node):
         self._states = JointStateCodec(self._names)
         self._arrays = Float64MultiArrayCodec(len(self._names))
         self._array_joints = tuple(cfg.joints)
-        self.diag_pub = self.create_publisher(DiagnosticArray, "diagnostics", DIAGNOSTICS_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, wire.relative(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
         if self.realtime:
             state_qos = SENSOR_QOS if cfg.state_reliability == "best_effort" else RELIABLE_SENSOR_QOS
             command_qos = COMMAND_QOS
         else:
             state_qos = command_qos = LOCKSTEP_QOS
-        self.state_pub = self.create_publisher(JointState, "joint_states", state_qos)
-        self.clock_pub = self.create_publisher(ClockMsg, "clock", LOCKSTEP_QOS)
+        self.state_pub = self.create_publisher(JointState, wire.relative(wire.JOINT_STATES), state_qos)
+        self.clock_pub = self.create_publisher(ClockMsg, wire.relative(wire.CLOCK), LOCKSTEP_QOS)
         # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
         self.command_sub = self.create_subscription(
-            JointState, "robot_joint_commands", self._on_command, command_qos, raw=True
+            JointState, wire.relative(wire.COMMANDS), self._on_command, command_qos, raw=True
         )
         self.array_sub = self.create_subscription(
-            Float64MultiArray, EFFORT_TOPIC, self._on_array_command, command_qos, raw=True
+            Float64MultiArray, wire.relative(wire.EFFORT_COMMANDS), self._on_array_command, command_qos, raw=True
         )
         self.recorded = -1  # complete steps the recorder holds (flow control); -1: not ready
         self._held = False  # a state is ready but waits for the recorder
         if cfg.max_lead_steps and not self.realtime:
-            self.create_subscription(UInt64, "recorder_progress", self._on_recorder_progress, 10)
+            self.create_subscription(UInt64, wire.relative(wire.RECORDER_PROGRESS), self._on_recorder_progress, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.watchdog = self.create_timer(0.05, self._on_watchdog, clock=steady)
         # Realtime state.
@@ -323,7 +308,7 @@ class PlantNode(Node):
     def _abort(self, code: int, message: str) -> None:
         """End the run; the ERROR on /diagnostics carries the run status and the sim time (for the bag)."""
         self.get_logger().error(f"run aborted: {message}")
-        statuses = {EXIT_DIVERGED: diagnostics.DIVERGED, EXIT_TIMEOUT: diagnostics.TIMED_OUT}
+        statuses = {wire.EXIT_DIVERGED: diagnostics.DIVERGED, wire.EXIT_TIMEOUT: diagnostics.TIMED_OUT}
         status = statuses.get(code, diagnostics.FAILED)
         values = diagnostics.abort_values(self._status_values(), status, self.plant.time)
         self.diag_pub.publish(diagnostics.encode(
@@ -376,7 +361,7 @@ class PlantNode(Node):
         try:
             self.plant.step(u)
         except SimulationDiverged as exc:
-            self._abort(EXIT_DIVERGED, str(exc))
+            self._abort(wire.EXIT_DIVERGED, str(exc))
             return
         self._last_progress = time.monotonic()
         k = self.plant.step_index
@@ -472,7 +457,7 @@ class PlantNode(Node):
         try:
             self.free.command(effort, time.monotonic_ns())
         except SimulationDiverged as exc:
-            self._abort(EXIT_DIVERGED, str(exc))
+            self._abort(wire.EXIT_DIVERGED, str(exc))
             return
         self.applied_commands += 1
         self._report_events()
@@ -500,7 +485,7 @@ class PlantNode(Node):
         try:
             sample = self.free.sample(now)
         except SimulationDiverged as exc:
-            self._abort(EXIT_DIVERGED, str(exc))
+            self._abort(wire.EXIT_DIVERGED, str(exc))
             return
         self._report_events()
         if sample is not None:
@@ -550,7 +535,7 @@ class PlantNode(Node):
         if waited > self.node_config.command_timeout:
             k = self.plant.step_index
             if self.node_config.timeout_policy == "abort":
-                self._abort(EXIT_TIMEOUT, f"no command for step {k} (stamp {self.plant.stamp_ns} ns) "
+                self._abort(wire.EXIT_TIMEOUT, f"no command for step {k} (stamp {self.plant.stamp_ns} ns) "
                                           f"within {self.node_config.command_timeout:g} s")
             else:
                 self.get_logger().warning(
@@ -586,7 +571,7 @@ class PlantNode(Node):
         self._next_graph_check = now + GRAPH_CHECK_PERIOD
         foreign = self._foreign()
         if foreign:
-            self._abort(EXIT_FOREIGN, foreign)
+            self._abort(wire.EXIT_FOREIGN, foreign)
             return True
         return False
 
@@ -603,9 +588,10 @@ class PlantNode(Node):
         if not matched:
             self._matched_at = None
             if now - self._created > cfg.startup_timeout:
-                topics = "robot_joint_commands" + (f" or {EFFORT_TOPIC}" if self.realtime else "")
+                effort = wire.relative(wire.EFFORT_COMMANDS)
+                topics = wire.relative(wire.COMMANDS) + (f" or {effort}" if self.realtime else "")
                 self._abort(
-                    EXIT_TIMEOUT,
+                    wire.EXIT_TIMEOUT,
                     f"no controller after {cfg.startup_timeout:g} s "
                     f"({self.state_pub.get_subscription_count()} subscriber(s) on joint_states, "
                     f"{commanders} publisher(s) on {topics}"

@@ -37,7 +37,7 @@ that cannot be created (exists, parent missing, not writable) ends the node at s
 with one line, exit status 2. A write error during the run (a full disk) is one log
 line naming the disk; recording stops, the bag is closed as ``failed`` if the disk lets
 the summary through (else left as a killed recorder leaves it, for arm-bag-recover),
-and the node exits with status 6 (:data:`EXIT_WRITE_FAILED`).
+and the node exits with status 6 (:data:`arm_controller.wire.EXIT_WRITE_FAILED`).
 """
 
 from __future__ import annotations
@@ -50,32 +50,20 @@ from pathlib import Path
 from typing import Any
 
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, QoSReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin
 from std_msgs.msg import UInt64
 
-from arm_controller import diagnostics, runstatus
+from arm_controller import diagnostics, runstatus, wire
 from arm_controller.bagwrite import CrcWriter, run_typestore
 from arm_controller.cdr import CdrError
 from arm_controller.cli import describe_os_error
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.plant_node import LOCKSTEP_QOS
+from arm_controller.nodes.qos import LOCKSTEP_QOS, PROGRESS_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_sim.params import ConfigError, param
 
-# topic -> message type of a run.
-RUN_TOPICS = {
-    "/joint_states": "sensor_msgs/msg/JointState",
-    "/robot_joint_commands": "sensor_msgs/msg/JointState",
-    "/controller_state": "arm_msgs/msg/ControllerState",
-    "/clock": "rosgraph_msgs/msg/Clock",
-    "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
-}
-LOCKSTEP_TOPICS = ("/joint_states", "/robot_joint_commands", "/controller_state")
-EVENT_TOPICS = ("/diagnostics",)  # recorded as they come: no stamp de-duplication, no completion count
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
-EXIT_WRITE_FAILED = 6  # a write error (full disk) ended the recording
 
 
 def stamp_of(cdr: bytes) -> int:
@@ -121,7 +109,7 @@ class RecorderConfig:
         default=50, metadata=param("Publish /recorder_progress every N recorded steps", minimum=1)
     )
     topics: tuple[str, ...] = field(
-        default=tuple(RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(RUN_TOPICS) + ")")
+        default=tuple(wire.RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(wire.RUN_TOPICS) + ")")
     )
     # What the run is, written into the bag's run status ("" / -1 / 0: unknown).
     controller_type: str = field(default="", metadata=param("The run's controller type (for the run status)"))
@@ -155,11 +143,11 @@ class RecorderNode(Node):
         self.config = ros_params.read(self, RecorderConfig)
         # The bag's path, topics and plan are fixed once it is open.
         ros_params.refuse_changes(self, "recorder parameters are fixed during a recording")
-        unknown = [t for t in self.config.topics if t not in RUN_TOPICS]
+        unknown = [t for t in self.config.topics if t not in wire.RUN_TOPICS]
         if unknown:
             from arm_sim.params import ConfigError
 
-            raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(RUN_TOPICS)}")
+            raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(wire.RUN_TOPICS)}")
         self.done = False
         self.exit_code = 0
         self.typestore = run_typestore()
@@ -175,11 +163,11 @@ class RecorderNode(Node):
         self._progress = UInt64()
         self._next_progress = self.config.progress_every
         self.progress_pub = self.create_publisher(
-            UInt64, "recorder_progress", QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+            UInt64, wire.relative(wire.RECORDER_PROGRESS), PROGRESS_QOS
         )
         self.subscriptions_by_topic = {
             topic: self.create_subscription(
-                _import_type(RUN_TOPICS[topic]), topic, lambda data, t=topic: self._on_message(t, data),
+                _import_type(wire.RUN_TOPICS[topic]), topic, lambda data, t=topic: self._on_message(t, data),
                 LOCKSTEP_QOS, raw=True,
             )
             for topic in self.config.topics
@@ -192,7 +180,7 @@ class RecorderNode(Node):
 
     def _announce_ready(self) -> None:
         if not self.ready:
-            lockstep = [t for t in LOCKSTEP_TOPICS if t in self.subscriptions_by_topic]
+            lockstep = [t for t in wire.LOCKSTEP_TOPICS if t in self.subscriptions_by_topic]
             if any(self.subscriptions_by_topic[t].get_publisher_count() < 1 for t in lockstep):
                 return
             self.ready = True
@@ -210,7 +198,7 @@ class RecorderNode(Node):
             profiles = [_to_bag_qos(i.qos_profile) for i in infos]
             assert self.writer is not None
             conn = self.writer.add_connection(
-                topic, RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
+                topic, wire.RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
             )
             self.connections[topic] = conn
         return conn
@@ -223,7 +211,7 @@ class RecorderNode(Node):
         except OSError as exc:
             self.write_error = describe_os_error(exc)
             self.get_logger().error(f"recording stopped: write error: {self.write_error}")
-            self.exit_code = EXIT_WRITE_FAILED
+            self.exit_code = wire.EXIT_WRITE_FAILED
             self.done = True
             return False
         return True
@@ -238,7 +226,7 @@ class RecorderNode(Node):
             self.unstamped += 1
             self._write(topic, self.last_stamp.get(topic, 0), data)
             return
-        if topic in EVENT_TOPICS:
+        if topic in wire.EVENT_TOPICS:
             self._note_abort(data)
         else:
             last = self.last_stamp.get(topic)
@@ -251,16 +239,16 @@ class RecorderNode(Node):
         if not self._write(topic, stamp, data):
             return
         count = self.counts[topic] = self.counts[topic] + 1
-        if count < self._next_progress and count < self.config.expected_steps and topic in LOCKSTEP_TOPICS:
+        if count < self._next_progress and count < self.config.expected_steps and topic in wire.LOCKSTEP_TOPICS:
             return  # the common case: nothing to announce or check yet
-        complete = min(self.counts.get(t, 0) for t in LOCKSTEP_TOPICS if t in self.counts)
+        complete = min(self.counts.get(t, 0) for t in wire.LOCKSTEP_TOPICS if t in self.counts)
         if complete >= self._next_progress:
             self._progress.data = complete
             self.progress_pub.publish(self._progress)
             self._next_progress = complete + self.config.progress_every
         n = self.config.expected_steps
-        clock_done = self.counts.get("/clock", 0) >= self.config.expected_clock or "/clock" not in self.counts
-        if n and clock_done and all(self.counts.get(t, n) >= n for t in LOCKSTEP_TOPICS if t in self.counts):
+        clock_done = self.counts.get(wire.CLOCK, 0) >= self.config.expected_clock or wire.CLOCK not in self.counts
+        if n and clock_done and all(self.counts.get(t, n) >= n for t in wire.LOCKSTEP_TOPICS if t in self.counts):
             self.get_logger().info(f"recorded {n} steps: closing {self.config.output}")
             self.done = True
 
@@ -275,10 +263,10 @@ class RecorderNode(Node):
     def run_status(self, writer: CrcWriter) -> runstatus.RunStatus:
         """The status the bag is closed with (see the module docstring)."""
         cfg = self.config
-        lockstep = [t for t in LOCKSTEP_TOPICS if t in self.counts]
-        recorded = self.counts.get("/controller_state", min((self.counts[t] for t in lockstep), default=0))
+        lockstep = [t for t in wire.LOCKSTEP_TOPICS if t in self.counts]
+        recorded = self.counts.get(wire.CONTROLLER_STATE, min((self.counts[t] for t in lockstep), default=0))
         last = round(max((self.last_stamp.get(t, 0) for t in lockstep), default=0) * 1e-9, 9)
-        state = self.connections.get("/controller_state")
+        state = self.connections.get(wire.CONTROLLER_STATE)
         if self.write_error is not None and state is not None:  # what the file holds, not what came
             recorded = writer.counts.get(state.id, 0)  # type: ignore[attr-defined]
             last = round(writer.max_timestamp * 1e-9, 9) if recorded else 0.0
@@ -312,7 +300,7 @@ class RecorderNode(Node):
                 writer.close()
             except OSError as exc:
                 writer.abort()
-                self.exit_code = self.exit_code or EXIT_WRITE_FAILED
+                self.exit_code = self.exit_code or wire.EXIT_WRITE_FAILED
                 self.get_logger().error(
                     f"bag not closed: {describe_os_error(exc)}; what was written is recoverable with "
                     f"arm-bag-recover {self.config.output}")

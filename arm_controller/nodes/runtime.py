@@ -38,9 +38,10 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from arm_controller.cli import EXIT_BAD_INPUT, HANDLED_SIGNALS
+from arm_controller.cli import HANDLED_SIGNALS
 from arm_controller.nodes import ros_params
 from arm_controller.processes import PARENT_PID_ENV
+from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim.params import ConfigError
 
 SPIN_SLICE = 0.1  # s: how often the loop looks at signals, the parent and the nodes' done flags

@@ -33,6 +33,7 @@ from arm_controller.cdr import (
     decode_columns,
 )
 from arm_controller.engine import RunResult
+from arm_controller.errors import ArmControllerError
 
 # RunResult signals taken from ControllerState fields of the same name (the terms follow).
 _FROM_STATE = (
@@ -40,7 +41,7 @@ _FROM_STATE = (
 )
 
 
-class BagError(RuntimeError):
+class BagError(ArmControllerError, RuntimeError):
     """A bag cannot be scored; the message names the file and what is missing."""
 
 

@@ -43,11 +43,12 @@ from rosbags.rosbag2.metadata import parse_qos
 
 from arm_controller import runstatus, wire
 from arm_controller.bagwrite import CrcWriter
+from arm_controller.errors import ArmControllerError
 
 PROG = "arm-bag-recover"
 
 
-class RecoveryError(RuntimeError):
+class RecoveryError(ArmControllerError, RuntimeError):
     """Nothing could be recovered (one line naming the file)."""
 
 

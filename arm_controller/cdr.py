@@ -17,6 +17,8 @@ import struct
 from collections.abc import Sequence
 from typing import Any
 
+from arm_controller.errors import ArmControllerError
+
 _HEADER = b"\x00\x01\x00\x00"  # CDR_LE encapsulation
 _U32 = struct.Struct("<I")
 _TIME = struct.Struct("<iI")
@@ -43,7 +45,7 @@ STATE_ARRAYS = tuple(n for n, kind in CONTROLLER_STATE if kind == "float64[]" an
 CLOCK: Schema = (("stamp", "time"),)
 
 
-class CdrError(ValueError):
+class CdrError(ArmControllerError, ValueError):
     """Bytes that are not a valid CDR encoding of the expected type."""
 
 

@@ -21,6 +21,7 @@ import numpy.typing as npt
 
 from arm_controller.config import ControllerConfig
 from arm_controller.controllers import make_controller
+from arm_controller.errors import ArmControllerError
 from arm_controller.metrics import Scores, score
 from arm_controller.trajectories import make_reference
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
@@ -43,7 +44,7 @@ _ROW = (
 )
 
 
-class RunFailed(RuntimeError):
+class RunFailed(ArmControllerError, RuntimeError):
     """A run stopped early (non-finite state); the message names the time and controller."""
 
 

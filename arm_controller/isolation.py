@@ -48,6 +48,8 @@ from pathlib import Path
 from types import TracebackType
 from typing import Self
 
+from arm_controller.errors import ArmControllerError
+
 __all__ = [
     "DEFAULT_DOMAIN_RANGE",
     "DEFAULT_PORT_BASE",
@@ -88,7 +90,7 @@ _DDS_DOMAIN_GAIN = 250
 _PROC_NET_UDP = ("/proc/net/udp", "/proc/net/udp6")
 
 
-class NoFreeDomainError(RuntimeError):
+class NoFreeDomainError(ArmControllerError, RuntimeError):
     """Raised when every domain id of the range is held by another lease or in use by DDS."""
 
 

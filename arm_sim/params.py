@@ -22,6 +22,8 @@ from typing import Any, TypeVar
 
 import yaml
 
+from arm_sim.errors import ArmControllerError
+
 ParamValue = bool | int | float | str | tuple[float, ...] | tuple[str, ...]
 
 _SPEC_KEY = "arm_param"
@@ -74,7 +76,7 @@ def unknown_message(name: str, known: Sequence[str], what: str = "unknown parame
     return f"{what}{hint} (known: {', '.join(sorted(known))})"
 
 
-class ConfigError(ValueError):
+class ConfigError(ArmControllerError, ValueError):
     """A configuration value is unknown, of the wrong type or out of range.
 
     ``str(error)`` is one line naming the source, the key and what is allowed.

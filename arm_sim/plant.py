@@ -17,13 +17,14 @@ from dataclasses import dataclass, field
 from arm_sim.backlash import Backlash
 from arm_sim.disturbance import UniformDisturbance
 from arm_sim.dynamics import ArmParameters, ScaledModel
+from arm_sim.errors import ArmControllerError
 from arm_sim.params import ConfigError, param
 from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload
 
 State = tuple[float, float, float, float]  # q1, q2, q1', q2'
 
 
-class SimulationDiverged(RuntimeError):
+class SimulationDiverged(ArmControllerError, RuntimeError):
     """The plant state became non-finite."""
 
 

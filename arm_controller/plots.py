@@ -45,12 +45,13 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from arm_controller.bag import BagError
-from arm_controller.cli import EXIT_BAD_INPUT, describe_os_error, guard
+from arm_controller.cli import describe_os_error, guard
 from arm_controller.controllers import registry
 from arm_controller.engine import RunResult
 from arm_controller.metrics import lowpass
 from arm_controller.runinfo import UNKNOWN, expand_bags, load_run
 from arm_controller.runstatus import RunStatus
+from arm_controller.wire import EXIT_BAD_INPUT
 
 PROG = "arm-plot"
 

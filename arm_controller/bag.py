@@ -135,4 +135,5 @@ def read_run(path: str | Path) -> RunResult:
         signals=signals,
         nn_weight_norm=np.asarray(st["nn_weight_norm"], dtype=float),
         engine="graph",
+        records_weights=len(first["nn_weights"]) > 0,
     )

@@ -61,6 +61,9 @@ class RunResult:
     nn_weight_norm: FloatArray
     wall_s: float = 0.0
     engine: str = "inprocess"
+    # The law recorded adaptive weights (Controller.weights() not empty, and recording them
+    # was asked for): nn_weight_norm is theirs, not zeros standing in for none.
+    records_weights: bool = False
     extra: dict[str, object] = field(default_factory=dict)
 
     @property
@@ -138,4 +141,5 @@ def run_inprocess(
         signals=signals,
         nn_weight_norm=np.frombuffer(norms, dtype=float).copy() if norms else np.zeros(steps),
         wall_s=wall,
+        records_weights=norm_of is not None,
     )

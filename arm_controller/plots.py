@@ -11,8 +11,9 @@ Figures (PNG, and PDF with ``--pdf``), numbered as in the paper where it has the
   velocity low-passed as for the metric (1/(0.2 s + 1)), same insets;
 - ``error-<trajectory>``, ``effort-<trajectory>``: tracking error and commanded torque
   (every sample and a 10 ms moving average) per controller and joint;
-- ``fig17-nn-weights``: ||W_hat|| of the proposed controller over time, periodic vs
-  aperiodic (Fig. 17), linear and logarithmic.
+- ``fig17-nn-weights``: ||W_hat|| over time of every run whose law records adaptive
+  weights (the proposed controller in the paper), periodic vs aperiodic (Fig. 17),
+  linear and logarithmic.
 
 Other trajectories (e.g. pick_and_place) get the same figures without a number.
 Every controller has one colour in every figure (:func:`colour`: assigned from
@@ -344,22 +345,32 @@ def plot_effort(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fal
 
 
 def plot_weights(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path]:
-    """Fig. 17: ||W_hat|| over time of the proposed controller, per trajectory."""
+    """Fig. 17: ||W_hat|| over time of every run whose law records weights, per trajectory.
+
+    The runs are picked by what they recorded (:attr:`RunResult.records_weights`), not by
+    the law's name, so any plugin with adaptive weights is drawn; with several such laws
+    each line also names its law.
+    """
     order = list(TRAJECTORY_COLOURS)
-    nn = sorted((r for r in runs if r.controller == "nftsmc_arbnn"),
+    nn = sorted((r for r in runs if r.result.records_weights),
                 key=lambda r: order.index(r.trajectory) if r.trajectory in order else len(order))
     if not nn:
         return []
+    laws = list(dict.fromkeys(r.controller for r in nn))
+    several = len(laws) > 1
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     for i, run in enumerate(nn):
         r = run.result
         tcol = TRAJECTORY_COLOURS.get(run.trajectory, _FALLBACK[i % len(_FALLBACK)])
         label = _title(run.trajectory) + (run.label[len(registry.label(run.controller)):] if "(" in run.label else "")
+        style = ("-", "--", ":", "-.")[laws.index(run.controller) % 4]
+        if several:
+            label = f"{registry.label(run.controller)}, {label}"
         norm = finite(r.nn_weight_norm)
-        axes[0].plot(r.time, norm, color=tcol, lw=1.0, label=label)
+        axes[0].plot(r.time, norm, color=tcol, ls=style, lw=1.0, label=label)
         with np.errstate(invalid="ignore"):
             positive = np.where(norm > 0, norm, np.nan)
-        axes[1].semilogy(r.time, positive, color=tcol, lw=1.0, label=label)
+        axes[1].semilogy(r.time, positive, color=tcol, ls=style, lw=1.0, label=label)
     axes[0].set_title("(a) weight norm", loc="left", fontsize=10)
     axes[1].set_title("(b) the same, logarithmic", loc="left", fontsize=10)
     for ax in axes:

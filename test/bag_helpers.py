@@ -59,10 +59,11 @@ def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE
             ref = ReferenceSample(_pair(s["reference_position"], k), _pair(s["reference_velocity"], k),
                                   _pair(s["reference_acceleration"], k))
             w.write_command(stamp, NAMES, out.effort)
-            # Only the norm of the weights is in a RunResult: one weight of that size has it.
+            # Only the norm of the weights is in a RunResult: one weight of that size has it
+            # (none if the law recorded none, as the controller node writes it).
+            weights = [float(result.nn_weight_norm[k])] if result.records_weights else []
             w.write_controller_state(stamp, controller_type=result.controller, step=k, names=NAMES, position=q,
-                                     reference=ref, out=out, term_names=terms,
-                                     nn_weights=[float(result.nn_weight_norm[k])])
+                                     reference=ref, out=out, term_names=terms, nn_weights=weights)
     return path
 
 

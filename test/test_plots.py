@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import matplotlib.image
@@ -73,3 +74,16 @@ def test_bad_bag_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert plots.main([str(tmp_path / "nosuch"), "--out", str(tmp_path / "f")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no such" in err[0]
+
+
+def test_weights_figure_picks_runs_by_what_they_recorded(run_dir: Path, tmp_path: Path) -> None:
+    """Fig. 17 draws any law that records weights, whatever its name, and no law that records none."""
+    arbnn = load_run(run_dir / "nftsmc_arbnn-periodic")[0]
+    pid = load_run(run_dir / "pid-periodic")[0]
+    assert arbnn.records_weights and not pid.records_weights
+    renamed = write_result_bag(tmp_path / "bag-other", dataclasses.replace(arbnn, controller="my_adaptive_law"))
+    other = load_run(renamed)[0]
+    assert other.controller == "my_adaptive_law" and other.records_weights
+    runs = plots.label_runs([(other, renamed), (pid, run_dir / "pid-periodic")])
+    assert [p.name for p in plots.plot_weights(runs, tmp_path)] == ["fig17-nn-weights.png"]
+    assert plots.plot_weights(plots.label_runs([(pid, run_dir / "pid-periodic")]), tmp_path) == []

@@ -23,7 +23,7 @@ TOOLS = [
     "arm-score = arm_controller.score:main",
     "arm-plot = arm_controller.plots:main",
     "arm-replay = arm_controller.replay:main",
-    "arm-study = arm_controller.study_cli:main",
+    "arm-study = arm_controller.study.cli:main",
     "arm-bag-recover = arm_controller.bagrecover:main",
 ]
 # Control laws (arm_controller.controllers.registry): the paper's four, registered exactly

@@ -29,9 +29,11 @@ from pathlib import Path
 
 import pytest
 
-from arm_controller import budget, experiment, paths, study, study_cli
+from arm_controller import budget, experiment, paths
 from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
+from arm_controller.study import cli as study_cli
+from arm_controller.study import plan as study_plan
 from arm_sim.params import ConfigError, as_float, load_yaml, parse
 from arm_sim.plant import PlantConfig
 
@@ -363,7 +365,7 @@ def test_a_run_too_short_to_score_is_refused_up_front(duration, steps):
 def test_too_short_through_the_cli_is_one_line_not_a_traceback():
     proc = tool("arm_controller.experiment", "--engine", "inprocess", "--no-progress", "--duration", "1e-9")
     assert "at least 2 samples" in one_line(proc, "arm-experiment")
-    proc = tool("arm_controller.study_cli", "--duration", "1e-9", "--graph-cells", "0")
+    proc = tool("arm_controller.study.cli", "--duration", "1e-9", "--graph-cells", "0")
     assert "at least 2 samples" in one_line(proc, "arm-study")
 
 
@@ -411,16 +413,16 @@ def test_real_free_space_figure_is_the_output_disk():
 
 
 def test_study_bounds(tmp_path):
-    settings = study.Settings(seeds=2, duration=1e5, out=tmp_path, jobs=2, graph_cells=0)
+    settings = study_plan.Settings(seeds=2, duration=1e5, out=tmp_path, jobs=2, graph_cells=0)
     with pytest.raises(ConfigError, match=r"--duration.*\(2 at once\) of 1,000,000,000 steps"):
-        study.check_budget(settings, 64 * 2**30, 10**12)
-    many = study.Settings(seeds=10**8, duration=0.2, out=tmp_path, jobs=2, graph_cells=0)
+        study_plan.check_budget(settings, 64 * 2**30, 10**12)
+    many = study_plan.Settings(seeds=10**8, duration=0.2, out=tmp_path, jobs=2, graph_cells=0)
     with pytest.raises(ConfigError, match=r"--seeds.*4,700,000,000 runs"):
-        study.check_budget(many, 64 * 2**30, 10**12)  # refused before building 4.7e9 tasks
-    small = study.Settings(seeds=2, duration=0.2, out=tmp_path, jobs=2, graph_cells=1, graph_duration=10.0)
-    study.check_budget(small, 64 * 2**30, 10**12)
+        study_plan.check_budget(many, 64 * 2**30, 10**12)  # refused before building 4.7e9 tasks
+    small = study_plan.Settings(seeds=2, duration=0.2, out=tmp_path, jobs=2, graph_cells=1, graph_duration=10.0)
+    study_plan.check_budget(small, 64 * 2**30, 10**12)
     with pytest.raises(ConfigError, match=r"--graph-duration.*on disk"):
-        study.check_budget(small, 64 * 2**30, 10**6)
+        study_plan.check_budget(small, 64 * 2**30, 10**6)
 
 
 # --- output directories ----------------------------------------------------------------------
@@ -492,7 +494,7 @@ def test_bad_output_paths_are_one_line_exit_2_before_any_run(tmp_path):
         assert time.monotonic() - started < 20
         with pytest.raises(ConfigError):
             study_cli.check_output(path)
-    proc = tool("arm_controller.study_cli", "--quick", "--graph-cells", "0", "--out", str(tmp_path / "a-file"))
+    proc = tool("arm_controller.study.cli", "--quick", "--graph-cells", "0", "--out", str(tmp_path / "a-file"))
     line = one_line(proc, "arm-study")
     assert "--out" in line and "it is a file" in line and "runs of" not in proc.stderr
 
@@ -501,7 +503,7 @@ def test_bad_output_paths_are_one_line_exit_2_before_any_run(tmp_path):
     ("arm_controller.experiment", "arm-experiment",
      ["--engine", "inprocess", "--controllers", "pid", "--trajectories", "periodic", "--duration", "0.01",
       "--no-progress"]),
-    ("arm_controller.study_cli", "arm-study", ["--quick", "--graph-cells", "0", "--out", "{tmp}/study"]),
+    ("arm_controller.study.cli", "arm-study", ["--quick", "--graph-cells", "0", "--out", "{tmp}/study"]),
     ("arm_controller.gains", "arm-gains", ["--trajectories", "periodic"]),
 ])
 def test_closed_stdout_is_one_line_exit_2(tmp_path, module, prog, args):
@@ -555,7 +557,7 @@ def test_study_stops_its_workers_on_a_signal_to_the_group(tmp_path, sig):
     ends with one line and 128 + N, its worker processes with it, no traceback from any."""
     err = tmp_path / "err"
     with err.open("w") as handle:
-        proc = subprocess.Popen([PY, "-m", "arm_controller.study_cli", "--seeds", "2", "--duration", "1", "--jobs", "2",
+        proc = subprocess.Popen([PY, "-m", "arm_controller.study.cli", "--seeds", "2", "--duration", "1", "--jobs", "2",
                                  "--graph-cells", "0", "--out", str(tmp_path / "out")],
                                 stdout=subprocess.DEVNULL, stderr=handle, start_new_session=True)
     try:

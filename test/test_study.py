@@ -10,10 +10,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from arm_controller import study, study_cli
 from arm_controller.stats import mean_interval, paired, t_quantile
-from arm_controller.study import Task, TaskResult
-from arm_controller.study_report import CLAIMS, Runs, claim_verdict
+from arm_controller.study import cli as study_cli
+from arm_controller.study.plan import Settings, Task, plan
+from arm_controller.study.report import CLAIMS, claim_verdict
+from arm_controller.study.results import Runs, TaskResult
 from arm_controller.trajectories import PickAndPlaceReference, make_reference
 from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig
@@ -32,7 +33,7 @@ def test_quick_smoke_run(tmp_path: Path) -> None:
     assert re.search(r"\| PID \| \d+\.?\d* \[\d+\.?\d*, \d+\.?\d*\]<br>paper 282", md)
     assert "| yes |" in md  # the graph cell is bitwise identical to in process
     data = json.loads((out / "results.json").read_text())
-    assert len(data["runs"]) == len(study.plan(study.Settings(seeds=2)))
+    assert len(data["runs"]) == len(plan(Settings(seeds=2)))
     assert all(len(r["rmse"]["position"]) == 2 and r["error"] is None for r in data["runs"])
     assert all(math.isfinite(x) for r in data["runs"] for x in r["rmse"]["position"] + r["rmse"]["velocity"])
     assert data["graph_check"][0]["identical"] is True
@@ -42,7 +43,7 @@ def test_quick_smoke_run(tmp_path: Path) -> None:
 
 
 def test_plan_covers_the_issue() -> None:
-    tasks = study.plan(study.Settings(seeds=20))
+    tasks = plan(Settings(seeds=20))
     variants = {t.variant for t in tasks}
     assert {"paper", "nn_off", "varpi_0", "gain_x0.25", "gain_x0.5", "gain_x2", "delay_2", "delay_5", "delay_10",
             "payload_x0", "payload_x2", "payload_x5", "switched_payload", "switched_payload_nn_off"} == variants

@@ -1,6 +1,7 @@
-"""The study's analysis and its report: ``results.md``, ``results.json`` and the figures.
+"""The study's analysis and its report: the text of ``results.md``.
 
-Everything here is computed from the runs :mod:`arm_controller.study` made; nothing is
+Everything here is computed from the runs of the plan (:mod:`arm_controller.study.plan`),
+as :mod:`arm_controller.study.results` holds them; nothing is
 typed in by hand except the paper's values (``arm_controller.paper``) and the wording of
 its claims (:data:`CLAIMS`), each checked against the runs.
 
@@ -20,32 +21,21 @@ from itertools import combinations
 from pathlib import Path
 
 from arm_controller.controllers.registry import label as law_label
-from arm_controller.controllers.registry import rank as law_rank
-from arm_controller.paper import PAPER_CONTROLLERS, TABLE_NUMBERS, TABLE_UNITS, paper_rmse
+from arm_controller.paper import PAPER_CONTROLLERS, TABLE_NUMBERS, paper_rmse
 from arm_controller.stats import Interval, Paired, mean_interval, paired
-from arm_controller.study import (
+from arm_controller.study.plan import (
     GAIN_SCALES,
     PAPER_TRAJECTORIES,
     PAYLOAD_SCALES,
     PICK,
     TDE_DELAYS,
     TRANSIENT_WINDOW,
-    GraphCheck,
     Settings,
-    TaskResult,
 )
+from arm_controller.study.results import CELLS, MC, GraphCheck, Key, Runs, TaskResult, cell_name, unit_of
 
 METRICS = ("position", "velocity")
-# The paper's column order: J1 position, J1 velocity, J2 position, J2 velocity.
-CELLS = (("position", 0), ("velocity", 0), ("position", 1), ("velocity", 1))
 UNIT_NAMES = {"position": "rad", "velocity": "rad/s"}
-MC = ("mc", "paper")
-Key = tuple[str, str, str]  # (group, variant, controller)
-
-
-def cell_name(metric: str, joint: int) -> str:
-    """A table cell's name, e.g. ``J1 position``."""
-    return f"J{joint + 1} {metric}"
 
 
 def fmt(x: float) -> str:
@@ -74,63 +64,6 @@ def fmt_ratio(r: float) -> str:
 def fmt_interval(iv: Interval, unit: float = 1.0) -> str:
     """``mean [low, high]`` of ``iv`` in ``unit``."""
     return f"{fmt(iv.mean / unit)} [{fmt(iv.low / unit)}, {fmt(iv.high / unit)}]"
-
-
-def unit_of(trajectory: str) -> float:
-    """The unit of ``trajectory``'s table (the paper's, 1e-4 for others)."""
-    return TABLE_UNITS.get(trajectory, 1e-4)
-
-
-class Runs:
-    """The study's results, indexed by (group, variant, controller, trajectory), seeds sorted."""
-
-    def __init__(self, results: Sequence[TaskResult]) -> None:
-        self.all = list(results)
-        self.index: dict[tuple[str, str, str, str], list[TaskResult]] = {}
-        for r in results:
-            t = r.task
-            self.index.setdefault((t.group, t.variant, t.controller, t.trajectory), []).append(r)
-        for rows in self.index.values():
-            rows.sort(key=lambda r: r.task.seed)
-
-    def controllers(self, group: str = MC[0]) -> list[str]:
-        """The controllers of ``group``'s runs, in the installed laws' order (others last)."""
-        names = {r.task.controller for r in self.all if r.task.group == group}
-        return sorted(names, key=lambda c: (law_rank(c), c))
-
-    def get(self, key: Key, trajectory: str) -> list[TaskResult]:
-        """The runs of (group, variant, controller) ``key`` on ``trajectory``."""
-        return self.index.get((*key, trajectory), [])
-
-    def values(self, key: Key, trajectory: str, metric: str, joint: int) -> list[float]:
-        """Per-seed RMSE (rad or rad/s); failed runs are left out."""
-        return [getattr(r, metric)[joint] for r in self.get(key, trajectory) if r.error is None]
-
-    def extra(self, key: Key, trajectory: str, name: str) -> list[float]:
-        """Per-seed values of the extra metric ``name``."""
-        return [r.extra[name] for r in self.get(key, trajectory) if name in r.extra]
-
-    def interval(self, key: Key, trajectory: str, metric: str, joint: int) -> Interval | None:
-        """Mean and 95 % t-interval over the seeds (None without runs)."""
-        v = self.values(key, trajectory, metric, joint)
-        return mean_interval(v) if v else None
-
-    def paired(self, a: Key, b: Key, trajectory: str, metric: str, joint: int) -> Paired | None:
-        """a minus b, paired by seed (the seeds where both ran)."""
-        ra = {r.task.seed: getattr(r, metric)[joint] for r in self.get(a, trajectory) if not r.error}
-        rb = {r.task.seed: getattr(r, metric)[joint] for r in self.get(b, trajectory) if not r.error}
-        seeds = sorted(set(ra) & set(rb))
-        if len(seeds) < 2:
-            return None
-        return paired([ra[s] for s in seeds], [rb[s] for s in seeds])
-
-    def mc_paired(self, a: str, b: str, trajectory: str, metric: str, joint: int) -> Paired | None:
-        """Controller ``a`` minus ``b`` in the Monte Carlo group, paired by seed."""
-        return self.paired((*MC, a), (*MC, b), trajectory, metric, joint)
-
-    def failures(self) -> list[TaskResult]:
-        """The runs that failed."""
-        return [r for r in self.all if r.error is not None]
 
 
 # ---------------------------------------------------------------- claims

@@ -1,8 +1,31 @@
-"""``arm-study``'s command line: options, up-front checks, the run, the report files.
+"""``arm-study``: how robust are the paper's claims? Monte Carlo, ablations, pick and place.
 
-The study itself (plan, workers, graph spot check, budget) is :mod:`arm_controller.study`;
-the report text is :mod:`arm_controller.study_report`, its figures
-:mod:`arm_controller.study_figures`. Exit statuses as in :mod:`arm_controller.study`.
+Runs, through the in-process engine (``run_inprocess``, for throughput) and in parallel
+worker processes:
+
+- **Monte Carlo**: the four controllers x two trajectories of Tables 2 and 3 over
+  ``--seeds`` noise seeds (0, 1, ...); every cell as mean and 95 % Student-t interval.
+- **Ablations** of the proposed controller (same seeds, paired): NN off
+  (``enable_nn: false``), varpi = 0, the switching gains (delta, rho, varphi) scaled by
+  0.25, 0.5, 1, 2, the TDE delay L in {1, 2, 5, 10} samples (NFTSMC+TDE alongside), the
+  payload scaled by 0, 1, 2, 5 (NFTSMC+TDE alongside).
+- **Pick and place** after the paper's Fig. 2: the ``pick_and_place`` reference
+  (minimum-jerk moves between two poses) with the payload switched on at grasp and off
+  at release (plant ``payload_mode: switched``).
+- **Graph spot check**: short cells through the ROS graph (``run_graph``) compared
+  sample by sample with the in-process engine.
+
+This module is the command line: options, up-front checks, the run, the report files.
+The plan is :mod:`arm_controller.study.plan`, the runs :mod:`arm_controller.study.execute`,
+their outcome :mod:`arm_controller.study.results`, the report text
+:mod:`arm_controller.study.report` and its figures :mod:`arm_controller.study.figures`.
+
+It writes ``<out>/results.md`` (generated; the command that made it at the top),
+``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
+smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
+graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
+cannot be written, a study too short to score or too big for the memory or disk at hand,
+all refused before any run; a closed stdout), 128 + N on signal N.
 """
 
 from __future__ import annotations
@@ -21,29 +44,22 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from arm_controller import budget, paths, study
+from arm_controller import budget, paths
 from arm_controller.cli import describe_os_error, guard, require_stdout
 from arm_controller.controllers import registry
-from arm_controller.study import (
-    GRAPH_CELLS,
-    PROG,
-    GraphCheck,
-    Settings,
-    TaskResult,
-    check_budget,
-    dump_results,
-    execute,
-    graph_spot_check,
-    plan,
-)
-from arm_controller.study_report import Runs, render
+from arm_controller.study.execute import execute, graph_spot_check
+from arm_controller.study.plan import GRAPH_CELLS, Settings, check_budget, plan
+from arm_controller.study.report import render
+from arm_controller.study.results import GraphCheck, Runs, TaskResult, dump_results
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_CHECK_FAILED
 from arm_sim.params import ConfigError
+
+PROG = "arm-study"
 
 
 def provenance() -> dict[str, str]:
     """git commit (and whether the tree had changes) of the code that ran, when known."""
-    root = Path(__file__).resolve().parents[1]
+    root = Path(__file__).resolve().parents[2]
     out = {"commit": "unknown", "dirty": ""}
     try:
         out["commit"] = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, capture_output=True,
@@ -59,7 +75,7 @@ def provenance() -> dict[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-study``."""
-    parser = argparse.ArgumentParser(prog=PROG, description=(study.__doc__ or "").split("\n")[0].split(": ", 1)[-1])
+    parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
@@ -163,7 +179,7 @@ def _main(argv: Sequence[str] | None) -> int:
 def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,
                  wall_s: float, jobs: int, provenance: dict[str, str]) -> list[Path]:
     """results.md, results.json and the figures under ``settings.out``; returns the files."""
-    from arm_controller.study_figures import write_figures  # matplotlib
+    from arm_controller.study.figures import write_figures  # matplotlib
 
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)

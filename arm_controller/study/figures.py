@@ -27,8 +27,8 @@ from arm_controller.controllers.registry import rank as law_rank
 from arm_controller.engine import RunResult
 from arm_controller.paper import paper_rmse
 from arm_controller.plots import colour, label_runs, make_figures
-from arm_controller.study import GAIN_SCALES, PAPER_TRAJECTORIES, PAYLOAD_SCALES, PICK, TDE_DELAYS
-from arm_controller.study_report import CELLS, MC, Runs, cell_name, unit_of
+from arm_controller.study.plan import GAIN_SCALES, PAPER_TRAJECTORIES, PAYLOAD_SCALES, PICK, TDE_DELAYS
+from arm_controller.study.results import CELLS, MC, Runs, cell_name, unit_of
 
 DPI = 130
 

@@ -160,38 +160,31 @@ def run_info(bag: Path, result: RunResult | None = None) -> RunInfo:
     plant_params = _read_params(params_path(bag, "plant"), "plant")
     parts = name_parts(bag.name)
     status_src, params_src, name_src = "the run status in the bag", f"{params_path(bag, '*')}", "the bag name"
+    # What each source claims (None: it says nothing), checked against the content.
+    def claims(from_status: Any, key: str, params: dict[str, Any] | None, convert: Any,
+               from_name: Any) -> list[tuple[str, Any]]:
+        from_params = convert(params[key]) if params and key in params else None
+        pairs = ((status_src, from_status), (params_src, from_params), (name_src, from_name))
+        return [(source, value) for source, value in pairs if value is not None]
+
     # Controller: the recorded controller_type field.
     recorded = result.controller if result is not None and result.controller else ""
-    claims: list[tuple[str, Any]] = []
-    if status is not None and status.controller:
-        claims.append((status_src, status.controller))
-    if controller_params and "controller_type" in controller_params:
-        claims.append((params_src, str(controller_params["controller_type"])))
-    if parts is not None:
-        claims.append((name_src, parts[0]))
     truth = ("the recorded controller_type", recorded) if recorded else None
-    controller = _agree(bag, "controller", truth, claims) or UNKNOWN
+    controller = _agree(bag, "controller", truth, claims(
+        status.controller or None if status else None, "controller_type", controller_params, str,
+        parts[0] if parts else None)) or UNKNOWN
     # Trajectory: the recorded reference.
     matched = match_trajectory(result.time, result.signals["reference_position"]) if result is not None else None
-    claims = []
-    if status is not None and status.trajectory:
-        claims.append((status_src, status.trajectory))
-    if controller_params and "trajectory" in controller_params:
-        claims.append((params_src, str(controller_params["trajectory"])))
-    if parts is not None:
-        claims.append((name_src, parts[1]))
+    trajectory_claims = claims(status.trajectory or None if status else None, "trajectory", controller_params, str,
+                               parts[1] if parts else None)
     truth = ("the recorded reference", matched) if matched is not None else None
-    trajectory = _agree(bag, "trajectory", truth, claims)
-    source = (truth or (claims[0] if claims else ("unknown", None)))[0]
+    trajectory = _agree(bag, "trajectory", truth, trajectory_claims)
+    source = (truth or (trajectory_claims[0] if trajectory_claims else ("unknown", None)))[0]
     source = {"the recorded reference": "recorded reference", status_src: "run status", params_src: "params file",
               name_src: "bag name"}.get(source, UNKNOWN)
     # Seed and planned duration: the run status, the plant's parameter file.
-    claims = []
-    if status is not None and status.seed >= 0:
-        claims.append((status_src, status.seed))
-    if plant_params and "seed" in plant_params:
-        claims.append((params_src, int(plant_params["seed"])))
-    seed = _agree(bag, "seed", None, claims)
+    seed = _agree(bag, "seed", None, claims(status.seed if status is not None and status.seed >= 0 else None,
+                                            "seed", plant_params, int, None))
     duration = status.duration_s if status is not None and status.duration_s else None
     if duration is None and plant_params and "duration" in plant_params:
         duration = float(plant_params["duration"])

@@ -18,13 +18,13 @@ NODES = [
 ]
 # Command-line tools.
 TOOLS = [
-    "arm-experiment = arm_controller.experiment:main",
-    "arm-gains = arm_controller.gains:main",
-    "arm-score = arm_controller.score:main",
-    "arm-plot = arm_controller.plots:main",
-    "arm-replay = arm_controller.replay:main",
-    "arm-study = arm_controller.study.cli:main",
-    "arm-bag-recover = arm_controller.bagrecover:main",
+    "arm-experiment = arm_controller.cli.experiment:main",
+    "arm-gains = arm_controller.cli.gains:main",
+    "arm-score = arm_controller.cli.score:main",
+    "arm-plot = arm_controller.cli.plot:main",
+    "arm-replay = arm_controller.cli.replay:main",
+    "arm-study = arm_controller.cli.study:main",
+    "arm-bag-recover = arm_controller.cli.recover:main",
 ]
 # Control laws (arm_controller.controllers.registry): the paper's four, registered exactly
 # as a third-party plugin registers its own law.

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Graph engine throughput: closed-loop steps/s of the multi-process graph, beside bare rclpy.
 
-The graph: :func:`arm_controller.graph.run_graph` (plant, controller and recorder as three
+The graph: :func:`arm_controller.engines.graph.run_graph` (plant, controller and recorder as three
 processes on a domain of their own, recorder on), one controller, a short run repeated.
 Two figures per run:
 
@@ -39,8 +39,8 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` and `ben
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arm_controller.controllers.registry import controller_types
-from arm_controller.experiment import load_controller, load_plant
-from arm_controller.graph import run_graph
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import run_graph
 from arm_controller.paths import config_dir
 from arm_controller.trajectories import TRAJECTORIES
 from bench.pingpong import measure_pingpong

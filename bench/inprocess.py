@@ -2,7 +2,7 @@
 """In-process engine throughput: control steps per second per controller, and the split.
 
 For each controller, a full run (10 s simulated = 100 000 steps by default, periodic
-reference, the shipped config/) through :func:`arm_controller.engine.run_inprocess`,
+reference, the shipped config/) through :func:`arm_controller.engines.inprocess.run_inprocess`,
 repeated; the median of the repeats is printed. ``run_inprocess`` times its loop only
 (``RunResult.wall_s``), not the conversion to arrays afterwards.
 
@@ -26,10 +26,10 @@ import sys
 import time
 from collections.abc import Sequence
 
-from arm_controller.config import ControllerConfig
+from arm_controller.controllers.config import ControllerConfig
 from arm_controller.controllers.registry import controller_types, make_controller
-from arm_controller.engine import run_inprocess, start_on_reference
-from arm_controller.experiment import load_controller, load_plant
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.inprocess import run_inprocess, start_on_reference
 from arm_controller.paths import config_dir
 from arm_controller.trajectories import ReferenceSample
 from arm_sim.plant import ArmPlant, PlantConfig

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Bare rclpy lockstep round-trip benchmark: the anchor the controllers are compared to.
 
-Two processes on a domain of their own (:class:`~arm_controller.isolation.DomainLease`):
+Two processes on a domain of their own (:class:`~arm_controller.engines.isolation.DomainLease`):
 
 * the *plant* side (this process) publishes ``sensor_msgs/JointState`` (joints
   ``joint1``/``joint2``, header stamp advancing by 100 000 ns per step) on
@@ -56,8 +56,8 @@ from rclpy.serialization import serialize_message
 from rclpy.subscription import Subscription
 from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
 
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
-from arm_controller.processes import ManagedProcess
+from arm_controller.engines.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.engines.processes import ManagedProcess
 
 ExecutorKind = Literal["events", "single"]
 QosKind = Literal["reliable", "best_effort"]

@@ -2,7 +2,7 @@
 """Scoring speed: seconds to read one recorded 10 s run back from its bag and score it.
 
 Records one run through the composed graph (``--duration``, default 10 s = 100,000 steps,
-four topics), then times ``arm_controller.bag.read_run(bag).scores()`` (rosbags reader,
+four topics), then times ``score_run(arm_controller.bags.read.read_run(bag))`` (rosbags reader,
 vectorised CDR decoding, RMSE and the low-pass filter) ``--repeats`` times and prints the
 median, beside the time to merely iterate the bag's messages with rosbags (the anchor:
 what any reader of this bag pays).
@@ -24,10 +24,11 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` importab
 
 from rosbags.highlevel import AnyReader
 
-from arm_controller.bag import JOINT_TOPIC, STATE_TOPIC, read_run
-from arm_controller.experiment import load_controller, load_plant
-from arm_controller.graph import run_graph
+from arm_controller.bags.read import JOINT_TOPIC, STATE_TOPIC, read_run
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import run_graph
 from arm_controller.paths import config_dir
+from arm_controller.analysis.metrics import score_run
 
 
 def _iterate(bag: Path) -> int:
@@ -52,7 +53,7 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeats):
             t = time.perf_counter()
             result = read_run(bag)
-            result.scores()
+            score_run(result)
             score_s.append(time.perf_counter() - t)
             t = time.perf_counter()
             messages = _iterate(bag)

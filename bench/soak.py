@@ -37,13 +37,13 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` importab
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from arm_controller.controllers.registry import controller_types
-from arm_controller.engine import start_on_reference
-from arm_controller.experiment import load_controller, load_plant
-from arm_controller.graph import MAX_LEAD_STEPS, NODE_MODULES, write_parameter_file
-from arm_controller.isolation import DomainLease
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import MAX_LEAD_STEPS, NODE_MODULES, write_parameter_file
+from arm_controller.engines.inprocess import start_on_reference
+from arm_controller.engines.isolation import DomainLease
+from arm_controller.engines.processes import ManagedProcess
 from arm_controller.nodes.recorder_node import LOCKSTEP_TOPICS, stamp_of
 from arm_controller.paths import config_dir
-from arm_controller.processes import ManagedProcess
 from arm_sim.params import to_parameters
 
 _LOG_TIME = re.compile(r"^\[\w+\] \[(\d+\.\d+)\] \[plant\]: (.*)$")

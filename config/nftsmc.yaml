@@ -1,4 +1,4 @@
-# Controller 'nftsmc' (arm_controller.config.NFTSMCConfig).
+# Controller 'nftsmc' (arm_controller.controllers.config.NFTSMCConfig).
 # The law's gains (Section 4.1); the nominal model M0, C0, G0 (Table 1) is model.yaml's.
 # Loaded by `ros2 run arm_controller nftsmc` and by arm-experiment.
 controller:

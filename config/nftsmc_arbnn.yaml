@@ -1,4 +1,4 @@
-# Controller 'nftsmc_arbnn' (arm_controller.config.ProposedConfig).
+# Controller 'nftsmc_arbnn' (arm_controller.controllers.config.ProposedConfig).
 # The law's gains (Section 4.1); the nominal model M0, C0, G0 (Table 1) is model.yaml's.
 # Loaded by `ros2 run arm_controller nftsmc_arbnn` and by arm-experiment.
 controller:

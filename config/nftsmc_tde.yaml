@@ -1,4 +1,4 @@
-# Controller 'nftsmc_tde' (arm_controller.config.NFTSMCTDEConfig).
+# Controller 'nftsmc_tde' (arm_controller.controllers.config.NFTSMCTDEConfig).
 # The law's gains (Section 4.1); the nominal model M0, C0, G0 (Table 1) is model.yaml's.
 # Loaded by `ros2 run arm_controller nftsmc_tde` and by arm-experiment.
 controller:

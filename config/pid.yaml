@@ -1,4 +1,4 @@
-# Controller 'pid' (arm_controller.config.PIDConfig).
+# Controller 'pid' (arm_controller.controllers.config.PIDConfig).
 # The law's gains (Section 4.1); PID uses no model terms (model.yaml is for the laws that do).
 # Loaded by `ros2 run arm_controller pid` and by arm-experiment.
 controller:

@@ -12,7 +12,7 @@ The same graph that ``arm-experiment --engine graph`` starts, with the installed
 parameter files (``share/arm_controller/config``): the plant starts on the reference
 (q(0) = qd(0), q'(0) = qd'(0)) and waits for the controller and the recorder; the
 recorder closes the bag after ``duration`` of simulated time, and launch then shuts the
-graph down. Score the bag with ``arm_controller.bag.read_run(<bag>).scores()``.
+graph down. Score the bag with ``arm_controller.bags.read.read_run(<bag>).scores()``.
 """
 
 from pathlib import Path

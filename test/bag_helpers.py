@@ -12,10 +12,9 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_controller.bagwrite import RunBagWriter
+from arm_controller.bags.write import RunBagWriter
 from arm_controller.controllers.base import PAPER_TERMS, ControlOutput
-from arm_controller.engine import SIGNALS, RunResult
-from arm_controller.runstatus import COMPLETE, RunStatus
+from arm_controller.result import COMPLETE, SIGNALS, RunResult, RunStatus
 from arm_controller.trajectories import ReferenceSample
 
 NAMES = ("joint1", "joint2")

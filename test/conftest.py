@@ -8,7 +8,7 @@ import pytest
 import rclpy
 from rclpy.context import Context
 
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.engines.isolation import DomainLease, apply_to_current_process, restore_env
 
 
 @pytest.fixture

@@ -15,9 +15,9 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from arm_controller.graph import NODE_MODULES, write_parameter_file
-from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
-from arm_controller.processes import ManagedProcess
+from arm_controller.engines.graph import NODE_MODULES, write_parameter_file
+from arm_controller.engines.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.engines.processes import ManagedProcess
 from arm_sim.params import to_parameters
 from arm_sim.plant import PlantConfig
 

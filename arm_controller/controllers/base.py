@@ -14,8 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
-from arm_controller.config import ControllerConfig
-from arm_controller.rbf import weight_norm
+from arm_controller.controllers.blocks.rbf import weight_norm
+from arm_controller.controllers.config import ControllerConfig
 from arm_controller.trajectories import ReferenceSample
 
 Pair = tuple[float, float]
@@ -71,6 +71,10 @@ class Controller(Protocol):
         """Define a time delay in seconds instead of samples; False if the law has none."""
         ...
 
+    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
+        """Take ``config`` (whose ``changed`` fields differ) keeping the state; False: rebuild me."""
+        ...
+
     def weights(self) -> list[float]:
         """Adaptive weights to record (ControllerState.nn_weights), flattened; empty if none."""
         ...
@@ -98,6 +102,10 @@ class ControllerBase:
 
     def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
         """Default: the law has no time delay."""
+        return False
+
+    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
+        """Default: the law cannot take a new config in place (the node rebuilds it)."""
         return False
 
     def weights(self) -> list[float]:

@@ -6,9 +6,11 @@ difference velocity, like the other laws.
 
 from __future__ import annotations
 
-from arm_controller.config import PIDConfig
+from typing import Any
+
 from arm_controller.controllers.base import PAPER_TERMS, ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
-from arm_controller.measurement import BackwardDifference
+from arm_controller.controllers.blocks.measurement import BackwardDifference
+from arm_controller.controllers.config import PIDConfig
 from arm_controller.trajectories import ReferenceSample
 
 
@@ -31,6 +33,13 @@ class PIDController(ControllerBase):
     def sample_gap(self) -> None:
         """Forget the sample history; the integral stays."""
         self.differentiator.reset()
+
+    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
+        """New gains in place: the integral and the sample history stay (new joints: rebuild)."""
+        if "joint_names" in changed or not isinstance(config, PIDConfig):
+            return False
+        self.config = config
+        return True
 
     def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
         """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order."""

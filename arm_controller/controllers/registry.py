@@ -17,8 +17,8 @@ import functools
 from importlib.metadata import entry_points
 from pathlib import Path
 
-from arm_controller.config import ControllerConfig
 from arm_controller.controllers.base import Controller, ControllerPlugin
+from arm_controller.controllers.config import ControllerConfig
 from arm_sim.params import ConfigError
 
 GROUP = "arm_controller.controllers"

@@ -14,14 +14,19 @@ with F = -M0^-1 (C0 q' + G0) from the nominal model and the measured velocity.
 
 from __future__ import annotations
 
-from arm_controller.config import NFTSMCConfig, NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
+from typing import Any
+
 from arm_controller.controllers.base import PAPER_TERMS, ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
-from arm_controller.measurement import BackwardDifference
-from arm_controller.rbf import RadialBasisNetwork, grid_centres
-from arm_controller.sliding_surface import surface_terms
-from arm_controller.tde import TimeDelayEstimator
+from arm_controller.controllers.blocks.measurement import BackwardDifference
+from arm_controller.controllers.blocks.rbf import RadialBasisNetwork, grid_centres
+from arm_controller.controllers.blocks.sliding_surface import surface_terms
+from arm_controller.controllers.blocks.tde import TimeDelayEstimator
+from arm_controller.controllers.config import NFTSMCConfig, NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
 from arm_controller.trajectories import ReferenceSample
 from arm_sim.dynamics import solve2
+
+# Fields whose change needs a new law: they size or switch its parts (TDE, network).
+STRUCTURE = frozenset({"joint_names", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width", "nn_inputs"})
 
 
 class SlidingModeController(ControllerBase):
@@ -30,30 +35,44 @@ class SlidingModeController(ControllerBase):
     term_names = PAPER_TERMS
 
     def __init__(self, config: SlidingModeConfig) -> None:
-        self.config = config
         self.controller_type = config.controller_type
-        self.model = config.scaled(1.0)  # the nominal M0, C0, G0
         self.differentiator = BackwardDifference()
-        self.gain = config.switching_gain()
         self.tde: TimeDelayEstimator | None = None
         self.network: RadialBasisNetwork | None = None
-        self.varpi: Pair = ZERO
         if isinstance(config, NFTSMCTDEConfig):
             self.tde = TimeDelayEstimator(config.tde_delay, config.tde_alignment)
-        if isinstance(config, ProposedConfig):
-            self.varpi = config.varpi
-            if config.enable_nn:
-                self.network = RadialBasisNetwork(
-                    grid_centres(config.nn_centres, 4),
-                    config.nn_width,
-                    config.nn_learning_rate,
-                    config.nn_leakage,
-                )
+        if isinstance(config, ProposedConfig) and config.enable_nn:
+            self.network = RadialBasisNetwork(
+                grid_centres(config.nn_centres, 4),
+                config.nn_width,
+                config.nn_learning_rate,
+                config.nn_leakage,
+            )
+        self._take(config)
+
+    def _take(self, config: SlidingModeConfig) -> None:
+        """The constants that follow from the config: gains, nominal model, surface, switching."""
+        self.config = config
+        self.model = config.scaled(1.0)  # the nominal M0, C0, G0
+        self.gain = config.switching_gain()
+        self.varpi: Pair = config.varpi if isinstance(config, ProposedConfig) else ZERO
+        if self.network is not None and isinstance(config, ProposedConfig):
+            self.network.learning_rate = config.nn_learning_rate
+            self.network.leakage = config.nn_leakage
         self._state_inputs = isinstance(config, ProposedConfig) and config.nn_inputs == "state"
         self._surface = (config.c1, config.c2, config.alpha, config.ratio)
         self._reference_guess = config.initial_velocity == "reference"
         self._saturate = config.switching == "saturation"
         self._inv_layer = 1.0 / config.boundary_layer
+
+    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
+        """New gains, nominal model, surface or switching in place: the TDE history, the
+        NN weights and the sample history stay. A change of structure (joints, TDE delay
+        or alignment, NN on/off, centres, width, inputs) returns False: rebuild."""
+        if changed & STRUCTURE or type(config) is not type(self.config):
+            return False
+        self._take(config)
+        return True
 
     def reset(self) -> None:
         """Forget the sample history, the TDE history and the NN weights."""

@@ -24,7 +24,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
 
-from arm_controller.cli import describe_os_error
+from arm_controller.errors import describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
 from arm_controller.nodes.plant_node import PlantNode

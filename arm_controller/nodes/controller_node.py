@@ -34,15 +34,15 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from arm_controller import wire
-from arm_controller.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
-from arm_controller.config import ControllerConfig
 from arm_controller.controllers import Controller, registry
+from arm_controller.controllers.config import ControllerConfig
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
 from arm_controller.trajectories import Reference, make_reference
+from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
+from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
@@ -144,7 +144,7 @@ class ControllerNode(Node):
         self._states = ControllerStateCodec(ctype, self.config.joint_names, plugin.term_names)
         ncfg = self.node_config
         realtime = ncfg.qos_profile == "realtime"
-        # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
+        # Raw CDR both ways (arm_controller.wire.cdr): no message-object conversion per step.
         if ncfg.command_interface == "joint_state":
             self.command_pub = self.create_publisher(
                 JointState, wire.relative(wire.COMMANDS), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
@@ -179,20 +179,25 @@ class ControllerNode(Node):
     def _reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
         """Apply an accepted change of the law's parameters (post-set) to the part it concerns.
 
-        A new ``trajectory`` replaces the reference and keeps the law with its state. Any
-        other field (gains, nominal model, surface) rebuilds the law from the new config:
-        its integral, NN weights and TDE history start afresh, and the log says so. The
-        node's own history (last stamp, reference origin, counters) stays.
+        A new ``trajectory`` replaces the reference. Other fields go to the law's
+        ``reconfigure`` hook, which takes new gains, model or surface in place (integral,
+        NN weights and TDE history stay); a law that cannot (a change of structure, such
+        as the TDE delay or the NN's centres) is rebuilt from the new config, its state
+        starting afresh, and the log says so. The node's own history (last stamp,
+        reference origin, counters) stays.
         """
         names = ", ".join(sorted(changed))
-        if changed <= REFERENCE_FIELDS:
-            self.config = config
-            self.reference = make_reference(config.trajectory)
-            self.get_logger().info(f"{names} changed: reference '{config.trajectory}'; the law keeps its state")
+        law_fields = changed - REFERENCE_FIELDS
+        if law_fields and not self.law.reconfigure(config, law_fields):
+            self._configure(config)
+            self.get_logger().warning(f"{names} changed: the law is rebuilt with the new configuration (its "
+                                      "integral, NN weights and TDE history start afresh)")
             return
-        self._configure(config)
-        self.get_logger().warning(f"{names} changed: the law is rebuilt with the new configuration (its "
-                                  "integral, NN weights and TDE history start afresh)")
+        self.config = config
+        if changed & REFERENCE_FIELDS:
+            self.reference = make_reference(config.trajectory)
+        what = f"reference '{config.trajectory}'; " if changed & REFERENCE_FIELDS else ""
+        self.get_logger().info(f"{names} changed: {what}the law keeps its state")
 
     def _reconfigure_node(self, node_config: ControllerNodeConfig, changed: frozenset[str]) -> None:
         """Apply an accepted change of the node's own parameters (post-set) to the part it concerns.

@@ -45,12 +45,13 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, UInt64
 
-from arm_controller import diagnostics, wire
-from arm_controller.cdr import CLOCK, CdrError, Float64MultiArrayCodec, JointStateCodec, encode
+from arm_controller import wire
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.qos import COMMAND_QOS, DIAGNOSTICS_QOS, LOCKSTEP_QOS, RELIABLE_SENSOR_QOS, SENSOR_QOS
 from arm_controller.nodes.runtime import run_node
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, check_command
+from arm_controller.wire import diagnostics
+from arm_controller.wire.cdr import CLOCK, CdrError, Float64MultiArrayCodec, JointStateCodec, encode
+from arm_controller.wire.qos import COMMAND_QOS, DIAGNOSTICS_QOS, LOCKSTEP_QOS, RELIABLE_SENSOR_QOS, SENSOR_QOS
 from arm_sim.params import ConfigError, param
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 from arm_sim.realtime import SAFE_ACTIONS, FreeRunningPlant, SensorModel
@@ -218,7 +219,7 @@ class PlantNode(Node):
             state_qos = command_qos = LOCKSTEP_QOS
         self.state_pub = self.create_publisher(JointState, wire.relative(wire.JOINT_STATES), state_qos)
         self.clock_pub = self.create_publisher(ClockMsg, wire.relative(wire.CLOCK), LOCKSTEP_QOS)
-        # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
+        # Raw CDR both ways (arm_controller.wire.cdr): no message-object conversion per step.
         self.command_sub = self.create_subscription(
             JointState, wire.relative(wire.COMMANDS), self._on_command, command_qos, raw=True
         )

@@ -19,10 +19,10 @@ de-duplicated by stamp (two statuses may share one), and a run without faults ha
 
 Killed (SIGKILL, power loss of the process), the recorder leaves an MCAP file without
 summary and no metadata.yaml: every chunk written so far (rosbags closes one per MiB of
-messages) is intact. ``python -m arm_controller.bagrecover BAG`` rewrites those messages
+messages) is intact. ``python -m arm_controller.bags.recover BAG`` rewrites those messages
 into a complete bag (docs/hardware.md, "Recovering a bag").
 
-On close the bag gets its run status (:mod:`arm_controller.runstatus`, in custom_data):
+On close the bag gets its run status (:mod:`arm_controller.bags.runstatus`, in custom_data):
 ``complete`` once it holds ``expected_steps`` on every lockstep topic (or, with
 ``expected_steps`` 0, an open-ended recording, whenever it is closed); ``diverged`` /
 ``timed_out`` / ``failed`` when the plant's last /diagnostics said it aborted the run
@@ -32,7 +32,7 @@ planned or stamps out of order (cross-talk: another graph on the domain). What t
 was comes from the parameters ``controller_type``, ``trajectory``, ``seed``,
 ``duration`` (the graph passes them; unknown when left at their defaults).
 
-Every chunk carries its CRC (:class:`arm_controller.bagwrite.CrcWriter`). An ``output``
+Every chunk carries its CRC (:class:`arm_controller.bags.write.CrcWriter`). An ``output``
 that cannot be created (exists, parent missing, not writable) ends the node at start-up
 with one line, exit status 2. A write error during the run (a full disk) is one log
 line naming the disk; recording stops, the bag is closed as ``failed`` if the disk lets
@@ -54,13 +54,15 @@ from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, Qo
 from rosbags.rosbag2 import StoragePlugin
 from std_msgs.msg import UInt64
 
-from arm_controller import diagnostics, runstatus, wire
-from arm_controller.bagwrite import CrcWriter, run_typestore
-from arm_controller.cdr import CdrError
-from arm_controller.cli import describe_os_error
+from arm_controller import wire
+from arm_controller.bags.write import CrcWriter, run_typestore
+from arm_controller.errors import describe_os_error
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.qos import LOCKSTEP_QOS, PROGRESS_QOS
 from arm_controller.nodes.runtime import run_node
+from arm_controller.result import COMPLETE, FAILED, INTERRUPTED, RunStatus
+from arm_controller.wire import diagnostics
+from arm_controller.wire.cdr import CdrError
+from arm_controller.wire.qos import LOCKSTEP_QOS, PROGRESS_QOS
 from arm_sim.params import ConfigError, param
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
@@ -260,7 +262,7 @@ class RecorderNode(Node):
         if found is not None:
             self.aborted = found
 
-    def run_status(self, writer: CrcWriter) -> runstatus.RunStatus:
+    def run_status(self, writer: CrcWriter) -> RunStatus:
         """The status the bag is closed with (see the module docstring)."""
         cfg = self.config
         lockstep = [t for t in wire.LOCKSTEP_TOPICS if t in self.counts]
@@ -271,20 +273,20 @@ class RecorderNode(Node):
             recorded = writer.counts.get(state.id, 0)  # type: ignore[attr-defined]
             last = round(writer.max_timestamp * 1e-9, 9) if recorded else 0.0
         over = [t for t in lockstep if cfg.expected_steps and self.counts[t] > cfg.expected_steps]
-        status, time_s, detail = runstatus.COMPLETE, last, ""
+        status, time_s, detail = COMPLETE, last, ""
         if self.write_error is not None:
-            status, detail = runstatus.FAILED, f"write error: {self.write_error}"
+            status, detail = FAILED, f"write error: {self.write_error}"
         elif self.disordered or over:
-            status = runstatus.FAILED
+            status = FAILED
             detail = (f"cross-talk: {self.disordered} message(s) out of stamp order"
                       + "".join(f", {self.counts[t]} on {t} for {cfg.expected_steps} steps" for t in over)
                       + " (another graph on the ROS domain?)")
         elif self.aborted is not None:
             status, time_s, detail = self.aborted
         elif cfg.expected_steps and not self.done:
-            status = runstatus.INTERRUPTED
+            status = INTERRUPTED
             detail = "closed by a signal before every step was recorded"
-        return runstatus.RunStatus(
+        return RunStatus(
             status=status, time_s=time_s, planned_steps=cfg.expected_steps, recorded_steps=recorded, detail=detail,
             controller=cfg.controller_type, trajectory=cfg.trajectory, seed=cfg.seed,
             duration_s=cfg.duration or None,

@@ -6,7 +6,7 @@ loop that also checks ``rclpy.ok()`` and the node's own ``done`` flag. SIGINT, S
 and SIGHUP set a flag that ends the loop within one slice (0.1 s), so the node's
 ``close()`` (closing a bag, logging a summary) still runs on a live context before rclpy
 shuts down, and the node exits with status 0, without a traceback. A node started by a
-tool (:class:`~arm_controller.processes.ManagedProcess` sets ``ARM_CONTROLLER_PARENT_PID``)
+tool (:class:`~arm_controller.engines.processes.ManagedProcess` sets ``ARM_CONTROLLER_PARENT_PID``)
 also stops when that tool is gone, even if no signal came. Before ``close()`` the loop
 sets ``node.interrupted`` so a node can keep its clean-up short.
 
@@ -38,9 +38,9 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
-from arm_controller.cli import HANDLED_SIGNALS
+from arm_controller.engines.processes import PARENT_PID_ENV
 from arm_controller.nodes import ros_params
-from arm_controller.processes import PARENT_PID_ENV
+from arm_controller.signals import HANDLED_SIGNALS
 from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim.params import ConfigError
 

@@ -8,9 +8,9 @@
   indexed (``Runs``) and ``results.json``'s runs;
 - :mod:`~arm_controller.study.report`: the text of ``results.md``;
 - :mod:`~arm_controller.study.figures`: the figures;
-- :mod:`~arm_controller.study.cli`: the command line (``arm-study``, ``main``).
+- :mod:`~arm_controller.cli.study`: the command line (``arm-study``, ``main``).
 
 ``report`` and ``figures`` depend only on ``plan`` and ``results``. This package imports
-none of its modules, so that ``python -m arm_controller.study.cli`` runs the command line
+none of its modules, so that ``python -m arm_controller.cli.study`` runs the command line
 once and worker processes import only what they run.
 """

@@ -19,8 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from arm_controller.engine import RunFailed, RunResult, run_inprocess
-from arm_controller.experiment import load_controller, load_plant
+from arm_controller.analysis.metrics import score_run
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.inprocess import RunFailed, run_inprocess
+from arm_controller.result import RunResult
 from arm_controller.study.plan import GRAPH_CELLS, PICK, TRANSIENT_WINDOW, Settings, Task
 from arm_controller.study.results import GraphCheck, TaskResult
 
@@ -66,7 +68,7 @@ def run_task(task: Task, duration: float, directory: Path) -> TaskResult:
         result = run_inprocess(plant, control)
     except RunFailed as exc:
         return TaskResult(task, nan2, nan2, {}, 0.0, 0, error=str(exc))
-    scores = result.scores()
+    scores = score_run(result)
     return TaskResult(task, scores.position, scores.velocity, _extra_metrics(task, result), result.wall_s,
                       result.steps, result=result if task.keep else None)
 
@@ -121,7 +123,7 @@ def execute(tasks: Sequence[Task], settings: Settings,
 
 def graph_spot_check(settings: Settings) -> list[GraphCheck]:
     """The first ``graph_cells`` of :data:`GRAPH_CELLS` through the graph and in process."""
-    from arm_controller.graph import run_graph  # starts ROS processes; imports no rclpy itself
+    from arm_controller.engines.graph import run_graph  # starts ROS processes; imports no rclpy itself
 
     checks = []
     for controller, trajectory in GRAPH_CELLS[: settings.graph_cells]:
@@ -144,7 +146,7 @@ def graph_spot_check(settings: Settings) -> list[GraphCheck]:
                 a, b = graph[name], local[name]
                 same = same and bool(np.array_equal(a.view(np.int64), b.view(np.int64)))
                 worst = max(worst, float(np.max(np.abs(a - b))) if a.size else 0.0)
-        gs, ls = graph.scores(), local.scores()
+        gs, ls = score_run(graph), score_run(local)
         diff = max(abs(x - y) for x, y in zip(gs.position + gs.velocity, ls.position + ls.velocity, strict=True))
         checks.append(GraphCheck(controller, trajectory, settings.graph_duration, graph.steps, same,
                                  worst if graph.steps == local.steps else float("nan"), diff, gs.as_dict(),

@@ -1,6 +1,6 @@
 """The study's figures: the paper's figures from the seed-0 runs, and the study's own.
 
-- the paper's Figs. 8-17 (:func:`arm_controller.plots.make_figures`) from the in-process
+- the paper's Figs. 8-17 (:func:`arm_controller.analysis.plots.make_figures`) from the in-process
   runs of the first seed;
 - ``study-montecarlo-<trajectory>``: every seed's RMSE per cell and controller, the mean
   with its 95 % t-interval, and the paper's value;
@@ -22,11 +22,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from arm_controller.analysis.paper import paper_rmse
+from arm_controller.analysis.plots import colour, label_runs, make_figures
 from arm_controller.controllers.registry import label as law_label
 from arm_controller.controllers.registry import rank as law_rank
-from arm_controller.engine import RunResult
-from arm_controller.paper import paper_rmse
-from arm_controller.plots import colour, label_runs, make_figures
+from arm_controller.result import RunResult
 from arm_controller.study.plan import GAIN_SCALES, PAPER_TRAJECTORIES, PAYLOAD_SCALES, PICK, TDE_DELAYS
 from arm_controller.study.results import CELLS, MC, Runs, cell_name, unit_of
 

@@ -15,13 +15,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from arm_controller import budget
-from arm_controller.config import ProposedConfig
 from arm_controller.controllers import registry
 from arm_controller.controllers.base import PAPER_TERMS
-from arm_controller.engine import SIGNALS
-from arm_controller.experiment import load_controller, load_plant
+from arm_controller.controllers.config import ProposedConfig
+from arm_controller.engines import budget
+from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
+from arm_controller.result import SIGNALS
 from arm_controller.trajectories import PickAndPlaceReference
 from arm_sim.params import ConfigError
 

@@ -2,7 +2,7 @@
 
 Everything here is computed from the runs of the plan (:mod:`arm_controller.study.plan`),
 as :mod:`arm_controller.study.results` holds them; nothing is
-typed in by hand except the paper's values (``arm_controller.paper``) and the wording of
+typed in by hand except the paper's values (``arm_controller.analysis.paper``) and the wording of
 its claims (:data:`CLAIMS`), each checked against the runs.
 
 Intervals are 95 % Student-t intervals of the mean over the seeds; comparisons between
@@ -20,9 +20,9 @@ from datetime import UTC, datetime
 from itertools import combinations
 from pathlib import Path
 
+from arm_controller.analysis.paper import PAPER_CONTROLLERS, TABLE_NUMBERS, paper_rmse
+from arm_controller.analysis.stats import Interval, Paired, mean_interval, paired
 from arm_controller.controllers.registry import label as law_label
-from arm_controller.paper import PAPER_CONTROLLERS, TABLE_NUMBERS, paper_rmse
-from arm_controller.stats import Interval, Paired, mean_interval, paired
 from arm_controller.study.plan import (
     GAIN_SCALES,
     PAPER_TRAJECTORIES,

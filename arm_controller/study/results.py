@@ -13,10 +13,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from arm_controller.analysis.paper import TABLE_UNITS
+from arm_controller.analysis.stats import Interval, Paired, mean_interval, paired
 from arm_controller.controllers.registry import rank as law_rank
-from arm_controller.engine import RunResult
-from arm_controller.paper import TABLE_UNITS
-from arm_controller.stats import Interval, Paired, mean_interval, paired
+from arm_controller.result import RunResult
 from arm_controller.study.plan import Task
 
 

@@ -13,9 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from arm_controller.config import ModelBasedConfig, controller_type_field
 from arm_controller.controllers.base import ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
-from arm_controller.measurement import BackwardDifference
+from arm_controller.controllers.blocks.measurement import BackwardDifference
+from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
 from arm_controller.trajectories import ReferenceSample
 from arm_sim.params import param
 

@@ -1,0 +1,1 @@
+"""Scoring and presenting runs: the paper's metrics and tables, statistics, figures."""

@@ -1,0 +1,191 @@
+"""Recover a bag whose recorder was killed (used by ``arm-bag-recover``, :mod:`arm_controller.cli.recover`)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import struct
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2.metadata import parse_qos
+
+from arm_controller import wire
+from arm_controller.bags import runstatus
+from arm_controller.bags.write import CrcWriter
+from arm_controller.errors import ArmControllerError
+from arm_controller.result import INTERRUPTED, RunStatus
+
+PROG = "arm-bag-recover"
+
+
+class RecoveryError(ArmControllerError, RuntimeError):
+    """Nothing could be recovered (one line naming the file)."""
+
+
+class OutputError(RecoveryError):
+    """The recovered bag cannot be written where asked (one line; exit status 2)."""
+
+
+@dataclass
+class Recovery:
+    """What :func:`recover` got out of a broken bag: messages per topic and why reading stopped."""
+
+    source: Path
+    output: Path
+    counts: dict[str, int] = field(default_factory=dict)
+    stopped: str = "end of file"
+    controller: str = ""
+    last_state_ns: int = 0
+    status: RunStatus | None = None
+
+    @property
+    def messages(self) -> int:
+        """Messages recovered, all topics."""
+        return sum(self.counts.values())
+
+    def summary(self) -> str:
+        """The one line the tool prints: source, output, messages per topic, where reading stopped."""
+        per_topic = ", ".join(f"{t} {n}" for t, n in sorted(self.counts.items())) or "nothing"
+        return (f"{self.source} -> {self.output}: {self.messages} message(s) ({per_topic}); "
+                f"reading stopped at: {self.stopped}")
+
+
+def _mcap_file(path: Path) -> Path:
+    if path.is_file():
+        return path
+    files = sorted(path.glob("*.mcap"))
+    if len(files) != 1:
+        raise RecoveryError(f"{path}: expected one .mcap file, found {len(files)}")
+    return files[0]
+
+
+def _typestore() -> object:
+    from arm_controller.bags.write import run_typestore
+
+    return run_typestore()
+
+
+def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
+    """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``."""
+    source = Path(source)
+    if not source.exists():
+        raise RecoveryError(f"{source}: no such bag")
+    mcap = _mcap_file(source)
+    bag_dir = source if source.is_dir() else source.parent
+    output = Path(output) if output is not None else bag_dir.with_name(bag_dir.name + "-recovered")
+    if output.exists() or output.is_symlink():
+        raise OutputError(f"{output}: exists already")
+    if not output.parent.is_dir():
+        raise OutputError(f"{output.parent}: no such directory")
+    staging = output.parent / f".{output.name}.recovering-{os.getpid()}"
+    try:
+        staging.mkdir()
+    except OSError as exc:
+        from arm_controller.errors import describe_os_error
+
+        raise OutputError(f"cannot write {output}: {describe_os_error(exc)}") from None
+    try:
+        result = _recover_into(source, bag_dir, mcap, staging / output.name)
+        (staging / output.name).rename(output)
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    staging.rmdir()
+    result.output = output
+    return result
+
+
+def _recover_into(source: Path, bag_dir: Path, mcap: Path, output: Path) -> Recovery:
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    result = Recovery(source, output)
+    store = _typestore()
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    pending: list[Message] = []  # the messages of the chunk being read (kept only when it is complete)
+    writer = CrcWriter(output, version=9, storage_plugin=StoragePlugin.MCAP)
+    connections: dict[int, object] = {}
+    writer.open()
+    try:
+        with mcap.open("rb") as stream:
+            reader = StreamReader(stream, validate_crcs=True)
+            try:
+                for record in reader.records:
+                    if isinstance(record, Schema):
+                        schemas[record.id] = record
+                    elif isinstance(record, Channel):
+                        channels[record.id] = record
+                    elif isinstance(record, Message):
+                        pending.append(record)
+                        if len(pending) >= 4096:
+                            _write(writer, store, schemas, channels, connections, pending, result)
+            except (McapError, EOFError, ValueError, OSError, struct.error) as exc:
+                result.stopped = f"{type(exc).__name__} ({exc or 'a record runs past the end of the file'})"
+        _write(writer, store, schemas, channels, connections, pending, result)
+        if result.messages:
+            result.status = recovered_status(bag_dir, result)
+            writer.set_status(result.status)
+    except BaseException:
+        writer.abort()
+        raise
+    writer.close()
+    if not result.messages:
+        raise RecoveryError(f"{source}: no complete chunk to recover ({result.stopped})")
+    return result
+
+
+def recovered_status(bag_dir: Path, result: Recovery) -> RunStatus:
+    """The recovered bag's run status (see the module docstring)."""
+    from arm_controller.bags.runinfo import planned_steps
+
+    recorded = result.counts.get(wire.CONTROLLER_STATE, 0)
+    original = runstatus.read_status(bag_dir)
+    if original is not None and original.recorded_steps == recorded:
+        return original
+    planned = planned_steps(bag_dir, original)
+    return RunStatus(
+        INTERRUPTED, result.last_state_ns * 1e-9, planned, recorded,
+        detail=f"recovered by arm-bag-recover from {result.source} (reading stopped at: {result.stopped})",
+        controller=result.controller or (original.controller if original else ""),
+        trajectory=original.trajectory if original else "", seed=original.seed if original else -1,
+        duration_s=original.duration_s if original else None,
+    )
+
+
+def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: dict[int, Any],
+           connections: dict[int, object], messages: list[Any], result: Recovery) -> None:
+    """Messages decoded from chunks the reader finished (a chunk is yielded only when whole)."""
+    for msg in messages:
+        conn = connections.get(msg.channel_id)
+        if conn is None:
+            channel = channels[msg.channel_id]
+            schema = schemas.get(channel.schema_id)
+            msgtype = schema.name if schema is not None else channel.topic
+            qos_text = channel.metadata.get("offered_qos_profiles", "")
+            profiles = parse_qos(qos_text) if qos_text else []
+            conn = writer.add_connection(channel.topic, msgtype, typestore=store,  # type: ignore[arg-type]
+                                         serialization_format=channel.message_encoding,
+                                         offered_qos_profiles=profiles)
+            connections[msg.channel_id] = conn
+        writer.write(conn, msg.log_time, msg.data)  # type: ignore[arg-type]
+        topic = channels[msg.channel_id].topic
+        result.counts[topic] = result.counts.get(topic, 0) + 1
+        if topic == wire.CONTROLLER_STATE:
+            result.last_state_ns = max(result.last_state_ns, msg.log_time)
+            if not result.controller:
+                result.controller = _controller_type(msg.data)
+    messages.clear()
+
+
+def _controller_type(data: bytes) -> str:
+    from arm_controller.wire.cdr import CONTROLLER_STATE, CdrError, decode
+
+    try:
+        return str(decode(CONTROLLER_STATE, bytes(data))["controller_type"])
+    except (CdrError, ValueError, KeyError, IndexError):
+        return ""

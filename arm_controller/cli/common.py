@@ -1,0 +1,81 @@
+"""What every command-line tool shares: exit statuses, one-line errors, signals (no rclpy).
+
+Exit statuses (documented in the README, "Exit statuses"):
+
+====  ==========================================================================
+0     success
+1     a run failed (diverged, timed out, a node died); the others were scored
+2     bad input or a bad environment (parameter, bag, path, disk, domain), one line
+128+N ended by signal N: 129 SIGHUP, 130 SIGINT (Ctrl-C), 143 SIGTERM
+====  ==========================================================================
+
+:func:`guard` runs a tool's ``main`` so that it never ends in a traceback for a
+reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`` on
+a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a
+signal. While it runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the
+main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they
+hold before the tool exits with ``128 + signal``.
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import sys
+from collections.abc import Callable
+
+from arm_controller.engines.isolation import NoFreeDomainError
+from arm_controller.errors import describe_os_error
+from arm_controller.signals import Interrupted, signals_raise
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
+
+__all__ = [
+    "EXIT_BAD_INPUT",
+    "EXIT_OK",
+    "EXIT_RUN_FAILED",
+    "guard",
+    "require_stdout",
+]
+
+def _quiet_stdout() -> None:
+    """After a closed stdout, make the interpreter's final flush a no-op."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (OSError, ValueError):
+        pass
+
+
+def guard(prog: str, main: Callable[[], int]) -> int:
+    """Run ``main()`` and turn what ends it from outside into one line and an exit status."""
+    try:
+        with signals_raise():
+            code = main()
+            if sys.stdout is not None:
+                sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
+            return code
+    except Interrupted as exc:
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except BrokenPipeError:
+        _quiet_stdout()
+        print(f"{prog}: standard output closed; output lost", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        print(f"{prog}: {describe_os_error(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except NoFreeDomainError as exc:  # every ROS domain leased or in use: the environment, not the input
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def require_stdout() -> None:
+    """Raise OSError (one line through :func:`guard`, exit 2) when stdout was closed at start.
+
+    With ``>&-`` Python sets ``sys.stdout`` to None and ``print`` drops the results
+    silently; fd 1 is also free, so the next file opened would take it. Call this before
+    any work, in tools whose results go to stdout.
+    """
+    if sys.stdout is None:
+        raise OSError(errno.EBADF, "standard output is closed; the results would be lost (use > FILE)")

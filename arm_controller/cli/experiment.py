@@ -1,0 +1,218 @@
+"""``arm-experiment``: the paper's simulation study (Section 4), printed as Tables 2 and 3.
+
+Runs every (controller, trajectory) pair through an engine, scores each run with the
+paper's metrics and prints the tables beside the paper's values, or the JSON contract:
+
+    {"runs": [{"controller", "trajectory", "engine", "seed", "duration_s", "steps",
+               "rmse": {"position": [j1, j2], "velocity": [j1, j2]}, "wall_s"}]}
+
+with RMSE in rad and rad/s. Bad input exits with status 2 and one line naming the
+parameter and what is allowed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from datetime import datetime
+from pathlib import Path
+
+from arm_controller import paths
+from arm_controller.analysis.report import RunSummary, format_tables
+from arm_controller.cli.common import require_stdout
+from arm_controller.controllers import registry
+from arm_controller.engines import budget
+from arm_controller.engines.experiment import (
+    DEFAULT_ENGINE,
+    ENGINES,
+    RunSpec,
+    _names,
+    check_files,
+    load_controller,
+    load_plant,
+    parse_overrides,
+    resolve_overrides,
+)
+from arm_controller.engines.inprocess import RunFailed
+from arm_controller.paths import config_dir
+from arm_controller.progress import Progress
+from arm_controller.trajectories import TRAJECTORIES
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
+from arm_sim import params
+from arm_sim.params import ConfigError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-experiment``."""
+    parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
+    parser.add_argument("--engine", default=DEFAULT_ENGINE,
+                        help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
+    parser.add_argument("--controllers", default=None,
+                        help="comma list of installed control laws (default: all of them)")
+    parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="seconds of simulated time (default: plant.yaml's duration, 10); "
+                             "given, it wins over the file")
+    parser.add_argument("--seed", type=int, default=None,
+                        help="disturbance seed (default: plant.yaml's seed, 0); given, it wins over the file")
+    parser.add_argument("--format", default="table", help="table or json (default table)")
+    parser.add_argument("--config-dir", type=Path, default=None,
+                        help="parameter files (default: the package's config/)")
+    parser.add_argument("--output-dir", type=Path, default=None,
+                        help="where graph and composed runs put their bags, created if missing "
+                             "(default: a new runs/<date-time>[-N])")
+    parser.add_argument("--set", action="append", default=[], metavar="TARGET.KEY=VALUE",
+                        help="override a parameter: TARGET is plant, controller (every planned controller with KEY) "
+                             "or a planned controller type; seed, duration, trajectory have their own options")
+    parser.add_argument("--no-progress", action="store_true", help="no progress display")
+    return parser
+
+
+def _output_error(path: Path, exc: OSError, given: bool) -> ConfigError:
+    key = "--output-dir" if given else "output directory (default runs/, or give --output-dir)"
+    return ConfigError(key, f"{path}: cannot write run files there ({exc.strerror or exc})")
+
+
+def check_output(engine: str, output_dir: Path | None, runs: Sequence[str]) -> Path | None:
+    """Where the invocation's files will go, checked but not yet created (None: inprocess).
+
+    An explicit --output-dir must be (or be creatable as) a writable directory that holds
+    none of the planned runs (``<controller>-<trajectory>``); the default is a new
+    directory under ``runs/``."""
+    if engine not in budget.RECORDING_ENGINES:
+        if output_dir is not None:
+            raise ConfigError("--output-dir", f"the {engine} engine writes no files; use --engine graph or composed")
+        return None
+    target = output_dir if output_dir is not None else Path("runs")
+    try:
+        paths.check_writable(target)
+    except OSError as exc:
+        raise _output_error(target, exc, output_dir is not None) from None
+    if output_dir is not None:
+        taken = [name for name in runs
+                 if (output_dir / name).exists() or (output_dir / "params" / f"{name}-plant.yaml").exists()]
+        if taken:
+            raise ConfigError("--output-dir", f"{output_dir} already holds run {taken[0]}: choose a new directory")
+    return target
+
+
+def make_output(output_dir: Path | None) -> Path:
+    """Create the invocation's directory: the explicit one (parents too), else a new
+    ``runs/<date-time>`` made exclusively (``-2``, ``-3``... when another invocation
+    took the name), never an existing one."""
+    target = output_dir if output_dir is not None else Path("runs")
+    try:
+        if output_dir is None:
+            return paths.new_run_dir(target, datetime.now().strftime("%Y%m%d-%H%M%S"))
+        return paths.writable_dir(output_dir)
+    except OSError as exc:
+        raise _output_error(target, exc, output_dir is not None) from None
+
+
+def plan(args: argparse.Namespace) -> list[RunSpec]:
+    """Validate every input and build the run list, before anything runs.
+
+    Bad input, a run too short to score or too long for the memory or disk at hand, and
+    an output directory that cannot be written all raise ConfigError here; a closed
+    stdout raises OSError."""
+    require_stdout()  # OSError: one line and exit 2 through cli.guard
+    if args.engine not in ENGINES:
+        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
+    if args.format not in ("table", "json"):
+        raise ConfigError("--format", f"got {args.format!r}; expected table or json")
+    installed = registry.controller_types()
+    controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
+                         "--controllers")
+    trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
+    if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
+        raise ConfigError("--seed", f"got {args.seed!r}; expected an integer in [0, {params.INT64_MAX}] (int64)")
+    directory = args.config_dir or config_dir()
+    plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
+    check_files(directory, controllers)
+    given = {k: v for k, v in (("duration", args.duration), ("seed", args.seed)) if v is not None}
+    plant = load_plant(directory, {**plant_set, **given})
+    key, source = ("--duration", "") if args.duration is not None else ("duration", str(directory / "plant.yaml"))
+    budget.check_samples(plant.steps, plant.dt, plant.duration, key, source)
+    budget.check_memory(args.engine, plant.steps, key, budget.memory_available())
+    runs = [f"{c}-{t}" for t in trajectories for c in controllers]
+    target = check_output(args.engine, args.output_dir, runs)
+    if target is not None:
+        budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
+    controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
+                for t in trajectories for c in controllers}
+    output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
+    return [RunSpec(plant, controls[c, t], directory, output) for t in trajectories for c in controllers]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Plan, run and print the experiment; see the README for the exit statuses.
+
+    SIGINT, SIGTERM and SIGHUP stop the current run (a graph within 2 s, its bag closed
+    and marked interrupted) and end the tool with one line and 130, 143 or 129; no free
+    ROS domain ends it with one line and 2.
+    """
+    import io
+
+    from arm_controller.cli.common import guard
+    from arm_controller.engines.isolation import NoFreeDomainError
+    from arm_controller.signals import Interrupted
+
+    def experiment() -> int:
+        args = build_parser().parse_args(argv)
+        try:
+            specs = plan(args)
+        except ConfigError as exc:
+            print(f"arm-experiment: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        engine = ENGINES[args.engine]
+        if args.engine in ("graph", "composed"):
+            print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
+        summaries: list[RunSummary] = []
+        finished: list[str] = []
+        failed = 0
+        for spec in specs:
+            label = f"{spec.controller.controller_type}/{spec.controller.trajectory}"
+            # Without a display the progress is still followed, for the line on a signal.
+            progress = Progress(label, spec.plant.duration, stream=io.StringIO() if args.no_progress else None)
+            show = not args.no_progress
+            try:
+                summaries.append(engine(spec, progress))
+                finished.append(label)
+            except RunFailed as exc:
+                failed += 1
+                finished.append(f"{label} (failed)")
+                print(f"arm-experiment: run failed: {exc}", file=sys.stderr)
+            except NoFreeDomainError as exc:
+                show = False
+                print(f"arm-experiment: {exc}", file=sys.stderr)
+                return EXIT_BAD_INPUT
+            except Interrupted as exc:
+                show = False
+                if progress.stream.isatty():
+                    progress.stream.write("\r\033[K")
+                where = (str(exc) if str(exc) != f"interrupted by {exc.name}" else
+                         f"{label} interrupted by {exc.name} at sim t = {progress.fraction * spec.plant.duration:.3f}"
+                         f" of {spec.plant.duration:g} s")
+                done = f"finished {len(finished)} of {len(specs)} run(s)" + (
+                    f" ({', '.join(finished)})" if finished else "")
+                print(f"arm-experiment: {where}; {done}", file=sys.stderr)
+                return exc.exit_code
+            finally:
+                if show:
+                    progress.close()
+        if args.format == "json":
+            print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
+        elif summaries:
+            print(format_tables(summaries))
+        return EXIT_RUN_FAILED if failed else 0
+
+    return guard("arm-experiment", experiment)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Building blocks of the control laws: sliding surface, TDE, RBF network, measured derivatives."""

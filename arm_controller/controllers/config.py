@@ -1,0 +1,184 @@
+"""Typed configuration of the paper's four controllers (paper Section 3.2 and 4.1).
+
+One frozen dataclass per controller type (a plugin's config extends
+:class:`ControllerConfig` the same way); each extends the one below it, so a
+parameter is declared once. A law that uses the nominal model M0, C0, G0 extends
+:class:`ModelBasedConfig` (it inherits :class:`~arm_sim.dynamics.ArmParameters`, read
+from ``config/model.yaml``); no law ever sees the true plant. PID uses no model.
+
+Defaults are the paper's gains (Section 4.1). The switching gains the paper omits
+(eta, delta, varphi, rho) are chosen from its stability conditions: see README,
+"Modelling choices", and ``arm-gains``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+from arm_controller.controllers.blocks.tde import ALIGNMENTS
+from arm_controller.trajectories import TRAJECTORIES
+from arm_sim.dynamics import ArmParameters
+from arm_sim.params import ConfigError, param
+
+_NONNEG = {"minimum": 0.0}
+_POS = {"minimum": 0.0, "minimum_open": True}
+
+
+def controller_type_field(name: str) -> Any:
+    """The ``controller_type`` field of a law's config: default and only choice ``name``."""
+    return field(default=name, metadata=param("Control law", choices=(name,)))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """What every controller has: its type, the reference, the joints."""
+
+    controller_type: str = field(
+        default="nftsmc_arbnn", metadata=param("Control law: the name of an installed plugin")
+    )
+    trajectory: str = field(
+        default="periodic", metadata=param("Reference trajectory", choices=tuple(TRAJECTORIES))
+    )
+    initial_velocity: str = field(
+        default="zero",
+        metadata=param(
+            "Velocity assumed before a second sample exists (paper silent)",
+            choices=("reference", "zero"),
+        ),
+    )
+    joint_names: tuple[str, ...] = field(
+        default=("joint1", "joint2"), metadata=param("Joint names, in order", length=2)
+    )
+
+    def validate(self) -> None:
+        """Relations between fields (none here; subclasses extend it)."""
+
+
+@dataclass(frozen=True)
+class PIDConfig(ControllerConfig):
+    """U = -(P e + I int e + D e') per joint, no model terms (Section 4.1)."""
+
+    controller_type: str = controller_type_field("pid")
+    kp: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("P gain per joint", length=2, **_NONNEG))
+    ki: tuple[float, float] = field(default=(50.0, 50.0), metadata=param("I gain per joint", length=2, **_NONNEG))
+    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("D gain per joint", length=2, **_NONNEG))
+
+
+@dataclass(frozen=True)
+class ModelBasedConfig(ControllerConfig, ArmParameters):
+    """A law that uses the nominal model M0, C0, G0 (Table 1; ``config/model.yaml``)."""
+
+
+@dataclass(frozen=True)
+class SlidingModeConfig(ModelBasedConfig):
+    """What the three sliding-mode laws share: the surface (Eq. 28) and the switching."""
+
+    p: int = field(default=9, metadata=param("Surface exponent numerator p (odd, 1 < p/l < 2)", minimum=1))
+    l: int = field(default=7, metadata=param("Surface exponent denominator l (odd)", minimum=1))
+    alpha: float = field(default=1.5, metadata=param("Surface exponent alpha (> p/l)", **_POS))
+    c1: tuple[float, float] = field(default=(1120.0, 320.0), metadata=param("c1 = diag(...)", length=2, **_POS))
+    c2: tuple[float, float] = field(default=(25.0, 15.0), metadata=param("c2 = diag(...)", length=2, **_POS))
+    delta: tuple[float, float] = field(
+        default=(0.1, 0.1), metadata=param("delta: reaching margin [rad/s^2] (Eqs. 32, 45)", length=2, **_NONNEG)
+    )
+    switching: str = field(
+        default="sign",
+        metadata=param("Switching function: sign (paper) or saturation sat(s/boundary_layer)",
+                       choices=("sign", "saturation")),
+    )
+    boundary_layer: float = field(
+        default=1e-3, metadata=param("Boundary layer of the saturation switching [s units]", **_POS)
+    )
+
+    @property
+    def ratio(self) -> float:
+        """p / l, the surface's exponent ratio."""
+        return self.p / self.l
+
+    def validate(self) -> None:
+        """p and l odd, 1 < p/l < 2, alpha > p/l."""
+        super().validate()
+        if self.p % 2 == 0:
+            raise ConfigError("p", f"got {self.p}; expected an odd integer")
+        if self.l % 2 == 0:
+            raise ConfigError("l", f"got {self.l}; expected an odd integer")
+        if not 1.0 < self.ratio < 2.0:
+            raise ConfigError("p", f"got p/l = {self.p}/{self.l}; expected 1 < p/l < 2")
+        if not self.alpha > self.ratio:
+            raise ConfigError("alpha", f"got {self.alpha}; expected alpha > p/l = {self.ratio:.4g}")
+
+    def switching_gain(self) -> tuple[float, float]:
+        """k of the switching control u_r = -k sign(s)."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class NFTSMCConfig(SlidingModeConfig):
+    """NFTSMC, Eqs. 28-33: surface, equivalent control, switching gain k = eta + delta."""
+
+    controller_type: str = controller_type_field("nftsmc")
+    lumped_bound: tuple[float, float] = field(
+        default=(13.0, 30.0),
+        metadata=param("eta: bound on |Delta + N| [rad/s^2] (Eq. 32)", length=2, **_NONNEG),
+    )
+
+    def switching_gain(self) -> tuple[float, float]:
+        """k = eta + delta (Eq. 32)."""
+        return (self.lumped_bound[0] + self.delta[0], self.lumped_bound[1] + self.delta[1])
+
+
+@dataclass(frozen=True)
+class NFTSMCTDEConfig(SlidingModeConfig):
+    """NFTSMC + TDE; the paper does not write this law out: Eq. 45 without varpi and N_hat."""
+
+    controller_type: str = controller_type_field("nftsmc_tde")
+    tde_delay: int = field(default=1, metadata=param("TDE delay L in samples (Eq. 40)", minimum=1, maximum=1000))
+    tde_alignment: str = field(
+        default="central", metadata=param("Which measured acceleration stands for a(t-L)", choices=ALIGNMENTS)
+    )
+    tde_error_bound: tuple[float, float] = field(
+        default=(4.1, 23.1), metadata=param("rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)", length=2, **_NONNEG)
+    )
+
+    def switching_gain(self) -> tuple[float, float]:
+        """k = delta + rho."""
+        return (self.delta[0] + self.tde_error_bound[0], self.delta[1] + self.tde_error_bound[1])
+
+
+@dataclass(frozen=True)
+class ProposedConfig(NFTSMCTDEConfig):
+    """NFTSMC + TDE + ARBNN, Eq. 45 with the adaptive law of Eq. 52."""
+
+    controller_type: str = controller_type_field("nftsmc_arbnn")
+    varpi: tuple[float, float] = field(
+        default=(1.0, 1.0), metadata=param("varpi = diag(...) (Eq. 45)", length=2, **_NONNEG)
+    )
+    nn_error_bound: tuple[float, float] = field(
+        default=(1e-4, 1e-3),
+        metadata=param("varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)", length=2, **_NONNEG),
+    )
+    nn_inputs: str = field(
+        default="state",
+        metadata=param("NN input: state [q, q'] or error [e, e'] (paper silent)", choices=("state", "error")),
+    )
+    nn_centres: tuple[float, ...] = field(
+        default=(-1.0, -0.5, 0.0, 0.5, 1.0),
+        metadata=param("Centre levels; node j sits at level_j * (1,1,1,1) (paper silent)"),
+    )
+    nn_width: float = field(default=1.0, metadata=param("Gaussian width b (paper silent)", **_POS))
+    nn_learning_rate: float = field(default=1.0, metadata=param("Lambda = lambda I (paper: I)", **_NONNEG))
+    nn_leakage: float = field(default=1.0, metadata=param("phi = phi I (paper: I)", **_NONNEG))
+    enable_nn: bool = field(default=True, metadata=param("Use the ARBNN term (ablation switch)"))
+
+    def validate(self) -> None:
+        """At least one NN centre level."""
+        super().validate()
+        if not self.nn_centres:
+            raise ConfigError("nn_centres", "got an empty list; expected at least one centre level")
+
+    def switching_gain(self) -> tuple[float, float]:
+        """k = delta + varphi + rho (Eq. 45)."""
+        d, v, r = self.delta, self.nn_error_bound, self.tde_error_bound
+        return (d[0] + v[0] + r[0], d[1] + v[1] + r[1])
+

@@ -1,0 +1,200 @@
+"""The experiment plan: validated runs from the command line and the parameter files, and the engines that run them.
+
+Used by ``arm-experiment`` (:mod:`arm_controller.cli.experiment`) and the study.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from arm_controller.analysis.metrics import score_run
+from arm_controller.analysis.report import RunSummary
+from arm_controller.controllers import registry
+from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.progress import Progress
+from arm_sim import params
+from arm_sim.dynamics import ArmParameters
+from arm_sim.params import ConfigError
+from arm_sim.plant import PlantConfig
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything one run needs, already validated."""
+
+    plant: PlantConfig
+    controller: ControllerConfig
+    config_dir: Path
+    output_dir: Path | None = None
+
+
+Engine = Callable[[RunSpec, Progress | None], RunSummary]
+
+
+def _inprocess(spec: RunSpec, progress: Progress | None) -> RunSummary:
+    result = run_inprocess(spec.plant, spec.controller, progress.update if progress else None)
+    return RunSummary(
+        controller=result.controller, trajectory=result.trajectory, engine="inprocess",
+        seed=result.seed, duration_s=spec.plant.duration, steps=result.steps,
+        scores=score_run(result), wall_s=result.wall_s,
+    )
+
+
+def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> RunSummary:
+    from arm_controller.engines.graph import run_graph  # imports nothing of ROS itself; the nodes do
+
+    assert spec.output_dir is not None
+    result, bag = run_graph(
+        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed
+    )
+    return RunSummary(
+        controller=result.controller, trajectory=result.trajectory, engine=result.engine,
+        seed=result.seed, duration_s=spec.plant.duration, steps=result.steps,
+        scores=score_run(result), wall_s=result.wall_s, bag=str(bag),
+    )
+
+
+def _composed(spec: RunSpec, progress: Progress | None) -> RunSummary:
+    return _graph(spec, progress, composed=True)
+
+
+# graph: plant, controller, recorder as separate processes; composed: the same nodes in
+# one process on one executor; inprocess: the ROS-free lockstep engine.
+ENGINES: dict[str, Engine] = {"graph": _graph, "composed": _composed, "inprocess": _inprocess}
+DEFAULT_ENGINE = "graph"
+
+
+def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(option, f"got {name!r}; expected a comma list of {', '.join(allowed)}")
+        if names.count(name) > 1:
+            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
+    if not names:
+        raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
+    return names
+
+
+# Keys a run's configuration gets from the command line or the engine, never from --set or
+# a parameter file: (target kind, key) -> what to do instead.
+CLI_OWNED = {
+    ("plant", "seed"): "the command line sets the seed: use --seed",
+    ("plant", "duration"): "the command line sets the duration: use --duration",
+    ("plant", "initial_position"): "the engines start the arm on the reference (q(0) = qd(0)); it cannot be set",
+    ("plant", "initial_velocity"): "the engines start the arm on the reference (q'(0) = qd'(0)); it cannot be set",
+    ("controller", "trajectory"): "the command line sets the trajectory: use --trajectories",
+    ("controller", "controller_type"): "the command line sets the controller: use --controllers",
+}
+# In a parameter file these are honoured: plant.yaml's seed and duration are the defaults
+# of --seed and --duration (the options win); <type>.yaml's controller_type must be <type>.
+FILE_HONOURED = frozenset({("plant", "seed"), ("plant", "duration"), ("controller", "controller_type")})
+
+
+@dataclass(frozen=True)
+class Override:
+    """One ``--set TARGET.KEY=VALUE``: VALUE parsed as YAML 1.2 (``1e6`` is a number)."""
+
+    target: str
+    key: str
+    value: Any
+    text: str
+
+    @property
+    def source(self) -> str:
+        """Where the value came from, for error messages."""
+        return f"--set {self.text}"
+
+
+def parse_overrides(items: Sequence[str]) -> list[Override]:
+    """``--set TARGET.KEY=VALUE`` items, refusing keys the command line owns.
+
+    TARGET is ``plant``, ``controller`` (every planned controller that has KEY) or a
+    controller type."""
+    out: list[Override] = []
+    targets = ("plant", "controller", *registry.controller_types())
+    for item in items:
+        name, sep, text = item.partition("=")
+        target, dot, key = name.partition(".")
+        if not sep or not dot or target not in targets or not key:
+            raise ConfigError("--set", f"got {item!r}; expected TARGET.KEY=VALUE with TARGET in {', '.join(targets)}")
+        try:
+            value = params.load_yaml(text)
+        except yaml.YAMLError:
+            raise ConfigError("--set", f"got {item!r}; VALUE is not valid YAML") from None
+        owner = CLI_OWNED.get(("plant" if target == "plant" else "controller", key))
+        if owner is not None:
+            raise ConfigError(key, owner, f"--set {item}")
+        out.append(Override(target, key, value, item))
+    return out
+
+
+def _settable(kind: str, names: Iterable[str]) -> list[str]:
+    return [n for n in names if (kind, n) not in CLI_OWNED]
+
+
+def resolve_overrides(overrides: Sequence[Override], controllers: Sequence[str]
+                      ) -> tuple[dict[str, Any], dict[str, dict[str, Any]]]:
+    """(plant values, values per planned controller), each checked against its config.
+
+    A key no planned run uses is refused: a controller type not planned, or a key that
+    is not a parameter of the target (the closest valid one is named)."""
+    plant_params = {p.name: p for p in params.schema(PlantConfig)}
+    plant: dict[str, Any] = {}
+    per: dict[str, dict[str, Any]] = {c: {} for c in controllers}
+    for o in overrides:
+        if o.target == "plant":
+            if o.key not in plant_params:
+                raise ConfigError(o.key, params.unknown_message(o.key, _settable("plant", plant_params)), o.source)
+            plant[o.key] = plant_params[o.key].check(o.value, o.source)
+            continue
+        if o.target != "controller" and o.target not in controllers:
+            raise ConfigError(o.key, f"{o.target} is not among the planned controllers ({', '.join(controllers)}): "
+                              f"no run uses it; add it to --controllers or drop this --set", o.source)
+        aimed = controllers if o.target == "controller" else [o.target]
+        schemas = {c: {p.name: p for p in params.schema(registry.config_class(c))} for c in aimed}
+        users = [c for c in aimed if o.key in schemas[c]]
+        if not users:
+            known = sorted({name for s in schemas.values() for name in _settable("controller", s)})
+            what = f"not a parameter of {' or '.join(aimed)}"
+            raise ConfigError(o.key, params.unknown_message(o.key, known, what), o.source)
+        for c in users:
+            per[c][o.key] = schemas[c][o.key].check(o.value, o.source)
+    return plant, per
+
+
+def load_plant(directory: Path, overrides: Mapping[str, Any]) -> PlantConfig:
+    """The plant's config from ``directory``'s model.yaml (the shared model) and plant.yaml."""
+    values = params.read_node_file(directory / "plant.yaml", "plant", PlantConfig, ArmParameters)
+    values.update(overrides)
+    return params.parse(PlantConfig, values, str(directory / "plant.yaml"))
+
+
+def load_controller(directory: Path, controller_type: str, overrides: Mapping[str, Any]) -> ControllerConfig:
+    """The config of ``controller_type`` from ``directory/<type>.yaml`` (else its plugin's file)."""
+    path = registry.parameter_file(directory, controller_type)
+    cls = registry.config_class(controller_type)
+    values = params.read_node_file(path, "controller", cls, ArmParameters, directory)  # + model.yaml's model
+    values.update(overrides)
+    return params.parse(cls, values, str(path))
+
+
+def check_files(directory: Path, controllers: Sequence[str]) -> None:
+    """Refuse a parameter file that sets what the command line or the engine owns.
+
+    A file is honoured completely or refused: plant.yaml's ``seed`` and ``duration`` are
+    honoured (as defaults of --seed and --duration); a ``trajectory`` or
+    ``initial_position`` in a file would be silently replaced, so it is refused."""
+    files = [("plant", directory / "plant.yaml", "plant")]
+    files += [("controller", registry.parameter_file(directory, c), "controller") for c in controllers]
+    for kind, path, node in files:
+        for key in params.read_parameter_file(path, node):
+            owner = CLI_OWNED.get((kind, key))
+            if owner is not None and (kind, key) not in FILE_HONOURED:
+                raise ConfigError(key, f"{owner}; remove it from the file", str(path))

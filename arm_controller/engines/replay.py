@@ -1,0 +1,271 @@
+"""A controller fed with the joint states of a bag (used by ``arm-replay``, :mod:`arm_controller.cli.replay`)."""
+
+from __future__ import annotations
+
+import math
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+
+from arm_controller import wire
+from arm_controller.bags.read import BagError
+from arm_controller.bags.runinfo import RunInfo, is_bag, load_run, match_trajectory
+from arm_controller.bags.write import RunBagWriter
+from arm_controller.controllers import registry
+from arm_controller.controllers.config import ControllerConfig
+from arm_controller.errors import describe_os_error
+from arm_controller.paths import config_dir
+from arm_controller.safety import joint_order
+from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_sim import params
+from arm_sim.dynamics import ArmParameters
+from arm_sim.params import ConfigError
+
+PROG = "arm-replay"
+
+
+@dataclass
+class Recorded:
+    """What replay needs from a bag."""
+
+    joint_raw: list[tuple[int, bytes]]  # (stamp, CDR) of /joint_states, as recorded
+    joint_names: list[list[str]]
+    positions: list[tuple[float, ...]]
+    joint_qos: list[Any]  # offered QoS profiles of /joint_states
+    commands: dict[int, tuple[float, ...]]  # stamp -> recorded effort command
+    command_source: str | None  # the topic the recorded commands came from
+    controller: str  # recorded controller type ("" if unknown)
+    reference: tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]] | None  # (t, qd) recorded
+
+
+def read_recorded(bag: Path) -> Recorded:
+    """The joint states (and recorded commands) of ``bag``; BagError when it has none."""
+    if not bag.exists():
+        raise BagError(f"{bag}: no such bag")
+    if not is_bag(bag):
+        raise BagError(f"{bag}: not a bag (no metadata.yaml or .mcap in it)")
+    joints: list[tuple[int, bytes]] = []
+    names: list[list[str]] = []
+    positions: list[tuple[float, ...]] = []
+    commands: dict[int, tuple[float, ...]] = {}
+    state_efforts: dict[int, tuple[float, ...]] = {}
+    ref_t: list[float] = []
+    ref_q: list[tuple[float, ...]] = []
+    controller = ""
+    qos: list[Any] = []
+    try:
+        with AnyReader([bag]) as reader:
+            conns = [c for c in reader.connections if c.topic in wire.LOCKSTEP_TOPICS]
+            for conn in conns:
+                if conn.topic == wire.JOINT_STATES:
+                    qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
+            for conn, stamp, raw in reader.messages(connections=conns):
+                msg: Any = reader.deserialize(raw, conn.msgtype)
+                if conn.topic == wire.JOINT_STATES:
+                    joints.append((stamp, bytes(raw)))
+                    names.append(list(msg.name))
+                    positions.append(tuple(float(x) for x in msg.position))
+                elif conn.topic == wire.COMMANDS:
+                    commands[stamp] = tuple(float(x) for x in msg.effort)
+                else:
+                    state_efforts[stamp] = tuple(float(x) for x in msg.effort)
+                    controller = controller or str(msg.controller_type)
+                    ref_t.append(stamp * 1e-9)
+                    ref_q.append(tuple(float(x) for x in msg.reference_position))
+    except (AnyReaderError, OSError) as exc:
+        raise BagError(f"{bag}: not a readable rosbag2 bag ({exc})") from None
+    except Exception as exc:  # truncated or corrupt data, whatever the decoder raises
+        raise BagError(f"{bag}: truncated or corrupt bag ({exc.__class__.__name__}: {exc})") from None
+    if not joints:
+        raise BagError(f"{bag}: no {wire.JOINT_STATES} messages (nothing to replay)")
+    source = wire.COMMANDS if commands else (wire.CONTROLLER_STATE if state_efforts else None)
+    reference = None
+    if ref_q and all(len(r) >= 2 for r in ref_q):
+        reference = (np.array(ref_t), np.array([r[:2] for r in ref_q]))
+    return Recorded(joints, names, positions, qos, commands or state_efforts, source, controller, reference)
+
+
+def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_file: Path | None) -> ControllerConfig:
+    """The configuration of the replayed controller (see the module docstring)."""
+    config_class = registry.get(controller_type, "--controller").config_class
+    if config_file is not None:
+        values = params.read_parameter_file(config_file, "controller")
+        source = str(config_file)
+    elif info.controller_params is not None and info.controller_params.get("controller_type") == controller_type:
+        values = dict(info.controller_params)
+        source = "the run's controller parameters"
+    else:
+        path = registry.parameter_file(config_dir(), controller_type)
+        values = params.read_node_file(path, "controller", config_class, ArmParameters, config_dir())
+        source = str(path)
+    values.setdefault("controller_type", controller_type)
+    values["trajectory"] = trajectory
+    return params.parse(config_class, values, source)
+
+
+@dataclass
+class JointDifference:
+    """Replayed minus recorded command of one joint [N m]."""
+
+    max_abs: float
+    rms: float
+
+
+@dataclass
+class ReplayReport:
+    """What a replay did and how its commands compare with the recorded ones."""
+
+    bag: Path
+    output: Path
+    controller: str
+    trajectory: str
+    replayed: int
+    skipped: int
+    compared: int  # states with a recorded command at the same stamp
+    identical: int  # of those, commands bitwise equal on both joints
+    differences: list[JointDifference]
+    command_source: str | None
+    recorded_controller: str
+
+    def lines(self) -> list[str]:
+        """The report as printed by ``arm-replay``."""
+        out = [
+            f"replayed {self.replayed} joint states of {self.bag} "
+            f"(recorded controller {self.recorded_controller or 'unknown'}, trajectory {self.trajectory}) "
+            f"through {self.controller}, open loop -> {self.output}",
+        ]
+        if self.skipped:
+            out.append(f"skipped {self.skipped} state(s) the controller node would refuse (stamp order, NaN, size)")
+        if self.command_source is None or not self.compared:
+            out.append("no recorded commands to compare with")
+            return out
+        out.append(f"replayed - recorded command ({self.command_source}), over {self.compared} states, N m:")
+        for j, d in enumerate(self.differences):
+            out.append(f"  joint{j + 1}: max |diff| = {d.max_abs:.6g}, RMS = {d.rms:.6g}")
+        verdict = "yes" if self.identical == self.compared else "no"
+        out.append(f"identical (bitwise): {verdict} ({self.identical}/{self.compared} commands equal)")
+        return out
+
+
+def _trajectory(bag: Path, info: RunInfo, recorded: Recorded, given: str | None) -> str:
+    """The run's trajectory: what the bag recorded; ``given`` only where it says nothing."""
+    if given is not None and given not in TRAJECTORIES:
+        raise ConfigError("--trajectory", f"got {given!r}; expected one of {', '.join(TRAJECTORIES)}")
+    content = match_trajectory(*recorded.reference) if recorded.reference is not None else None
+    known = content or (info.trajectory if info.known else None)
+    if given is not None and known is not None and given != known:
+        where = "the recorded reference" if content else f"the bag's {info.source}"
+        raise ConfigError("--trajectory", f"got {given!r}, but {where} of {bag} is {known!r}; "
+                                          "a replay follows the recorded run")
+    trajectory = known or given
+    if trajectory is None:
+        raise ConfigError("--trajectory", f"the trajectory of {bag} is unknown; give one of {', '.join(TRAJECTORIES)}")
+    return trajectory
+
+
+def _output(bag: Path, controller_type: str, output: Path | None) -> Path:
+    """The new bag's path, its parent created; ConfigError when it cannot be."""
+    if output is None:
+        output = bag.parent / "replay" / f"{bag.name}-{controller_type}"
+    if output.exists() or output.is_symlink():
+        raise ConfigError("--output", f"{output} exists already; choose another")
+    try:
+        output.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ConfigError("--output", f"cannot create {output}: {describe_os_error(exc)}") from None
+    if not output.parent.is_dir():
+        raise ConfigError("--output", f"cannot create {output}: {output.parent} is not a directory")
+    return output
+
+
+def replay(bag: Path, controller_type: str, output: Path | None = None, config_file: Path | None = None,
+           trajectory: str | None = None, partial: bool = False) -> ReplayReport:
+    """Replay ``bag`` through ``controller_type``; write ``output``; compare the commands."""
+    bag = Path(bag)
+    _result, info = load_run(bag, partial=partial)
+    recorded = read_recorded(bag)
+    trajectory = _trajectory(bag, info, recorded, trajectory)
+    config = replay_config(controller_type, info, trajectory, config_file)
+    output = _output(bag, controller_type, output)
+
+    try:
+        with RunBagWriter(output) as writer:
+            efforts, skipped = _write_replay(writer, bag, config, recorded)
+            if info.status is not None:
+                n = len(efforts)
+                planned = n if info.status.complete else info.status.planned_steps
+                writer.set_status(info.status.with_(controller=controller_type, trajectory=trajectory,
+                                                    recorded_steps=n, planned_steps=planned))
+    except BaseException:
+        shutil.rmtree(output, ignore_errors=True)  # it did not exist: leave nothing half-written
+        raise
+    return _compare(bag, output, config, recorded, efforts=efforts, skipped=skipped)
+
+
+def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
+                  recorded: Recorded) -> tuple[dict[int, tuple[float, float]], int]:
+    """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
+    controller_type = config.controller_type
+    law = registry.make_controller(config)
+    reference = make_reference(config.trajectory)
+    names = tuple(config.joint_names)
+    index: list[int] | None = None
+    last: int | None = None
+    skipped = 0
+    efforts: dict[int, tuple[float, float]] = {}
+    writer.add_connection(wire.JOINT_STATES, offered_qos_profiles=recorded.joint_qos)
+    writer.add_connection(wire.COMMANDS)
+    writer.add_connection(wire.CONTROLLER_STATE)
+    for (stamp, raw), msg_names, position in zip(
+        recorded.joint_raw, recorded.joint_names, recorded.positions, strict=True
+    ):
+        writer.write_raw(wire.JOINT_STATES, stamp, raw)
+        if last is not None and stamp <= last:
+            skipped += 1
+            continue
+        if index is None:
+            index = joint_order(msg_names, names, exact=False) if msg_names else [0, 1]
+            if index is None:
+                raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
+        if len(position) < 2:
+            skipped += 1
+            continue
+        q = (position[index[0]], position[index[1]])
+        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
+            skipped += 1
+            continue
+        ref = reference.sample(stamp * 1e-9)
+        out = law.step(stamp, q, ref)
+        last = stamp
+        writer.write_command(stamp, names, out.effort)
+        writer.write_controller_state(
+            stamp, controller_type=controller_type, step=len(efforts), names=names, position=q,
+            reference=ref, out=out, term_names=law.term_names, nn_weights=law.weights(),
+        )
+        efforts[stamp] = out.effort
+    return efforts, skipped
+
+
+def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Recorded, *,
+             efforts: dict[int, tuple[float, float]], skipped: int) -> ReplayReport:
+    common = [s for s in efforts if s in recorded.commands and len(recorded.commands[s]) >= 2]
+    differences: list[JointDifference] = []
+    identical = 0
+    if common:
+        ours = np.array([efforts[s] for s in common], dtype=np.float64)
+        theirs = np.array([recorded.commands[s][:2] for s in common], dtype=np.float64)
+        diff = ours - theirs
+        differences = [
+            JointDifference(float(np.max(np.abs(diff[:, j]))), float(np.sqrt(np.mean(diff[:, j] ** 2))))
+            for j in range(2)
+        ]
+        identical = int(np.count_nonzero(np.all(ours.view(np.int64) == theirs.view(np.int64), axis=1)))
+    return ReplayReport(
+        bag=bag, output=output, controller=config.controller_type, trajectory=config.trajectory,
+        replayed=len(efforts), skipped=skipped, compared=len(common), identical=identical,
+        differences=differences, command_source=recorded.command_source, recorded_controller=recorded.controller,
+    )

@@ -1,0 +1,94 @@
+"""What goes on the wire and out of the tools, each defined once (no rclpy).
+
+- the topics of a run, by their absolute names (as a bag records them); the nodes
+  create them by the relative name (:func:`relative`), so a namespace still moves them;
+- the message type of each topic;
+- the exit statuses of the tools and the nodes.
+
+The QoS profiles need rclpy, so they live in :mod:`arm_controller.wire.qos`.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CLOCK",
+    "CLOCK_TYPE",
+    "COMMANDS",
+    "CONTROLLER_STATE",
+    "CONTROLLER_STATE_TYPE",
+    "DIAGNOSTICS",
+    "DIAGNOSTIC_ARRAY_TYPE",
+    "EFFORT_COMMANDS",
+    "EVENT_TOPICS",
+    "EXIT_BAD_INPUT",
+    "EXIT_CHECK_FAILED",
+    "EXIT_DIVERGED",
+    "EXIT_FOREIGN",
+    "EXIT_MEANINGS",
+    "EXIT_OK",
+    "EXIT_RUN_FAILED",
+    "EXIT_TIMEOUT",
+    "EXIT_WRITE_FAILED",
+    "FLOAT64_MULTI_ARRAY_TYPE",
+    "JOINT_STATES",
+    "JOINT_STATE_TYPE",
+    "LOCKSTEP_TOPICS",
+    "RECORDER_PROGRESS",
+    "RUN_TOPICS",
+    "TOPIC_TYPES",
+    "UINT64_TYPE",
+    "relative",
+]
+
+# Topics (absolute names).
+JOINT_STATES = "/joint_states"  # plant -> controller, recorder
+COMMANDS = "/robot_joint_commands"  # controller -> plant, recorder
+CONTROLLER_STATE = "/controller_state"  # controller -> recorder
+CLOCK = "/clock"  # plant -> everyone (simulated time)
+DIAGNOSTICS = "/diagnostics"  # plant -> recorder
+RECORDER_PROGRESS = "/recorder_progress"  # recorder -> plant (flow control)
+EFFORT_COMMANDS = "/effort_controller/commands"  # controller -> plant (ros2_control's array form)
+
+# Message types.
+JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
+CONTROLLER_STATE_TYPE = "arm_msgs/msg/ControllerState"
+CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+UINT64_TYPE = "std_msgs/msg/UInt64"
+FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
+
+TOPIC_TYPES = {
+    JOINT_STATES: JOINT_STATE_TYPE,
+    COMMANDS: JOINT_STATE_TYPE,
+    CONTROLLER_STATE: CONTROLLER_STATE_TYPE,
+    CLOCK: CLOCK_TYPE,
+    DIAGNOSTICS: DIAGNOSTIC_ARRAY_TYPE,
+    RECORDER_PROGRESS: UINT64_TYPE,
+    EFFORT_COMMANDS: FLOAT64_MULTI_ARRAY_TYPE,
+}
+# What a run records: topic -> message type.
+RUN_TOPICS = {t: TOPIC_TYPES[t] for t in (JOINT_STATES, COMMANDS, CONTROLLER_STATE, CLOCK, DIAGNOSTICS)}
+LOCKSTEP_TOPICS = (JOINT_STATES, COMMANDS, CONTROLLER_STATE)  # one message per step each
+EVENT_TOPICS = (DIAGNOSTICS,)  # recorded as they come: no stamp de-duplication, no completion count
+
+
+def relative(topic: str) -> str:
+    """The name a node creates ``topic`` by: without the leading slash, so it follows the namespace."""
+    return topic.lstrip("/")
+
+
+# Exit statuses.
+EXIT_OK = 0
+EXIT_RUN_FAILED = 1  # a tool: its work failed (a run diverged, timed out; a bag not recovered)
+EXIT_CHECK_FAILED = 1  # arm-study --check: a check failed
+EXIT_BAD_INPUT = 2  # bad parameters, files or arguments
+EXIT_TIMEOUT = 3  # the plant: a command never came
+EXIT_DIVERGED = 4  # the plant: the state diverged
+EXIT_FOREIGN = 5  # the plant: another node shares the domain of an exclusive graph (graph_nodes)
+EXIT_WRITE_FAILED = 6  # the recorder: a write error (full disk) ended the recording
+# A node's exit status, as the graph explains it.
+EXIT_MEANINGS = {
+    EXIT_BAD_INPUT: "bad parameters", EXIT_TIMEOUT: "timeout (a command never came)",
+    EXIT_DIVERGED: "the plant state diverged", EXIT_FOREIGN: "a foreign node on the run's domain",
+    EXIT_WRITE_FAILED: "the recorder could not write the bag (disk full?)",
+}

@@ -1,0 +1,120 @@
+"""An out-of-tree control law as a plugin: examples/computed_torque, installed into the venv.
+
+The example is pip-installed (a copy, no network, no build isolation) for this module
+and uninstalled afterwards whatever happens. It then runs like the paper's laws:
+graph -> bag -> arm-score -> arm-replay (bitwise identity) -> arm-plot -> a short arm-study.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from arm_controller.bags.read import read_run
+from arm_controller.controllers import registry
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.paths import config_dir
+from arm_sim import params
+from arm_sim.params import ConfigError
+
+REPO = Path(__file__).resolve().parents[2]
+EXAMPLE = REPO / "examples" / "computed_torque"
+DIST = "arm-computed-torque"
+LAW = "computed_torque"
+BIN = Path(sys.executable).parent
+TIMEOUT = 180.0
+
+
+def _pip(*args: str) -> None:
+    proc = subprocess.run([sys.executable, "-m", "pip", *args], capture_output=True, text=True, timeout=TIMEOUT,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def _run(*cmd: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
+    proc = subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout, check=False)
+    assert proc.returncode == 0, f"{cmd}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+    return proc
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """The example plugin installed from a copy (the source tree stays clean); always uninstalled."""
+    src = tmp_path_factory.mktemp("plugin") / "computed_torque"
+    shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
+    try:
+        _pip("install", "-q", "--no-deps", "--no-build-isolation", "--no-index", str(src))
+        registry.refresh()
+        yield src
+    finally:
+        _pip("uninstall", "-y", "-q", DIST)
+        registry.refresh()
+
+
+def test_plugin_is_found_by_name_with_its_parameters(installed: Path) -> None:
+    names = registry.controller_types()
+    assert names[:4] == ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn") and LAW in names
+    plugin = registry.get(LAW)
+    assert plugin.term_names == ("u_model", "u_feedback")
+    assert registry.label(LAW) == "Comp. torque"
+    path = registry.parameter_file(config_dir(), LAW)  # not in config/: the plugin's own file
+    assert path.name == "computed_torque.yaml" and path.is_file()
+    config = load_controller(config_dir(), LAW, {})
+    assert config.controller_type == LAW and config.kp == (2500.0, 2500.0)  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match="kd"):
+        params.parse(plugin.config_class, {"kd": [-1.0, 0.0]}, "test")
+
+
+def _experiment(engine: str, out: Path | None) -> dict[str, object]:
+    """``arm-experiment`` with the plugin alone, 0.1 s of the periodic trajectory: its JSON run."""
+    where = ["--output-dir", str(out)] if out is not None else []
+    text = _run(sys.executable, "-m", "arm_controller.cli.experiment", "--engine", engine, "--controllers", LAW,
+                "--trajectories", "periodic", "--duration", "0.1", *where, "--format", "json",
+                "--no-progress").stdout
+    (run,) = json.loads(text)["runs"]
+    assert run["controller"] == LAW
+    return dict(run)
+
+
+def test_plugin_through_graph_score_replay_plot_and_study(installed: Path, tmp_path: Path) -> None:
+    out = tmp_path / "runs"
+    # Every engine takes the plugin by name, with the same scores.
+    runs = {engine: _experiment(engine, where)
+            for engine, where in (("graph", out), ("composed", tmp_path / "composed"), ("inprocess", None))}
+    assert runs["graph"]["rmse"] == runs["composed"]["rmse"] == runs["inprocess"]["rmse"]
+    bag = out / f"{LAW}-periodic"
+    graph = read_run(bag)
+    assert graph.controller == LAW and graph.steps == 1000
+
+    # The graph recorded the plugin's own terms, bit for bit what the in-process engine computes.
+    plant = load_plant(config_dir(), {"duration": 0.1, "seed": 0})
+    local = run_inprocess(plant, load_controller(config_dir(), LAW, {"trajectory": "periodic"}))
+    for name in ("position", "effort", "u_model", "u_feedback"):
+        assert np.array_equal(graph[name].view(np.int64), local[name].view(np.int64)), name
+    np.testing.assert_allclose(graph["u_model"] + graph["u_feedback"], graph["effort"], rtol=0, atol=1e-9)
+
+    scored = json.loads(_run(str(BIN / "arm-score"), str(bag), "--format", "json").stdout)
+    assert LAW in json.dumps(scored)
+
+    replay = _run(str(BIN / "arm-replay"), str(bag), "--controller", LAW).stdout
+    assert "identical (bitwise): yes" in replay, replay
+
+    figures = tmp_path / "figures"
+    _run(str(BIN / "arm-plot"), str(bag), "--out", str(figures))
+    assert any(figures.glob("*.png"))
+
+    study = tmp_path / "study"
+    _run(str(BIN / "arm-study"), "--quick", "--seeds", "2", "--duration", "0.05", "--controllers", f"pid,{LAW}",
+         "--graph-cells", "0", "--jobs", "1", "--out", str(study))
+    report = (study / "results.md").read_text()
+    assert "| Comp. torque |" in report
+    study_runs = json.loads((study / "results.json").read_text())["runs"]
+    assert {r["controller"] for r in study_runs if r["group"] == "mc"} == {"pid", LAW}

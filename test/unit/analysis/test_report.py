@@ -1,0 +1,86 @@
+"""arm_controller.analysis.report: the tables beside the paper's values, and the JSON contract."""
+
+from __future__ import annotations
+
+import math
+
+from arm_controller.analysis.metrics import Scores
+from arm_controller.analysis.paper import paper_rmse
+from arm_controller.analysis.report import RunSummary, format_tables
+from arm_controller.controllers import registry
+from arm_controller.result import COMPLETE, DIVERGED, INTERRUPTED, RunStatus
+
+
+def summary(controller: str = "pid", trajectory: str = "periodic", scores: Scores | None = None,
+            status: RunStatus | None = None, bag: str | None = None) -> RunSummary:
+    if scores is None:
+        paper = paper_rmse(trajectory, controller)
+        assert paper is not None
+        scores = Scores(paper["position"], paper["velocity"])
+    return RunSummary(controller, trajectory, "inprocess", 0, 10.0, 100_000, scores, 1.23456, bag, status)
+
+
+def test_a_run_equal_to_the_paper_has_ratio_one_in_every_cell() -> None:
+    text = format_tables([summary("nftsmc_arbnn")])
+    lines = text.splitlines()
+    assert lines[0].startswith("Table 2: RMSE, periodic trajectory, in 0.0001 rad")
+    assert "(engine inprocess, seed 0, 10 s;" in lines[0]
+    (row,) = [line for line in lines if line.startswith(registry.label("nftsmc_arbnn"))]
+    cells = row.split(" | ")[1:]
+    assert len(cells) == 4
+    for cell in cells:
+        ours, paper, ratio = cell.split()
+        assert ours == paper and ratio == "1.00"
+    assert cells[0].split()[0] == "0.080"  # joint 1 position in the table's unit (1e-4 rad)
+
+
+def test_one_table_per_trajectory_in_order_of_appearance() -> None:
+    text = format_tables([summary("pid", "aperiodic"), summary("pid", "periodic"), summary("nftsmc", "aperiodic")])
+    heads = [line for line in text.splitlines() if line.startswith("Table")]
+    assert [h.split(":")[0] for h in heads] == ["Table 3", "Table 2"]
+    assert text.count(registry.label("pid")) == 2
+
+
+def test_a_trajectory_or_law_the_paper_has_not_shows_dashes() -> None:
+    scores = Scores((0.5, 0.25), (1.0, 2.0))
+    text = format_tables([summary("pid", "pick_and_place", scores)])
+    head, *_rest = text.splitlines()
+    assert head.startswith("Table: RMSE, pick_and_place trajectory, in 1 rad")
+    (row,) = [line for line in text.splitlines() if line.startswith(registry.label("pid"))]
+    assert row.split(" | ")[1].split() == ["0.500", "-", "-"]
+
+
+def test_a_diverged_run_shows_where_not_numbers_and_null_rmse() -> None:
+    status = RunStatus(DIVERGED, 0.0014, 100_000, 14)
+    run = summary(scores=Scores((math.inf, 1.0), (1.0, 1.0)), status=status, bag="b")
+    text = format_tables([run])
+    assert text.count("diverged at t = 0.0014 s") == 5  # four cells and the footnote
+    assert f"* {registry.label('pid')}: diverged at t = 0.0014 s, 14 of 100000 planned steps recorded (b)" in text
+    out = run.as_json()
+    assert out["rmse"] is None and out["status"] == DIVERGED and out["planned_steps"] == 100_000
+
+
+def test_an_incomplete_run_is_starred_with_a_footnote() -> None:
+    run = summary(status=RunStatus(INTERRUPTED, 5.0, 100_000, 50_000, detail="SIGINT"), bag="bag1")
+    text = format_tables([run])
+    (row,) = [line for line in text.splitlines() if line.startswith(registry.label("pid"))]
+    assert all(cell.split()[0].endswith("*") for cell in row.split(" | ")[1:])
+    assert "50000 of 100000 planned steps recorded: SIGINT (bag1)" in text
+    assert run.marked and not summary(status=RunStatus(COMPLETE, 10.0, 1, 1)).marked
+
+
+def test_a_value_that_is_not_finite_never_prints_as_a_number() -> None:
+    run = summary(scores=Scores((math.nan, 0.01), (0.1, math.inf)))
+    (row,) = [line for line in format_tables([run]).splitlines() if line.startswith(registry.label("pid"))]
+    assert row.count("not finite") == 2
+    assert run.as_json()["rmse"] == {"position": [None, 0.01], "velocity": [0.1, None]}
+
+
+def test_json_contract() -> None:
+    out = summary(bag="runs/pid-periodic").as_json()
+    assert list(out) == ["controller", "trajectory", "engine", "seed", "duration_s", "steps", "rmse", "wall_s",
+                         "bag"]
+    assert out["wall_s"] == 1.235 and out["controller"] == "pid"
+    assert "status" not in summary().as_json() and "bag" not in summary().as_json()
+    status = RunStatus(INTERRUPTED, math.nan, 0, 3)
+    assert summary(status=status).as_json()["status_time_s"] is None

@@ -1,0 +1,255 @@
+"""arm_controller.nodes.ros_params, and the parameter callbacks of the nodes built on it.
+
+In-process nodes on a context of their own, on a leased domain (DomainLease, LOCALHOST
+discovery); parameters are set with ``node.set_parameters``, which runs the same on-set
+and post-set callbacks as the ``set_parameters`` service.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from arm_controller.engines.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.nodes import ros_params
+from arm_controller.nodes.controller_node import ControllerNode
+from arm_controller.nodes.plant_node import PlantNode
+from arm_controller.nodes.recorder_node import RecorderNode
+from arm_controller.paths import config_dir
+from arm_sim.params import ConfigError, param
+
+
+@dataclass(frozen=True)
+class Sample:
+    """A config with a float range, an int, an array and a cross-field rule."""
+
+    gain: float = field(default=1.0, metadata=param("A gain", minimum=0.0, maximum=10.0))
+    count: int = field(default=3, metadata=param("A count", minimum=1, maximum=5))
+    pair: tuple[float, float] = field(default=(1.0, 2.0), metadata=param("A pair", length=2))
+
+    def validate(self) -> None:
+        if self.pair[0] > self.pair[1]:
+            raise ConfigError("pair", f"got {list(self.pair)}; expected pair[0] <= pair[1]")
+
+
+
+
+def make_node(context: Context, overrides: dict[str, Any] | None = None) -> Node:
+    given = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+    return Node("sample", context=context, parameter_overrides=given, start_parameter_services=False)
+
+
+def set_one(node: Node, name: str, value: Any) -> Any:
+    (result,) = node.set_parameters([Parameter(name, value=value)])
+    return result
+
+
+def test_declare_gives_descriptors_with_ranges_and_read_builds_the_config(context: Context) -> None:
+    node = make_node(context, {"count": 4})
+    try:
+        ros_params.declare(node, Sample, {"gain": 2.0}, read_only=frozenset({"count"}))
+        config = ros_params.read(node, Sample)
+        assert config == Sample(gain=2.0, count=4, pair=(1.0, 2.0))
+        gain = node.describe_parameter("gain")
+        assert "A gain" in gain.description
+        assert (gain.floating_point_range[0].from_value, gain.floating_point_range[0].to_value) == (0.0, 10.0)
+        count = node.describe_parameter("count")
+        assert count.read_only and count.integer_range[0].to_value == 5
+        assert ros_params.values(node, Sample)["pair"] == (1.0, 2.0)
+    finally:
+        node.destroy_node()
+
+
+def test_a_float_override_given_as_an_int_or_text_is_a_double(context: Context) -> None:
+    node = make_node(context, {"gain": 2, "pair": [1, 3]})
+    try:
+        ros_params.declare(node, Sample)
+        assert ros_params.read(node, Sample).gain == 2.0
+        assert node.get_parameter("gain").type_ == Parameter.Type.DOUBLE
+        assert ros_params.read(node, Sample).pair == (1.0, 3.0)
+    finally:
+        node.destroy_node()
+    node = make_node(context, {"gain": "2.5"})
+    try:
+        ros_params.declare(node, Sample)
+        assert ros_params.read(node, Sample).gain == 2.5
+    finally:
+        node.destroy_node()
+
+
+def test_an_undeclared_override_is_refused_with_the_closest_name(context: Context) -> None:
+    node = make_node(context, {"gian": 2.0})
+    try:
+        ros_params.declare(node, Sample)
+        with pytest.raises(ConfigError) as info:
+            ros_params.read(node, Sample)
+        assert info.value.key == "gian"
+        assert "gain" in str(info.value) and "node 'sample'" in str(info.value)
+    finally:
+        node.destroy_node()
+
+
+def test_validate_on_set_refuses_changes_nothing_and_applies_only_what_changed(context: Context) -> None:
+    node = make_node(context)
+    applied: list[tuple[Sample, frozenset[str]]] = []
+    try:
+        ros_params.declare(node, Sample)
+        ros_params.validate_on_set(node, Sample, lambda config, changed: applied.append((config, changed)))
+        refused = set_one(node, "pair", [3.0, 2.0])  # the cross-field rule
+        assert not refused.successful and "pair[0] <= pair[1]" in refused.reason
+        assert ros_params.values(node, Sample)["pair"] == (1.0, 2.0) and applied == []
+        assert not set_one(node, "gain", 11.0).successful  # the descriptor's range
+        assert applied == []
+        assert set_one(node, "use_sim_time", True).successful  # not Sample's: nothing to apply
+        assert set_one(node, "gain", 1.0).successful  # the value it has: nothing to apply
+        assert applied == []
+        assert set_one(node, "gain", 4.0).successful
+        assert applied == [(Sample(gain=4.0), frozenset({"gain"}))]
+        results = node.set_parameters_atomically([Parameter("count", value=2), Parameter("pair", value=[0.0, 1.0])])
+        assert results.successful
+        assert applied[-1] == (Sample(gain=4.0, count=2, pair=(0.0, 1.0)), frozenset({"count", "pair"}))
+    finally:
+        node.destroy_node()
+
+
+def test_refuse_changes_refuses_every_set(context: Context) -> None:
+    node = make_node(context)
+    try:
+        ros_params.declare(node, Sample)
+        ros_params.refuse_changes(node, "fixed")
+        result = set_one(node, "gain", 2.0)
+        assert not result.successful and result.reason == "fixed (gain)"
+        assert node.get_parameter("gain").value == 1.0
+    finally:
+        node.destroy_node()
+
+
+def controller(context: Context, ctype: str) -> ControllerNode:
+    return ControllerNode(ctype, preload=True, context=context, start_parameter_services=False)
+
+
+def test_controller_tde_delay_keeps_the_nn_weights(context: Context) -> None:
+    node = controller(context, "nftsmc_arbnn")
+    try:
+        law = node.law
+        network = law.network  # type: ignore[attr-defined]
+        network.weights[0][0] = 0.5  # as if it had learnt something
+        assert set_one(node, "tde_delay_time", 0.002).successful
+        assert node.law is law and law.network is network  # type: ignore[attr-defined]
+        assert network.weights[0][0] == 0.5
+        assert set_one(node, "tde_delay_time", 0.002).successful  # its value already: nothing to do
+    finally:
+        node.destroy_node()
+
+
+def test_controller_refused_set_keeps_the_law_and_its_state(context: Context) -> None:
+    node = controller(context, "pid")
+    try:
+        law = node.law
+        law.integral = (0.5, -0.25)  # type: ignore[attr-defined]
+        result = set_one(node, "kp", [-1.0, 1.0])
+        assert not result.successful and "kp" in result.reason
+        assert node.law is law and law.integral == (0.5, -0.25)  # type: ignore[attr-defined]
+        assert list(node.get_parameter("kp").value) == [100.0, 100.0]
+    finally:
+        node.destroy_node()
+
+
+def test_controller_use_sim_time_and_a_new_trajectory_keep_the_law(context: Context) -> None:
+    node = controller(context, "nftsmc_arbnn")
+    try:
+        law, reference = node.law, node.reference
+        assert set_one(node, "use_sim_time", True).successful
+        assert node.law is law and node.reference is reference
+        assert set_one(node, "trajectory", "aperiodic").successful
+        assert node.law is law and node.reference is not reference
+        assert node.config.trajectory == "aperiodic"
+    finally:
+        node.destroy_node()
+
+
+def test_controller_gain_change_keeps_the_law_a_structure_change_rebuilds_it(context: Context) -> None:
+    node = controller(context, "nftsmc_tde")
+    try:
+        law, limiter = node.law, node.limiter
+        tde = law.tde  # type: ignore[attr-defined]
+        node._last_stamp = 123  # the node's history stays
+        assert set_one(node, "alpha", 1.6).successful  # a gain: through the law's reconfigure hook
+        assert node.law is law and law.tde is tde  # type: ignore[attr-defined]
+        assert node.config.alpha == 1.6 and law.config.alpha == 1.6  # type: ignore[attr-defined]
+        assert set_one(node, "tde_delay", 2).successful  # the TDE's size: a new law
+        assert node.law is not law and node.law.tde.delay == 2  # type: ignore[attr-defined]
+        assert node.limiter is limiter and node._last_stamp == 123
+        law = node.law
+        assert set_one(node, "effort_limit", [5.0, 5.0]).successful  # the limiter only
+        assert node.law is law and node.limiter.limits == (5.0, 5.0)
+        assert set_one(node, "max_sample_gap", 0.1).successful  # the gap threshold only
+        assert node.law is law and node._gap_ns == 100_000_000
+        assert set_one(node, "tde_delay_time", 0.001).successful  # through the law's hook: the same law
+        assert node.law is law and law.tde.delay_ns == 1_000_000  # type: ignore[attr-defined]
+        assert law.tde.max_age_ns == 100_000_000  # type: ignore[attr-defined]
+        assert set_one(node, "tde_delay_time", 0.0).successful  # back to tde_delay samples
+        assert node.law is law and law.tde.delay_ns == 0  # type: ignore[attr-defined]
+    finally:
+        node.destroy_node()
+
+
+def test_controller_wiring_parameters_are_read_only(context: Context) -> None:
+    node = controller(context, "pid")
+    try:
+        for name, value in (("joint_names", ["a", "b"]), ("controller_type", "nftsmc"),
+                            ("qos_profile", "realtime"), ("reference_time", "first_sample")):
+            assert not set_one(node, name, value).successful, name
+    finally:
+        node.destroy_node()
+
+
+def test_plant_and_recorder_refuse_changes_at_run_time(context: Context, tmp_path: Path) -> None:
+    plant = PlantNode(context=context, start_parameter_services=False)
+    recorder = RecorderNode(context=context, start_parameter_services=False,
+                            parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+    try:
+        result = set_one(plant, "seed", 3)
+        assert not result.successful and "fixed during a run" in result.reason
+        assert plant.get_parameter("seed").value == 0
+        result = set_one(recorder, "expected_steps", 3)
+        assert not result.successful and "fixed during a recording" in result.reason
+    finally:
+        plant.destroy_node()
+        recorder.close()
+        recorder.destroy_node()
+
+
+def test_the_shared_model_file_reaches_the_plant_and_is_refused_by_the_recorder(tmp_path: Path) -> None:
+    """rcl's own '/**' handling: config/model.yaml given with --params-file (the documented rule:
+    it goes to the nodes that use a model; a node without one refuses it like any undeclared key)."""
+    model = tmp_path / "model.yaml"
+    model.write_text((config_dir() / "model.yaml").read_text().replace("m2: 0.85", "m2: 0.9"))
+    with DomainLease() as lease:
+        ctx = Context()
+        previous = apply_to_current_process(lease)
+        try:
+            rclpy.init(args=["prog", "--ros-args", "--params-file", str(model)], context=ctx,
+                       domain_id=lease.domain_id)
+        finally:
+            restore_env(previous)
+        try:
+            plant = PlantNode(context=ctx, start_parameter_services=False)
+            try:
+                assert plant.config.m2 == 0.9
+                ros_params.refuse_undeclared(plant)
+            finally:
+                plant.destroy_node()
+            with pytest.raises(ConfigError) as info:
+                RecorderNode(context=ctx, start_parameter_services=False,
+                             parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
+            assert "not a parameter of node 'recorder'" in str(info.value)
+        finally:
+            ctx.try_shutdown()

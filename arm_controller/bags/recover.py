@@ -13,16 +13,16 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
 
 from arm_controller import wire
-from arm_controller.bags import runstatus
+from arm_controller.bags.read import BagError
+from arm_controller.bags.runstatus import read_status
 from arm_controller.bags.write import CrcWriter
-from arm_controller.errors import ArmControllerError
 from arm_controller.result import INTERRUPTED, RunStatus
 
 PROG = "arm-bag-recover"
 
 
-class RecoveryError(ArmControllerError, RuntimeError):
-    """Nothing could be recovered (one line naming the file)."""
+class RecoveryError(BagError):
+    """Nothing could be recovered (one line naming the file); a :class:`BagError`, the bags' one error type."""
 
 
 class OutputError(RecoveryError):
@@ -144,7 +144,7 @@ def recovered_status(bag_dir: Path, result: Recovery) -> RunStatus:
     from arm_controller.bags.runinfo import planned_steps
 
     recorded = result.counts.get(wire.CONTROLLER_STATE, 0)
-    original = runstatus.read_status(bag_dir)
+    original = read_status(bag_dir)
     if original is not None and original.recorded_steps == recorded:
         return original
     planned = planned_steps(bag_dir, original)

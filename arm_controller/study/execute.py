@@ -38,7 +38,7 @@ def _extra_metrics(task: Task, result: RunResult) -> dict[str, float]:
     for j in range(2):
         extra[f"effort_rms_{j + 1}"] = float(np.sqrt(np.mean(u[:, j] ** 2)))
         extra[f"max_abs_error_{j + 1}"] = float(np.max(np.abs(e[:, j])))
-    if task.controller == "nftsmc_arbnn":
+    if result.records_weights:  # a law with adaptive weights (the proposed one among the paper's)
         w = result.nn_weight_norm
         late = t >= min(1.0, 0.5 * float(t[-1]))
         extra["nn_weight_norm_final"] = float(w[-1])

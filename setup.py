@@ -2,7 +2,9 @@
 
 from pathlib import Path
 
-from setuptools import find_packages, setup
+from setuptools import Command, find_packages, setup
+from setuptools.command.develop import develop
+from setuptools.command.install import install
 
 PACKAGE = "arm_controller"
 
@@ -26,6 +28,72 @@ TOOLS = [
     "arm-study = arm_controller.study.cli:main",
     "arm-bag-recover = arm_controller.bagrecover:main",
 ]
+TOOL_NAMES = [spec.split("=", 1)[0].strip() for spec in TOOLS]
+
+
+def link_tools(script_dir: str, dry_run: bool = False) -> list[str]:
+    """Link each tool as <prefix>/bin/<tool> -> ../lib/arm_controller/<tool>; return the links.
+
+    setup.cfg installs every console script into <prefix>/lib/arm_controller, where
+    `ros2 run` looks; the tools belong on PATH as well, and colcon's setup files put
+    <prefix>/bin on PATH. Nothing is done for another script directory (a wheel build
+    puts all scripts on PATH by itself).
+    """
+    scripts = Path(script_dir)
+    if scripts.parts[-2:] != ("lib", PACKAGE):
+        return []
+    bin_dir = scripts.parent.parent / "bin"
+    links = [bin_dir / name for name in TOOL_NAMES]
+    if not dry_run:
+        bin_dir.mkdir(parents=True, exist_ok=True)
+        for link in links:
+            if link.is_symlink() or link.exists():
+                link.unlink()
+            link.symlink_to(Path("..", "lib", PACKAGE, link.name))
+    return [str(link) for link in links]
+
+
+class InstallToolLinks(Command):
+    """``install`` sub-command after install_scripts: the tools' links in <prefix>/bin (recorded)."""
+
+    description = "link the command-line tools into <prefix>/bin"
+    user_options: list[tuple[str, str | None, str]] = []
+
+    def initialize_options(self) -> None:
+        """No options of its own: the script directory comes from ``install``."""
+        self.install_scripts: str | None = None
+        self.outputs: list[str] = []
+
+    def finalize_options(self) -> None:
+        """Take ``install``'s script directory."""
+        self.set_undefined_options("install", ("install_scripts", "install_scripts"))
+
+    def run(self) -> None:
+        """Create the links."""
+        assert self.install_scripts is not None
+        self.outputs = link_tools(self.install_scripts, dry_run=self.dry_run)
+
+    def get_outputs(self) -> list[str]:
+        """The links, for ``install --record`` (colcon removes recorded files on a reinstall)."""
+        return self.outputs
+
+
+class Install(install):
+    """``setup.py install`` (colcon build): also the tools' links in <prefix>/bin."""
+
+    sub_commands = [*install.sub_commands, ("install_tool_links", None)]
+
+
+class Develop(develop):
+    """``setup.py develop`` (colcon build --symlink-install): also the tools' links in <prefix>/bin."""
+
+    def run(self) -> None:
+        """Install for development, then link the tools."""
+        super().run()
+        if not self.uninstall:
+            link_tools(self.script_dir, dry_run=self.dry_run)
+
+
 # Control laws (arm_controller.controllers.registry): the paper's four, registered exactly
 # as a third-party plugin registers its own law.
 CONTROLLERS = [
@@ -54,4 +122,5 @@ setup(
     license="Apache-2.0",
     python_requires=">=3.11",
     entry_points={"console_scripts": NODES + TOOLS, "arm_controller.controllers": CONTROLLERS},
+    cmdclass={"install": Install, "develop": Develop, "install_tool_links": InstallToolLinks},
 )

@@ -1,0 +1,27 @@
+# rosdep keys for arm_controller's PyPI-only dependencies (package.xml), for the machines
+# whose rosdep database lacks them. Register once, from the workspace root:
+#   echo "yaml file://$PWD/src/arm_controller/rosdep.yaml" | sudo tee /etc/ros/rosdep/sources.list.d/50-arm-controller.list
+#   rosdep update
+# A key that the public database also defines (python3-rosbags-pip) resolves the same way.
+# Versions: requirements.txt pins what the tests run with.
+python3-mcap-pip:
+  debian:
+    pip:
+      packages: [mcap]
+  ubuntu:
+    pip:
+      packages: [mcap]
+python3-mcap-ros2-support-pip:
+  debian:
+    pip:
+      packages: [mcap-ros2-support]
+  ubuntu:
+    pip:
+      packages: [mcap-ros2-support]
+python3-rosbags-pip:
+  debian:
+    pip:
+      packages: [rosbags]
+  ubuntu:
+    pip:
+      packages: [rosbags]

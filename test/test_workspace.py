@@ -18,6 +18,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,7 +112,9 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> Workspace:
     assert head == run(["git", "rev-parse", "HEAD"], cwd=REPO, env=env, timeout=30.0).stdout.strip()
 
     build = readme_command("colcon", "build")
+    started = time.monotonic()
     result = run(build, cwd=root, env=env, timeout=BUILD_TIMEOUT)
+    print(f"{shlex.join(build)}: {time.monotonic() - started:.1f} s")
     assert result.returncode == 0, result.stdout[-4000:]
     assert re.search(r"^Summary: 2 packages finished", result.stdout, re.M), result.stdout[-4000:]
 
@@ -186,6 +189,7 @@ def test_node_runs_from_install_through_the_ament_index(workspace: Workspace, tm
     loaded = [m for m in maps if "arm_msgs" in Path(m).name]
     assert loaded, "the node loaded no arm_msgs library"
     assert all(Path(m).is_relative_to(workspace.install / "arm_msgs") for m in loaded), loaded
+    print("arm_msgs libraries loaded:", *loaded, sep="\n  ")
 
 
 def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) -> None:
@@ -210,6 +214,7 @@ def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) 
     result = run(score, cwd=tmp_path, env=env, timeout=TOOL_TIMEOUT)
     assert result.returncode == 2, result.stdout
     assert score[1] in result.stdout and "Traceback" not in result.stdout, result.stdout
+    print(result.stdout)
 
 
 # -- rosdep -----------------------------------------------------------------------------------

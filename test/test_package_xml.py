@@ -20,7 +20,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = next(p for p in Path(__file__).resolve().parents if (p / "package.xml").is_file())
 INSTALLED_CODE = ("arm_sim", "arm_controller", "launch")
 TEST_CODE = ("test", "conftest.py")
 
@@ -60,7 +60,7 @@ def _python_files(names: tuple[str, ...]) -> list[Path]:
 def _local_modules() -> set[str]:
     """Modules of this repository: its packages, the test helpers, the benchmarks."""
     local = {p.name for p in REPO.iterdir() if p.is_dir() and (p / "__init__.py").is_file()}
-    local |= {p.stem for p in (REPO / "test").glob("*.py")}
+    local |= {p.stem for p in (REPO / "test").rglob("*.py")}
     return local | {"bench", "conftest"}
 
 
@@ -116,8 +116,8 @@ def test_scan_sees_imports_and_message_types() -> None:
     found = imports(INSTALLED_CODE)
     assert "arm_controller/nodes/recorder_node.py" in found["rosbags"]
     assert "launch/arm_experiment.launch.py" in found["launch_ros"]
-    # arm_msgs is imported by the controller and, by type name only, by the recorder (wire.py).
-    assert "arm_controller/wire.py" in found["arm_msgs"]
+    # arm_msgs is imported by the controller and, by type name only, by the recorder (wire).
+    assert any(f.startswith("arm_controller/wire") for f in found["arm_msgs"]), found["arm_msgs"]
     assert not {"arm_controller", "arm_sim", "os", "json"} & set(found)
 
 

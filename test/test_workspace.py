@@ -18,6 +18,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import textwrap
 import time
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -166,6 +167,24 @@ def test_plain_colcon_sees_only_the_outer_package(workspace: Workspace) -> None:
     plain = run([colcon, "--log-base", os.devnull, "list", "--names-only", "--base-paths", "src"],
                 cwd=workspace.root, env=workspace.underlay, timeout=60.0)  # fmt: skip
     assert plain.stdout.split() == [PACKAGE], plain.stdout
+
+
+def test_plain_colcon_build_with_the_readme_workspace_defaults(workspace: Workspace) -> None:
+    """The README's colcon_defaults.yaml in the workspace root: `colcon build` alone builds both."""
+    section = (REPO / "README.md").read_text().split(f"\n{README_SECTION}\n", 1)[1].split("\n## ", 1)[0]
+    block = re.search(r"```yaml\n(.*?)```", section, re.S)
+    assert block, "no colcon_defaults.yaml block in the README"
+    defaults = yaml.safe_load(textwrap.dedent(block.group(1)))
+    paths = _option_values(readme_command("colcon", "build"), "--base-paths")
+    assert defaults == {"build": {"base-paths": paths}, "test": {"base-paths": paths}}
+    (workspace.root / "colcon_defaults.yaml").write_text(yaml.safe_dump(defaults))
+    try:
+        result = run([str(VENV / "bin" / "colcon"), "build"], cwd=workspace.root, env=workspace.underlay,
+                     timeout=BUILD_TIMEOUT)  # fmt: skip
+    finally:
+        (workspace.root / "colcon_defaults.yaml").unlink()
+    assert result.returncode == 0, result.stdout[-4000:]
+    assert re.search(r"^Summary: 2 packages finished", result.stdout, re.M), result.stdout[-4000:]
 
 
 def test_node_runs_from_install_through_the_ament_index(workspace: Workspace, tmp_path: Path) -> None:

@@ -12,6 +12,7 @@ is run with the README's paths instead of ``rosdep install``.
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -228,12 +229,27 @@ def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) 
     for tool, proc in procs.items():
         out, _ = proc.communicate(timeout=TOOL_TIMEOUT)
         assert proc.returncode == 0 and out.decode().startswith(f"usage: {tool}"), (tool, out.decode())
-    # The README's arm-score line, on no bag: exit 2 and one line naming the path.
+    # The README's arm-score line, on no bag yet: exit 2 and one line naming the path.
     score = readme_command("arm-score")
     result = run(score, cwd=tmp_path, env=env, timeout=TOOL_TIMEOUT)
     assert result.returncode == 2, result.stdout
     assert score[1] in result.stdout and "Traceback" not in result.stdout, result.stdout
-    print(result.stdout)
+
+
+def test_graph_run_and_score_from_path(workspace: Workspace, tmp_path: Path) -> None:
+    """A short graph run by arm-experiment from PATH (its own leased domain), then the README's arm-score line."""
+    env = workspace.sourced
+    score = readme_command("arm-score")
+    controller, trajectory = score[1].split("-")  # the bag name the README's launch line gives
+    experiment = ["arm-experiment", "--engine", "graph", "--controllers", controller, "--trajectories", trajectory,
+                  "--duration", "0.02", "--output-dir", str(tmp_path), "--format", "json"]  # fmt: skip
+    ran = run(experiment, cwd=tmp_path, env=env, timeout=120.0)
+    assert ran.returncode == 0, ran.stdout
+    (recorded,) = json.loads(ran.stdout[ran.stdout.index("{"):])["runs"]
+    assert recorded["steps"] == 200 and Path(recorded["bag"]) == tmp_path / score[1]
+    scored = run(score, cwd=tmp_path, env=env, timeout=TOOL_TIMEOUT)
+    assert scored.returncode == 0, scored.stdout
+    assert "Table 2" in scored.stdout and "PID" in scored.stdout, scored.stdout
 
 
 # -- rosdep -----------------------------------------------------------------------------------

@@ -7,7 +7,8 @@ is the PyPI one. The commands are read from the README's code block and run as w
 line exactly, ``source install/setup.bash``; ``ros2 run`` is done as ros2cli does it
 (ament index lookup, exec of ``<prefix>/lib/<pkg>/<exe>``). This machine has no rosdep
 database, so rosdep gets a private one holding only ``rosdep.yaml``, and ``rosdep keys``
-is run with the README's paths instead of ``rosdep install``.
+is run with the README's paths instead of ``rosdep install``. The clone holds the
+committed HEAD: uncommitted changes are not tested here.
 """
 
 from __future__ import annotations

@@ -1,7 +1,10 @@
 """What goes on the wire and out of the tools, each defined once (no rclpy).
 
-- the topics of a run, by their absolute names (as a bag records them); the nodes
-  create them by the relative name (:func:`relative`), so a namespace still moves them;
+- the topics of a run, by their absolute names (as a bag of a graph without namespace
+  records them); the nodes create them by the name :func:`node_topic` gives: relative, so
+  a namespace (``__ns``) and remaps move them, except ``/clock`` and ``/diagnostics``,
+  absolute as ROS conventions have it (:data:`GLOBAL_TOPICS`); :func:`split_namespace`
+  takes a recorded name (``/arm/joint_states``) back to its namespace and run topic;
 - the message type of each topic;
 - the exit statuses of the tools and the nodes.
 
@@ -30,6 +33,7 @@ __all__ = [
     "EXIT_TIMEOUT",
     "EXIT_WRITE_FAILED",
     "FLOAT64_MULTI_ARRAY_TYPE",
+    "GLOBAL_TOPICS",
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
     "LOCKSTEP_TOPICS",
@@ -37,7 +41,9 @@ __all__ = [
     "RUN_TOPICS",
     "TOPIC_TYPES",
     "UINT64_TYPE",
+    "node_topic",
     "relative",
+    "split_namespace",
 ]
 
 # Topics (absolute names).
@@ -72,9 +78,30 @@ LOCKSTEP_TOPICS = (JOINT_STATES, COMMANDS, CONTROLLER_STATE)  # one message per 
 EVENT_TOPICS = (DIAGNOSTICS,)  # recorded as they come: no stamp de-duplication, no completion count
 
 
+GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)  # absolute in every namespace (one clock, one diagnostics bus per domain)
+
+
 def relative(topic: str) -> str:
-    """The name a node creates ``topic`` by: without the leading slash, so it follows the namespace."""
+    """``topic`` without the leading slash, so that it follows the node's namespace."""
     return topic.lstrip("/")
+
+
+def node_topic(topic: str) -> str:
+    """The name a node creates ``topic`` by: relative (it follows ``__ns``), absolute for :data:`GLOBAL_TOPICS`."""
+    return topic if topic in GLOBAL_TOPICS else relative(topic)
+
+
+def split_namespace(name: str) -> tuple[str, str] | None:
+    """``(namespace, topic)`` of a recorded topic ``name``: ``/arm/joint_states`` -> ``("/arm", "/joint_states")``.
+
+    The namespace is ``""`` for a run without one (and always for :data:`GLOBAL_TOPICS`);
+    None when ``name`` is none of the run's topics under any namespace."""
+    for topic in TOPIC_TYPES:
+        if name == topic:
+            return "", topic
+        if topic not in GLOBAL_TOPICS and name.endswith(topic) and name.startswith("/"):
+            return name[: -len(topic)], topic
+    return None
 
 
 # Exit statuses.

@@ -419,12 +419,15 @@ def test_realtime_tracks_with_jitter_drops_and_ros2_control_commands(tmp_path: P
     ("module", "args", "names"),
     [
         ("plant", ["mode:=turbo"], ["'mode'", "turbo", "lockstep, realtime"]),
-        ("plant", ["publish_rate:=1000.0", "publish_jitter:=0.002"], ["'publish_jitter'", "1 / publish_rate"]),
+        ("plant", ["mode:=realtime", "publish_rate:=1000.0", "publish_jitter:=0.002"],
+         ["'publish_jitter'", "1 / publish_rate"]),
+        ("plant", ["publish_rate:=500.0"], ["'publish_rate'", "realtime plant only", "mode:=realtime"]),
+        ("plant", ["mode:=realtime", "max_lead_steps:=5"], ["'max_lead_steps'", "lockstep plant only"]),
         ("plant", ["effort_limit:=[1.0, -1.0]"], ["'effort_limit'", "[0, inf)"]),
         ("controller", ["command_interface:=udp"], ["'command_interface'", "joint_state, effort_controller"]),
         ("controller", ["command_joints:=[joint1, jointX]"], ["'command_joints'", "permutation"]),
     ],
-    ids=["mode", "jitter", "limit", "interface", "joints"],
+    ids=["mode", "jitter", "realtime-only", "lockstep-only", "limit", "interface", "joints"],
 )
 def test_bad_new_parameters_exit_2_with_one_line(module: str, args: list[str], names: list[str]) -> None:
     cmd = [sys.executable, "-m", f"arm_controller.nodes.{module}_node", "--ros-args"]

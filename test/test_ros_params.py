@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 from arm_controller.isolation import DomainLease, apply_to_current_process, restore_env
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
-from arm_controller.nodes.plant_node import PlantNode
+from arm_controller.nodes.plant_node import make_plant
 from arm_controller.nodes.recorder_node import RecorderNode
 from arm_controller.paths import config_dir
 from arm_sim.params import ConfigError, param
@@ -208,7 +208,7 @@ def test_controller_wiring_parameters_are_read_only(context: Context) -> None:
 
 
 def test_plant_and_recorder_refuse_changes_at_run_time(context: Context, tmp_path: Path) -> None:
-    plant = PlantNode(context=context, start_parameter_services=False)
+    plant = make_plant(context=context, start_parameter_services=False)
     recorder = RecorderNode(context=context, start_parameter_services=False,
                             parameter_overrides=[Parameter("output", value=str(tmp_path / "bag"))])
     try:
@@ -237,7 +237,7 @@ def test_the_shared_model_file_reaches_the_plant_and_is_refused_by_the_recorder(
         finally:
             restore_env(previous)
         try:
-            plant = PlantNode(context=ctx, start_parameter_services=False)
+            plant = make_plant(context=ctx, start_parameter_services=False)
             try:
                 assert plant.config.m2 == 0.9
                 ros_params.refuse_undeclared(plant)

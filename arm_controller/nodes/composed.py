@@ -27,7 +27,7 @@ from rclpy.parameter import Parameter
 from arm_controller.cli import describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
-from arm_controller.nodes.plant_node import PlantNode
+from arm_controller.nodes.plant_node import make_plant
 from arm_controller.nodes.recorder_node import RecorderNode
 from arm_controller.nodes.runtime import (
     StopFlag,
@@ -70,7 +70,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         nodes.append(recorder)
         controller = ControllerNode(parameter_overrides=overrides(args.controller_params, "controller"))
         nodes.append(controller)
-        plant = PlantNode(parameter_overrides=overrides(args.plant_params, "plant"))
+        plant = make_plant(parameter_overrides=overrides(args.plant_params, "plant"))
         nodes.append(plant)
         for node in nodes:
             ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default

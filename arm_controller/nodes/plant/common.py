@@ -1,0 +1,343 @@
+"""What both plant nodes share: the command guard, diagnostics, start-up and the exclusive-graph check.
+
+:class:`PlantNodeBase` is the node named ``plant``: it declares the physics
+(:class:`~arm_sim.plant.PlantConfig`), the common node parameters
+(:class:`~arm_controller.nodes.plant.config.PlantNodeConfig`) and its mode's own ones,
+and refuses the other mode's with one line. It owns
+
+- the command guard: a command is refused, counted per reason and logged (at most one
+  line per reason and second), never integrated, when it is undecodable, of the wrong
+  length, for unknown joint names or non-finite (:func:`arm_controller.safety.check_command`);
+  the mode adds its stamp rules; efforts beyond ``effort_limit`` are clamped and counted;
+- ``/diagnostics`` (absolute, as ROS has it: an aggregator finds every arm there) and the
+  abort of a run with its status and sim time;
+- start-up: the run begins once ``/joint_states`` has ``expected_subscribers`` and the
+  commands a publisher (plus what the mode waits for), and the check that no foreign
+  node joined an exclusive graph (``graph_nodes``);
+- ``close()``: readers get the writers' last samples.
+
+The topics follow the node's namespace and remaps (``joint_states``, ``robot_joint_commands``,
+``effort_controller/commands``); ``/clock`` and ``/diagnostics`` stay absolute.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from arm_controller import diagnostics, wire
+from arm_controller.cdr import CdrError, JointStateCodec
+from arm_controller.nodes import ros_params
+from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
+from arm_controller.nodes.qos import DIAGNOSTICS_QOS
+from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
+from arm_sim.params import ConfigError
+from arm_sim.plant import ArmPlant, PlantConfig
+
+NODE_NAME = "plant"
+INTERRUPTED_ACK_WAIT = 0.3  # wall s: on a signal, how long close() waits for readers' acks in all
+GRAPH_CHECK_PERIOD = 0.25  # wall s: how often a running plant looks for foreign nodes (discovery takes ~1-2 s)
+MATCH_SETTLE = 0.3  # wall s: once matched, let both sides finish matching before the first state
+
+
+def qualified(name: str, namespace: str) -> str:
+    """``name`` as ``/ns/name``: a name with a slash is already qualified, a bare one is in ``namespace``."""
+    if name.startswith("/"):
+        return name
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+class PlantNodeBase(Node):
+    """The ``plant`` node of one mode: the physics, the command guard, diagnostics and start-up.
+
+    A subclass (one per mode) sets ``MODE``, reads its config (:meth:`_read_mode`), creates
+    its timers and publishers beyond the common ones, and implements the ``_on_*_data``
+    handlers, :meth:`_current_stamp` and :meth:`_begin`; the hooks with defaults say what
+    else its start-up waits for and reports.
+    """
+
+    MODE = ""
+    ack_wait = 5.0  # wall s: longest wait in close() for one writer's readers to acknowledge
+
+    def __init__(self, **node_options: Any) -> None:
+        """``node_options`` go to rclpy's Node (context, parameter_overrides, ...)."""
+        super().__init__(NODE_NAME, **node_options)
+        source = f"node '{self.get_name()}'"
+        foreign = other_mode_message(self.MODE, self._parameter_overrides)
+        if foreign is not None:
+            raise ConfigError(*foreign, source)
+        mode_class = MODE_CONFIGS[self.MODE]
+        ros_params.declare(self, PlantConfig)
+        ros_params.declare(self, PlantNodeConfig, {"mode": self.MODE})
+        ros_params.declare(self, mode_class)
+        self.config = ros_params.read(self, PlantConfig)
+        self.node_config = ros_params.read(self, PlantNodeConfig)
+        if self.node_config.mode != self.MODE:
+            raise ConfigError("mode", f"got {self.node_config.mode!r}; this node is the {self.MODE} plant", source)
+        # The physics is fixed for a run: refuse changes instead of applying them half-way.
+        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
+        cfg = self.node_config
+        self.plant = ArmPlant(self.config)
+        self.steps = self.config.steps
+        self.done = False
+        self.exit_code = 0
+        self.started = False
+        self.interrupted = False  # set by the spin loop before close() after a signal
+        self.refusals = Refusals()
+        self.limiter = EffortLimiter(cfg.effort_limit)
+        self._log_refusal = RateLimitedLog(self.get_logger().warning, 1.0)
+        self._log_event = RateLimitedLog(self.get_logger().warning, 1.0)
+        self._diag_refusals = RateLimitedLog(lambda _m: None, 1.0)  # at most one refusal status per second
+        self._matched_at: float | None = None
+        self._created = time.monotonic()
+        self._next_graph_check = 0.0
+        self._progress_every = max(1, round(cfg.progress_period / self.config.dt)) if cfg.progress_period else 0
+        self._names = tuple(cfg.joint_names)
+        self._states = JointStateCodec(self._names)
+        state_qos, command_qos = self._read_mode()
+        self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
+        self.state_pub = self.create_publisher(JointState, wire.node_topic(wire.JOINT_STATES), state_qos)
+        self.acked: list[Publisher[Any]] = [self.state_pub, self.diag_pub]  # close() waits for their readers
+        # Raw CDR both ways (arm_controller.cdr): no message-object conversion per step.
+        self.command_sub = self.create_subscription(
+            JointState, wire.node_topic(wire.COMMANDS), self._on_command, command_qos, raw=True
+        )
+        self.array_sub = self.create_subscription(
+            Float64MultiArray, wire.node_topic(wire.EFFORT_COMMANDS), self._on_array_command, command_qos, raw=True
+        )
+        self.watchdog = self.create_timer(0.05, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _announce(self) -> None:
+        """The start-up line, once the subclass is set up."""
+        cfg = self.node_config
+        self.get_logger().info(
+            f"plant ready ({self.MODE}): dt = {self.config.dt:g} s, {self.steps} steps ({self.config.duration:g} s), "
+            f"seed {self.config.seed}; waiting for {cfg.expected_subscribers} subscriber(s) on "
+            f"{self.state_pub.topic_name}"
+        )
+
+    @property
+    def refused(self) -> int:
+        """Commands refused so far (every reason)."""
+        return self.refusals.total
+
+    # -- what a mode provides ---------------------------------------------------------------
+
+    def _read_mode(self) -> tuple[QoSProfile, QoSProfile]:
+        """Read the mode's own config (declared already); the QoS of /joint_states and of the commands."""
+        raise NotImplementedError
+
+    def _on_command_data(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    def _on_array_data(self, data: bytes) -> None:
+        raise NotImplementedError
+
+    def _current_stamp(self) -> int:
+        """The stamp of the newest state (for /diagnostics)."""
+        raise NotImplementedError
+
+    def _begin(self, now: float) -> None:
+        """Start the run (the graph has matched)."""
+        raise NotImplementedError
+
+    def _commanders(self) -> int:
+        """Publishers of commands the mode takes."""
+        return self.command_sub.get_publisher_count()
+
+    def _start_blocker(self) -> str:
+        """What else start-up waits for ('' when nothing), as it reads in the start-up timeout."""
+        return ""
+
+    def _command_topics(self) -> str:
+        """The command topics, as the start-up timeout names them."""
+        return self.command_sub.topic_name
+
+    def _extra_foreign(self) -> list[str]:
+        """What else makes the graph not exclusive (e.g. a second commander)."""
+        return []
+
+    def _watch(self, now: float) -> None:
+        """The mode's wall-clock checks of a running plant (every 50 ms)."""
+
+    def _status_extra(self) -> dict[str, Any]:
+        return {}
+
+    def _summary_extra(self) -> str:
+        return ""
+
+    def _on_complete(self) -> None:
+        """What the mode does once the run is complete (before the node ends)."""
+
+    # -- the command guard ------------------------------------------------------------------------
+
+    def _on_command(self, data: bytes) -> None:
+        if self.started and not self.done:
+            self._on_command_data(data)
+
+    def _on_array_command(self, data: bytes) -> None:
+        if self.started and not self.done:
+            self._on_array_data(data)
+
+    def _refuse(self, reason: str, message: str) -> None:
+        n = self.refusals.add(reason)
+        self._log_refusal(reason, f"refused command #{n} ({reason}): {message}")
+        # Lockstep: a repeated answer to the re-sent first state is benign and reports nothing.
+        if reason != "repeated" and self._diag_refusals("refused", ""):
+            self._publish_diagnostics(diagnostics.WARN, f"refused command ({reason}): {message}")
+
+    def _decode_command(self, data: bytes) -> dict[str, Any] | None:
+        """The JointState command in ``data``, or None (refused as undecodable)."""
+        try:
+            return self._states.decode(data)
+        except CdrError as exc:
+            self._refuse("undecodable", f"undecodable JointState: {exc}")
+            return None
+
+    def _limit(self, effort: tuple[float, ...]) -> tuple[float, float]:
+        limited, clamped = self.limiter(effort)
+        if clamped:
+            self._log_event("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
+                                       f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
+        return limited[0], limited[1]
+
+    # -- diagnostics and the end of a run ------------------------------------------------------
+
+    def _status_values(self) -> dict[str, Any]:
+        values: dict[str, Any] = {
+            "mode": self.MODE, "step": self.plant.step_index, "stamp_ns": self._current_stamp(),
+            "refused": self.refusals.total, "clamped": self.limiter.clamped,
+        }
+        values.update({f"refused_{k}": v for k, v in sorted(self.refusals.counts.items())})
+        values.update(self._status_extra())
+        return values
+
+    def _publish_diagnostics(self, level: int, message: str) -> None:
+        self.diag_pub.publish(diagnostics.encode(
+            self._current_stamp(), diagnostics.plant_status(level, message, self._status_values())
+        ))
+
+    def _abort(self, code: int, message: str) -> None:
+        """End the run; the ERROR on /diagnostics carries the run status and the sim time (for the bag)."""
+        self.get_logger().error(f"run aborted: {message}")
+        statuses = {wire.EXIT_DIVERGED: diagnostics.DIVERGED, wire.EXIT_TIMEOUT: diagnostics.TIMED_OUT}
+        status = statuses.get(code, diagnostics.FAILED)
+        values = diagnostics.abort_values(self._status_values(), status, self.plant.time)
+        self.diag_pub.publish(diagnostics.encode(
+            self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values)
+        ))
+        self._finish(code)
+
+    def _complete(self) -> None:
+        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
+        if self.limiter.clamped:
+            extra += f", {self.limiter.clamped} clamped"
+        extra += self._summary_extra()
+        self.get_logger().info(
+            f"run complete: {self.plant.step_index}/{self.steps} steps, {self.refusals.total} command(s) refused{extra}"
+        )
+        self._on_complete()
+        self._finish(0)
+
+    def _finish(self, code: int) -> None:
+        self.done = True
+        self.exit_code = code
+
+    def _log_progress(self) -> None:
+        self.get_logger().info(f"sim t = {self.plant.time:.3f} s, step {self.plant.step_index}/{self.steps}")
+
+    # -- start-up and the exclusive graph (wall clock) -----------------------------------------------
+
+    def _on_watchdog(self) -> None:
+        if self.done:
+            return
+        now = time.monotonic()
+        if not self.started:
+            self._try_start(now)
+            return
+        if self._check_graph(now):
+            return
+        self._watch(now)
+
+    def _foreign(self) -> str:
+        """What of the domain is not this exclusive graph ('' when all is ours or unchecked)."""
+        namespace = self.get_namespace()
+        own = {qualified(n.strip(), namespace) for n in self.node_config.graph_nodes.split(",") if n.strip()}
+        if not own:
+            return ""
+        names = sorted(
+            found for found in (qualified(name, ns) for name, ns in self.get_node_names_and_namespaces())
+            if found not in own
+        )
+        found = [f"foreign node(s) {', '.join(names)}"] if names else []
+        found += self._extra_foreign()
+        if not found:
+            return ""
+        return (f"{' and '.join(found)} on ROS_DOMAIN_ID {self.context.get_domain_id()}: another graph or a "
+                f"user's node shares this run's domain")
+
+    def _check_graph(self, now: float, final: bool = False) -> bool:
+        """Abort an exclusive graph that a foreign participant joined; True when it did.
+
+        Checked at the start, every GRAPH_CHECK_PERIOD, and (``final``) before a run is
+        declared complete, so a polluted run never ends as a good one."""
+        if now < self._next_graph_check and not final:
+            return False
+        self._next_graph_check = now + GRAPH_CHECK_PERIOD
+        foreign = self._foreign()
+        if foreign:
+            self._abort(wire.EXIT_FOREIGN, foreign)
+            return True
+        return False
+
+    def _try_start(self, now: float) -> None:
+        cfg = self.node_config
+        commanders = self._commanders()
+        blocker = self._start_blocker()
+        subscribers = self.state_pub.get_subscription_count()
+        if subscribers < cfg.expected_subscribers or commanders < 1 or blocker:
+            self._matched_at = None
+            if now - self._created > cfg.startup_timeout:
+                self._abort(
+                    wire.EXIT_TIMEOUT,
+                    f"no controller after {cfg.startup_timeout:g} s ({subscribers} subscriber(s) on "
+                    f"{self.state_pub.topic_name}, {commanders} publisher(s) on {self._command_topics()}"
+                    + (f", {blocker}" if blocker else "") + ")",
+                )
+            return
+        if self._matched_at is None:
+            self._matched_at = now
+            return
+        if now - self._matched_at >= MATCH_SETTLE:
+            self._next_graph_check = 0.0
+            if self._check_graph(now):
+                return
+            self.started = True
+            nodes = sorted(qualified(n, ns) for n, ns in self.get_node_names_and_namespaces())
+            self.get_logger().info(f"graph matched: starting the run (nodes on ROS_DOMAIN_ID "
+                                   f"{self.context.get_domain_id()}: {', '.join(nodes)})")
+            self._begin(now)
+
+    def close(self) -> None:
+        """Log where the run stopped and let reliable readers take the writers' last samples."""
+        if not self.done:
+            self.get_logger().info(f"stopped at step {self.plant.step_index}/{self.steps}")
+        # Reliable readers (the recorder) may still be behind: the samples still in the
+        # writers' history are lost if the process ends before they are acknowledged. On a
+        # signal the whole graph is stopping: wait briefly, the node must exit within 1 s.
+        budget = INTERRUPTED_ACK_WAIT if self.interrupted else 3 * self.ack_wait
+        deadline = time.monotonic() + budget
+        for pub in self.acked:
+            wait = min(self.ack_wait, max(0.0, deadline - time.monotonic()))
+            if not pub.wait_for_all_acked(Duration(seconds=wait)):
+                self.get_logger().warning(f"{pub.topic_name}: not every sample was acknowledged by its readers")

@@ -9,10 +9,16 @@ foreign bag raises :class:`BagError` with one line naming the file and what is w
 so does a chunk whose CRC does not match (rosbags checks every non-zero chunk CRC, and
 every bag written here carries them: :class:`arm_controller.bagwrite.CrcWriter`).
 ``read_run`` does not judge the run's status: :func:`arm_controller.runinfo.load_run` does.
+
+A run recorded under a ROS namespace has its topics under it (``/arm/joint_states``;
+``/clock`` and ``/diagnostics`` stay absolute): :func:`run_topic_names` maps the recorded
+names to the run's topics, so every reader takes such a bag as it takes one without a
+namespace. A bag holds one run: topics of the run under two namespaces are refused.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -45,19 +51,42 @@ class BagError(ArmControllerError, RuntimeError):
     """A bag cannot be scored; the message names the file and what is missing."""
 
 
+def run_topic_names(names: Iterable[str], where: Path | str) -> dict[str, str]:
+    """Recorded name -> run topic (``/arm/joint_states`` -> ``/joint_states``) for the run's topics in ``names``.
+
+    Other names are left out. BagError (naming ``where``) when the run's topics are under
+    more than one namespace: a bag of one run has one."""
+    mapping: dict[str, str] = {}
+    spaces: set[str] = set()
+    for name in names:
+        split = wire.split_namespace(name)
+        if split is None:
+            continue
+        namespace, topic = split
+        if topic not in wire.GLOBAL_TOPICS:
+            spaces.add(namespace)
+        mapping[name] = topic
+    if len(spaces) > 1:
+        listed = ", ".join(sorted(ns or "/" for ns in spaces))
+        raise BagError(f"{where}: the run's topics are under {len(spaces)} namespaces ({listed}); "
+                       "a bag of one run has one")
+    return mapping
+
+
 def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
-    """The CDR bytes of every message per topic, in log-time order."""
+    """The CDR bytes of every message per run topic (under the bag's namespace), in log-time order."""
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     out: dict[str, list[bytes]] = {t: [] for t in topics}
     try:
         with AnyReader([path]) as reader:
-            conns = [c for c in reader.connections if c.topic in topics]
+            names = run_topic_names((c.topic for c in reader.connections), path)
+            conns = [c for c in reader.connections if names.get(c.topic) in topics]
             if not conns:  # rosbags reads every connection when given none
                 return out
             for conn, _stamp, raw in reader.messages(connections=conns):
-                out[conn.topic].append(bytes(raw))
+                out[names[conn.topic]].append(bytes(raw))
     except ReaderError as exc:  # e.g. "Chunk checksum mismatch." (rosbags checks the chunk CRCs)
         raise BagError(f"{path}: corrupt bag ({str(exc).rstrip('.')})") from None
     except (AnyReaderError, OSError) as exc:  # OSError: e.g. a directory without metadata.yaml

@@ -170,7 +170,7 @@ def recovered_status(bag_dir: Path, result: Recovery) -> runstatus.RunStatus:
     """The recovered bag's run status (see the module docstring)."""
     from arm_controller.runinfo import planned_steps
 
-    recorded = result.counts.get(wire.CONTROLLER_STATE, 0)
+    recorded = sum(n for topic, n in result.counts.items() if wire.run_topic(topic) == wire.CONTROLLER_STATE)
     original = runstatus.read_status(bag_dir)
     if original is not None and original.recorded_steps == recorded:
         return original
@@ -202,7 +202,7 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
         writer.write(conn, msg.log_time, msg.data)  # type: ignore[arg-type]
         topic = channels[msg.channel_id].topic
         result.counts[topic] = result.counts.get(topic, 0) + 1
-        if topic == wire.CONTROLLER_STATE:
+        if wire.run_topic(topic) == wire.CONTROLLER_STATE:  # under any namespace
             result.last_state_ns = max(result.last_state_ns, msg.log_time)
             if not result.controller:
                 result.controller = _controller_type(msg.data)

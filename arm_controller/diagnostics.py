@@ -3,13 +3,16 @@
 The plant publishes a status when something happens (the watchdog trips or recovers,
 a command is refused, the run aborts) and, in realtime mode, every
 ``diagnostics_period`` wall seconds; a lockstep run that goes well publishes nothing, so
-its bag is exactly what it was. One status per array, named ``plant``, hardware id
-``arm_sim``; its key/values carry the counters (see :func:`plant_status`). The recorder
-keeps /diagnostics in the bag (not a lockstep topic: it changes no lockstep count).
+its bag is exactly what it was. One status per array, named ``plant`` (``/arm/plant``
+for a plant under the namespace ``/arm``: :func:`status_name`; /diagnostics is one
+absolute topic that every arm on the domain shares), hardware id ``arm_sim``; its
+key/values carry the counters (see :func:`plant_status`). The recorder keeps
+/diagnostics in the bag (not a lockstep topic: it changes no lockstep count).
 
 When the plant aborts a run, its ERROR status also carries ``run_status``
 (``diverged``, ``timed_out`` or ``failed``) and ``sim_time_s`` (:func:`abort_values`); the recorder
-reads them back (:func:`aborted`) to close the bag with that run status.
+reads them back (:func:`aborted`, from its own namespace's plant only) to close the bag
+with that run status.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from arm_controller.runstatus import DIVERGED, FAILED, TIMED_OUT
 __all__ = [
     "ABORT_STATUSES", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "NAME", "OK",
     "RUN_STATUS", "SIM_TIME", "STALE", "TIMED_OUT", "WARN",
-    "abort_values", "aborted", "encode", "plant_status", "read_bag",
+    "abort_values", "aborted", "encode", "plant_status", "read_bag", "status_name",
 ]
 
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
@@ -34,12 +37,18 @@ NAME = "plant"
 HARDWARE_ID = "arm_sim"
 
 
-def plant_status(level: int, message: str, values: Mapping[str, Any]) -> DiagnosticStatusTuple:
-    """One DiagnosticStatus of the plant; values are written with str() (floats with %g)."""
+def status_name(namespace: str) -> str:
+    """The name of the plant's status under the ROS ``namespace`` (``/`` or ``""``: ``plant``)."""
+    namespace = namespace.rstrip("/")
+    return f"{namespace}/{NAME}" if namespace else NAME
+
+
+def plant_status(level: int, message: str, values: Mapping[str, Any], name: str = NAME) -> DiagnosticStatusTuple:
+    """One DiagnosticStatus of the plant called ``name``; values are written with str() (floats with %g)."""
     def text(v: Any) -> str:
         return f"{v:g}" if isinstance(v, float) else str(v)
 
-    return (level, NAME, message, HARDWARE_ID, tuple((k, text(v)) for k, v in values.items()))
+    return (level, name, message, HARDWARE_ID, tuple((k, text(v)) for k, v in values.items()))
 
 
 RUN_STATUS = "run_status"
@@ -55,9 +64,12 @@ def abort_values(values: Mapping[str, Any], status: str, sim_time_s: float) -> d
     return {**values, RUN_STATUS: status, SIM_TIME: repr(round(float(sim_time_s), 9))}
 
 
-def aborted(data: bytes) -> tuple[str, float, str] | None:
-    """(run status, sim time, message) when the DiagnosticArray ``data`` says the run aborted."""
-    for _level, _name, message, _hw, values in decode_diagnostic_array(data)["status"]:
+def aborted(data: bytes, name: str = NAME) -> tuple[str, float, str] | None:
+    """(run status, sim time, message) when the DiagnosticArray ``data`` says the run of the
+    plant called ``name`` aborted (another arm's plant on the domain is not this run's)."""
+    for _level, status, message, _hw, values in decode_diagnostic_array(data)["status"]:
+        if status != name:
+            continue
         found = dict(values)
         if found.get(RUN_STATUS) in ABORT_STATUSES:
             try:

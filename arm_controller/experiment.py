@@ -33,7 +33,7 @@ from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.report import RunSummary, format_tables
 from arm_controller.trajectories import TRAJECTORIES
-from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
@@ -48,6 +48,7 @@ class RunSpec:
     controller: ControllerConfig
     config_dir: Path
     output_dir: Path | None = None
+    namespace: str = ""  # graph engines: every node under this ROS namespace ("" none)
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]
@@ -67,7 +68,8 @@ def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> 
 
     assert spec.output_dir is not None
     result, bag = run_graph(
-        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed
+        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed,
+        namespace=spec.namespace,
     )
     return RunSummary(
         controller=result.controller, trajectory=result.trajectory, engine=result.engine,
@@ -238,6 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--set", action="append", default=[], metavar="TARGET.KEY=VALUE",
                         help="override a parameter: TARGET is plant, controller (every planned controller with KEY) "
                              "or a planned controller type; seed, duration, trajectory have their own options")
+    parser.add_argument("--namespace", default="", metavar="NS",
+                        help="graph and composed engines: run every node under the ROS namespace NS (e.g. /arm); "
+                             "the bags record the namespaced topics, /clock and /diagnostics stay absolute")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     return parser
 
@@ -302,6 +307,9 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
     if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
         raise ConfigError("--seed", f"got {args.seed!r}; expected an integer in [0, {params.INT64_MAX}] (int64)")
+    namespace = check_namespace(args.namespace)
+    if namespace and args.engine not in budget.RECORDING_ENGINES:
+        raise ConfigError("--namespace", f"the {args.engine} engine runs no ROS graph; use --engine graph or composed")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)
@@ -317,7 +325,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
-    return [RunSpec(plant, controls[c, t], directory, output) for t in trajectories for c in controllers]
+    return [RunSpec(plant, controls[c, t], directory, output, namespace) for t in trajectories for c in controllers]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -36,7 +36,8 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import nullcontext
 from pathlib import Path
 from typing import Any
 
@@ -49,7 +50,7 @@ from arm_controller.engine import RunFailed, RunResult, start_on_reference
 from arm_controller.isolation import DomainLease, dds_sockets, describe_participants
 from arm_controller.processes import ManagedProcess, stop_all
 from arm_controller.runstatus import read_status
-from arm_controller.wire import EXIT_MEANINGS
+from arm_controller.wire import CLOCK, EXIT_MEANINGS, check_namespace
 from arm_sim.params import to_parameters
 from arm_sim.plant import PlantConfig
 
@@ -89,8 +90,17 @@ def write_parameter_file(path: Path, node: str, values: Mapping[str, Any], exclu
     return path
 
 
-def _node_command(name: str, params_file: Path | None, overrides: Mapping[str, Any]) -> list[str]:
-    cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args"]
+def ros_arguments(namespace: str = "", remaps: Mapping[str, str] | None = None) -> list[str]:
+    """rcl arguments (after ``--ros-args``) that put a node under ``namespace`` with ``remaps`` (from -> to)."""
+    args = ["-r", f"__ns:={namespace}"] if namespace else []
+    for source, target in (remaps or {}).items():
+        args += ["-r", f"{source}:={target}"]
+    return args
+
+
+def _node_command(name: str, params_file: Path | None, overrides: Mapping[str, Any],
+                  ros_args: Sequence[str] = ()) -> list[str]:
+    cmd = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", *ros_args]
     if params_file is not None:
         cmd += ["--params-file", str(params_file)]
     for key, value in overrides.items():
@@ -113,11 +123,20 @@ def run_graph(
     progress: Callable[[int, int], None] | None = None,
     clock_period_steps: int = 10,
     composed: bool = False,
+    namespace: str = "",
+    remaps: Mapping[str, str] | None = None,
+    lease: DomainLease | None = None,
+    peers: Sequence[str] = (),
 ) -> tuple[RunResult, Path]:
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
     ``composed`` runs the same three nodes in one process on one executor
-    (arm_controller.nodes.composed) instead of three processes. Raises
+    (arm_controller.nodes.composed) instead of three processes. ``namespace`` (``/arm``)
+    puts every node under it (``-r __ns:=``), ``remaps`` adds rcl remap rules to every node
+    (e.g. ``{"/clock": "/arm/clock"}``); the bag records the names the recorder resolved.
+    The run leases a ROS domain of its own, or runs on ``lease``, shared with the graphs
+    under the namespaces ``peers``: the plant takes their nodes for its own, and each
+    graph's ``/clock`` goes into its namespace (one domain holds one /clock). Raises
     :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
     :class:`~arm_controller.isolation.NoFreeDomainError`.
     """
@@ -127,10 +146,15 @@ def run_graph(
         raise RunFailed(f"{name}: {bag} exists already; choose another --output-dir")
     plant = start_on_reference(plant, controller.trajectory)
     steps = plant.steps
+    namespaces = [check_namespace(ns, "namespace") for ns in (namespace, *peers)]
+    own = [f"{ns}/{n}" for ns in namespaces for n in NODE_MODULES] if any(namespaces) else list(NODE_MODULES)
+    if peers and namespaces[0]:
+        # Two simulations cannot share one /clock: on a shared domain each graph's goes into its namespace.
+        remaps = {CLOCK: f"{namespaces[0]}{CLOCK}", **(remaps or {})}
     node_params: dict[str, dict[str, Any]] = {
         "plant": {
             **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
-            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(NODE_MODULES),
+            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(own),
         },
         "controller": to_parameters(controller),
         "recorder": {
@@ -152,15 +176,18 @@ def run_graph(
     # A stalled graph must not hang the experiment: bound the run from outside too.
     budget = 60.0 + steps / 200.0
     started = time.perf_counter()
-    with DomainLease() as lease:
+    with nullcontext(lease) if lease is not None else DomainLease() as leased:
         try:
-            files = {node: write_parameter_file(paths[node], node, values, exclusive=True)
+            # rcl gives a section to the node of that fully qualified name: /ns/<node> under a namespace.
+            files = {node: write_parameter_file(paths[node], f"{namespaces[0]}/{node}" if namespaces[0] else node,
+                                                values, exclusive=True)
                      for node, values in node_params.items()}
         except FileExistsError as exc:
             raise RunFailed(f"{name}: {exc.filename} exists already (another run's file); "
                             "choose another --output-dir") from None
         logs.mkdir(parents=True, exist_ok=True)
-        run = _GraphRun(name, bag, lease, log, budget, progress, steps, plant.dt)
+        run = _GraphRun(name, bag, leased, log, budget, progress, steps, plant.dt,
+                        ros_arguments(namespaces[0], remaps))
         if composed:
             run.composed(files)
         else:
@@ -186,7 +213,8 @@ class _GraphRun:
     """The processes of one run on one leased domain; all of them ended however the run ends."""
 
     def __init__(self, name: str, bag: Path, lease: DomainLease, log: Mapping[str, Path], budget: float,
-                 progress: Callable[[int, int], None] | None, steps: int, dt: float) -> None:
+                 progress: Callable[[int, int], None] | None, steps: int, dt: float,
+                 ros_args: Sequence[str] = ()) -> None:
         self.name = name
         self.bag = bag
         self.domain_id = lease.domain_id
@@ -197,6 +225,7 @@ class _GraphRun:
         self.progress = progress
         self.steps = steps
         self.dt = dt
+        self.ros_args = list(ros_args)  # namespace and remaps, for every node
         self.step = 0  # the last step the plant reported (progress lines, "stopped at step k/N")
         self.procs: dict[str, ManagedProcess] = {}
         self.reader: threading.Thread | None = None
@@ -216,9 +245,10 @@ class _GraphRun:
     def processes(self, files: Mapping[str, Path]) -> None:
         """Recorder, controller and plant as three processes."""
         try:
-            recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}))
-            ctrl = self.start("controller", _node_command("controller", files["controller"], {}))
-            plant = self.start("plant", _node_command("plant", files["plant"], {}), stderr=subprocess.PIPE)
+            recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}, self.ros_args))
+            ctrl = self.start("controller", _node_command("controller", files["controller"], {}, self.ros_args))
+            plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args),
+                               stderr=subprocess.PIPE)
             code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder})
             if code != 0:
                 meaning = EXIT_MEANINGS.get(code, "see log")
@@ -240,6 +270,8 @@ class _GraphRun:
         """The three nodes in one process (arm_controller.nodes.composed)."""
         cmd = [sys.executable, "-m", "arm_controller.nodes.composed", "--plant-params", str(files["plant"]),
                "--controller-params", str(files["controller"]), "--recorder-params", str(files["recorder"])]
+        if self.ros_args:
+            cmd += ["--ros-args", *self.ros_args]
         try:
             proc = self.start("composed", cmd, stderr=subprocess.PIPE)
             code = self.follow_plant(proc, {})

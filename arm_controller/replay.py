@@ -38,7 +38,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 from arm_controller import wire
-from arm_controller.bag import BagError
+from arm_controller.bag import BagError, run_topic_names
 from arm_controller.bagwrite import RunBagWriter
 from arm_controller.cli import describe_os_error, guard
 from arm_controller.config import ControllerConfig
@@ -86,23 +86,27 @@ def read_recorded(bag: Path) -> Recorded:
     qos: list[Any] = []
     try:
         with AnyReader([bag]) as reader:
-            conns = [c for c in reader.connections if c.topic in wire.LOCKSTEP_TOPICS]
+            topics = run_topic_names((c.topic for c in reader.connections), bag)  # any one namespace
+            conns = [c for c in reader.connections if topics.get(c.topic) in wire.LOCKSTEP_TOPICS]
             for conn in conns:
-                if conn.topic == wire.JOINT_STATES:
+                if topics[conn.topic] == wire.JOINT_STATES:
                     qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
             for conn, stamp, raw in reader.messages(connections=conns):
                 msg: Any = reader.deserialize(raw, conn.msgtype)
-                if conn.topic == wire.JOINT_STATES:
+                topic = topics[conn.topic]
+                if topic == wire.JOINT_STATES:
                     joints.append((stamp, bytes(raw)))
                     names.append(list(msg.name))
                     positions.append(tuple(float(x) for x in msg.position))
-                elif conn.topic == wire.COMMANDS:
+                elif topic == wire.COMMANDS:
                     commands[stamp] = tuple(float(x) for x in msg.effort)
                 else:
                     state_efforts[stamp] = tuple(float(x) for x in msg.effort)
                     controller = controller or str(msg.controller_type)
                     ref_t.append(stamp * 1e-9)
                     ref_q.append(tuple(float(x) for x in msg.reference_position))
+    except BagError:
+        raise
     except (AnyReaderError, OSError) as exc:
         raise BagError(f"{bag}: not a readable rosbag2 bag ({exc})") from None
     except Exception as exc:  # truncated or corrupt data, whatever the decoder raises

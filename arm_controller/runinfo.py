@@ -38,13 +38,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from arm_controller.bag import BagError, read_run
+from arm_controller.bag import BagError, read_run, run_topic_names
 from arm_controller.controllers import registry
 from arm_controller.engine import RunResult
 from arm_controller.runstatus import COMPLETE, FAILED, RunStatus, read_status
 from arm_controller.runstatus import UNKNOWN as UNKNOWN_STATUS
 from arm_controller.trajectories import TRAJECTORIES, make_reference
 from arm_controller.wire import CONTROLLER_STATE as STATE_TOPIC
+from arm_sim.params import ConfigError, node_sections
 
 UNKNOWN = "unknown"
 # Samples compared when identifying a trajectory by its recorded reference.
@@ -107,8 +108,9 @@ def _read_params(path: Path, node: str) -> dict[str, Any] | None:
         return None
     try:
         data = yaml.safe_load(path.read_text())
-        section = data[node]["ros__parameters"]
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
+        keys = [node] if node in data else node_sections(data, node)  # a namespaced run: /ns/<node>
+        section = data[keys[0]]["ros__parameters"]
+    except (OSError, yaml.YAMLError, KeyError, TypeError, IndexError, ConfigError):
         raise BagError(f"{path}: unreadable run parameter file (expected '{node}: ros__parameters: ...')") from None
     if not isinstance(section, dict):
         raise BagError(f"{path}: unreadable run parameter file (expected '{node}: ros__parameters: ...')")
@@ -273,14 +275,17 @@ def check_files(bag: Path) -> None:
 
 
 def listed_message_counts(bag: Path) -> dict[str, int]:
-    """Messages per topic as metadata.yaml lists them (empty when it cannot be read)."""
+    """Messages per topic as metadata.yaml lists them (empty when it cannot be read), the run's
+    topics by their run names whatever the namespace (BagError for two namespaces)."""
     try:
         info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-        return {
+        counts = {
             str(t["topic_metadata"]["name"]): int(t["message_count"]) for t in info["topics_with_message_count"]
         }
     except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
         return {}
+    names = run_topic_names(counts, bag)  # a namespaced run's topics under their run names
+    return {names.get(name, name): count for name, count in counts.items()}
 
 
 def load_run(bag: Path, min_samples: int = 2, partial: bool = False) -> tuple[RunResult, RunInfo]:

@@ -13,6 +13,10 @@ The QoS profiles need rclpy, so they live in :mod:`arm_controller.nodes.qos`.
 
 from __future__ import annotations
 
+import re
+
+from arm_sim.params import ConfigError
+
 __all__ = [
     "CLOCK",
     "CLOCK_TYPE",
@@ -41,8 +45,10 @@ __all__ = [
     "RUN_TOPICS",
     "TOPIC_TYPES",
     "UINT64_TYPE",
+    "check_namespace",
     "node_topic",
     "relative",
+    "run_topic",
     "split_namespace",
 ]
 
@@ -91,6 +97,24 @@ def node_topic(topic: str) -> str:
     return topic if topic in GLOBAL_TOPICS else relative(topic)
 
 
+_NAMESPACE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_namespace(namespace: str, option: str = "--namespace") -> str:
+    """``namespace`` as an absolute ROS namespace (``arm`` -> ``/arm``; ``""`` and ``/``: none).
+
+    ConfigError naming ``option`` unless it is slash-separated tokens of letters, digits
+    and underscores, none starting with a digit (rcl's rules)."""
+    text = namespace.strip()
+    if text in ("", "/"):
+        return ""
+    tokens = text.strip("/").split("/")
+    if text.endswith("/") or not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):
+        raise ConfigError(option, f"got {namespace!r}; expected a ROS namespace such as /arm or /cell1/arm "
+                                  "(tokens of letters, digits and _, not starting with a digit)")
+    return "/" + "/".join(tokens)
+
+
 def split_namespace(name: str) -> tuple[str, str] | None:
     """``(namespace, topic)`` of a recorded topic ``name``: ``/arm/joint_states`` -> ``("/arm", "/joint_states")``.
 
@@ -119,3 +143,9 @@ EXIT_MEANINGS = {
     EXIT_DIVERGED: "the plant state diverged", EXIT_FOREIGN: "a foreign node on the run's domain",
     EXIT_WRITE_FAILED: "the recorder could not write the bag (disk full?)",
 }
+
+
+def run_topic(name: str) -> str | None:
+    """The run topic a recorded ``name`` is under any namespace (``/arm/joint_states`` -> ``/joint_states``)."""
+    split = split_namespace(name)
+    return None if split is None else split[1]

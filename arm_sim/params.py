@@ -255,8 +255,24 @@ def _flatten(prefix: str, tree: Mapping[str, Any], out: dict[str, Any]) -> None:
             out[name] = value
 
 
+def node_sections(data: Mapping[Any, Any], node: str, source: str = "") -> list[str]:
+    """The keys of ``data`` that name ``node`` in a namespace (``/arm/plant``, ``/**/plant``), at most one.
+
+    A graph under a namespace writes its nodes' files with their fully qualified names
+    (rcl gives a ``plant`` section only to the node ``/plant``). ConfigError when two
+    sections name the node in different namespaces (which one is meant?)."""
+    keys = [k for k in data if isinstance(k, str) and k.startswith("/") and k.count("/") > 1
+            and k.rsplit("/", 1)[1] == node]
+    if len(keys) > 1:
+        raise ConfigError("<file>", f"sections {', '.join(repr(k) for k in keys)} all name node '{node}': keep one",
+                          source)
+    return keys
+
+
 def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
     """The ``ros__parameters`` of ``node`` (or of the ``/**`` wildcard) in a ROS 2 file.
+
+    A section for ``node`` under a namespace (``/arm/plant``) is ``node``'s too.
 
     Raises ConfigError naming the file when it cannot be read or has no such section.
     """
@@ -272,7 +288,7 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
         raise ConfigError("<file>", "expected a mapping '<node>: ros__parameters: ...'", source)
     out: dict[str, Any] = {}
     found = False
-    for key in ("/**", node, "/" + node):
+    for key in ("/**", node, "/" + node, *node_sections(data, node, source)):
         section = data.get(key)
         if section is None:
             continue

@@ -7,7 +7,10 @@ those of the multi-process graph). The process ends when the plant has run
 ``duration`` and the recorder has closed the bag; its exit status is the plant's.
 
     python -m arm_controller.nodes.composed --plant-params P.yaml --controller-params C.yaml \\
-        --recorder-params R.yaml
+        --recorder-params R.yaml [--ros-args -r __ns:=/arm ...]
+
+ROS arguments after ``--ros-args`` apply to all three nodes, as rcl's global arguments
+(a namespace, remaps, ``use_sim_time``); the parameter files stay per node.
 """
 
 from __future__ import annotations
@@ -52,11 +55,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--plant-params", type=Path, required=True)
     parser.add_argument("--controller-params", type=Path, required=True)
     parser.add_argument("--recorder-params", type=Path, required=True)
-    args = parser.parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    ros_args = given[given.index("--ros-args"):] if "--ros-args" in given else []
+    args = parser.parse_args(given[: len(given) - len(ros_args)])
 
     stop = StopFlag()
     with stop.installed():
-        if not init_rclpy([]):
+        if not init_rclpy(["composed", *ros_args]):
             return EXIT_BAD_INPUT
         return _run(args, stop)
 

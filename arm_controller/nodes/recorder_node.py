@@ -13,6 +13,13 @@ the recorder closes the bag and exits once it has that many messages on each loc
 topic (and ``expected_clock`` on /clock, which can arrive well after the lockstep under
 load); SIGINT/SIGTERM close it cleanly at any time.
 
+Namespaces and remaps: the recorder subscribes to the run's topics by their relative
+names (``joint_states``, ...), so ``-r __ns:=/arm`` and ``-r joint_states:=...`` move
+them, and the bag records each topic under the name it resolved to
+(``/arm/joint_states``); ``/clock`` and ``/diagnostics`` are absolute, as ROS has them.
+The readers (:mod:`arm_controller.bag`) take a run under any one namespace. Every timer
+runs on the steady clock, so ``use_sim_time`` never holds the recorder at step 0.
+
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray: the plant's faults and status) is
 recorded too, but it is not a lockstep topic: it counts for no completion, it is not
 de-duplicated by stamp (two statuses may share one), and a run without faults has none.
@@ -49,6 +56,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin
@@ -109,7 +118,10 @@ class RecorderConfig:
         default=50, metadata=param("Publish /recorder_progress every N recorded steps", minimum=1)
     )
     topics: tuple[str, ...] = field(
-        default=tuple(wire.RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(wire.RUN_TOPICS) + ")")
+        default=tuple(wire.RUN_TOPICS),
+        metadata=param("Topics to record (known: " + ", ".join(wire.RUN_TOPICS) + "); each is subscribed in the "
+                       "node's namespace, with its remaps (/clock and /diagnostics stay absolute), and recorded "
+                       "under the name it resolved to"),
     )
     # What the run is, written into the bag's run status ("" / -1 / 0: unknown).
     controller_type: str = field(default="", metadata=param("The run's controller type (for the run status)"))
@@ -145,8 +157,6 @@ class RecorderNode(Node):
         ros_params.refuse_changes(self, "recorder parameters are fixed during a recording")
         unknown = [t for t in self.config.topics if t not in wire.RUN_TOPICS]
         if unknown:
-            from arm_sim.params import ConfigError
-
             raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(wire.RUN_TOPICS)}")
         self.done = False
         self.exit_code = 0
@@ -163,20 +173,25 @@ class RecorderNode(Node):
         self._progress = UInt64()
         self._next_progress = self.config.progress_every
         self.progress_pub = self.create_publisher(
-            UInt64, wire.relative(wire.RECORDER_PROGRESS), PROGRESS_QOS
+            UInt64, wire.node_topic(wire.RECORDER_PROGRESS), PROGRESS_QOS
         )
         self.subscriptions_by_topic = {
             topic: self.create_subscription(
-                _import_type(wire.RUN_TOPICS[topic]), topic, lambda data, t=topic: self._on_message(t, data),
-                LOCKSTEP_QOS, raw=True,
+                _import_type(wire.RUN_TOPICS[topic]), wire.node_topic(topic),
+                lambda data, t=topic: self._on_message(t, data), LOCKSTEP_QOS, raw=True,
             )
             for topic in self.config.topics
         }
+        # What the bag calls each topic: the name the subscription resolved to (namespace, remaps).
+        self.recorded_names = {topic: sub.topic_name for topic, sub in self.subscriptions_by_topic.items()}
+        self.status_name = diagnostics.status_name(self.get_namespace())  # its plant's, on the shared /diagnostics
         # Until every lockstep topic has a publisher, announce nothing: the plant's flow
-        # control waits for the first /recorder_progress, so no step runs unrecorded.
+        # control waits for the first /recorder_progress, so no step runs unrecorded. The
+        # timer runs on the steady clock: with use_sim_time the ROS clock stands still
+        # until /clock comes, and /clock comes only once the plant has started.
         self.ready = False
-        self.readiness = self.create_timer(0.1, self._announce_ready)
-        self.get_logger().info(f"recording {', '.join(self.config.topics)} to {self.config.output}")
+        self.readiness = self.create_timer(0.1, self._announce_ready, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"recording {', '.join(self.recorded_names.values())} to {self.config.output}")
 
     def _announce_ready(self) -> None:
         if not self.ready:
@@ -194,11 +209,12 @@ class RecorderNode(Node):
     def _connection(self, topic: str) -> object:
         conn = self.connections.get(topic)
         if conn is None:
-            infos = self.get_publishers_info_by_topic(topic)
+            name = self.recorded_names[topic]
+            infos = self.get_publishers_info_by_topic(name)
             profiles = [_to_bag_qos(i.qos_profile) for i in infos]
             assert self.writer is not None
             conn = self.writer.add_connection(
-                topic, wire.RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
+                name, wire.RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
             )
             self.connections[topic] = conn
         return conn
@@ -254,7 +270,7 @@ class RecorderNode(Node):
 
     def _note_abort(self, data: bytes) -> None:
         try:
-            found = diagnostics.aborted(data)
+            found = diagnostics.aborted(data, self.status_name)
         except (CdrError, ValueError, IndexError, struct.error):
             return
         if found is not None:
@@ -305,7 +321,7 @@ class RecorderNode(Node):
                     f"bag not closed: {describe_os_error(exc)}; what was written is recoverable with "
                     f"arm-bag-recover {self.config.output}")
                 return
-            counts = ", ".join(f"{t} {c}" for t, c in self.counts.items())
+            counts = ", ".join(f"{self.recorded_names[t]} {c}" for t, c in self.counts.items())
             self.get_logger().info(f"bag closed ({status.status}): {counts}; {self.skipped} re-sent message(s) skipped"
                                    + (f", {self.unstamped} unstamped message(s) kept" if self.unstamped else ""))
 

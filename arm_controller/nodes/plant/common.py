@@ -104,6 +104,7 @@ class PlantNodeBase(Node):
         self._progress_every = max(1, round(cfg.progress_period / self.config.dt)) if cfg.progress_period else 0
         self._names = tuple(cfg.joint_names)
         self._states = JointStateCodec(self._names)
+        self.status_name = diagnostics.status_name(self.get_namespace())  # /diagnostics is shared by every arm
         state_qos, command_qos = self._read_mode()
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
         self.state_pub = self.create_publisher(JointState, wire.node_topic(wire.JOINT_STATES), state_qos)
@@ -224,7 +225,7 @@ class PlantNodeBase(Node):
 
     def _publish_diagnostics(self, level: int, message: str) -> None:
         self.diag_pub.publish(diagnostics.encode(
-            self._current_stamp(), diagnostics.plant_status(level, message, self._status_values())
+            self._current_stamp(), diagnostics.plant_status(level, message, self._status_values(), self.status_name)
         ))
 
     def _abort(self, code: int, message: str) -> None:
@@ -234,7 +235,8 @@ class PlantNodeBase(Node):
         status = statuses.get(code, diagnostics.FAILED)
         values = diagnostics.abort_values(self._status_values(), status, self.plant.time)
         self.diag_pub.publish(diagnostics.encode(
-            self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values)
+            self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values,
+                                                           self.status_name)
         ))
         self._finish(code)
 

@@ -10,7 +10,7 @@ import re
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -37,11 +37,13 @@ class Graph:
         directory.mkdir(parents=True, exist_ok=True)
 
     def start(self, node: str, values: Mapping[str, Any], name: str | None = None,
-              prefix: tuple[str, ...] | None = None, env: Mapping[str, str] | None = None) -> ManagedProcess:
+              prefix: tuple[str, ...] | None = None, env: Mapping[str, str] | None = None,
+              ros_args: Sequence[str] = (), key: str | None = None) -> ManagedProcess:
+        """``key``: the parameter file's section (default ``node``; ``/ns/node`` under a namespace)."""
         name = name or node
-        params = write_parameter_file(self.directory / f"{name}.yaml", node, values)
+        params = write_parameter_file(self.directory / f"{name}.yaml", key or node, values)
         cmd = [*(self.prefix if prefix is None else prefix), sys.executable, "-m", NODE_MODULES[node],
-               "--ros-args", "--params-file", str(params)]
+               "--ros-args", *ros_args, "--params-file", str(params)]
         log = self.directory / f"{name}.log"
         proc = ManagedProcess(cmd, env=env or self.env, stdout=log, stderr=log)
         self.procs[name] = proc

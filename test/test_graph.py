@@ -17,6 +17,7 @@ import shutil
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +37,7 @@ from arm_controller.graph import run_graph
 from arm_controller.isolation import DomainLease
 from arm_controller.paths import config_dir
 from arm_controller.processes import ManagedProcess
+from arm_controller.score import score_bag
 from arm_controller.wire import CLOCK, EXIT_BAD_INPUT, EXIT_TIMEOUT, LOCKSTEP_TOPICS
 
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # the paper's four (plugins may add more)
@@ -149,18 +151,68 @@ def _run_node(
 # -- graph == in-process ------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("controller_type", PAPER_LAWS)
-def test_graph_samples_bit_identical_to_inprocess(graph_runs: Callable[..., GraphRun], controller_type: str) -> None:
-    run = graph_runs(controller_type)
-    graph, ref = run.result, run.inprocess
-    assert graph.steps == ref.steps == run.steps == round(DURATION * 1e9 / run.dt_ns)
-    assert graph.controller == ref.controller == controller_type
+def _assert_bit_identical(graph: RunResult, ref: RunResult, steps: int, note: str = "") -> None:
+    """Every sample of the graph run equals the in-process run's, to the bit."""
+    assert graph.steps == ref.steps == steps
+    assert graph.controller == ref.controller
     assert np.array_equal(graph.time, ref.time)
     assert set(graph.signals) == set(ref.signals)
     for name in ref.signals:
-        assert graph.signals[name].shape == ref.signals[name].shape == (run.steps, 2), name
-        assert np.array_equal(graph.signals[name], ref.signals[name]), f"{controller_type}: {name} differs{run.note()}"
-    assert np.array_equal(graph.nn_weight_norm, ref.nn_weight_norm), run.note()
+        assert graph.signals[name].shape == ref.signals[name].shape == (steps, 2), name
+        assert np.array_equal(graph.signals[name], ref.signals[name]), f"{ref.controller}: {name} differs{note}"
+    assert np.array_equal(graph.nn_weight_norm, ref.nn_weight_norm), note
+
+
+@pytest.mark.parametrize("controller_type", PAPER_LAWS)
+def test_graph_samples_bit_identical_to_inprocess(graph_runs: Callable[..., GraphRun], controller_type: str) -> None:
+    run = graph_runs(controller_type)
+    assert run.result.controller == controller_type
+    _assert_bit_identical(run.result, run.inprocess, round(DURATION * 1e9 / run.dt_ns), run.note())
+    assert run.steps == run.result.steps
+
+
+def test_two_arms_under_two_namespaces_on_one_domain_at_once(tmp_path: Path) -> None:
+    """Two whole graphs (6 processes) at once on ONE domain, under /arm1 and /arm2, each with its
+    own law: each bag holds its namespace's topics, bit-identical to the in-process engine."""
+    arms = {"/arm1": "pid", "/arm2": "nftsmc_arbnn"}
+    configs = {ns: _configs(law) for ns, law in arms.items()}
+    runs: dict[str, tuple[RunResult, Path]] = {}
+    spans: dict[str, tuple[float, float]] = {}
+    errors: list[BaseException] = []
+
+    def run(ns: str, lease: DomainLease) -> None:
+        started = time.monotonic()
+        try:
+            runs[ns] = run_graph(*configs[ns], tmp_path / ns.strip("/"), clock_period_steps=CLOCK_PERIOD_STEPS,
+                                 namespace=ns, lease=lease, peers=[other for other in arms if other != ns])
+        except BaseException as exc:  # re-raised in the test's thread
+            errors.append(exc)
+        spans[ns] = (started, time.monotonic())
+
+    with DomainLease() as lease:
+        threads = [threading.Thread(target=run, args=(ns, lease)) for ns in arms]
+        for thread in threads:
+            thread.start()
+        for thread in threads:
+            thread.join(timeout=2 * PROCESS_TIMEOUT)
+        assert not any(thread.is_alive() for thread in threads), "a graph did not finish"
+    if errors:
+        raise errors[0]
+    assert max(s for s, _ in spans.values()) < min(e for _, e in spans.values()), "the two graphs did not overlap"
+    for ns, (result, bag) in runs.items():
+        plant, controller = configs[ns]
+        ref = run_inprocess(plant, controller)
+        _assert_bit_identical(result, ref, plant.steps, f" ({ns})")
+        topics = set(_read_bag(bag))
+        # The lockstep topics under the namespace; the shared domain's /clock moved into it too.
+        assert topics == {f"{ns}{t}" for t in LOCKSTEP_TOPICS} | {f"{ns}{CLOCK}"}, topics
+        params = yaml.safe_load((bag.parent / "params" / f"{bag.name}-plant.yaml").read_text())
+        assert list(params) == [f"{ns}/plant"]
+        assert set(params[f"{ns}/plant"]["ros__parameters"]["graph_nodes"].split(",")) == {
+            f"{n}/{node}" for n in arms for node in ("plant", "controller", "recorder")}
+        # arm-score reads the namespaced bag: the in-process scores, its run named from its content.
+        summary, _ = score_bag(bag)
+        assert (summary.controller, summary.trajectory, summary.scores) == (arms[ns], "periodic", ref.scores())
 
 
 def test_same_seed_gives_same_bag_contents(graph_runs: Callable[..., GraphRun], record_property: Any) -> None:

@@ -108,8 +108,8 @@ def check_namespace(namespace: str, option: str = "--namespace") -> str:
     text = namespace.strip()
     if text in ("", "/"):
         return ""
-    tokens = text.strip("/").split("/")
-    if text.endswith("/") or not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):
+    tokens = text.removeprefix("/").split("/")
+    if not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):  # an empty token: // or a trailing /
         raise ConfigError(option, f"got {namespace!r}; expected a ROS namespace such as /arm or /cell1/arm "
                                   "(tokens of letters, digits and _, not starting with a digit)")
     return "/" + "/".join(tokens)

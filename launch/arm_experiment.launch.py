@@ -2,7 +2,7 @@
 
     ros2 launch arm_controller arm_experiment.launch.py
     ros2 launch arm_controller arm_experiment.launch.py controller:=pid trajectory:=aperiodic \
-        duration:=2.0 bag:=runs/pid-aperiodic
+        duration:=2.0 bag:=runs/pid-aperiodic namespace:=/arm
 
 ``controller`` is any installed control law (entry-point group ``arm_controller.controllers``),
 run by the ``controller`` executable with its ``config/<controller>.yaml`` (or the file its
@@ -12,7 +12,11 @@ The same graph that ``arm-experiment --engine graph`` starts, with the installed
 parameter files (``share/arm_controller/config``): the plant starts on the reference
 (q(0) = qd(0), q'(0) = qd'(0)) and waits for the controller and the recorder; the
 recorder closes the bag after ``duration`` of simulated time, and launch then shuts the
-graph down. Score the bag with ``arm_controller.bag.read_run(<bag>).scores()``.
+graph down. Flow control is on (the plant stays at most ``max_lead_steps`` ahead of
+the recorder, so the bag is lossless) together with ``use_sim_time`` on the controller
+and the recorder. ``namespace`` puts the three nodes under it (the bag records
+``<namespace>/joint_states`` ...; ``/clock`` and ``/diagnostics`` stay absolute). Score
+the bag with ``arm-score <bag>``.
 """
 
 from pathlib import Path
@@ -31,6 +35,7 @@ PLANT_PARAMS = "plant.yaml"
 MODEL_PARAMS = "model.yaml"
 DEFAULT_BAG = "arm_experiment_bag"
 CLOCK_PERIOD_STEPS = 10  # /clock every 10 steps (1 ms of sim time)
+MAX_LEAD_STEPS = 500  # flow control: as arm-experiment runs it (arm_controller.graph.MAX_LEAD_STEPS)
 
 
 def _initial_states() -> tuple[dict[str, list[float]], dict[str, list[float]]]:
@@ -59,6 +64,7 @@ def generate_launch_description() -> LaunchDescription:
     duration = LaunchConfiguration("duration")
     seed = LaunchConfiguration("seed")
     bag = LaunchConfiguration("bag")
+    namespace = LaunchConfiguration("namespace")
     # Steps of the run, as the plant counts them (duration / dt, rounded).
     steps = PythonExpression(["int(round(float(", duration, ") / ", repr(float(plant_defaults["dt"])), "))"])
 
@@ -76,12 +82,14 @@ def generate_launch_description() -> LaunchDescription:
         ),
         DeclareLaunchArgument("seed", default_value=str(plant_defaults["seed"]), description="Disturbance seed"),
         DeclareLaunchArgument("bag", default_value=DEFAULT_BAG, description="Bag directory to create (must not exist)"),
+        DeclareLaunchArgument("namespace", default_value="", description="ROS namespace of the three nodes ('': none)"),
     ]
 
     plant = Node(
         package=PACKAGE,
         executable="plant",
         name="plant",
+        namespace=namespace,
         output="screen",
         parameters=[
             str(config / MODEL_PARAMS),  # the shared nominal model ('/**'); plant.yaml's values win
@@ -93,6 +101,7 @@ def generate_launch_description() -> LaunchDescription:
                 "initial_velocity": PythonExpression([repr(velocity), "['", trajectory, "']"]),
                 "expected_subscribers": 2,  # the controller and the recorder
                 "clock_period_steps": CLOCK_PERIOD_STEPS,
+                "max_lead_steps": MAX_LEAD_STEPS,  # flow control on: the recorder loses nothing
             },
         ],
     )
@@ -100,6 +109,7 @@ def generate_launch_description() -> LaunchDescription:
         package=PACKAGE,
         executable="controller",
         name="controller",
+        namespace=namespace,
         output="screen",
         parameters=[
             [PythonExpression([repr(law_files), "['", controller, "']"])],
@@ -110,6 +120,7 @@ def generate_launch_description() -> LaunchDescription:
         package=PACKAGE,
         executable="recorder",
         name="recorder",
+        namespace=namespace,
         output="screen",
         parameters=[
             {

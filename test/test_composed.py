@@ -9,13 +9,15 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from rosbags.rosbag2 import Reader
 
 from arm_controller import runstatus
+from arm_controller.bag import read_run
 from arm_controller.cli import EXIT_BAD_INPUT
-from arm_controller.engine import start_on_reference
+from arm_controller.engine import run_inprocess, start_on_reference
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import MAX_LEAD_STEPS, write_parameter_file
 from arm_controller.isolation import DomainLease
@@ -66,6 +68,19 @@ def test_a_short_run_records_a_complete_bag(leased: DomainLease, tmp_path: Path)
     for topic in ("/joint_states", "/robot_joint_commands", "/controller_state"):
         assert counts[topic] == STEPS, (topic, counts)
     assert counts["/clock"] == STEPS // 10
+
+
+def test_ros_arguments_put_all_three_nodes_under_a_namespace(leased: DomainLease, tmp_path: Path) -> None:
+    argv, bag = files(tmp_path)
+    assert composed.main([*argv, "--ros-args", "-r", "__ns:=/cell/arm"]) == 0
+    with Reader(bag) as reader:
+        topics = {connection.topic for connection in reader.connections}
+    assert topics == {"/cell/arm/joint_states", "/cell/arm/robot_joint_commands", "/cell/arm/controller_state",
+                      "/clock"}
+    plant = start_on_reference(load_plant(config_dir(), {"duration": STEPS * 1e-4}), "periodic")
+    ref = run_inprocess(plant, load_controller(config_dir(), "pid", {"trajectory": "periodic"}))
+    result = read_run(bag)
+    assert result.steps == STEPS and all(np.array_equal(result.signals[k], v) for k, v in ref.signals.items())
 
 
 def test_a_mistyped_parameter_is_one_line_and_exit_2(leased: DomainLease, tmp_path: Path,

@@ -119,6 +119,9 @@ BAD_INPUTS = [
     (["--duration", "-1"], ["--duration", "-1", "> 0"]),
     (["--duration", "0"], ["--duration", "> 0"]),
     (["--seed", "-2"], ["--seed", "-2"]),
+    (["--engine", "graph", "--namespace", "/arm/1st"], ["--namespace", "'/arm/1st'", "/cell1/arm"]),
+    (["--engine", "graph", "--namespace", "arm//x"], ["--namespace", "'arm//x'"]),
+    (["--namespace", "/arm"], ["--namespace", "inprocess engine", "graph or composed"]),
 ]
 
 

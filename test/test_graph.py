@@ -29,7 +29,7 @@ import yaml
 from graph_helpers import probe
 from rosbags.highlevel import AnyReader
 
-from arm_controller.bag import BagError, read_run
+from arm_controller.bag import BagError, read_run, run_topic_names
 from arm_controller.controllers.registry import controller_types
 from arm_controller.engine import RunFailed, RunResult, run_inprocess
 from arm_controller.experiment import load_controller, load_plant
@@ -433,6 +433,14 @@ def _assert_one_line_bag_error(path: Path, excinfo: pytest.ExceptionInfo[BagErro
     exc = excinfo.value
     assert exc.__cause__ is None and (exc.__context__ is None or exc.__suppress_context__)
     return message
+
+
+def test_a_bag_is_read_under_its_one_namespace() -> None:
+    names = run_topic_names(["/arm/joint_states", "/clock", "/arm/controller_state", "/rosout"], "b")
+    assert names == {"/arm/joint_states": "/joint_states", "/clock": "/clock",
+                     "/arm/controller_state": "/controller_state"}
+    with pytest.raises(BagError, match=r"^b: the run's topics are under 2 namespaces \(/, /arm\)"):
+        run_topic_names(["/joint_states", "/arm/controller_state"], "b")
 
 
 def test_read_run_missing_path(tmp_path: Path) -> None:

@@ -229,3 +229,14 @@ def test_load_error_names_the_file(tmp_path):
     with pytest.raises(ConfigError) as info:
         params.load(PlantConfig, path, "plant")
     assert str(info.value).startswith(f"{path}: parameter 'm1'")
+
+
+def test_a_namespaced_section_is_the_nodes_and_two_are_refused(tmp_path: Path) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    dt: 0.0002\n/arm/plant:\n  ros__parameters:\n    seed: 7\n"
+                    "/arm/controller:\n  ros__parameters:\n    kp: [1.0, 2.0]\n")
+    assert read_parameter_file(path, "plant") == {"dt": 0.0002, "seed": 7}
+    path.write_text("/arm1/plant:\n  ros__parameters:\n    seed: 1\n/arm2/plant:\n  ros__parameters:\n    seed: 2\n")
+    with pytest.raises(ConfigError) as info:
+        read_parameter_file(path, "plant")
+    assert "'/arm1/plant', '/arm2/plant'" in str(info.value) and str(path) in str(info.value)

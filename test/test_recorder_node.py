@@ -164,3 +164,22 @@ def test_records_over_the_wire_and_announces_progress(context: Context, tmp_path
     assert messages(bag) == {t: [0, MS, 2 * MS, 3 * MS] for t in TOPICS}
     status = runstatus.read_status(bag)
     assert status is not None and status.status == "complete"
+
+
+def test_under_a_namespace_and_remaps_the_bag_records_the_resolved_names(context: Context, tmp_path: Path) -> None:
+    node = RecorderNode(
+        context=context, start_parameter_services=False, namespace="/cell/arm",
+        cli_args=["--ros-args", "-r", "joint_states:=sensors/joint_states"],
+        parameter_overrides=[Parameter("output", value=str(tmp_path / "bag")),
+                             Parameter("topics", value=[*TOPICS, "/clock", "/diagnostics"])])
+    try:
+        assert node.recorded_names == {
+            "/joint_states": "/cell/arm/sensors/joint_states",
+            "/robot_joint_commands": "/cell/arm/robot_joint_commands",
+            "/clock": "/clock", "/diagnostics": "/diagnostics"}
+        assert node.progress_pub.topic_name == "/cell/arm/recorder_progress"
+        feed(node, [0, MS])
+    finally:
+        node.close()
+        node.destroy_node()
+    assert set(messages(tmp_path / "bag")) == {"/cell/arm/sensors/joint_states", "/cell/arm/robot_joint_commands"}

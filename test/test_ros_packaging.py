@@ -258,6 +258,13 @@ def test_launch_file_names_executables_and_configs() -> None:
     (law,) = [n for n in nodes if ast.unparse(_keyword(n, "executable") or ast.Constant(None)) == "'controller'"]
     assert "'controller_type': controller" in ast.unparse(law)
 
+    # Flow control on (the plant waits for the recorder), every node under the `namespace` argument.
+    (plant,) = [n for n in nodes if ast.unparse(_keyword(n, "executable") or ast.Constant(None)) == "'plant'"]
+    assert "'max_lead_steps': MAX_LEAD_STEPS" in ast.unparse(plant)
+    assert 0 < int(constants["MAX_LEAD_STEPS"]) < 1000  # below the history depth
+    for node in nodes:
+        assert ast.unparse(_keyword(node, "namespace") or ast.Constant(None)) == "namespace"
+
     # use_sim_time true for the controller and the recorder.
     for node in nodes:
         exe = _keyword(node, "executable")

@@ -72,6 +72,13 @@ class PlantNodeBase(Node):
     def __init__(self, **node_options: Any) -> None:
         """``node_options`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(NODE_NAME, **node_options)
+        try:
+            self._set_up()
+        except BaseException:  # a refused parameter: leave no half-built node in the context
+            self.destroy_node()
+            raise
+
+    def _set_up(self) -> None:
         source = f"node '{self.get_name()}'"
         foreign = other_mode_message(self.MODE, self._parameter_overrides)
         if foreign is not None:

@@ -1,6 +1,9 @@
 # Simulated arm (arm_sim.plant.PlantConfig): Section 4.1 of the paper; the nominal model (Table 1)
 # is model.yaml's, scaled by model_error.
 # Loaded by the plant node (--ros-args --params-file) and by arm-experiment.
+# The node's own parameters are not here (arm_controller/nodes/plant/config.py): PlantNodeConfig for
+# both modes, LockstepConfig for mode lockstep (the default), RealtimeConfig for mode realtime; a
+# parameter of the other mode is refused.
 plant:
   ros__parameters:
     dt: 0.0001  # Integration step [s]; a whole number of ns

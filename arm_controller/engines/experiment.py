@@ -32,6 +32,7 @@ class RunSpec:
     controller: ControllerConfig
     config_dir: Path
     output_dir: Path | None = None
+    namespace: str = ""  # graph engines: every node under this ROS namespace ("" none)
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]
@@ -51,7 +52,8 @@ def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> 
 
     assert spec.output_dir is not None
     result, bag = run_graph(
-        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed
+        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed,
+        namespace=spec.namespace,
     )
     return RunSummary(
         controller=result.controller, trajectory=result.trajectory, engine=result.engine,

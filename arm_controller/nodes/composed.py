@@ -7,7 +7,10 @@ those of the multi-process graph). The process ends when the plant has run
 ``duration`` and the recorder has closed the bag; its exit status is the plant's.
 
     python -m arm_controller.nodes.composed --plant-params P.yaml --controller-params C.yaml \\
-        --recorder-params R.yaml
+        --recorder-params R.yaml [--ros-args -r __ns:=/arm ...]
+
+ROS arguments after ``--ros-args`` apply to all three nodes, as rcl's global arguments
+(a namespace, remaps, ``use_sim_time``); the parameter files stay per node.
 """
 
 from __future__ import annotations
@@ -27,7 +30,7 @@ from rclpy.parameter import Parameter
 from arm_controller.errors import describe_os_error
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_node import ControllerNode
-from arm_controller.nodes.plant_node import PlantNode
+from arm_controller.nodes.plant_node import make_plant
 from arm_controller.nodes.recorder_node import RecorderNode
 from arm_controller.nodes.runtime import (
     StopFlag,
@@ -52,11 +55,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--plant-params", type=Path, required=True)
     parser.add_argument("--controller-params", type=Path, required=True)
     parser.add_argument("--recorder-params", type=Path, required=True)
-    args = parser.parse_args(argv)
+    given = list(sys.argv[1:] if argv is None else argv)
+    ros_args = given[given.index("--ros-args"):] if "--ros-args" in given else []
+    args = parser.parse_args(given[: len(given) - len(ros_args)])
 
     stop = StopFlag()
     with stop.installed():
-        if not init_rclpy([]):
+        if not init_rclpy(["composed", *ros_args]):
             return EXIT_BAD_INPUT
         return _run(args, stop)
 
@@ -70,7 +75,7 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         nodes.append(recorder)
         controller = ControllerNode(parameter_overrides=overrides(args.controller_params, "controller"))
         nodes.append(controller)
-        plant = PlantNode(parameter_overrides=overrides(args.plant_params, "plant"))
+        plant = make_plant(parameter_overrides=overrides(args.plant_params, "plant"))
         nodes.append(plant)
         for node in nodes:
             ros_params.refuse_undeclared(node)  # a mistyped parameter must not run the default

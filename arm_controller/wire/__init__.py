@@ -1,7 +1,10 @@
 """What goes on the wire and out of the tools, each defined once (no rclpy).
 
-- the topics of a run, by their absolute names (as a bag records them); the nodes
-  create them by the relative name (:func:`relative`), so a namespace still moves them;
+- the topics of a run, by their absolute names (as a bag of a graph without namespace
+  records them); the nodes create them by the name :func:`node_topic` gives: relative, so
+  a namespace (``__ns``) and remaps move them, except ``/clock`` and ``/diagnostics``,
+  absolute as ROS conventions have it (:data:`GLOBAL_TOPICS`); :func:`split_namespace`
+  takes a recorded name (``/arm/joint_states``) back to its namespace and run topic;
 - the message type of each topic;
 - the exit statuses of the tools and the nodes.
 
@@ -9,6 +12,10 @@ The QoS profiles need rclpy, so they live in :mod:`arm_controller.wire.qos`.
 """
 
 from __future__ import annotations
+
+import re
+
+from arm_sim.params import ConfigError
 
 __all__ = [
     "CLOCK",
@@ -30,6 +37,7 @@ __all__ = [
     "EXIT_TIMEOUT",
     "EXIT_WRITE_FAILED",
     "FLOAT64_MULTI_ARRAY_TYPE",
+    "GLOBAL_TOPICS",
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
     "LOCKSTEP_TOPICS",
@@ -37,7 +45,11 @@ __all__ = [
     "RUN_TOPICS",
     "TOPIC_TYPES",
     "UINT64_TYPE",
+    "check_namespace",
+    "node_topic",
     "relative",
+    "run_topic",
+    "split_namespace",
 ]
 
 # Topics (absolute names).
@@ -72,9 +84,48 @@ LOCKSTEP_TOPICS = (JOINT_STATES, COMMANDS, CONTROLLER_STATE)  # one message per 
 EVENT_TOPICS = (DIAGNOSTICS,)  # recorded as they come: no stamp de-duplication, no completion count
 
 
+GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)  # absolute in every namespace (one clock, one diagnostics bus per domain)
+
+
 def relative(topic: str) -> str:
-    """The name a node creates ``topic`` by: without the leading slash, so it follows the namespace."""
+    """``topic`` without the leading slash, so that it follows the node's namespace."""
     return topic.lstrip("/")
+
+
+def node_topic(topic: str) -> str:
+    """The name a node creates ``topic`` by: relative (it follows ``__ns``), absolute for :data:`GLOBAL_TOPICS`."""
+    return topic if topic in GLOBAL_TOPICS else relative(topic)
+
+
+_NAMESPACE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
+def check_namespace(namespace: str, option: str = "--namespace") -> str:
+    """``namespace`` as an absolute ROS namespace (``arm`` -> ``/arm``; ``""`` and ``/``: none).
+
+    ConfigError naming ``option`` unless it is slash-separated tokens of letters, digits
+    and underscores, none starting with a digit (rcl's rules)."""
+    text = namespace.strip()
+    if text in ("", "/"):
+        return ""
+    tokens = text.removeprefix("/").split("/")
+    if not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):  # an empty token: // or a trailing /
+        raise ConfigError(option, f"got {namespace!r}; expected a ROS namespace such as /arm or /cell1/arm "
+                                  "(tokens of letters, digits and _, not starting with a digit)")
+    return "/" + "/".join(tokens)
+
+
+def split_namespace(name: str) -> tuple[str, str] | None:
+    """``(namespace, topic)`` of a recorded topic ``name``: ``/arm/joint_states`` -> ``("/arm", "/joint_states")``.
+
+    The namespace is ``""`` for a run without one (and always for :data:`GLOBAL_TOPICS`);
+    None when ``name`` is none of the run's topics under any namespace."""
+    for topic in TOPIC_TYPES:
+        if name == topic:
+            return "", topic
+        if topic not in GLOBAL_TOPICS and name.endswith(topic) and name.startswith("/"):
+            return name[: -len(topic)], topic
+    return None
 
 
 # Exit statuses.
@@ -92,3 +143,9 @@ EXIT_MEANINGS = {
     EXIT_DIVERGED: "the plant state diverged", EXIT_FOREIGN: "a foreign node on the run's domain",
     EXIT_WRITE_FAILED: "the recorder could not write the bag (disk full?)",
 }
+
+
+def run_topic(name: str) -> str | None:
+    """The run topic a recorded ``name`` is under any namespace (``/arm/joint_states`` -> ``/joint_states``)."""
+    split = split_namespace(name)
+    return None if split is None else split[1]

@@ -5,7 +5,7 @@ controller:
   ros__parameters:
     controller_type: nftsmc_arbnn  # Control law
     # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
-    initial_velocity: zero  # Velocity assumed before a second sample exists (paper silent)
+    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent; README, Modelling choices)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)
     l: 7  # Surface exponent denominator l (odd)

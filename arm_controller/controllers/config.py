@@ -74,6 +74,17 @@ class ModelBasedConfig(ControllerConfig, ArmParameters):
 class SlidingModeConfig(ModelBasedConfig):
     """What the three sliding-mode laws share: the surface (Eq. 28) and the switching."""
 
+    # Before a second sample, the sliding-mode laws assume the reference's velocity: with it
+    # their periodic J1 velocity RMSE is 675e-4 rad/s (paper 674-694), with zero 828e-4. PID
+    # keeps zero (its J1 cell: 864e-4 with zero, 664e-4 with the reference; paper 1143e-4).
+    initial_velocity: str = field(
+        default="reference",
+        metadata=param(
+            "Velocity assumed before a second sample exists (paper silent)",
+            choices=("reference", "zero"),
+        ),
+    )
+
     p: int = field(default=9, metadata=param("Surface exponent numerator p (odd, 1 < p/l < 2)", minimum=1))
     l: int = field(default=7, metadata=param("Surface exponent denominator l (odd)", minimum=1))
     alpha: float = field(default=1.5, metadata=param("Surface exponent alpha (> p/l)", **_POS))

@@ -80,6 +80,11 @@ class RunResult:
         return score(self.time, s["position"], s["velocity"], s["reference_position"], s["reference_velocity"])
 
 
+def sample_times(steps: int, dt_ns: int) -> FloatArray:
+    """t_k = k dt [s] of ``steps`` samples, from the integer stamps (as the graph stamps them)."""
+    return (np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64)
+
+
 def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:
     """The plant config with q(0) = qd(0), q'(0) = qd'(0) (conventions.md)."""
     ref = make_reference(trajectory).sample(0.0)
@@ -137,7 +142,7 @@ def run_inprocess(
         trajectory=controller_config.trajectory,
         seed=plant_config.seed,
         dt=plant_config.dt,
-        time=(np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64),
+        time=sample_times(steps, dt_ns),
         signals=signals,
         nn_weight_norm=np.frombuffer(norms, dtype=float).copy() if norms else np.zeros(steps),
         wall_s=wall,

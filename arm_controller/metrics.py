@@ -32,16 +32,27 @@ class Scores:
         return {"position": list(self.position), "velocity": list(self.velocity)}
 
 
+def filter_coefficients(dt: float, tau: float = PAPER_FILTER_TAU) -> tuple[float, float]:
+    """``(gain, keep)`` of :func:`lowpass`: y_k = keep y_{k-1} + gain x_k."""
+    if not (dt > 0.0 and tau > 0.0):
+        raise ValueError(f"dt and tau must be > 0, got dt={dt!r}, tau={tau!r}")
+    gain = 1.0 - math.exp(-dt / tau)
+    return gain, 1.0 - gain
+
+
+def sample_spacing(time: npt.ArrayLike) -> float:
+    """dt of uniformly sampled ``time``, as :func:`score` takes it (t_1 - t_0)."""
+    t = np.asarray(time, dtype=float)
+    return float(t[1] - t[0])
+
+
 def lowpass(x: npt.ArrayLike, dt: float, tau: float = PAPER_FILTER_TAU) -> FloatArray:
     """First-order low-pass of each column of ``x`` (samples along axis 0)."""
     data = np.asarray(x, dtype=float)
-    if not (dt > 0.0 and tau > 0.0):
-        raise ValueError(f"dt and tau must be > 0, got dt={dt!r}, tau={tau!r}")
+    gain, keep = filter_coefficients(dt, tau)
     out = np.empty_like(data)
     if data.shape[0] == 0:
         return out
-    gain = 1.0 - math.exp(-dt / tau)
-    keep = 1.0 - gain
     columns = data.reshape(data.shape[0], -1).T
     flat = out.reshape(out.shape[0], -1)
 
@@ -73,7 +84,7 @@ def score(
     t = np.asarray(time, dtype=float)
     if t.shape[0] < 2:
         raise ValueError("need at least two samples to score a run")
-    dt = float(t[1] - t[0])
+    dt = sample_spacing(t)
     q = np.asarray(position, dtype=float)
     pos = rmse(q - np.asarray(reference_position, dtype=float))
     vel = rmse(lowpass(velocity, dt, tau) - np.asarray(reference_velocity, dtype=float))

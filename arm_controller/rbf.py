@@ -46,6 +46,17 @@ class RadialBasisNetwork:
         self.reset()
 
     @property
+    def scale(self) -> float:
+        """-1 / (2 b^2), the factor of the squared distance in Eq. 18."""
+        return self._scale
+
+    @property
+    def diagonal(self) -> list[tuple[float, float]] | None:
+        """Per node (a_j, c_j) with mu_j = exp(scale sum x^2 + a_j sum x + c_j), for centres
+        on the diagonal (None otherwise): what :meth:`hidden` evaluates."""
+        return self._diagonal
+
+    @property
     def nodes(self) -> int:
         """k, the number of hidden nodes."""
         return len(self.centres)

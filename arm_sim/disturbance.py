@@ -9,6 +9,7 @@ size (each double consumes one generator output, in order).
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 
 class UniformDisturbance:
@@ -28,11 +29,14 @@ class UniformDisturbance:
         self._buffer: list[tuple[float, float]] = []
         self._index = 0
 
+    def draw(self, n: int) -> npt.NDArray[np.float64]:
+        """The next ``n`` samples as an (n, 2) array (the batch engine takes a whole run at once)."""
+        return self._rng.uniform(-1.0, 1.0, size=(n, 2)) * np.asarray(self.bound)
+
     def next(self) -> tuple[float, float]:
         """The next sample d per joint, uniform in [-bound, bound] (drawn ``block`` at a time)."""
         if self._index >= len(self._buffer):
-            raw = self._rng.uniform(-1.0, 1.0, size=(self.block, 2)) * np.asarray(self.bound)
-            self._buffer = [(float(a), float(b)) for a, b in raw]
+            self._buffer = [(float(a), float(b)) for a, b in self.draw(self.block)]
             self._index = 0
         sample = self._buffer[self._index]
         self._index += 1

@@ -117,7 +117,10 @@ class ControllerPlugin:
     frozen config dataclass, ``factory`` builds the law from a parsed config,
     ``term_names`` the internal terms every step reports, ``label`` its name in tables
     and legends, ``defaults`` the YAML parameter file used when the config directory has
-    no ``<name>.yaml``, ``rank`` its place in listings (then the name).
+    no ``<name>.yaml``, ``rank`` its place in listings (then the name). ``kernel`` names
+    the compiled law of the batch engine that computes this law (``"pid"`` or
+    ``"sliding_mode"``, :data:`arm_controller.engines.batch.KERNELS`), packed from the
+    config's fields; None (the default): the batch engine runs it in process.
     """
 
     name: str
@@ -127,6 +130,7 @@ class ControllerPlugin:
     label: str = ""
     defaults: str | None = None
     rank: int = 100
+    kernel: str | None = None
 
     @property
     def title(self) -> str:

@@ -47,4 +47,4 @@ class PIDController(ControllerBase):
         return ControlOutput(u, dt, v, (0.0, 0.0, *u, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
 
 
-PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0)
+PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0, kernel="pid")

@@ -153,10 +153,11 @@ class SlidingModeController(ControllerBase):
 
 
 PLUGINS = (
-    NFTSMC := ControllerPlugin("nftsmc", NFTSMCConfig, SlidingModeController, PAPER_TERMS, label="NFTSMC", rank=1),
+    NFTSMC := ControllerPlugin("nftsmc", NFTSMCConfig, SlidingModeController, PAPER_TERMS, label="NFTSMC", rank=1,
+                               kernel="sliding_mode"),
     NFTSMC_TDE := ControllerPlugin("nftsmc_tde", NFTSMCTDEConfig, SlidingModeController, PAPER_TERMS,
-                                   label="NFTSMC+TDE", rank=2),
+                                   label="NFTSMC+TDE", rank=2, kernel="sliding_mode"),
     PROPOSED := ControllerPlugin("nftsmc_arbnn", ProposedConfig, SlidingModeController, PAPER_TERMS,
-                                 label="Proposed", rank=3),
+                                 label="Proposed", rank=3, kernel="sliding_mode"),
 )
 

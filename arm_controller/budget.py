@@ -34,6 +34,11 @@ BAG_BYTES_PER_STEP = 880
 BAG_FIXED_BYTES = 1_000_000  # metadata, parameter files and logs of one run
 MARGIN = 1.25
 RECORDING_ENGINES = ("graph", "composed")
+# batch engine (arm_controller.engines.batch): runs at once (one chunk) and bytes per step
+# of each (the disturbance, position and velocity errors, command, weight norm: 9 doubles).
+BATCH_CHUNK = 64
+BATCH_BYTES_PER_STEP = 72
+BATCH_FIXED_BYTES = 150_000_000  # numba and the compiled kernels
 
 
 def memory_available() -> int | None:
@@ -76,6 +81,8 @@ def memory_estimate(engine: str, steps: int) -> int:
     """Peak bytes one run needs in the tool's process, margin included."""
     if engine in RECORDING_ENGINES:
         need = READBACK_FIXED_BYTES + READBACK_BYTES_PER_STEP * steps
+    elif engine == "batch":  # per run of a chunk; the fixed part once per chunk is within it
+        need = BATCH_FIXED_BYTES // BATCH_CHUNK + BATCH_BYTES_PER_STEP * steps
     else:
         need = INPROCESS_FIXED_BYTES + INPROCESS_BYTES_PER_STEP * steps
     return int(MARGIN * need)

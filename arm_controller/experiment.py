@@ -13,6 +13,7 @@ parameter and what is allowed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -83,7 +84,37 @@ def _composed(spec: RunSpec, progress: Progress | None) -> RunSummary:
 # graph: plant, controller, recorder as separate processes; composed: the same nodes in
 # one process on one executor; inprocess: the ROS-free lockstep engine.
 ENGINES: dict[str, Engine] = {"graph": _graph, "composed": _composed, "inprocess": _inprocess}
+# batch: every run at once in one compiled, parallel loop (arm_controller.engines.batch);
+# a law without a compiled kernel runs in process.
+BATCH = "batch"
+ENGINE_NAMES = (*ENGINES, BATCH)
 DEFAULT_ENGINE = "graph"
+MAX_SEEDS = 100_000
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: a range ``A-B`` (both included) or a comma list ``0,3,7`` of distinct seeds."""
+    allowed = f"a range A-B or a comma list of distinct integers in [0, {params.INT64_MAX}]"
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    seeds: list[int] = []
+    for word in words:
+        first, dash, last = word.partition("-")
+        try:
+            low = int(first)
+            high = int(last) if dash else low
+        except ValueError:
+            raise ConfigError("--seeds", f"got {text!r}; expected {allowed}") from None
+        if not 0 <= low <= high <= params.INT64_MAX:
+            raise ConfigError("--seeds", f"got {word!r}; expected {allowed} (A <= B)")
+        if high - low + len(seeds) >= MAX_SEEDS:
+            raise ConfigError("--seeds", f"got {text!r}; expected at most {MAX_SEEDS:,} seeds")
+        seeds.extend(range(low, high + 1))
+    if not seeds:
+        raise ConfigError("--seeds", f"got an empty list; expected {allowed}")
+    repeated = sorted({x for x in seeds if seeds.count(x) > 1}) if len(set(seeds)) != len(seeds) else []
+    if repeated:
+        raise ConfigError("--seeds", f"got seed {repeated[0]} twice; expected {allowed}")
+    return seeds
 
 
 def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
@@ -220,7 +251,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
-                        help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
+                        help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws (default: all of them)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
@@ -229,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "given, it wins over the file")
     parser.add_argument("--seed", type=int, default=None,
                         help="disturbance seed (default: plant.yaml's seed, 0); given, it wins over the file")
+    parser.add_argument("--seeds", default=None,
+                        help="several seeds, a range 0-19 or a comma list 0,3,7 (instead of --seed); "
+                             "graph and composed bags go to <output-dir>/seed-<N>/")
     parser.add_argument("--format", default="table", help="table or json (default table)")
     parser.add_argument("--config-dir", type=Path, default=None,
                         help="parameter files (default: the package's config/)")
@@ -290,8 +324,8 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     an output directory that cannot be written all raise ConfigError here; a closed
     stdout raises OSError."""
     require_stdout()  # OSError: one line and exit 2 through cli.guard
-    if args.engine not in ENGINES:
-        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
+    if args.engine not in ENGINE_NAMES:
+        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINE_NAMES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
     installed = registry.controller_types()
@@ -302,6 +336,9 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
     if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
         raise ConfigError("--seed", f"got {args.seed!r}; expected an integer in [0, {params.INT64_MAX}] (int64)")
+    seeds = None if args.seeds is None else parse_seeds(args.seeds)
+    if seeds is not None and args.seed is not None:
+        raise ConfigError("--seeds", "given with --seed; use one of them")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)
@@ -309,15 +346,72 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     plant = load_plant(directory, {**plant_set, **given})
     key, source = ("--duration", "") if args.duration is not None else ("duration", str(directory / "plant.yaml"))
     budget.check_samples(plant.steps, plant.dt, plant.duration, key, source)
-    budget.check_memory(args.engine, plant.steps, key, budget.memory_available())
-    runs = [f"{c}-{t}" for t in trajectories for c in controllers]
+    seeds = seeds or [plant.seed]
+    per_seed = len(trajectories) * len(controllers)
+    budget.check_memory(args.engine, plant.steps, key, budget.memory_available(),
+                        workers=min(per_seed * len(seeds), budget.BATCH_CHUNK) if args.engine == BATCH else 1)
+    # One seed: <output>/<controller>-<trajectory>; several: <output>/seed-<N>/<controller>-<trajectory>.
+    prefix = [""] if len(seeds) == 1 else [f"seed-{s}/" for s in seeds]
+    runs = [f"{p}{c}-{t}" for p in prefix for t in trajectories for c in controllers]
     target = check_output(args.engine, args.output_dir, runs)
     if target is not None:
         budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
-    return [RunSpec(plant, controls[c, t], directory, output) for t in trajectories for c in controllers]
+    specs = []
+    for seed in seeds:
+        seeded = dataclasses.replace(plant, seed=seed)
+        where = output if output is None or len(seeds) == 1 else output / f"seed-{seed}"
+        specs += [RunSpec(seeded, controls[c, t], directory, where) for t in trajectories for c in controllers]
+    return specs
+
+
+def _cell(spec: RunSpec) -> tuple[str, str]:
+    return spec.controller.controller_type, spec.controller.trajectory
+
+
+def run_batch(specs: Sequence[RunSpec], say: Callable[[str], None]) -> tuple[list[RunSummary], list[str]]:
+    """Every run of ``specs`` on the batch engine, in order: (summaries, failure messages).
+
+    The runs of a law without a compiled kernel go through the in-process engine, and
+    ``say`` gets one line per such law."""
+    from arm_controller.engines import batch
+
+    reasons = {_cell(spec): batch.unsupported(spec.controller) for spec in specs}
+    for reason in dict.fromkeys(r for r in reasons.values() if r is not None):
+        say(f"batch engine: {reason}; its runs go through the in-process engine")
+    compiled = [s for s in specs if reasons[_cell(s)] is None]
+    outcomes = iter(batch.run_batch([batch.Job(s.plant, s.controller) for s in compiled], chunk=budget.BATCH_CHUNK))
+    summaries: list[RunSummary] = []
+    failures: list[str] = []
+    for spec in specs:
+        if reasons[_cell(spec)] is not None:
+            try:
+                summaries.append(_inprocess(spec, None))
+            except RunFailed as exc:
+                failures.append(str(exc))
+            continue
+        outcome = next(outcomes)
+        if outcome.scores is None:
+            failures.append(outcome.error or "failed")
+            continue
+        summaries.append(RunSummary(
+            controller=spec.controller.controller_type, trajectory=spec.controller.trajectory, engine=BATCH,
+            seed=spec.plant.seed, duration_s=spec.plant.duration, steps=outcome.steps, scores=outcome.scores,
+            wall_s=outcome.wall_s))
+    return summaries, failures
+
+
+def _print(summaries: Sequence[RunSummary], form: str) -> None:
+    """The JSON contract, or Tables 2 and 3 (one pair per seed)."""
+    if form == "json":
+        print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
+        return
+    seeds = list(dict.fromkeys(s.seed for s in summaries))
+    text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
+    if text:
+        print("\n".join(text))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -339,9 +433,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"arm-experiment: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        if args.engine == BATCH:
+            batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
+            for message in failures:
+                print(f"arm-experiment: run failed: {message}", file=sys.stderr)
+            _print(batch_runs, args.format)
+            return EXIT_RUN_FAILED if failures else 0
         engine = ENGINES[args.engine]
         if args.engine in ("graph", "composed"):
-            print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
+            bags = specs[0].output_dir
+            assert bags is not None
+            print(f"arm-experiment: bags go to {bags if specs[-1].output_dir == bags else bags.parent}",
+                  file=sys.stderr)
         summaries: list[RunSummary] = []
         finished: list[str] = []
         failed = 0
@@ -375,10 +478,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             finally:
                 if show:
                     progress.close()
-        if args.format == "json":
-            print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
-        elif summaries:
-            print(format_tables(summaries))
+        _print(summaries, args.format)
         return EXIT_RUN_FAILED if failed else 0
 
     return guard("arm-experiment", experiment)

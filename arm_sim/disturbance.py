@@ -31,7 +31,8 @@ class UniformDisturbance:
 
     def draw(self, n: int) -> npt.NDArray[np.float64]:
         """The next ``n`` samples as an (n, 2) array (the batch engine takes a whole run at once)."""
-        return self._rng.uniform(-1.0, 1.0, size=(n, 2)) * np.asarray(self.bound)
+        samples: npt.NDArray[np.float64] = self._rng.uniform(-1.0, 1.0, size=(n, 2)) * np.asarray(self.bound)
+        return samples
 
     def next(self) -> tuple[float, float]:
         """The next sample d per joint, uniform in [-bound, bound] (drawn ``block`` at a time)."""

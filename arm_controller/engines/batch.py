@@ -3,7 +3,7 @@
 Each run (a plant config and a controller config, as for the in-process engine) is
 packed into rows of numbers; runs of equal length go through
 :func:`~arm_controller.engines.kernels.simulate` together, on all cores, in chunks of at
-most ``chunk`` runs (what one chunk holds: about 80 B per step and run). The disturbance
+most ``chunk`` runs (what one chunk holds: budget.BATCH_BYTES_PER_STEP per step and run). The disturbance
 of each (bound, seed) is drawn once per chunk by :class:`arm_sim.disturbance.UniformDisturbance`,
 the generator the plant uses.
 
@@ -26,23 +26,20 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from arm_controller import budget
 from arm_controller.config import ControllerConfig, NFTSMCTDEConfig, PIDConfig, ProposedConfig, SlidingModeConfig
 from arm_controller.controllers import registry
 from arm_controller.engine import _ROW, RunResult, sample_times, start_on_reference
-from arm_controller.engines import kernels as K
+from arm_controller.engines import kernels as K  # noqa: N812 - the kernel's layout names read as K.I_*, K.F_*
 from arm_controller.metrics import Scores, filter_coefficients, rmse, sample_spacing
 from arm_controller.rbf import RadialBasisNetwork, grid_centres
 from arm_controller.tde import TimeDelayEstimator
 from arm_controller.trajectories import AperiodicReference, PickAndPlaceReference
 from arm_sim.disturbance import UniformDisturbance
-from arm_sim.plant import PlantConfig
 from arm_sim.dynamics import ScaledModel
+from arm_sim.plant import PlantConfig
 
 TRAJECTORIES = {"periodic": K.TRAJ_PERIODIC, "aperiodic": K.TRAJ_APERIODIC, "pick_and_place": K.TRAJ_PICK}
-# Bytes per step and run while a chunk runs: noise (shared by seed), 3 error/command pairs, the norm.
-BYTES_PER_STEP = 8 * (2 + 6 + 1)
-RECORD_BYTES_PER_STEP = 8 * (K.RECORD_WIDTH + 1) * 2  # the record and the arrays built from it
-DEFAULT_CHUNK = 64
 
 
 @dataclass(frozen=True)
@@ -241,7 +238,7 @@ def threads() -> int:
 
 
 def run_batch(jobs: Sequence[Job], *, record: bool = False, arrays: bool = False,
-              chunk: int = DEFAULT_CHUNK) -> Iterator[Outcome]:
+              chunk: int = budget.BATCH_CHUNK) -> Iterator[Outcome]:
     """Run ``jobs`` (each supported: :func:`unsupported` is None) and yield their outcomes in order.
 
     Consecutive jobs of equal length run as one chunk of at most ``chunk`` runs; with

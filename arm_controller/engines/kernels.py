@@ -57,7 +57,7 @@ def cache_dir() -> Path:
     return path
 
 
-numba.config.CACHE_DIR = str(cache_dir())  # read when the kernels below are decorated
+numba.config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]  # read when the kernels below are decorated
 
 
 def _jit(fn: F) -> F:
@@ -372,7 +372,7 @@ def run_one(ip: IntArray, fp: FloatArray, nn: FloatArray, noise: FloatArray, ste
             if count >= 2:
                 a_known = True
                 a1, a2 = (v1 - pv1) * inv, (v2 - pv2) * inv
-        count += 1
+        count += 1  # noqa: SIM113 - BackwardDifference's sample count, as in the law
         prev_stamp = stamp
         pq1, pq2 = q1, q2
         pv1, pv2 = v1, v2

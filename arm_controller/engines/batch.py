@@ -19,6 +19,7 @@ says why another does not (the callers run it in process).
 
 from __future__ import annotations
 
+import contextlib
 import time as _time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -235,6 +236,18 @@ def _chunk(jobs: Sequence[Job], record: bool, arrays: bool, threads: int) -> lis
 def threads() -> int:
     """Threads the parallel loop uses (numba's, by default the CPU count)."""
     return int(numba.get_num_threads())
+
+
+@contextlib.contextmanager
+def limited_threads(n: int) -> Iterator[int]:
+    """Within the block the parallel loop uses ``n`` threads (at most numba's maximum); yields the number."""
+    previous = numba.get_num_threads()
+    count = max(1, min(n, int(numba.config.NUMBA_NUM_THREADS)))  # type: ignore[attr-defined]
+    numba.set_num_threads(count)
+    try:
+        yield count
+    finally:
+        numba.set_num_threads(previous)
 
 
 def run_batch(jobs: Sequence[Job], *, record: bool = False, arrays: bool = False,

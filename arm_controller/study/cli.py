@@ -1,7 +1,8 @@
 """``arm-study``: how robust are the paper's claims? Monte Carlo, ablations, pick and place.
 
-Runs, through the in-process engine (``run_inprocess``, for throughput) and in parallel
-worker processes:
+Runs, on the batch engine (``--engine batch``, the default: compiled, every core; a law
+without a compiled kernel in process) or the in-process engine in parallel worker
+processes (``--engine inprocess``; the same numbers, about 40 times slower):
 
 - **Monte Carlo**: the four controllers x two trajectories of Tables 2 and 3 over
   ``--seeds`` noise seeds (0, 1, ...); every cell as mean and 95 % Student-t interval.
@@ -55,6 +56,7 @@ from arm_controller.wire import EXIT_BAD_INPUT, EXIT_CHECK_FAILED
 from arm_sim.params import ConfigError
 
 PROG = "arm-study"
+ENGINES = ("batch", "inprocess")
 
 
 def provenance() -> dict[str, str]:
@@ -79,7 +81,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
-    parser.add_argument("--jobs", type=int, default=None, help="worker processes (default: the CPU count)")
+    parser.add_argument("--engine", default="batch", help="batch (default) or inprocess (worker processes)")
+    parser.add_argument("--jobs", type=int, default=None,
+                        help="threads of the batch engine, or worker processes (default: the CPU count)")
     parser.add_argument("--graph-cells", type=int, default=None, help="cells of the graph spot check (0-2)")
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
     parser.add_argument("--controllers", default=None,
@@ -107,6 +111,8 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise ConfigError("--graph-duration", f"got {graph_duration!r}; expected a number of seconds > 0")
     if jobs < 1:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
+    if args.engine not in ENGINES:
+        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
     installed = registry.controller_types()
     controllers = installed
     if args.controllers is not None:
@@ -117,7 +123,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
                                                f"names among {', '.join(installed)}")
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
-                    graph_duration=graph_duration, quick=quick, controllers=controllers)
+                    graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine)
 
 
 def check_output(out: Path) -> None:
@@ -156,8 +162,11 @@ def _main(argv: Sequence[str] | None) -> int:
     command = shlex.join([PROG, *arguments])
     started = time.perf_counter()
     jobs = min(settings.jobs, len(tasks))
-    print(f"{PROG}: {len(tasks)} in-process runs of {settings.duration:g} s on {jobs} process(es)", file=sys.stderr)
-    results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress)
+    where = f"{jobs} thread(s)" if settings.engine == "batch" else f"{jobs} process(es)"
+    print(f"{PROG}: {len(tasks)} runs of {settings.duration:g} s on the {settings.engine} engine, {where}",
+          file=sys.stderr)
+    results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress,
+                      lambda line: print(f"{PROG}: {line}", file=sys.stderr))
     checks = graph_spot_check(settings) if settings.graph_cells else []
     wall = time.perf_counter() - started
 
@@ -188,7 +197,8 @@ def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequ
     data = out / "results.json"
     payload: dict[str, Any] = {
         "command": command, "provenance": provenance, "settings": {
-            "seeds": settings.seeds, "duration_s": settings.duration, "graph_cells": settings.graph_cells,
+            "seeds": settings.seeds, "duration_s": settings.duration, "engine": settings.engine,
+            "graph_cells": settings.graph_cells,
             "graph_duration_s": settings.graph_duration, "quick": settings.quick},
         "runs": json.loads(dump_results(results)),
         "graph_check": [c.__dict__ for c in checks],

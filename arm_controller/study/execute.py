@@ -1,14 +1,17 @@
-"""The study's runs: in-process runs in worker processes, and the graph spot check.
+"""The study's runs: on the batch engine (or in-process in worker processes), and the graph spot check.
 
-:func:`execute` runs a plan's tasks on ``jobs`` processes (started by spawn; each worker
-imports this module and runs :func:`run_task`); :func:`graph_spot_check` runs short
-cells through the ROS graph and compares them sample by sample with the in-process
-engine.
+:func:`execute` runs a plan's tasks on the batch engine (:mod:`arm_controller.engines.batch`,
+``jobs`` threads; a law without a compiled kernel in process) or, with ``engine:
+inprocess``, on ``jobs`` processes (started by spawn; each worker imports this module and
+runs :func:`run_task`); the two give the same numbers. :func:`graph_spot_check` runs
+short cells through the ROS graph and compares them sample by sample with the
+in-process engine.
 """
 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import multiprocessing
 import signal
 import tempfile
@@ -19,25 +22,35 @@ from pathlib import Path
 
 import numpy as np
 
+from arm_controller import budget
+from arm_controller.config import ControllerConfig
 from arm_controller.engine import RunFailed, RunResult, run_inprocess
+from arm_controller.engines.batch import Job, Outcome, limited_threads, run_batch, unsupported
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.study.plan import GRAPH_CELLS, PICK, TRANSIENT_WINDOW, Settings, Task
 from arm_controller.study.results import GraphCheck, TaskResult
+from arm_sim.plant import PlantConfig
+
+# Runs kept whole for the figures (every signal, ~250 B per step each) go through the batch
+# engine a few at a time.
+KEPT_CHUNK = 4
 
 COMPARED_SIGNALS = ("position", "velocity", "effort", "reference_position", "sliding_surface", "u_tde", "u_nn")
 
 
 def _extra_metrics(task: Task, result: RunResult) -> dict[str, float]:
     """Numbers beyond the tables: effort, NN weights, pick-and-place transients."""
-    t = result.time
     e = result["position"] - result["reference_position"]
-    u = result["effort"]
+    return extra_metrics(task, result.time, e, result["effort"], result.nn_weight_norm)
+
+
+def extra_metrics(task: Task, t: np.ndarray, e: np.ndarray, u: np.ndarray, w: np.ndarray) -> dict[str, float]:
+    """:func:`_extra_metrics` from the arrays: time, position error q - qd, command U, NN weight norm."""
     extra: dict[str, float] = {}
     for j in range(2):
         extra[f"effort_rms_{j + 1}"] = float(np.sqrt(np.mean(u[:, j] ** 2)))
         extra[f"max_abs_error_{j + 1}"] = float(np.max(np.abs(e[:, j])))
     if task.controller == "nftsmc_arbnn":
-        w = result.nn_weight_norm
         late = t >= min(1.0, 0.5 * float(t[-1]))
         extra["nn_weight_norm_final"] = float(w[-1])
         extra["nn_weight_norm_max"] = float(np.max(w))
@@ -88,9 +101,83 @@ def _worker_init() -> None:
         pass
 
 
+def _load(tasks: Sequence[Task], duration: float, directory: Path) -> list[Job]:
+    """The run configuration of every task (each distinct file set parsed once)."""
+    plants: dict[object, PlantConfig] = {}
+    controls: dict[object, ControllerConfig] = {}
+    jobs = []
+    for task in tasks:
+        if task.plant not in plants:
+            plants[task.plant] = load_plant(directory, {**dict(task.plant), "duration": duration})
+        key = (task.controller, task.trajectory, task.control)
+        if key not in controls:
+            controls[key] = load_controller(directory, task.controller,
+                                            {**dict(task.control), "trajectory": task.trajectory})
+        jobs.append(Job(dataclasses.replace(plants[task.plant], seed=task.seed), controls[key]))
+    return jobs
+
+
+def _outcome(task: Task, outcome: Outcome) -> TaskResult:
+    nan2 = (float("nan"), float("nan"))
+    if outcome.scores is None:
+        return TaskResult(task, nan2, nan2, {}, 0.0, 0, error=outcome.error)
+    if outcome.result is not None:
+        extra = _extra_metrics(task, outcome.result)
+    else:
+        assert outcome.time is not None and outcome.position_error is not None
+        assert outcome.effort is not None and outcome.nn_weight_norm is not None
+        extra = extra_metrics(task, outcome.time, outcome.position_error, outcome.effort, outcome.nn_weight_norm)
+    return TaskResult(task, outcome.scores.position, outcome.scores.velocity, extra, outcome.wall_s, outcome.steps,
+                      result=outcome.result)
+
+
 def execute(tasks: Sequence[Task], settings: Settings,
-            progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
-    """Run ``tasks`` on ``settings.jobs`` processes; results in task order."""
+            progress: Callable[[int, int, float], None] | None = None,
+            say: Callable[[str], None] | None = None) -> list[TaskResult]:
+    """Run ``tasks`` on ``settings.engine`` (``settings.jobs`` threads or processes); results in task order.
+
+    On the batch engine, the tasks of a law without a compiled kernel run in process
+    (``say`` gets one line per such law)."""
+    if settings.engine != "batch":
+        return _execute_inprocess(tasks, settings, progress)
+    jobs = _load(tasks, settings.duration, settings.config)
+    reasons = {(t.controller, t.trajectory): unsupported(j.controller) for t, j in zip(tasks, jobs, strict=True)}
+    for reason in dict.fromkeys(r for r in reasons.values() if r is not None):
+        if say is not None:
+            say(f"batch engine: {reason}; its runs go through the in-process engine")
+    compiled = [i for i, t in enumerate(tasks) if reasons[t.controller, t.trajectory] is None]
+    # Longest first, so that the last chunk is not one slow law alone.
+    cost = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
+    compiled.sort(key=lambda i: -cost.get(tasks[i].controller, 1))
+    kept = [i for i in compiled if tasks[i].keep]
+    rest = [i for i in compiled if not tasks[i].keep]
+    results: dict[Task, TaskResult] = {}
+    total = len(tasks)
+    started = time.perf_counter()
+    with limited_threads(settings.jobs):
+        for chosen, record in ((kept, True), (rest, False)):
+            outcomes = run_batch([jobs[i] for i in chosen], record=record, arrays=not record,
+                                 chunk=KEPT_CHUNK if record else budget.BATCH_CHUNK)
+            for i, outcome in zip(chosen, outcomes, strict=True):
+                results[tasks[i]] = _outcome(tasks[i], outcome)
+                if progress:
+                    progress(len(results), total, time.perf_counter() - started)
+    others = [t for t in tasks if t not in results]
+    if others:
+        done = len(results)
+
+        def more(n: int, _total: int, _elapsed: float) -> None:
+            if progress:
+                progress(done + n, total, time.perf_counter() - started)
+
+        for r in _execute_inprocess(others, settings, more):
+            results[r.task] = r
+    return [results[t] for t in tasks]
+
+
+def _execute_inprocess(tasks: Sequence[Task], settings: Settings,
+                       progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
+    """Run ``tasks`` on the in-process engine in ``settings.jobs`` processes; results in task order."""
     # Longest first (the proposed controller costs most) keeps the workers busy to the end.
     cost = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
     order = sorted(range(len(tasks)), key=lambda i: -cost.get(tasks[i].controller, 1))

@@ -1,6 +1,6 @@
 """The study's plan: what ``arm-study`` runs, before any run.
 
-:class:`Settings` (seeds, duration, jobs, graph spot check, controllers), :class:`Task`
+:class:`Settings` (seeds, duration, engine, jobs, graph spot check, controllers), :class:`Task`
 (one in-process run), the scenario constants, :func:`plan` (every run of the study) and
 :func:`check_budget` (a study too short to score or too big for the machine, refused up
 front).
@@ -59,7 +59,7 @@ class Task:
 
 @dataclass(frozen=True)
 class Settings:
-    """What ``arm-study`` runs: seeds, duration, jobs, graph spot check, controllers."""
+    """What ``arm-study`` runs: seeds, duration, engine, jobs, graph spot check, controllers."""
 
     seeds: int = 20
     duration: float = 10.0
@@ -70,6 +70,7 @@ class Settings:
     quick: bool = False
     config: Path = field(default_factory=config_dir)
     controllers: tuple[str, ...] = field(default_factory=registry.controller_types)  # of the mc and pick groups
+    engine: str = "batch"  # or "inprocess" (worker processes)
 
     @property
     def seed_list(self) -> list[int]:
@@ -149,7 +150,7 @@ BYTES_PER_RUN = 4_200
 def check_budget(settings: Settings, memory: int | None, tmp_free: int) -> None:
     """Refuse up front a study too short to score or too big for the memory or disk at hand.
 
-    ``jobs`` workers run at once (each an in-process run); the parent keeps the runs
+    A chunk of the batch engine, or ``jobs`` in-process workers, run at once; the parent keeps the runs
     marked for the figures and every run's numbers; the graph spot check reads its bags
     back and writes them under the temporary directory (``tmp_free`` bytes free)."""
     plant = load_plant(settings.config, {"duration": settings.duration})
@@ -159,7 +160,9 @@ def check_budget(settings: Settings, memory: int | None, tmp_free: int) -> None:
     jobs = min(settings.jobs, runs)
     kept = sum(1 for t in two if t.keep)
     if memory is not None:
-        need = jobs * budget.memory_estimate("inprocess", plant.steps) + int(
+        at_once = (budget.memory_estimate("batch", plant.steps) * min(runs, budget.BATCH_CHUNK)
+                   if settings.engine == "batch" else jobs * budget.memory_estimate("inprocess", plant.steps))
+        need = at_once + int(
             budget.MARGIN * (kept * KEPT_BYTES_PER_STEP * plant.steps + runs * BYTES_PER_RUN))
         if need > memory:
             raise ConfigError(

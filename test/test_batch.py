@@ -299,7 +299,8 @@ def test_kernels_are_cached_on_disk() -> None:
             "from arm_controller.experiment import load_controller, load_plant; "
             "from arm_controller.paths import config_dir as d; "
             "list(run_batch([Job(load_plant(d(), {'duration': 0.01}), load_controller(d(), 'pid', {}))])); "
-            "print(sum(kernels._simulate.stats.cache_hits.values()), sum(kernels._simulate.stats.cache_misses.values()))")
+            "stats = kernels._simulate.stats; "
+            "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False,
                           cwd=Path(__file__).resolve().parents[1])
     assert proc.returncode == 0, proc.stderr

@@ -118,3 +118,13 @@ def test_plugin_through_graph_score_replay_plot_and_study(installed: Path, tmp_p
     assert "| Comp. torque |" in report
     study_runs = json.loads((study / "results.json").read_text())["runs"]
     assert {r["controller"] for r in study_runs if r["group"] == "mc"} == {"pid", LAW}
+
+
+def test_plugin_without_kernel_runs_in_process_on_the_batch_engine(installed: Path) -> None:
+    proc = _run(sys.executable, "-m", "arm_controller.experiment", "--engine", "batch", "--controllers", f"pid,{LAW}",
+                "--trajectories", "periodic", "--duration", "0.1", "--format", "json", "--no-progress")
+    assert proc.stderr.strip().splitlines() == [
+        f"arm-experiment: batch engine: {LAW} has no compiled kernel; its runs go through the in-process engine"]
+    runs = {r["controller"]: r for r in json.loads(proc.stdout)["runs"]}
+    assert runs["pid"]["engine"] == "batch" and runs[LAW]["engine"] == "inprocess"
+    assert runs[LAW]["rmse"] == _experiment("inprocess", None)["rmse"]

@@ -1,11 +1,12 @@
 """The compiled plant and control laws of the batch engine (numba, ``cache=True``).
 
-A second copy of the math of :mod:`arm_sim.plant` (RK4, friction, backlash, payload),
-:mod:`arm_controller.trajectories` (periodic, aperiodic, pick and place),
-:mod:`arm_controller.measurement`, :mod:`arm_controller.sliding_surface`,
-:mod:`arm_controller.tde`, :mod:`arm_controller.rbf` and the laws of
-:mod:`arm_controller.controllers` (PID and the NFTSMC family), written for numba with the
-same operations in the same order. Without ``fastmath`` LLVM neither reorders nor fuses
+The pure scalar functions (``trajectories.sinc_derivatives`` and ``minimum_jerk``,
+``sliding_surface.surface_terms``, ``dynamics.solve2``) are compiled from their own
+source. The rest is a second copy of the math of :mod:`arm_sim.plant` (RK4, friction,
+backlash, payload), the references' ``sample``, :mod:`arm_controller.measurement`,
+:mod:`arm_controller.tde`, :mod:`arm_controller.rbf` and the laws' ``step``
+(:mod:`arm_controller.controllers`: PID and the NFTSMC family), whose state lives in
+objects numba does not compile; it is written with the same operations in the same order. Without ``fastmath`` LLVM neither reorders nor fuses
 floating-point operations, and ``math.sin``/``cos``/``exp`` and ``**`` call the same
 libm as CPython, so every sample equals the in-process engine's bit for bit
 (``test/test_batch.py`` checks it for every law, trajectory and plant switch). The
@@ -37,6 +38,9 @@ from typing import Any, TypeVar, cast
 import numba
 import numpy as np
 import numpy.typing as npt
+
+from arm_controller import sliding_surface, trajectories
+from arm_sim import dynamics
 
 F = TypeVar("F", bound=Callable[..., Any])
 FloatArray = npt.NDArray[np.float64]
@@ -133,39 +137,11 @@ RECORD_WIDTH = 30
 # ---------------------------------------------------------------- references
 
 
-@_jit
-def sinc_derivatives(x: float) -> tuple[float, float, float]:
-    """arm_controller.trajectories.sinc_derivatives, compiled."""
-    if abs(x) < 0.5:
-        x2 = x * x
-        f, d1, d2 = 1.0, 0.0, 0.0
-        coeff = 1.0
-        power = 1.0
-        for n in range(1, 10):
-            coeff *= -1.0 / ((2 * n) * (2 * n + 1))
-            d2 += coeff * (2 * n) * (2 * n - 1) * power
-            d1 += coeff * (2 * n) * power * x
-            f += coeff * power * x2
-            power *= x2
-        return f, d1, d2
-    s, c = math.sin(x), math.cos(x)
-    return s / x, (x * c - s) / (x * x), ((2.0 - x * x) * s - 2.0 * x * c) / (x * x * x)
-
-
-@_jit
-def minimum_jerk(t: float, t0: float, t1: float, a: float, b: float) -> tuple[float, float, float]:
-    """arm_controller.trajectories.minimum_jerk, compiled."""
-    if t <= t0:
-        return a, 0.0, 0.0
-    if t >= t1:
-        return b, 0.0, 0.0
-    T = t1 - t0
-    u = (t - t0) / T
-    d = b - a
-    u2 = u * u
-    return (a + d * u2 * u * (10.0 - 15.0 * u + 6.0 * u2),
-            d * 30.0 * u2 * (1.0 - 2.0 * u + u2) / T,
-            d * 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / (T * T))
+# The pure scalar functions are compiled from their own source: one copy of that math.
+sinc_derivatives = _jit(trajectories.sinc_derivatives)
+minimum_jerk = _jit(trajectories.minimum_jerk)
+surface_terms = _jit(sliding_surface.surface_terms)
+solve2 = _jit(dynamics.solve2)
 
 
 @_jit
@@ -275,23 +251,6 @@ def plant_step(ip: IntArray, fp: FloatArray, k: int, x: FloatArray, tau1: float,
 
 
 @_jit
-def surface_terms(e: float, ed: float, c1: float, c2: float, alpha: float, ratio: float
-                  ) -> tuple[float, float, float]:
-    """arm_controller.sliding_surface.surface_terms, compiled."""
-    pe = abs(e) ** (alpha - 1.0)
-    s = e + c1 * e * pe
-    if ed != 0.0:
-        aed = abs(ed)
-        ped = aed ** (ratio - 1.0)
-        s += c2 * ed * ped
-        o2_value = ratio * c2 * ped
-        inverse = ed * aed ** (1.0 - ratio) / (ratio * c2)
-    else:
-        o2_value = inverse = 0.0
-    return s, inverse * (1.0 + alpha * c1 * pe), o2_value
-
-
-@_jit
 def switch(saturate: int, inv_layer: float, s: float) -> float:
     """SlidingModeController._switch: sign, or sat(s / boundary_layer) with Python's min/max."""
     if saturate:
@@ -391,9 +350,7 @@ def run_one(ip: IntArray, fp: FloatArray, nn: FloatArray, noise: FloatArray, ste
             s1, tt1, o21 = surface_terms(e1, ed1, c11, c21, alpha, ratio)
             s2, tt2, o22 = surface_terms(e2, ed2, c12, c22, alpha, ratio)
             m11, m12, m22, n1, n2 = model_terms(fp, F_LAW_MODEL, q1, q2, v1, v2)
-            inv_det = 1.0 / (m11 * m22 - m12 * m12)
-            f1 = (m22 * -n1 - m12 * -n2) * inv_det
-            f2 = (m11 * -n2 - m12 * -n1) * inv_det
+            f1, f2 = solve2(m11, m12, m22, -n1, -n2)  # F = -M0^-1 (C0 q' + G0)
             eq1 = qda1 - f1 - tt1 - varpi1 * s1
             eq2 = qda2 - f2 - tt2 - varpi2 * s2
             nn1 = nn2 = 0.0

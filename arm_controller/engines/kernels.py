@@ -6,12 +6,12 @@ source. The rest is a second copy of the math of :mod:`arm_sim.plant` (RK4, fric
 backlash, payload), the references' ``sample``, :mod:`arm_controller.measurement`,
 :mod:`arm_controller.tde`, :mod:`arm_controller.rbf` and the laws' ``step``
 (:mod:`arm_controller.controllers`: PID and the NFTSMC family), whose state lives in
-objects numba does not compile; it is written with the same operations in the same order. Without ``fastmath`` LLVM neither reorders nor fuses
-floating-point operations, and ``math.sin``/``cos``/``exp`` and ``**`` call the same
-libm as CPython, so every sample equals the in-process engine's bit for bit
-(``test/test_batch.py`` checks it for every law, trajectory and plant switch). The
-disturbance samples are drawn beforehand by :class:`arm_sim.disturbance.UniformDisturbance`
-itself and passed in.
+objects numba does not compile; it is written with the same operations in the same
+order. Without ``fastmath`` LLVM neither reorders nor fuses floating-point operations,
+and ``math.sin``/``cos``/``exp`` and ``**`` call the same libm as CPython, so every
+sample equals the in-process engine's bit for bit (``test/test_batch.py`` checks it for
+every law, trajectory, plant switch and law option). The disturbance samples are drawn
+beforehand by :class:`arm_sim.disturbance.UniformDisturbance` itself and passed in.
 
 One exception, outside the tables: the NN weight norm is ``sqrt(sum w^2)`` here, while
 the in-process law uses ``math.hypot`` (CPython's correctly rounded vector norm); they

@@ -1,7 +1,9 @@
 """``arm-experiment``: the paper's simulation study (Section 4), printed as Tables 2 and 3.
 
-Runs every (controller, trajectory) pair through an engine, scores each run with the
-paper's metrics and prints the tables beside the paper's values, or the JSON contract:
+Runs every (controller, trajectory) pair, for one seed or several (``--seeds``), through
+an engine (graph, composed, inprocess, or batch: all runs at once in one compiled loop,
+:mod:`arm_controller.engines.batch`), scores each run with the paper's metrics and prints
+the tables beside the paper's values, or the JSON contract:
 
     {"runs": [{"controller", "trajectory", "engine", "seed", "duration_s", "steps",
                "rmse": {"position": [j1, j2], "velocity": [j1, j2]}, "wall_s"}]}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -107,3 +108,21 @@ def test_switched_payload_in_the_plant() -> None:
     assert ArmPlant(PlantConfig()).payload.torque(math.pi / 2) == pytest.approx((0.5, 0.3))  # the paper's default
     with pytest.raises(ConfigError):
         PlantConfig(payload_grasp=2.0, payload_release=1.0).validate()
+
+
+def test_batch_and_inprocess_studies_give_the_same_numbers() -> None:
+    from arm_controller.study.execute import execute
+
+    settings = Settings(seeds=2, duration=0.05, jobs=1, graph_cells=0)
+    tasks = plan(settings)
+    batch = execute(tasks, settings)
+    local = execute(tasks, dataclasses.replace(settings, engine="inprocess"))
+    assert len(batch) == len(local) == len(tasks)
+    for b, i in zip(batch, local, strict=True):
+        assert b.task == i.task and b.error is None and i.error is None
+        assert (b.position, b.velocity, b.steps) == (i.position, i.velocity, i.steps), b.task
+        assert set(b.extra) == set(i.extra)
+        for key, value in i.extra.items():  # the weight norm's sqrt against math.hypot: an ulp
+            assert b.extra[key] == pytest.approx(value, rel=1e-12, abs=1e-300), (b.task, key)
+        assert (b.result is None) == (i.result is None)
+    assert any(r.result is not None for r in batch) and any("nn_weight_norm_max" in r.extra for r in batch)

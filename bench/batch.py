@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -52,19 +53,20 @@ def _median(values: Sequence[float]) -> float:
 
 
 def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
-    """Steps/s on one thread: the compiled loop alone and the whole run_batch call; the in-process rate."""
+    """Steps/s on one thread, the compiled loop alone and the whole run_batch call, and the
+    in-process rate, repeats interleaved; per wall second and per CPU second of the process."""
     directory = config_dir()
     plant = load_plant(directory, {"duration": 10.0, "seed": 0})
     control = load_controller(directory, "nftsmc_arbnn", {"trajectory": "periodic"})
     jobs = [Job(plant, control)] * runs
-    loop, whole = [], []
+    loop, whole, local, loop_cpu, local_cpu = [], [], [], [], []
     original = kernels.simulate
-    spent: list[float] = []
+    spent: list[tuple[float, float]] = []
 
     def timed(*args: Any) -> None:
-        started = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         original(*args)
-        spent.append(time.perf_counter() - started)
+        spent.append((time.perf_counter() - wall, time.process_time() - cpu))
 
     kernels.simulate = timed  # type: ignore[assignment]
     try:
@@ -75,21 +77,33 @@ def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
                 started = time.perf_counter()
                 list(run_batch(jobs))
                 whole.append(runs * plant.steps / (time.perf_counter() - started))
-                loop.append(runs * plant.steps / sum(spent))
+                loop.append(runs * plant.steps / sum(w for w, _ in spent))
+                loop_cpu.append(runs * plant.steps / sum(c for _, c in spent))
+                cpu = time.process_time()
+                result = run_inprocess(plant, control)
+                local_cpu.append(plant.steps / (time.process_time() - cpu))
+                local.append(plant.steps / result.wall_s)
     finally:
         kernels.simulate = original  # type: ignore[assignment]
-    local = [plant.steps / run_inprocess(plant, control).wall_s for _ in range(repeats)]
     return {"kernel_steps_per_s_per_core": _median(loop), "batch_call_steps_per_s_per_core": _median(whole),
-            "inprocess_steps_per_s": _median(local), "runs_per_repeat": runs, "repeats": repeats}
+            "inprocess_steps_per_s": _median(local), "kernel_steps_per_cpu_s": _median(loop_cpu),
+            "inprocess_steps_per_cpu_s": _median(local_cpu), "runs_per_repeat": runs, "repeats": repeats}
+
+
+CPU_SECONDS: list[float] = []  # of every command, in order
 
 
 def _command(engine: str, seeds: str, duration: float, env: dict[str, str] | None = None) -> float:
-    """Wall seconds of one arm-experiment command (a subprocess: start-up included)."""
+    """Wall seconds of one arm-experiment command (a subprocess: start-up included); its CPU
+    seconds go to CPU_SECONDS."""
     cmd = [sys.executable, "-m", "arm_controller.experiment", "--engine", engine, "--seeds", seeds,
            "--duration", str(duration), "--format", "json", "--no-progress"]
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env, timeout=3600)
     wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    CPU_SECONDS.append(after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime)
     if proc.returncode != 0:
         raise SystemExit(f"bench/batch.py: {' '.join(cmd)} failed: {proc.stderr.strip()}")
     runs = json.loads(proc.stdout)["runs"]
@@ -103,6 +117,7 @@ def command_rates(repeats: int, slow_repeats: int) -> dict[str, Any]:
     seeds = f"0-{SEEDS - 1}"
     _command("batch", seeds, 10.0)  # fill the kernel cache
     batch = [_command("batch", seeds, 10.0) for _ in range(repeats)]
+    batch_cpu = _median(CPU_SECONDS[-repeats:])
     steps = CELLS * SEEDS * STEPS
     one_seed = [_command("inprocess", "0", 10.0) for _ in range(slow_repeats)]
     start_up = [_command("inprocess", "0", 2e-4) for _ in range(repeats)]
@@ -110,7 +125,7 @@ def command_rates(repeats: int, slow_repeats: int) -> dict[str, Any]:
     inprocess_80 = s + SEEDS * (t8 - s)
     with tempfile.TemporaryDirectory(prefix="arm-bench-numba-") as cache:
         cold = _command("batch", seeds, 10.0, env={**os.environ, "NUMBA_CACHE_DIR": cache})
-    return {"batch_wall_s": _median(batch), "batch_steps_per_s": steps / _median(batch),
+    return {"batch_wall_s": _median(batch), "batch_steps_per_s": steps / _median(batch), "batch_cpu_s": batch_cpu,
             "inprocess_one_seed_wall_s": t8, "inprocess_start_up_s": s,
             "inprocess_80_wall_s_extrapolated": inprocess_80,
             "inprocess_steps_per_s": steps / inprocess_80, "ratio": inprocess_80 / _median(batch),
@@ -140,9 +155,13 @@ def main(argv: Sequence[str] | None = None) -> int:
           "(packing, noise, scores included)")
     print(f"   in-process engine     {k['inprocess_steps_per_s']:>12,.0f} steps/s            -> kernel "
           f"{k['kernel_steps_per_s_per_core'] / k['inprocess_steps_per_s']:.1f}x")
+    print(f"   per CPU second: kernel {k['kernel_steps_per_cpu_s']:,.0f}, in-process "
+          f"{k['inprocess_steps_per_cpu_s']:,.0f} -> "
+          f"{k['kernel_steps_per_cpu_s'] / k['inprocess_steps_per_cpu_s']:.1f}x "
+          "(repeats interleaved; CPU time does not count what other processes take)")
     print(f"2. arm-experiment --seeds 0-{SEEDS - 1}: 80 runs x 10 s = 8,000,000 steps, start-up included:")
     print(f"   --engine batch        {c['batch_steps_per_s']:>12,.0f} steps/s  ({c['batch_wall_s']:.2f} s wall, "
-          "all cores, kernels cached)")
+          f"all cores, kernels cached; {c['batch_cpu_s']:.1f} CPU s)")
     print(f"   --engine inprocess    {c['inprocess_steps_per_s']:>12,.0f} steps/s  "
           f"({c['inprocess_80_wall_s_extrapolated']:.1f} s wall EXTRAPOLATED from --seeds 0 (8 runs, "
           f"{c['inprocess_one_seed_wall_s']:.1f} s) minus start-up ({c['inprocess_start_up_s']:.2f} s), times 10, "

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -53,8 +54,7 @@ def _assert_same(local: RunResult, batch: RunResult, label: str) -> None:
     for name in local.signals:
         assert np.array_equal(_bits(batch[name]), _bits(local[name])), f"{label}: {name} differs"
     assert batch.records_weights == local.records_weights, label
-    # sqrt(sum w^2) against math.hypot: the one documented difference, an ulp or two.
-    np.testing.assert_allclose(batch.nn_weight_norm, local.nn_weight_norm, rtol=1e-14, atol=0, err_msg=label)
+    assert np.array_equal(_bits(batch.nn_weight_norm), _bits(local.nn_weight_norm)), label  # math.hypot's steps
 
 
 def _compare(jobs: Sequence[Job], labels: Sequence[str]) -> int:
@@ -305,3 +305,17 @@ def test_kernels_are_cached_on_disk() -> None:
                           cwd=Path(__file__).resolve().parents[1])
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["1", "0"]
+
+
+def test_weight_norm_is_math_hypot_bit_for_bit() -> None:
+    rng = np.random.default_rng(12)
+    for n in range(1, 12):
+        for scale in (1e-310, 1e-200, 1e-9, 1.0, 3e5, 1e300):
+            w = rng.normal(size=(n, 2)) * scale
+            assert kernels.weight_norm(w, n) == math.hypot(*w.ravel()), (n, scale)
+    zero = np.zeros((3, 2))
+    assert kernels.weight_norm(zero, 3) == 0.0
+    zero[1, 0] = math.inf
+    assert kernels.weight_norm(zero, 3) == math.inf
+    zero[1, 0] = math.nan
+    assert math.isnan(kernels.weight_norm(zero, 3))

@@ -121,8 +121,6 @@ def test_batch_and_inprocess_studies_give_the_same_numbers() -> None:
     for b, i in zip(batch, local, strict=True):
         assert b.task == i.task and b.error is None and i.error is None
         assert (b.position, b.velocity, b.steps) == (i.position, i.velocity, i.steps), b.task
-        assert set(b.extra) == set(i.extra)
-        for key, value in i.extra.items():  # the weight norm's sqrt against math.hypot: an ulp
-            assert b.extra[key] == pytest.approx(value, rel=1e-12, abs=1e-300), (b.task, key)
+        assert b.extra == i.extra, b.task
         assert (b.result is None) == (i.result is None)
     assert any(r.result is not None for r in batch) and any("nn_weight_norm_max" in r.extra for r in batch)

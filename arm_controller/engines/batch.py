@@ -7,9 +7,8 @@ most ``chunk`` runs (what one chunk holds: budget.BATCH_BYTES_PER_STEP per step 
 of each (bound, seed) is drawn once per chunk by :class:`arm_sim.disturbance.UniformDisturbance`,
 the generator the plant uses.
 
-Results equal the in-process engine's bit for bit: every sample, hence every RMSE
-(``test/test_batch.py``); the one exception is the NN weight norm, see
-:mod:`~arm_controller.engines.kernels`. A run whose plant state becomes non-finite fails
+Results equal the in-process engine's bit for bit: every sample and the NN weight norm,
+hence every RMSE and every study metric (``test/test_batch.py``). A run whose plant state becomes non-finite fails
 with the in-process engine's message.
 
 A law takes part when its plugin names a kernel (``ControllerPlugin.kernel``, one of

@@ -11,11 +11,8 @@ order. Without ``fastmath`` LLVM neither reorders nor fuses floating-point opera
 and ``math.sin``/``cos``/``exp`` and ``**`` call the same libm as CPython, so every
 sample equals the in-process engine's bit for bit (``test/test_batch.py`` checks it for
 every law, trajectory, plant switch and law option). The disturbance samples are drawn
-beforehand by :class:`arm_sim.disturbance.UniformDisturbance` itself and passed in.
-
-One exception, outside the tables: the NN weight norm is ``sqrt(sum w^2)`` here, while
-the in-process law uses ``math.hypot`` (CPython's correctly rounded vector norm); they
-differ by at most an ulp or two (``nn_weight_norm`` only, never an RMSE).
+beforehand by :class:`arm_sim.disturbance.UniformDisturbance` itself and passed in. The
+NN weight norm follows CPython 3.11's ``math.hypot`` step by step (:func:`weight_norm`).
 
 Each run is described by a row of integer parameters (``I_*``) and a row of float
 parameters (``F_*``), packed by :mod:`arm_controller.engines.batch`; :func:`simulate` runs
@@ -251,6 +248,77 @@ def plant_step(ip: IntArray, fp: FloatArray, k: int, x: FloatArray, tau1: float,
 
 
 @_jit
+def _split(x: float) -> tuple[float, float]:
+    t = x * 134217729.0  # Veltkamp: 2^27 + 1
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@_jit
+def _square(x: float) -> tuple[float, float]:
+    """x * x exactly as hi + lo (Dekker's mul12)."""
+    xh, xl = _split(x)
+    p = xh * xh
+    q = xh * xl + xl * xh
+    z = p + q
+    return z, p - z + q + xl * xl
+
+
+@_jit
+def _product(x: float, y: float) -> tuple[float, float]:
+    xh, xl = _split(x)
+    yh, yl = _split(y)
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@_jit
+def weight_norm(weights: FloatArray, nodes: int) -> float:
+    """``math.hypot`` of the weights row-major, computed as CPython 3.11 does (``vector_norm``:
+    scaling by a power of two, exact squares, compensated sums, one correction step)."""
+    top = 0.0
+    nan = False
+    for j in range(nodes):
+        for i in range(2):
+            x = abs(weights[j, i])
+            nan = nan or math.isnan(x)
+            if x > top:  # noqa: PLR1730 - CPython's comparison (max() differs on NaN)
+                top = x
+    if math.isinf(top):
+        return top
+    if nan:
+        return math.nan
+    if top == 0.0 or 2 * nodes <= 1:
+        return top
+    pre = 1.0
+    _, exponent = math.frexp(top)
+    if exponent < -1023:  # subnormal maximum: CPython divides everything by DBL_MIN first
+        pre = 2.2250738585072014e-308
+        top /= pre
+        _, exponent = math.frexp(top)
+    scale = math.ldexp(1.0, -exponent)
+    total, frac1, frac2 = 1.0, 0.0, 0.0
+    for j in range(nodes):
+        for i in range(2):
+            x = abs(weights[j, i]) / pre * scale
+            hi, lo = _square(x)
+            s = total + hi
+            frac2 += hi - (s - total)
+            total = s
+            frac1 += lo
+    h = math.sqrt(total - 1.0 + (frac1 + frac2))
+    hi, lo = _product(-h, h)
+    s = total + hi
+    frac2 += hi - (s - total)
+    total = s
+    frac1 += lo
+    h += (total - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return pre * (h / scale)
+
+
+@_jit
 def switch(saturate: int, inv_layer: float, s: float) -> float:
     """SlidingModeController._switch: sign, or sat(s / boundary_layer) with Python's min/max."""
     if saturate:
@@ -397,12 +465,10 @@ def run_one(ip: IntArray, fp: FloatArray, nn: FloatArray, noise: FloatArray, ste
             if use_nn:
                 g1, g2 = lam * (o21 * s1), lam * (o22 * s2)
                 kept = 1.0 - dt * phi
-                total = 0.0
                 for j in range(nodes):
                     weights[j, 0] = kept * weights[j, 0] + dt * g1 * mu[j]
                     weights[j, 1] = kept * weights[j, 1] + dt * g2 * mu[j]
-                    total += weights[j, 0] * weights[j, 0] + weights[j, 1] * weights[j, 1]
-                norm = math.sqrt(total)
+                norm = weight_norm(weights, nodes)
             t0, t1 = s1, s2
             t2, t3 = m11 * eq1 + m12 * eq2, m12 * eq1 + m22 * eq2
             t4, t5 = -(m11 * nn1 + m12 * nn2), -(m12 * nn1 + m22 * nn2)

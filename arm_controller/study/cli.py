@@ -2,7 +2,7 @@
 
 Runs, on the batch engine (``--engine batch``, the default: compiled, every core; a law
 without a compiled kernel in process) or the in-process engine in parallel worker
-processes (``--engine inprocess``; the same numbers, about 40 times slower):
+processes (``--engine inprocess``; the same numbers, about 50 times slower per core):
 
 - **Monte Carlo**: the four controllers x two trajectories of Tables 2 and 3 over
   ``--seeds`` noise seeds (0, 1, ...); every cell as mean and 95 % Student-t interval.

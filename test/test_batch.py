@@ -319,3 +319,16 @@ def test_weight_norm_is_math_hypot_bit_for_bit() -> None:
     assert kernels.weight_norm(zero, 3) == math.inf
     zero[1, 0] = math.nan
     assert math.isnan(kernels.weight_norm(zero, 3))
+
+
+def test_composed_runs_of_several_seeds_equal_the_batch_runs(tmp_path: Path) -> None:
+    common = ("--seeds", "0-1", "--duration", "0.01", "--controllers", "pid,nftsmc_arbnn", "--trajectories",
+              "periodic", "--format", "json")
+    composed = _cli("--engine", "composed", "--output-dir", str(tmp_path / "out"), *common)
+    batch = _cli("--engine", "batch", *common)
+    assert composed.returncode == 0 and batch.returncode == 0, composed.stderr + batch.stderr
+    c, b = json.loads(composed.stdout)["runs"], json.loads(batch.stdout)["runs"]
+    assert [(r["controller"], r["seed"], r["bag"]) for r in c] == [
+        (law, seed, str(tmp_path / "out" / f"seed-{seed}" / f"{law}-periodic"))
+        for seed in (0, 1) for law in ("pid", "nftsmc_arbnn")]
+    assert [r["rmse"] for r in c] == [r["rmse"] for r in b]

@@ -35,6 +35,8 @@ from arm_sim.plant import PlantConfig
 # engine a few at a time.
 KEPT_CHUNK = 4
 
+# Relative cost of a run per law, to start the longest first.
+COST = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
 COMPARED_SIGNALS = ("position", "velocity", "effort", "reference_position", "sliding_surface", "u_tde", "u_nn")
 
 
@@ -147,8 +149,7 @@ def execute(tasks: Sequence[Task], settings: Settings,
             say(f"batch engine: {reason}; its runs go through the in-process engine")
     compiled = [i for i, t in enumerate(tasks) if reasons[t.controller, t.trajectory] is None]
     # Longest first, so that the last chunk is not one slow law alone.
-    cost = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
-    compiled.sort(key=lambda i: -cost.get(tasks[i].controller, 1))
+    compiled.sort(key=lambda i: -COST.get(tasks[i].controller, 1))
     kept = [i for i in compiled if tasks[i].keep]
     rest = [i for i in compiled if not tasks[i].keep]
     results: dict[Task, TaskResult] = {}
@@ -179,8 +180,7 @@ def _execute_inprocess(tasks: Sequence[Task], settings: Settings,
                        progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
     """Run ``tasks`` on the in-process engine in ``settings.jobs`` processes; results in task order."""
     # Longest first (the proposed controller costs most) keeps the workers busy to the end.
-    cost = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
-    order = sorted(range(len(tasks)), key=lambda i: -cost.get(tasks[i].controller, 1))
+    order = sorted(range(len(tasks)), key=lambda i: -COST.get(tasks[i].controller, 1))
     packed = [(tasks[i], settings.duration, settings.config) for i in order]
     results: dict[Task, TaskResult] = {}
     started = time.perf_counter()

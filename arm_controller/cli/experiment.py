@@ -1,7 +1,9 @@
 """``arm-experiment``: the paper's simulation study (Section 4), printed as Tables 2 and 3.
 
-Runs every (controller, trajectory) pair through an engine, scores each run with the
-paper's metrics and prints the tables beside the paper's values, or the JSON contract:
+Runs every (controller, trajectory) pair, for one seed or several (``--seeds``), through
+an engine (graph, composed, inprocess, or batch: all runs at once in one compiled loop,
+:mod:`arm_controller.engines.batch`), scores each run with the paper's metrics and prints
+the tables beside the paper's values, or the JSON contract:
 
     {"runs": [{"controller", "trajectory", "engine", "seed", "duration_s", "steps",
                "rmse": {"position": [j1, j2], "velocity": [j1, j2]}, "wall_s"}]}
@@ -13,6 +15,7 @@ parameter and what is allowed.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -26,7 +29,9 @@ from arm_controller.cli.common import require_stdout
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
+    BATCH,
     DEFAULT_ENGINE,
+    ENGINE_NAMES,
     ENGINES,
     RunSpec,
     _names,
@@ -34,7 +39,9 @@ from arm_controller.engines.experiment import (
     load_controller,
     load_plant,
     parse_overrides,
+    parse_seeds,
     resolve_overrides,
+    run_batch,
 )
 from arm_controller.engines.inprocess import RunFailed
 from arm_controller.paths import config_dir
@@ -49,7 +56,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
-                        help=f"one of {', '.join(ENGINES)} (default {DEFAULT_ENGINE})")
+                        help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws (default: all of them)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
@@ -58,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "given, it wins over the file")
     parser.add_argument("--seed", type=int, default=None,
                         help="disturbance seed (default: plant.yaml's seed, 0); given, it wins over the file")
+    parser.add_argument("--seeds", default=None,
+                        help="several seeds, a range 0-19 or a comma list 0,3,7 (instead of --seed); "
+                             "graph and composed bags go to <output-dir>/seed-<N>/")
     parser.add_argument("--format", default="table", help="table or json (default table)")
     parser.add_argument("--config-dir", type=Path, default=None,
                         help="parameter files (default: the package's config/)")
@@ -122,8 +132,8 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     an output directory that cannot be written all raise ConfigError here; a closed
     stdout raises OSError."""
     require_stdout()  # OSError: one line and exit 2 through cli.guard
-    if args.engine not in ENGINES:
-        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
+    if args.engine not in ENGINE_NAMES:
+        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINE_NAMES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
     installed = registry.controller_types()
@@ -137,6 +147,9 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     namespace = check_namespace(args.namespace)
     if namespace and args.engine not in budget.RECORDING_ENGINES:
         raise ConfigError("--namespace", f"the {args.engine} engine runs no ROS graph; use --engine graph or composed")
+    seeds = None if args.seeds is None else parse_seeds(args.seeds)
+    if seeds is not None and args.seed is not None:
+        raise ConfigError("--seeds", "given with --seed; use one of them")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)
@@ -144,15 +157,37 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     plant = load_plant(directory, {**plant_set, **given})
     key, source = ("--duration", "") if args.duration is not None else ("duration", str(directory / "plant.yaml"))
     budget.check_samples(plant.steps, plant.dt, plant.duration, key, source)
-    budget.check_memory(args.engine, plant.steps, key, budget.memory_available())
-    runs = [f"{c}-{t}" for t in trajectories for c in controllers]
+    seeds = seeds or [plant.seed]
+    per_seed = len(trajectories) * len(controllers)
+    budget.check_memory(args.engine, plant.steps, key, budget.memory_available(),
+                        workers=min(per_seed * len(seeds), budget.BATCH_CHUNK) if args.engine == BATCH else 1)
+    # One seed: <output>/<controller>-<trajectory>; several: <output>/seed-<N>/<controller>-<trajectory>.
+    prefix = [""] if len(seeds) == 1 else [f"seed-{s}/" for s in seeds]
+    runs = [f"{p}{c}-{t}" for p in prefix for t in trajectories for c in controllers]
     target = check_output(args.engine, args.output_dir, runs)
     if target is not None:
         budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
-    return [RunSpec(plant, controls[c, t], directory, output, namespace) for t in trajectories for c in controllers]
+    specs = []
+    for seed in seeds:
+        seeded = dataclasses.replace(plant, seed=seed)
+        where = output if output is None or len(seeds) == 1 else output / f"seed-{seed}"
+        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace) for t in trajectories
+                  for c in controllers]
+    return specs
+
+
+def _print(summaries: Sequence[RunSummary], form: str) -> None:
+    """The JSON contract, or Tables 2 and 3 (one pair per seed)."""
+    if form == "json":
+        print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
+        return
+    seeds = list(dict.fromkeys(s.seed for s in summaries))
+    text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
+    if text:
+        print("\n".join(text))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -175,9 +210,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"arm-experiment: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        if args.engine == BATCH:
+            batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
+            for message in failures:
+                print(f"arm-experiment: run failed: {message}", file=sys.stderr)
+            _print(batch_runs, args.format)
+            return EXIT_RUN_FAILED if failures else 0
         engine = ENGINES[args.engine]
         if args.engine in ("graph", "composed"):
-            print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
+            bags = specs[0].output_dir
+            assert bags is not None
+            print(f"arm-experiment: bags go to {bags if specs[-1].output_dir == bags else bags.parent}",
+                  file=sys.stderr)
         summaries: list[RunSummary] = []
         finished: list[str] = []
         failed = 0
@@ -211,10 +255,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             finally:
                 if show:
                     progress.close()
-        if args.format == "json":
-            print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
-        elif summaries:
-            print(format_tables(summaries))
+        _print(summaries, args.format)
         return EXIT_RUN_FAILED if failed else 0
 
     return guard("arm-experiment", experiment)

@@ -16,7 +16,8 @@ from arm_controller.analysis.metrics import score_run
 from arm_controller.analysis.report import RunSummary
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
-from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.engines import budget
+from arm_controller.engines.inprocess import RunFailed, run_inprocess
 from arm_controller.progress import Progress
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
@@ -70,6 +71,38 @@ def _composed(spec: RunSpec, progress: Progress | None) -> RunSummary:
 # one process on one executor; inprocess: the ROS-free lockstep engine.
 ENGINES: dict[str, Engine] = {"graph": _graph, "composed": _composed, "inprocess": _inprocess}
 DEFAULT_ENGINE = "graph"
+# batch: every run at once in one compiled, parallel loop (arm_controller.engines.batch);
+# a law without a compiled kernel runs in process.
+BATCH = "batch"
+ENGINE_NAMES = (*ENGINES, BATCH)
+MAX_SEEDS = 100_000
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``--seeds``: a range ``A-B`` (both included) or a comma list ``0,3,7`` of distinct seeds."""
+    allowed = f"a range A-B or a comma list of distinct integers in [0, {params.INT64_MAX}]"
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    seeds: list[int] = []
+    for word in words:
+        first, dash, last = word.partition("-")
+        try:
+            low = int(first)
+            high = int(last) if dash else low
+        except ValueError:
+            raise ConfigError("--seeds", f"got {text!r}; expected {allowed}") from None
+        if not 0 <= low <= high <= params.INT64_MAX:
+            raise ConfigError("--seeds", f"got {word!r}; expected {allowed} (A <= B)")
+        if high - low + len(seeds) >= MAX_SEEDS:
+            raise ConfigError("--seeds", f"got {text!r}; expected at most {MAX_SEEDS:,} seeds")
+        seeds.extend(range(low, high + 1))
+    if not seeds:
+        raise ConfigError("--seeds", f"got an empty list; expected {allowed}")
+    repeated = sorted({x for x in seeds if seeds.count(x) > 1}) if len(set(seeds)) != len(seeds) else []
+    if repeated:
+        raise ConfigError("--seeds", f"got seed {repeated[0]} twice; expected {allowed}")
+    return seeds
+
+
 
 
 def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
@@ -200,3 +233,39 @@ def check_files(directory: Path, controllers: Sequence[str]) -> None:
             owner = CLI_OWNED.get((kind, key))
             if owner is not None and (kind, key) not in FILE_HONOURED:
                 raise ConfigError(key, f"{owner}; remove it from the file", str(path))
+
+
+def _cell(spec: RunSpec) -> tuple[str, str]:
+    return spec.controller.controller_type, spec.controller.trajectory
+
+
+def run_batch(specs: Sequence[RunSpec], say: Callable[[str], None]) -> tuple[list[RunSummary], list[str]]:
+    """Every run of ``specs`` on the batch engine, in order: (summaries, failure messages).
+
+    The runs of a law without a compiled kernel go through the in-process engine, and
+    ``say`` gets one line per such law."""
+    from arm_controller.engines import batch
+
+    reasons = {_cell(spec): batch.unsupported(spec.controller) for spec in specs}
+    for reason in dict.fromkeys(r for r in reasons.values() if r is not None):
+        say(f"batch engine: {reason}; its runs go through the in-process engine")
+    compiled = [s for s in specs if reasons[_cell(s)] is None]
+    outcomes = iter(batch.run_batch([batch.Job(s.plant, s.controller) for s in compiled], chunk=budget.BATCH_CHUNK))
+    summaries: list[RunSummary] = []
+    failures: list[str] = []
+    for spec in specs:
+        if reasons[_cell(spec)] is not None:
+            try:
+                summaries.append(_inprocess(spec, None))
+            except RunFailed as exc:
+                failures.append(str(exc))
+            continue
+        outcome = next(outcomes)
+        if outcome.scores is None:
+            failures.append(outcome.error or "failed")
+            continue
+        summaries.append(RunSummary(
+            controller=spec.controller.controller_type, trajectory=spec.controller.trajectory, engine=BATCH,
+            seed=spec.plant.seed, duration_s=spec.plant.duration, steps=outcome.steps, scores=outcome.scores,
+            wall_s=outcome.wall_s))
+    return summaries, failures

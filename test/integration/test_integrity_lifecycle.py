@@ -338,7 +338,7 @@ def test_domain_with_a_foreign_participant_is_skipped() -> None:
 
 
 def test_plant_aborts_when_a_foreign_node_joins_its_graph(tmp_path: Path) -> None:
-    plant = load_plant(config_dir(), {"duration": 0.5, "seed": 0})
+    plant = load_plant(config_dir(), {"duration": 2.0, "seed": 0})
     with DomainLease() as lease, Graph(tmp_path, lease) as g, probe(lease):  # probe: the foreign node
         g.start("controller", {"controller_type": "pid"})
         g.start("plant", plant_values(plant, graph_nodes="plant,controller", startup_timeout=20.0))

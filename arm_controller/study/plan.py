@@ -26,7 +26,7 @@ from arm_controller.trajectories import PickAndPlaceReference
 from arm_sim.params import ConfigError
 
 PAPER_TRAJECTORIES = ("periodic", "aperiodic")
-GAIN_SCALES = (0.25, 0.5, 1.0, 2.0)
+GAIN_SCALES = (0.125, 0.25, 0.375, 0.5, 0.75, 1.0, 1.5, 2.0)
 TDE_DELAYS = (1, 2, 5, 10)
 PAYLOAD_SCALES = (0.0, 1.0, 2.0, 5.0)
 GRAPH_CELLS = (("nftsmc_arbnn", "periodic"), ("pid", "aperiodic"))

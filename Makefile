@@ -8,7 +8,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.arm_controller-setup
 PREFIX_PKG := $(VENV)/share/ament_index/resource_index/packages/arm_controller
-TOOLS  := arm-experiment arm-gains arm-score arm-plot arm-replay arm-study arm-bag-recover
+TOOLS  := arm-experiment arm-gains arm-score arm-plot arm-replay arm-study arm-bag-recover arm-tune
 RUN_ARGS ?=
 
 .PHONY: setup run test bench lint clean

@@ -25,6 +25,7 @@ TOOLS = [
     "arm-replay = arm_controller.cli.replay:main",
     "arm-study = arm_controller.cli.study:main",
     "arm-bag-recover = arm_controller.cli.recover:main",
+    "arm-tune = arm_controller.cli.tune:main",
 ]
 # Control laws (arm_controller.controllers.registry): the paper's four, registered exactly
 # as a third-party plugin registers its own law.

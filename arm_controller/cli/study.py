@@ -48,6 +48,7 @@ from arm_controller import paths
 from arm_controller.cli.common import guard, require_stdout
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
+from arm_controller.engines.pool import check_scheduler
 from arm_controller.errors import describe_os_error
 from arm_controller.study.execute import execute, graph_spot_check
 from arm_controller.study.plan import GRAPH_CELLS, Settings, check_budget, plan
@@ -87,6 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
                              "groups (default: all installed)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="run the in-process runs on the workers of an existing dask cluster "
+                             "(e.g. tcp://host:8786) instead of --jobs local processes")
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 seeds, 0.2 s, 1 graph cell of 0.05 s")
     return parser
 
@@ -118,8 +122,9 @@ def settings_from(args: argparse.Namespace) -> Settings:
         if not controllers or len(set(controllers)) != len(controllers):
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
                                                f"names among {', '.join(installed)}")
+    scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
-                    graph_duration=graph_duration, quick=quick, controllers=controllers)
+                    graph_duration=graph_duration, quick=quick, controllers=controllers, scheduler=scheduler)
 
 
 def check_output(out: Path) -> None:
@@ -158,8 +163,13 @@ def _main(argv: Sequence[str] | None) -> int:
     command = shlex.join([PROG, *arguments])
     started = time.perf_counter()
     jobs = min(settings.jobs, len(tasks))
-    print(f"{PROG}: {len(tasks)} in-process runs of {settings.duration:g} s on {jobs} process(es)", file=sys.stderr)
-    results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress)
+    where = f"the dask cluster at {settings.scheduler}" if settings.scheduler else f"{jobs} process(es)"
+    print(f"{PROG}: {len(tasks)} in-process runs of {settings.duration:g} s on {where}", file=sys.stderr)
+    try:
+        results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress)
+    except ConfigError as exc:  # an unreachable --scheduler
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     checks = graph_spot_check(settings) if settings.graph_cells else []
     wall = time.perf_counter() - started
 

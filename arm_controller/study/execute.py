@@ -1,30 +1,30 @@
 """The study's runs: in-process runs in worker processes, and the graph spot check.
 
 :func:`execute` runs a plan's tasks on ``jobs`` processes (started by spawn; each worker
-imports this module and runs :func:`run_task`); :func:`graph_spot_check` runs short
+imports this module and runs :func:`run_task`) or on a dask cluster (``--scheduler``:
+the configs are read here, :func:`run_resolved` runs there); :func:`graph_spot_check` runs short
 cells through the ROS graph and compares them sample by sample with the in-process
 engine.
 """
 
 from __future__ import annotations
 
-import ctypes
-import multiprocessing
-import signal
 import tempfile
 import time
 from collections.abc import Callable, Sequence
-from multiprocessing import resource_tracker
 from pathlib import Path
 
 import numpy as np
 
 from arm_controller.analysis.metrics import score_run
+from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
+from arm_controller.engines.pool import Executor
 from arm_controller.result import RunResult
 from arm_controller.study.plan import GRAPH_CELLS, PICK, TRANSIENT_WINDOW, Settings, Task
 from arm_controller.study.results import GraphCheck, TaskResult
+from arm_sim.plant import PlantConfig
 
 COMPARED_SIGNALS = ("position", "velocity", "effort", "reference_position", "sliding_surface", "u_tde", "u_nn")
 
@@ -61,8 +61,18 @@ def _extra_metrics(task: Task, result: RunResult) -> dict[str, float]:
 
 def run_task(task: Task, duration: float, directory: Path) -> TaskResult:
     """One run (in a worker process): configuration, in-process engine, scores."""
+    return run_resolved(*resolve(task, duration, directory))
+
+
+def resolve(task: Task, duration: float, directory: Path) -> tuple[Task, PlantConfig, ControllerConfig]:
+    """The task with its plant and controller configs read from ``directory`` (here, not on a worker)."""
     plant = load_plant(directory, {**dict(task.plant), "duration": duration, "seed": task.seed})
     control = load_controller(directory, task.controller, {**dict(task.control), "trajectory": task.trajectory})
+    return task, plant, control
+
+
+def run_resolved(task: Task, plant: PlantConfig, control: ControllerConfig) -> TaskResult:
+    """One run of resolved configs (on any worker: it reads no file), scored."""
     nan2 = (float("nan"), float("nan"))
     try:
         result = run_inprocess(plant, control)
@@ -77,47 +87,29 @@ def _run_packed(args: tuple[Task, float, Path]) -> TaskResult:
     return run_task(*args)
 
 
-def _worker_init() -> None:
-    """A worker leaves SIGINT and SIGHUP (Ctrl-C, a closed terminal reach the whole group) to
-    the parent, which stops the pool (SIGTERM) and prints the one line; and it gets SIGTERM
-    when the parent dies, even by SIGKILL (Linux ``PR_SET_PDEATHSIG``)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGHUP, signal.SIG_IGN)
-    try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1 = PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+def _run_resolved_packed(args: tuple[Task, PlantConfig, ControllerConfig]) -> TaskResult:
+    return run_resolved(*args)
 
 
 def execute(tasks: Sequence[Task], settings: Settings,
             progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
-    """Run ``tasks`` on ``settings.jobs`` processes; results in task order."""
+    """Run ``tasks`` on ``settings.jobs`` processes, or on the dask cluster at
+    ``settings.scheduler`` (configs read here, runs there); results in task order."""
     # Longest first (the proposed controller costs most) keeps the workers busy to the end.
     cost = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
     order = sorted(range(len(tasks)), key=lambda i: -cost.get(tasks[i].controller, 1))
-    packed = [(tasks[i], settings.duration, settings.config) for i in order]
     results: dict[Task, TaskResult] = {}
     started = time.perf_counter()
-    if settings.jobs <= 1:
-        for n, args in enumerate(packed, 1):
-            r = _run_packed(args)
+    with Executor(settings.jobs, settings.scheduler) as executor:
+        if settings.scheduler:
+            resolved = [resolve(tasks[i], settings.duration, settings.config) for i in order]
+            done = executor.map_unordered(_run_resolved_packed, resolved)
+        else:
+            done = executor.map_unordered(_run_packed, [(tasks[i], settings.duration, settings.config) for i in order])
+        for n, (_, r) in enumerate(done, 1):
             results[r.task] = r
             if progress:
-                progress(n, len(packed), time.perf_counter() - started)
-    else:
-        # multiprocessing's resource tracker ignores SIGINT and SIGTERM but dies of a SIGHUP
-        # to the group and is relaunched with tracebacks: started here, it inherits SIG_IGN.
-        previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
-        try:
-            resource_tracker.ensure_running()
-        finally:
-            signal.signal(signal.SIGHUP, previous)
-        with multiprocessing.get_context("spawn").Pool(settings.jobs, initializer=_worker_init) as pool:
-            for n, r in enumerate(pool.imap_unordered(_run_packed, packed), 1):
-                results[r.task] = r
-                if progress:
-                    progress(n, len(packed), time.perf_counter() - started)
+                progress(n, len(tasks), time.perf_counter() - started)
     return [results[t] for t in tasks]
 
 

@@ -59,7 +59,7 @@ class Task:
 
 @dataclass(frozen=True)
 class Settings:
-    """What ``arm-study`` runs: seeds, duration, jobs, graph spot check, controllers."""
+    """What ``arm-study`` runs: seeds, duration, jobs (or a dask scheduler), graph spot check, controllers."""
 
     seeds: int = 20
     duration: float = 10.0
@@ -70,6 +70,7 @@ class Settings:
     quick: bool = False
     config: Path = field(default_factory=config_dir)
     controllers: tuple[str, ...] = field(default_factory=registry.controller_types)  # of the mc and pick groups
+    scheduler: str | None = None  # a dask scheduler's address: the runs go to its workers instead of `jobs`
 
     @property
     def seed_list(self) -> list[int]:

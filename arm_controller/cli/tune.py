@@ -1,0 +1,203 @@
+"""``arm-tune``: tune the gains the paper leaves open, for design or to match its tables.
+
+Searches a sliding-mode law's switching gains (delta with eta, rho, varphi, per joint),
+optionally varpi, the NN width and learning rate, and the velocity's start
+(``--tune``), with optuna's TPE sampler in a resumable storage (default
+``sqlite:///<out>/study.db``). Objectives (docs/tuning.md):
+
+- ``design``: the lowest position RMSE over both trajectories (geometric mean of the
+  four cells) with torque RMS <= --max-torque-rms and chattering (the torque's total
+  variation per second) <= --max-chattering on every run and joint;
+- ``calibration``: closest to the paper's Tables 2 and 3 (mean of ln(ours/paper)^2).
+
+Writes ``<out>/params/`` (a parameter directory for ``arm-experiment --config-dir``,
+repeating the best trial), ``<out>/best.json``, and prints the outcome. Several
+invocations on one ``--storage`` share the study (other machines too: an RDB server or a
+journal file). ``--scheduler`` sends the runs to a dask cluster. Exit status: 0; 1 when
+no trial was complete within the bounds; 2 on bad input (one line); 128 + N on signal N.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import shlex
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+from optuna.trial import FrozenTrial
+
+from arm_controller.cli.common import guard, require_stdout
+from arm_controller.engines.pool import check_scheduler
+from arm_controller.paths import config_dir
+from arm_controller.tuning.objectives import (
+    DEFAULT_MAX_CHATTERING,
+    DEFAULT_MAX_TORQUE_RMS,
+    ENGINES,
+    Calibration,
+    Design,
+    Objective,
+)
+from arm_controller.tuning.run import (
+    TuneSettings,
+    best_trial,
+    check_positive,
+    check_seed,
+    feasible,
+    open_study,
+    render,
+    reproduce_command,
+    summary,
+    tune,
+    write_params,
+    write_summary,
+)
+from arm_controller.tuning.space import EXTRAS, check_controller, parse_ranges
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
+from arm_sim.params import ConfigError
+
+PROG = "arm-tune"
+OBJECTIVES = ("design", "calibration")
+CELL_METRICS = {"all": ("position", "velocity"), "position": ("position",), "velocity": ("velocity",)}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-tune``."""
+    parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
+    parser.add_argument("--controller", default="nftsmc_arbnn",
+                        help="the sliding-mode law to tune (default nftsmc_arbnn)")
+    parser.add_argument("--objective", default="design", help="design or calibration (default design)")
+    parser.add_argument("--trials", type=int, default=40, help="finished trials the study should hold (default 40)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="trials evaluated at once: local processes, or tasks in flight on --scheduler "
+                             "(default: the CPU count)")
+    parser.add_argument("--duration", type=float, default=10.0, help="seconds per run (default 10)")
+    parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
+    parser.add_argument("--run-seed", type=int, default=None, help="the runs' disturbance seed (default plant.yaml's)")
+    parser.add_argument("--tune", default="", metavar="NAME,...",
+                        help="extras to tune: " + ", ".join(d.describe() for _, d in EXTRAS))
+    parser.add_argument("--range", action="append", default=[], metavar="SYMBOL=LOW:HIGH",
+                        help="the search range of a tuned gain (log scale), e.g. rho=0.01:10")
+    parser.add_argument("--max-torque-rms", type=float, default=DEFAULT_MAX_TORQUE_RMS,
+                        help="design: bound on each run's and joint's torque RMS [N m] "
+                             f"(default {DEFAULT_MAX_TORQUE_RMS:g})")
+    parser.add_argument("--max-chattering", type=float, default=DEFAULT_MAX_CHATTERING,
+                        help="design: bound on each run's and joint's torque total variation per second "
+                             f"[N m/s] (default {DEFAULT_MAX_CHATTERING:g})")
+    parser.add_argument("--cells", default="all",
+                        help="calibration: the paper's cells compared: all, position or velocity (default all)")
+    parser.add_argument("--config-dir", type=Path, default=None, help="parameter files (default: the package's)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output directory (default tuning/<controller>-<objective>)")
+    parser.add_argument("--storage", default=None,
+                        help="optuna storage URL: sqlite:///PATH (default <out>/study.db), postgresql://..., "
+                             "mysql://... or journal:PATH")
+    parser.add_argument("--study-name", default=None, help="study in the storage (default <controller>-<objective>)")
+    parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="evaluate on the workers of an existing dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--engine", default="inprocess", help=f"evaluation engine: {', '.join(ENGINES)}")
+    parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
+    return parser
+
+
+def settings_from(args: argparse.Namespace) -> TuneSettings:
+    """Validated settings from the parsed command line (ConfigError otherwise)."""
+    controller = check_controller(args.controller)
+    if args.objective not in OBJECTIVES:
+        raise ConfigError("--objective", f"got {args.objective!r}; expected one of {', '.join(OBJECTIVES)}")
+    if args.trials < 1:
+        raise ConfigError("--trials", f"got {args.trials}; expected an integer >= 1")
+    workers = args.workers if args.workers is not None else (os.cpu_count() or 1)
+    if workers < 1:
+        raise ConfigError("--workers", f"got {workers}; expected an integer >= 1")
+    check_positive(args.duration, "--duration", "a number of seconds > 0")
+    check_seed(args.seed, "--seed")
+    if args.run_seed is not None:
+        check_seed(args.run_seed, "--run-seed")
+    if args.engine not in ENGINES:
+        raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
+    objective: Objective
+    if args.objective == "design":
+        objective = Design(check_positive(args.max_torque_rms, "--max-torque-rms", "a torque > 0 [N m]"),
+                           check_positive(args.max_chattering, "--max-chattering", "a rate > 0 [N m/s]"))
+    else:
+        if args.cells not in CELL_METRICS:
+            raise ConfigError("--cells", f"got {args.cells!r}; expected one of {', '.join(CELL_METRICS)}")
+        objective = Calibration(CELL_METRICS[args.cells])
+    extras = tuple(n.strip() for n in args.tune.split(",") if n.strip())
+    out = args.out if args.out is not None else Path("tuning") / f"{controller}-{args.objective}"
+    storage = args.storage if args.storage is not None else f"sqlite:///{out / 'study.db'}"
+    scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
+    settings = TuneSettings(controller=controller, objective=objective, trials=args.trials, workers=workers,
+                            duration=args.duration, run_seed=args.run_seed, seed=args.seed,
+                            config=args.config_dir or config_dir(), out=out, storage=storage,
+                            study_name=args.study_name or f"{controller}-{args.objective}", scheduler=scheduler,
+                            extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
+    settings.dims  # noqa: B018 - validates --tune and --range against the law
+    settings.plant()  # validates the parameter files and --run-seed
+    return settings
+
+
+def _progress(started: float) -> Callable[[FrozenTrial, int, int], None]:
+    """One line per finished trial on stderr: its value, the count, the best so far."""
+    best: list[float] = []
+
+    def show(trial: FrozenTrial, done: int, total: int) -> None:
+        if trial.value is None:
+            value = "failed"
+        elif feasible(trial):
+            value = f"{trial.value:.4g}"
+            best[:] = [min([trial.value, *best])]
+        else:
+            value = f"{trial.value:.4g} (out of bounds)"
+        so_far = f", best {best[0]:.4g}" if best else ""
+        print(f"{PROG}: trial {trial.number} {value}; {done}/{total} finished{so_far} "
+              f"[{(time.perf_counter() - started) / 60:.1f} min]", file=sys.stderr, flush=True)
+
+    return show
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """The tuning; one line and exit 2 on bad input or a bad environment (cli.guard)."""
+    return guard(PROG, lambda: _main(argv))
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    import optuna
+
+    arguments = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(arguments)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        require_stdout()
+        settings = settings_from(args)
+        study = open_study(settings)
+        where = f"the dask cluster at {settings.scheduler}" if settings.scheduler else f"{settings.workers} process(es)"
+        print(f"{PROG}: study {settings.study_name} in {settings.storage}: {settings.controller}, "
+              f"{settings.objective.name}, up to {settings.trials} trials of 2 runs x {settings.duration:g} s "
+              f"on {where}", file=sys.stderr, flush=True)
+        tune(settings, study, None if args.no_progress else _progress(time.perf_counter()))
+    except ConfigError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    best = best_trial(study)
+    data = summary(settings, study, best)
+    data["command"] = shlex.join([PROG, *arguments])
+    settings.out.mkdir(parents=True, exist_ok=True)
+    if best is not None:
+        params_dir = write_params(settings, best, settings.out / "params")
+        data["params_dir"] = str(params_dir)
+        data["reproduce"] = reproduce_command(settings, params_dir)
+    write_summary(data, settings.out / "best.json")
+    print(render(data), end="")
+    if best is None:
+        return EXIT_RUN_FAILED
+    print(f"params: {data['params_dir']}")
+    print(f"repeat: {data['reproduce']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

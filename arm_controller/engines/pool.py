@@ -138,7 +138,7 @@ def _dask_map(client: Any, fn: Callable[[T], R], items: Sequence[T]) -> Iterator
     futures = [client.submit(fn, item, pure=False) for item in items]
     index = {f.key: i for i, f in enumerate(futures)}
     try:
-        for future, result in as_completed(futures, with_results=True):  # type: ignore[no-untyped-call]
+        for future, result in as_completed(futures, loop=client.loop, with_results=True):  # type: ignore[no-untyped-call]
             yield index[future.key], result
     finally:
         client.cancel([f for f in futures if not f.done()])

@@ -39,7 +39,7 @@ PAPER_TRAJECTORIES = ("periodic", "aperiodic")
 # Defaults of the design objective's bounds, per run and joint (--max-torque-rms, --max-chattering):
 # the stability-condition gains give 9-11 N m RMS on joint 1 and 12,000-54,000 N m/s of chattering.
 DEFAULT_MAX_TORQUE_RMS = 12.0  # N m
-DEFAULT_MAX_CHATTERING = 5000.0  # N m/s
+DEFAULT_MAX_CHATTERING = 10_000.0  # N m/s
 
 
 def _inprocess(plant: PlantConfig, control: ControllerConfig) -> RunResult:

@@ -20,13 +20,15 @@ from __future__ import annotations
 import json
 import math
 import os
+import random
 import re
 import shutil
 import socket
+import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import optuna
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
@@ -56,6 +58,7 @@ __all__ = ["FINISHED", "TuneSettings", "best_trial", "feasible", "open_storage",
 FINISHED = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
 WORKER = f"{socket.gethostname()}:{os.getpid()}"
 RDB_SCHEMES = ("sqlite", "postgresql", "mysql")
+T = TypeVar("T")
 
 
 @dataclass(frozen=True)
@@ -97,6 +100,18 @@ class TuneSettings:
                 "run_seed": plant.seed, "engine": self.engine, "space": [d.describe() for d in self.dims]}
 
 
+def _retried(make: Callable[[], T], attempts: int = 5) -> T:
+    """``make()``, again after a short pause when it fails: two drivers creating one new
+    database race on its schema (one sees the other's half-made tables); the loser's retry
+    finds it made."""
+    for attempt in range(attempts - 1):
+        try:
+            return make()
+        except Exception:  # the driver's own error kinds; the last attempt raises
+            time.sleep(0.2 * (attempt + 1) + random.random() * 0.2)
+    return make()
+
+
 def open_storage(url: str) -> BaseStorage:
     """The storage at ``url``: ``sqlite:///PATH``, ``postgresql://...``, ``mysql://...``
     (optuna's RDB storage) or ``journal:PATH`` (a journal file, safe for many processes
@@ -115,7 +130,7 @@ def open_storage(url: str) -> BaseStorage:
         kwargs = {"connect_args": {"timeout": 60}} if scheme == "sqlite" else {}
         if url.startswith("sqlite:///") and len(url) > len("sqlite:///"):
             Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-        return RDBStorage(url, engine_kwargs=kwargs)
+        return _retried(lambda: RDBStorage(url, engine_kwargs=kwargs))
     except ConfigError:
         raise
     except Exception as exc:  # sqlalchemy and the drivers raise their own kinds
@@ -129,8 +144,8 @@ def open_study(settings: TuneSettings) -> optuna.Study:
     # Constraints are set on each trial (Trial.set_constraint); TPE takes them into account.
     sampler = optuna.samplers.TPESampler(seed=settings.seed)
     try:
-        study = optuna.create_study(storage=storage, sampler=sampler, study_name=settings.study_name,
-                                    direction="minimize", load_if_exists=True)
+        study = _retried(lambda: optuna.create_study(storage=storage, sampler=sampler, study_name=settings.study_name,
+                                                     direction="minimize", load_if_exists=True))
     except Exception as exc:  # the storage's driver errors
         reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError("--storage", f"cannot open study {settings.study_name} in {settings.storage} ({reason})"

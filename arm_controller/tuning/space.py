@@ -90,10 +90,10 @@ class Dimension:
 
 # The switching gains, each named once: the config class that has the field -> its dimension.
 GAINS: tuple[tuple[type[SlidingModeConfig], Dimension], ...] = (
-    (SlidingModeConfig, Dimension("delta", "delta", 1e-3, 50.0, meaning="reaching margin [rad/s^2]")),
-    (NFTSMCConfig, Dimension("eta", "lumped_bound", 1e-3, 100.0, meaning="bound on |Delta + N| [rad/s^2]")),
-    (NFTSMCTDEConfig, Dimension("rho", "tde_error_bound", 1e-3, 100.0, meaning="bound on the TDE error [rad/s^2]")),
-    (ProposedConfig, Dimension("varphi", "nn_error_bound", 1e-6, 10.0, meaning="bound on the NN error [rad/s^2]")),
+    (SlidingModeConfig, Dimension("delta", "delta", 1e-3, 10.0, meaning="reaching margin [rad/s^2]")),
+    (NFTSMCConfig, Dimension("eta", "lumped_bound", 1e-2, 50.0, meaning="bound on |Delta + N| [rad/s^2]")),
+    (NFTSMCTDEConfig, Dimension("rho", "tde_error_bound", 1e-2, 50.0, meaning="bound on the TDE error [rad/s^2]")),
+    (ProposedConfig, Dimension("varphi", "nn_error_bound", 1e-6, 1.0, meaning="bound on the NN error [rad/s^2]")),
 )
 # Tuned on request (--tune NAME,...).
 EXTRAS: tuple[tuple[type[ControllerConfig], Dimension], ...] = (

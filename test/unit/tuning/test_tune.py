@@ -84,7 +84,8 @@ def test_calibration_is_zero_on_the_paper_and_grows_off_it() -> None:
     assert full.value("nftsmc_tde", paper_runs(2.0)) == pytest.approx(math.log(2) ** 2 / 2)
     assert Calibration(("position",)).value("nftsmc_tde", paper_runs(2.0)) == pytest.approx(math.log(2) ** 2)
     ratios = {c.label: r for c, _, _, r in full.ratios("nftsmc_tde", paper_runs(2.0))}
-    assert ratios["periodic J1 position"] == pytest.approx(2.0) and ratios["aperiodic J2 velocity"] == pytest.approx(1.0)
+    assert ratios["periodic J1 position"] == pytest.approx(2.0)
+    assert ratios["aperiodic J2 velocity"] == pytest.approx(1.0)
 
 
 def test_set_parameters_keeps_comments_and_is_exact(tmp_path: Path) -> None:
@@ -128,7 +129,7 @@ def test_resume_goes_on_to_the_total_and_refuses_other_settings(tmp_path: Path) 
     study = open_study(more)
     tune(more, study)
     assert len(study.trials) == 4
-    with pytest.raises(ConfigError, match="--study-name.*duration_s"):
+    with pytest.raises(ConfigError, match=r"--study-name.*duration_s"):
         open_study(_settings(tmp_path, duration=0.1))
 
 
@@ -143,7 +144,7 @@ def test_params_dir_repeats_the_best_trial(tmp_path: Path) -> None:
     target = write_params(settings, best, tmp_path / "params")
     out = subprocess.run([sys.executable, "-m", "arm_controller.cli.experiment", "--engine", "inprocess",
                           "--config-dir", str(target), "--controllers", "nftsmc_tde", "--format", "json",
-                          "--no-progress"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+                          "--no-progress"], check=False, capture_output=True, text=True, timeout=120, cwd=ROOT)
     assert out.returncode == 0, out.stderr
     runs = {r["trajectory"]: r for r in json.loads(out.stdout)["runs"]}
     assert {r["seed"] for r in runs.values()} == {5} and {r["duration_s"] for r in runs.values()} == {0.1}

@@ -14,7 +14,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGES = ("arm_sim", "arm_controller")
 # Lowest first: a room imports only rooms before it in this list (and itself).
-ROOMS = ("arm_sim", "core", "controllers", "wire", "bags", "analysis", "engines", "nodes", "study", "cli")
+ROOMS = ("arm_sim", "core", "controllers", "wire", "bags", "analysis", "engines", "nodes", "study", "tuning", "cli")
 # rclpy (and the ROS message packages) only in the adapters and the QoS profiles.
 ROS_MODULES = ("rclpy", "sensor_msgs", "std_msgs", "rosgraph_msgs", "diagnostic_msgs", "rcl_interfaces", "arm_msgs")
 ROS_ALLOWED = ("arm_controller.nodes", "arm_controller.wire.qos")

@@ -22,16 +22,19 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
+import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import FrameType
 
 from optuna.trial import FrozenTrial
 
 from arm_controller.cli.common import guard, require_stdout
 from arm_controller.engines.pool import check_scheduler
 from arm_controller.paths import config_dir
+from arm_controller.signals import HANDLED_SIGNALS
 from arm_controller.tuning.objectives import (
     DEFAULT_MAX_CHATTERING,
     DEFAULT_MAX_TORQUE_RMS,
@@ -159,6 +162,22 @@ def _progress(started: float) -> Callable[[FrozenTrial, int, int], None]:
     return show
 
 
+def _note_signals() -> list[int]:
+    """Note each handled signal before the installed handler (cli.guard's) raises it:
+    the tuning loop raises a noted signal again if its first Interrupted was swallowed."""
+    noted: list[int] = []
+    for sig in HANDLED_SIGNALS:
+        inner = signal.getsignal(sig)
+
+        def handler(signum: int, frame: FrameType | None, inner: object = inner) -> None:
+            noted.append(signum)
+            if callable(inner):
+                inner(signum, frame)
+
+        signal.signal(sig, handler)
+    return noted
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The tuning; one line and exit 2 on bad input or a bad environment (cli.guard)."""
     return guard(PROG, lambda: _main(argv))
@@ -178,7 +197,9 @@ def _main(argv: Sequence[str] | None) -> int:
         print(f"{PROG}: study {settings.study_name} in {settings.storage}: {settings.controller}, "
               f"{settings.objective.name}, up to {settings.trials} trials of 2 runs x {settings.duration:g} s "
               f"on {where}", file=sys.stderr, flush=True)
-        tune(settings, study, None if args.no_progress else _progress(time.perf_counter()))
+        noted = _note_signals()
+        tune(settings, study, None if args.no_progress else _progress(time.perf_counter()),
+             lambda: noted[0] if noted else None)
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

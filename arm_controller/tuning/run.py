@@ -17,6 +17,7 @@ A resumed study (same storage and name) goes on to ``trials``; its recorded sett
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import os
@@ -39,6 +40,7 @@ from arm_controller.controllers import registry
 from arm_controller.controllers.config import SlidingModeConfig
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.pool import Executor
+from arm_controller.signals import Interrupted
 from arm_controller.tuning.objectives import (
     PAPER_TRAJECTORIES,
     Calibration,
@@ -202,29 +204,44 @@ def _tell(study: optuna.Study, settings: TuneSettings, trial: optuna.Trial, runs
 
 
 def tune(settings: TuneSettings, study: optuna.Study,
-         progress: Callable[[FrozenTrial, int, int], None] | None = None) -> None:
+         progress: Callable[[FrozenTrial, int, int], None] | None = None,
+         signalled: Callable[[], int | None] | None = None) -> None:
     """Add trials to ``study`` until it holds ``settings.trials`` finished ones.
 
     An interrupt (:class:`~arm_controller.signals.Interrupted`) or an error marks the
-    batch in flight failed, so no trial stays ``RUNNING``, and propagates."""
+    batch in flight failed, so no trial stays ``RUNNING``, and propagates. A signal
+    whose Interrupted was swallowed where it landed (a weakref callback ignores what it
+    raises) is raised again at the next finished run: ``signalled()`` names it."""
+
+    def check() -> None:
+        signum = signalled() if signalled is not None else None
+        if signum is not None:
+            raise Interrupted(signum)
+
     plant = settings.plant()
     with Executor(settings.workers, settings.scheduler) as executor:
         while True:
             want = min(settings.workers, settings.trials - len(finished(study)))
             if want <= 0:
                 return
-            batch = [study.ask() for _ in range(want)]
+            batch: list[optuna.Trial] = []
             try:
+                for _ in range(want):
+                    batch.append(study.ask())
                 jobs = [_job(settings, plant, t) for t in batch]
-                results = dict(r for _, r in executor.map_unordered(evaluate, jobs))
+                results = {}
+                for _, (number, runs) in executor.map_unordered(evaluate, jobs):
+                    results[number] = runs
+                    check()
+                for t in batch:
+                    frozen = _tell(study, settings, t, results[t.number])
+                    if progress is not None:
+                        progress(frozen, len(finished(study)), settings.trials)
             except BaseException:
                 for t in batch:
-                    study.tell(t, state=TrialState.FAIL, skip_if_finished=True)
+                    with contextlib.suppress(Exception):  # the first error is the one to report
+                        study.tell(t, state=TrialState.FAIL, skip_if_finished=True)
                 raise
-            for t in batch:
-                frozen = _tell(study, settings, t, results[t.number])
-                if progress is not None:
-                    progress(frozen, len(finished(study)), settings.trials)
 
 
 # ---------------------------------------------------------------- the params directory

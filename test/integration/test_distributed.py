@@ -7,8 +7,10 @@ equal the local run's exactly (every RMSE and metric, every trial's parameters a
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -98,3 +100,27 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert lines[-1].startswith("arm-tune: parameter '--scheduler': cannot reach the dask scheduler"), out.stderr
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_ends_the_driver_and_leaves_no_trial_running(tmp_path: Path, signum: signal.Signals) -> None:
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    driver = subprocess.Popen([sys.executable, "-m", "arm_controller.cli.tune", "--controller", "nftsmc_tde",
+                               "--trials", "20", "--workers", "2", "--duration", "3", "--storage", url,
+                               "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                              text=True)
+    try:
+        assert driver.stderr is not None
+        assert "up to 20 trials" in driver.stderr.readline()  # the study is open, the first batch starts
+        time.sleep(2.0)
+        driver.send_signal(signum)
+        _, err = driver.communicate(timeout=60)
+    finally:
+        if driver.poll() is None:
+            driver.kill()
+            driver.wait()
+    assert driver.returncode == 128 + signum, err
+    assert err.strip().splitlines()[-1] == f"arm-tune: interrupted by {signum.name}"
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    states = {t.state for t in optuna.load_study(study_name="nftsmc_tde-design", storage=url).trials}
+    assert optuna.trial.TrialState.RUNNING not in states and states

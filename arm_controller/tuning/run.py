@@ -340,8 +340,9 @@ def render(data: Mapping[str, Any]) -> str:
     """The summary as text for the terminal (and docs)."""
     s = data["settings"]
     n = data["trials"]
+    bounds = f", {n['within_bounds']} within bounds" if s["objective"] == "design" else ""
     lines = [f"study {data['study']}: {s['controller']}, {s['objective']}, {n['finished']} trials "
-             f"({n['complete']} complete, {n['failed']} failed, {n['within_bounds']} within bounds), "
+             f"({n['complete']} complete, {n['failed']} failed{bounds}), "
              f"{s['duration_s']:g} s runs, seed {s['run_seed']}, workers {', '.join(n['workers'])}"]
     best = data["best"]
     if best is None:

@@ -143,9 +143,10 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
     return settings
 
 
-def _progress(started: float) -> Callable[[FrozenTrial, int, int], None]:
-    """One line per finished trial on stderr: its value, the count, the best so far."""
-    best: list[float] = []
+def _progress(started: float, before: FrozenTrial | None) -> Callable[[FrozenTrial, int, int], None]:
+    """One line per finished trial on stderr: its value, the count, the best so far (``before``: the
+    best when this invocation began, of a resumed or shared study)."""
+    best: list[float] = [before.value] if before is not None and before.value is not None else []
 
     def show(trial: FrozenTrial, done: int, total: int) -> None:
         if trial.value is None:
@@ -198,7 +199,7 @@ def _main(argv: Sequence[str] | None) -> int:
               f"{settings.objective.name}, up to {settings.trials} trials of 2 runs x {settings.duration:g} s "
               f"on {where}", file=sys.stderr, flush=True)
         noted = _note_signals()
-        tune(settings, study, None if args.no_progress else _progress(time.perf_counter()),
+        tune(settings, study, None if args.no_progress else _progress(time.perf_counter(), best_trial(study)),
              lambda: noted[0] if noted else None)
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)

@@ -38,7 +38,8 @@ def cluster() -> Iterator[str]:
 @pytest.mark.parametrize("storage", ["sqlite", "journal"])
 def test_two_drivers_share_one_study(tmp_path: Path, storage: str) -> None:
     url = f"sqlite:///{tmp_path / 'study.db'}" if storage == "sqlite" else f"journal:{tmp_path / 'study.log'}"
-    common = ["--controller", "nftsmc_tde", "--trials", "10", "--workers", "1", "--duration", "0.3",
+    # Trials long enough (about 0.5 s each) that neither driver is done before the other has started.
+    common = ["--controller", "nftsmc_tde", "--trials", "12", "--workers", "1", "--duration", "1",
               "--storage", url, "--study-name", "shared", "--max-torque-rms", "1e3", "--max-chattering", "1e7",
               "--no-progress"]
     drivers = [subprocess.Popen([sys.executable, "-m", "arm_controller.cli.tune", *common, "--out",
@@ -57,7 +58,7 @@ def test_two_drivers_share_one_study(tmp_path: Path, storage: str) -> None:
 
     study = optuna.load_study(study_name="shared", storage=open_storage(url))
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
-    assert 10 <= len(done) <= 11  # each driver stops at 10; the last one's batch may cross it
+    assert 12 <= len(done) <= 13  # each driver stops at 12; the other's last batch may cross it
     workers = {t.user_attrs["worker"] for t in done}
     assert len(workers) == 2, workers  # both processes contributed trials
     assert len({t.number for t in done}) == len(done)

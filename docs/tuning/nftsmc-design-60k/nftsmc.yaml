@@ -12,7 +12,7 @@ controller:
     alpha: 1.5  # Surface exponent alpha (> p/l)
     c1: [1120.0, 320.0]  # c1 = diag(...)
     c2: [25.0, 15.0]  # c2 = diag(...)
-    delta: [4.220116372630165, 0.6236934743922207]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
+    delta: [5.393773485842617, 2.5467285641728132]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
     switching: sign  # Switching function: sign (paper) or saturation sat(s/boundary_layer)
     boundary_layer: 0.001  # Boundary layer of the saturation switching [s units]
-    lumped_bound: [10.857005670327876, 11.631758651723816]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)
+    lumped_bound: [7.613283908189808, 26.894501037174656]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)

@@ -27,6 +27,7 @@ TOOLS = [
     "arm-replay = arm_controller.cli.replay:main",
     "arm-study = arm_controller.cli.study:main",
     "arm-bag-recover = arm_controller.cli.recover:main",
+    "arm-tune = arm_controller.cli.tune:main",
 ]
 TOOL_NAMES = [spec.split("=", 1)[0].strip() for spec in TOOLS]
 

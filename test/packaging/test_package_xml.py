@@ -44,6 +44,9 @@ IMPORT_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "mcap": "python3-mcap-pip",
     "mcap_ros2": "python3-mcap-ros2-support-pip",
+    "numba": "python3-numba-pip",
+    "optuna": "python3-optuna-pip",
+    "distributed": "python3-distributed-pip",
 }
 # NAME_TYPE = "pkg/msg/Type" (wire): a message package the recorder imports by name at run time.
 MSG_TYPE = re.compile(r"([a-z][a-z0-9_]*)/msg/[A-Z][A-Za-z0-9]*")

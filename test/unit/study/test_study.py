@@ -46,7 +46,8 @@ def test_quick_smoke_run(tmp_path: Path) -> None:
 def test_plan_covers_the_issue() -> None:
     tasks = plan(Settings(seeds=20))
     variants = {t.variant for t in tasks}
-    assert {"paper", "nn_off", "varpi_0", "gain_x0.25", "gain_x0.5", "gain_x2", "delay_2", "delay_5", "delay_10",
+    gains = {f"gain_x{s:g}" for s in (0.125, 0.25, 0.375, 0.5, 0.75, 1.5, 2.0)}  # x1 is the paper's own runs
+    assert {"paper", "nn_off", "varpi_0", *gains, "delay_2", "delay_5", "delay_10",
             "payload_x0", "payload_x2", "payload_x5", "switched_payload", "switched_payload_nn_off"} == variants
     assert {t.seed for t in tasks} == set(range(20))
     gain = next(t for t in tasks if t.variant == "gain_x0.5")

@@ -20,23 +20,37 @@ messages are taken out of the counts, so the file ends on a whole record (what
 arm-bag-recover reads) and, if the disk then lets the summary through, the bag closes
 valid with what was written before. A run status goes into ``custom_data``
 (:mod:`arm_controller.runstatus`).
+
+What rosbag2 writes and rosbags leaves out, :class:`CrcWriter` adds:
+
+- chunk compression: zstd by default (:data:`DEFAULT_COMPRESSION`; ``"none"`` writes
+  the chunks as they are), as rosbag2's ``zstd_fast`` / ``compression: Zstd`` storage
+  presets; the chunk CRC is over the uncompressed records, as MCAP specifies, and
+  ``metadata.yaml``'s ``compression_mode`` stays ``""`` (the compression is the
+  storage's own, as rosbag2 records it);
+- ``topic_type_hash`` (``RIHS01_<hex>``, REP 2011) in each MCAP channel's metadata,
+  beside ``offered_qos_profiles``, as rosbag2's MCAP storage writes it and reads it back;
+- ``ros_distro``: :func:`ros_distro` instead of rosbags' ``rosbags``.
 """
 
 from __future__ import annotations
 
+import importlib.metadata
+import json
 import os
+import re
 from binascii import crc32
 from collections import defaultdict
 from collections.abc import Sequence
 from io import BytesIO
 from pathlib import Path
 from types import MappingProxyType, TracebackType
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 from rosbags.interfaces import Connection
-from rosbags.rosbag2 import StoragePlugin, Writer
-from rosbags.rosbag2.storage_mcap import McapWriter, PendingChunk
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
+from rosbags.rosbag2.storage_mcap import Channel, McapWriter, PendingChunk, write_channel, write_string
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
@@ -51,6 +65,46 @@ _EMPTY = np.zeros(0, dtype=np.float64)
 
 
 _CHUNK_CRC_OFFSET = 1 + 8 + 24  # opcode, record length, start time, end time, uncompressed size
+
+COMPRESSIONS = ("zstd", "none")  # MCAP chunk compression of the bags written here
+DEFAULT_COMPRESSION = "zstd"
+
+# rclpy's major version -> the ROS 2 distribution it belongs to (when ROS_DISTRO is unset).
+_RCLPY_DISTROS = {3: "humble", 4: "iron", 7: "jazzy", 9: "kilted"}
+_ROSBAGS_DISTRO = re.compile(r"^(\s*ros_distro:) rosbags$", re.MULTILINE)
+
+
+def ros_distro() -> str:
+    """The ROS 2 distribution for a bag's ``ros_distro``, as rosbag2 records it.
+
+    ``ROS_DISTRO`` from the environment (what a sourced ROS 2 installation sets, and
+    what rosbag2 reads); else the distribution of the installed rclpy, told by its major
+    version (the PyPI wheels set no ROS_DISTRO: ``ros-rclpy`` 9.x is Kilted); else
+    ``unknown``."""
+    distro = os.environ.get("ROS_DISTRO", "").strip()
+    if distro:
+        return distro
+    for dist in ("ros-rclpy", "rclpy"):
+        try:
+            major = int(importlib.metadata.version(dist).split(".")[0])
+        except (importlib.metadata.PackageNotFoundError, ValueError):
+            continue
+        return _RCLPY_DISTROS.get(major, "unknown")
+    return "unknown"
+
+
+def _with_distro(metadata_text: str) -> str:
+    """rosbags' metadata YAML with ``ros_distro`` set to :func:`ros_distro`."""
+    distro = ros_distro()
+    value = distro if re.fullmatch(r"[A-Za-z0-9_.-]+", distro) else json.dumps(distro)
+    return _ROSBAGS_DISTRO.sub(lambda m: f"{m.group(1)} {value}", metadata_text)
+
+
+def check_compression(value: str, key: str = "compression") -> str:
+    """``value`` if it is one of :data:`COMPRESSIONS`, else ValueError naming ``key``."""
+    if value not in COMPRESSIONS:
+        raise ValueError(f"{key}: got {value!r}; expected one of {', '.join(COMPRESSIONS)}")
+    return value
 
 
 class _WriteAll:
@@ -92,6 +146,18 @@ class CrcMcapWriter(McapWriter):
         self.dropped: dict[int, int] = {}  # channel id -> messages of a chunk that could not be written
         self.written_end_time = 0
 
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        """Add a channel with the metadata rosbag2 writes: offered QoS and the RIHS01 type hash."""
+        metadata = BytesIO()
+        for key, value in (("offered_qos_profiles", offered_qos_profiles), ("topic_type_hash", connection.digest)):
+            write_string(metadata, key)
+            write_string(metadata, value)
+        ext = connection.ext
+        self.channels.append(Channel(connection.id, connection.msgtype, connection.topic,
+                                     ext.serialization_format, metadata.getvalue()))  # type: ignore[union-attr]
+        self.channel_stats[connection.id] = 0
+        write_channel(self.chunk.bio, self.channels[-1], self.schemas)  # type: ignore[arg-type]
+
     def close_chunk(self) -> None:
         """Write the pending chunk with its CRC; on an OSError cut it off and drop its messages."""
         start, known = self.bio.tell(), len(self.chunks)
@@ -120,7 +186,7 @@ class CrcMcapWriter(McapWriter):
             self.close_chunk()
         end = self.bio.tell()
         try:
-            super().close(version, metadata)
+            super().close(version, _with_distro(metadata))
         except OSError:
             self.bio.truncate(end)
             raise
@@ -133,6 +199,12 @@ class CrcWriter(Writer):
     (the messages of the failed chunk are not in the bag); the error propagates."""
 
     STORAGE_PLUGINS = MappingProxyType({**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: CrcMcapWriter})
+
+    def __init__(self, path: Path | str, version: Literal[8, 9] = 9,
+                 storage_plugin: StoragePlugin = StoragePlugin.MCAP, *, compression: str = DEFAULT_COMPRESSION) -> None:
+        super().__init__(Path(path), version=version, storage_plugin=storage_plugin)
+        if check_compression(compression) == "zstd":
+            self.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
 
     def set_status(self, status: RunStatus) -> None:
         """Store ``status`` in the bag's custom data (written when the bag closes)."""
@@ -149,9 +221,13 @@ class CrcWriter(Writer):
             raise self._named(exc) from exc
 
     def close(self) -> None:
-        """Close the bag; a failed close names the bag."""
+        """Close the bag (``ros_distro`` set in metadata.yaml too); a failed close names the bag."""
         try:
             super().close()
+            text = self.metapath.read_text("utf8")
+            tmp = self.metapath.with_suffix(".yaml.tmp")
+            tmp.write_text(_with_distro(text), "utf8")
+            tmp.replace(self.metapath)
         except OSError as exc:
             self._take_back_dropped()
             raise self._named(exc) from exc
@@ -206,12 +282,13 @@ class RunBagWriter:
     """A new rosbag2/MCAP bag holding the three lockstep topics of a run.
 
     Use as a context manager; ``add_connection`` may pass the offered QoS profiles of
-    an original bag (rosbags ``Qos`` objects) to keep them."""
+    an original bag (rosbags ``Qos`` objects) to keep them. ``compression``: one of
+    :data:`COMPRESSIONS`."""
 
-    def __init__(self, path: Path, typestore: Typestore | None = None) -> None:
+    def __init__(self, path: Path, typestore: Typestore | None = None, compression: str = DEFAULT_COMPRESSION) -> None:
         self.path = Path(path)
         self.typestore = typestore or run_typestore()
-        self._writer = CrcWriter(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer = CrcWriter(self.path, compression=compression)
         self._connections: dict[str, Connection] = {}
         t = self.typestore.types
         self._JointState = t[wire.JOINT_STATE_TYPE]

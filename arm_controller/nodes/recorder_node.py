@@ -32,7 +32,11 @@ planned or stamps out of order (cross-talk: another graph on the domain). What t
 was comes from the parameters ``controller_type``, ``trajectory``, ``seed``,
 ``duration`` (the graph passes them; unknown when left at their defaults).
 
-Every chunk carries its CRC (:class:`arm_controller.bagwrite.CrcWriter`). An ``output``
+Every chunk carries its CRC (:class:`arm_controller.bagwrite.CrcWriter`) and is
+compressed as ``compression`` says (``zstd``, the default, or ``none``). Each channel
+carries the offered QoS and the type hash (``topic_type_hash``) its publishers announce
+(RIHS01, from the endpoint info, as rosbag2 records it; the typestore's hash of the type
+when no publisher announces one). An ``output``
 that cannot be created (exists, parent missing, not writable) ends the node at start-up
 with one line, exit status 2. A write error during the run (a full disk) is one log
 line naming the disk; recording stops, the bag is closed as ``failed`` if the disk lets
@@ -55,7 +59,7 @@ from rosbags.rosbag2 import StoragePlugin
 from std_msgs.msg import UInt64
 
 from arm_controller import diagnostics, runstatus, wire
-from arm_controller.bagwrite import CrcWriter, run_typestore
+from arm_controller.bagwrite import COMPRESSIONS, DEFAULT_COMPRESSION, CrcWriter, run_typestore
 from arm_controller.cdr import CdrError
 from arm_controller.cli import describe_os_error
 from arm_controller.nodes import ros_params
@@ -108,6 +112,10 @@ class RecorderConfig:
     progress_every: int = field(
         default=50, metadata=param("Publish /recorder_progress every N recorded steps", minimum=1)
     )
+    compression: str = field(
+        default=DEFAULT_COMPRESSION,
+        metadata=param("MCAP chunk compression of the bag (zstd or none)", choices=COMPRESSIONS),
+    )
     topics: tuple[str, ...] = field(
         default=tuple(wire.RUN_TOPICS), metadata=param("Topics to record (known: " + ", ".join(wire.RUN_TOPICS) + ")")
     )
@@ -119,14 +127,14 @@ class RecorderConfig:
     duration: float = field(default=0.0, metadata=param("The run's planned duration [s] (0: unknown)", minimum=0.0))
 
 
-def open_bag(output: str) -> CrcWriter:
+def open_bag(output: str, compression: str = DEFAULT_COMPRESSION) -> CrcWriter:
     """The bag writer for ``output``; ConfigError (one line, exit 2) when it cannot be created."""
     path = Path(output)
     if path.exists() or path.is_symlink():
         raise ConfigError("output", f"{path} exists already; the recorder only creates new bags")
     if not path.parent.is_dir():
         raise ConfigError("output", f"{path.parent}: no such directory (the recorder creates only the bag)")
-    writer = CrcWriter(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    writer = CrcWriter(path, version=9, storage_plugin=StoragePlugin.MCAP, compression=compression)
     try:
         writer.open()
     except OSError as exc:
@@ -151,7 +159,7 @@ class RecorderNode(Node):
         self.done = False
         self.exit_code = 0
         self.typestore = run_typestore()
-        self.writer: CrcWriter | None = open_bag(self.config.output)
+        self.writer: CrcWriter | None = open_bag(self.config.output, self.config.compression)
         self.connections: dict[str, object] = {}
         self.counts = dict.fromkeys(self.config.topics, 0)
         self.last_stamp: dict[str, int] = {}
@@ -196,12 +204,27 @@ class RecorderNode(Node):
         if conn is None:
             infos = self.get_publishers_info_by_topic(topic)
             profiles = [_to_bag_qos(i.qos_profile) for i in infos]
+            msgtype = wire.RUN_TOPICS[topic]
+            msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
             assert self.writer is not None
             conn = self.writer.add_connection(
-                topic, wire.RUN_TOPICS[topic], typestore=self.typestore, offered_qos_profiles=profiles
+                topic, msgtype, msgdef=msgdef, rihs01=self._type_hash(topic, msgtype, infos),
+                offered_qos_profiles=profiles,
             )
             self.connections[topic] = conn
         return conn
+
+    def _type_hash(self, topic: str, msgtype: str, infos: Sequence[Any]) -> str:
+        """The RIHS01 hash the publishers of ``topic`` announce; the typestore's when none does."""
+        known = self.typestore.hash_rihs01(msgtype)
+        announced = {str(i.topic_type_hash) for i in infos if getattr(i.topic_type_hash, "version", 0) == 1}
+        if len(announced) == 1:
+            (found,) = announced
+            if found != known:
+                self.get_logger().warning(f"{topic}: publishers announce type hash {found}, "
+                                          f"{msgtype} here has {known}: recorded as announced")
+            return found
+        return known
 
     def _write(self, topic: str, stamp: int, data: bytes) -> bool:
         """Write one message; on an OSError stop recording (False)."""

@@ -57,6 +57,7 @@ NODE_MODULES = {
     "plant": "arm_controller.nodes.plant_node",
     "controller": "arm_controller.nodes.controller_node",
     "recorder": "arm_controller.nodes.recorder_node",
+    "live": "arm_controller.nodes.live_node",  # only with run_graph(live=...): the Foxglove live view
 }
 _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well
@@ -113,11 +114,15 @@ def run_graph(
     progress: Callable[[int, int], None] | None = None,
     clock_period_steps: int = 10,
     composed: bool = False,
+    live: Mapping[str, Any] | None = None,
 ) -> tuple[RunResult, Path]:
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
     ``composed`` runs the same three nodes in one process on one executor
-    (arm_controller.nodes.composed) instead of three processes. Raises
+    (arm_controller.nodes.composed) instead of three processes. ``live`` (the live
+    node's parameters, e.g. ``{"port": 8765, "rate": 100.0}``) starts the Foxglove live
+    view (arm_controller.nodes.live_node) as one more process; it dying early fails the
+    run. Raises
     :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
     :class:`~arm_controller.isolation.NoFreeDomainError`.
     """
@@ -142,9 +147,11 @@ def run_graph(
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },
     }
+    if live is not None:
+        node_params["live"] = dict(live)
     paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
     logs = output_dir / "logs"
-    nodes = ("composed",) if composed else tuple(NODE_MODULES)
+    nodes = (("composed",) if composed else ("plant", "controller", "recorder")) + (("live",) if live else ())
     log = {n: logs / f"{name}-{n}.log" for n in nodes}
     for path in (*paths.values(), *log.values()):
         if path.exists():
@@ -213,13 +220,20 @@ class _GraphRun:
         self._own_pids.add(proc.pid)
         return proc
 
+    def start_live(self, files: Mapping[str, Path]) -> dict[str, ManagedProcess]:
+        """The live view's process when the run has one (``{"live": process}``), else nothing."""
+        if "live" not in files:
+            return {}
+        return {"live": self.start("live", _node_command("live", files["live"], {}))}
+
     def processes(self, files: Mapping[str, Path]) -> None:
-        """Recorder, controller and plant as three processes."""
+        """Recorder, controller and plant as three processes (and the live view when asked)."""
         try:
+            live = self.start_live(files)
             recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}))
             ctrl = self.start("controller", _node_command("controller", files["controller"], {}))
             plant = self.start("plant", _node_command("plant", files["plant"], {}), stderr=subprocess.PIPE)
-            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder})
+            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder, **live})
             if code != 0:
                 meaning = EXIT_MEANINGS.get(code, "see log")
                 raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
@@ -241,8 +255,9 @@ class _GraphRun:
         cmd = [sys.executable, "-m", "arm_controller.nodes.composed", "--plant-params", str(files["plant"]),
                "--controller-params", str(files["controller"]), "--recorder-params", str(files["recorder"])]
         try:
+            live = self.start_live(files)
             proc = self.start("composed", cmd, stderr=subprocess.PIPE)
-            code = self.follow_plant(proc, {})
+            code = self.follow_plant(proc, live)
             if code != 0:
                 raise self.failed(f"composed graph exited with status {code} "
                                   f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(self.log['composed'], 2)}")

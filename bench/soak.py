@@ -172,7 +172,7 @@ def soak(steps: int, controller_type: str, directory: Path, sample_period: float
         "controller": to_parameters(controller),
         "recorder": {"output": str(bag), "expected_steps": steps, "expected_clock": -(-steps // 10)},
     }
-    memory = {name: Memory() for name in NODE_MODULES}
+    memory = {name: Memory() for name in ("plant", "controller", "recorder")}
     codes: dict[str, int | None] = {}
     started = time.monotonic()
     with DomainLease() as lease:

@@ -228,6 +228,7 @@ def test_inprocess_engine_sigint_is_one_line(tmp_path: Path) -> None:
 
 NODE_READY = {
     "plant": "plant ready", "controller": "controller 'pid' ready", "recorder": "recording ",
+    "live": "live view on ws://",
 }
 
 
@@ -235,11 +236,12 @@ NODE_READY = {
     ("plant", signal.SIGINT), ("plant", signal.SIGTERM), ("plant", signal.SIGHUP),
     ("controller", signal.SIGINT), ("controller", signal.SIGTERM),
     ("recorder", signal.SIGINT), ("recorder", signal.SIGTERM),
+    ("live", signal.SIGINT), ("live", signal.SIGTERM),
 ], ids=lambda v: v if isinstance(v, str) else v.name)
 def test_node_exits_within_1s_of_a_signal(node: str, sig: signal.Signals, tmp_path: Path,
                                           record_property: object) -> None:
     args = {"plant": [], "controller": ["-p", "controller_type:=pid"],
-            "recorder": ["-p", f"output:={tmp_path / 'bag'}"]}[node]
+            "recorder": ["-p", f"output:={tmp_path / 'bag'}"], "live": ["-p", "port:=0"]}[node]
     log = tmp_path / f"{node}.log"
     cmd = [sys.executable, "-m", graph.NODE_MODULES[node], "--ros-args", *args]
     with DomainLease() as lease, ManagedProcess(cmd, env=lease.env(), stdout=log, stderr=log) as proc:

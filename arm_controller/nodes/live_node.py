@@ -1,0 +1,152 @@
+"""``live``: a running graph served to Foxglove through foxglove-sdk's WebSocket server.
+
+Off by default: started by ``arm-experiment --live`` (one more process of the graph) or
+by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection",
+``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
+``docs/foxglove/``.
+
+Each topic of ``topics`` is subscribed raw (``raw=True``) and best effort, newest only
+(:data:`~arm_controller.nodes.qos.SENSOR_QOS`): a reliable lockstep publisher never
+waits for this node, and a slow browser loses samples here, never in the run. The CDR
+bytes go to Foxglove unchanged on a channel of the same name (encoding ``cdr``, schema
+``ros2msg`` from the run's typestore, the RIHS01 type hash in the channel metadata), with
+the header stamp (sim time) as log time. The lockstep topics are decimated to ``rate``
+messages per wall-clock second each (the first message of every 1/rate s interval is
+sent, the others dropped before any decoding); ``/diagnostics`` (faults, seldom) is
+sent whole. Nothing is forwarded while no client is connected.
+
+SIGINT and SIGTERM stop the server and end the node with status 0, like every node
+(:func:`arm_controller.nodes.runtime.run_node`). A port that cannot be bound is one
+line, exit status 2.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import foxglove
+from foxglove.websocket import WebSocketServer
+from rclpy.node import Node
+
+from arm_controller import wire
+from arm_controller.bagwrite import run_typestore
+from arm_controller.nodes import ros_params
+from arm_controller.nodes.qos import SENSOR_QOS
+from arm_controller.nodes.recorder_node import _import_type, stamp_of
+from arm_controller.nodes.runtime import run_node
+from arm_sim.params import ConfigError, param
+
+DEFAULT_TOPICS = (wire.JOINT_STATES, wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
+LIVE_TOPICS = {t: wire.RUN_TOPICS[t] for t in (*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS)}
+
+
+@dataclass(frozen=True)
+class LiveConfig:
+    """The live view's parameters: where it listens, what it forwards and how often."""
+
+    host: str = field(default="127.0.0.1", metadata=param("Address the WebSocket server binds to"))
+    port: int = field(default=8765, metadata=param("WebSocket port (0: any free port, logged)",
+                                                   minimum=0, maximum=65535))
+    rate: float = field(default=100.0, metadata=param(
+        "Messages per wall-clock second forwarded per lockstep topic", minimum=0.0, maximum=10_000.0,
+        minimum_open=True))
+    topics: tuple[str, ...] = field(
+        default=DEFAULT_TOPICS, metadata=param("Topics to forward (known: " + ", ".join(LIVE_TOPICS) + ")"))
+
+
+class Decimator:
+    """Lets through the first event of every ``1 / rate`` s interval of the monotonic clock."""
+
+    def __init__(self, rate: float) -> None:
+        self.period_ns = round(1e9 / rate)
+        self.next_ns = 0
+
+    def take(self, now_ns: int) -> bool:
+        """Whether the event at ``now_ns`` is sent (and, if so, when the next one may be)."""
+        if now_ns < self.next_ns:
+            return False
+        self.next_ns = now_ns + self.period_ns
+        return True
+
+
+class LiveNode(Node):
+    """``live``: forwards the run's topics, decimated, to Foxglove clients over WebSocket."""
+
+    def __init__(self, **node_options: Any) -> None:
+        super().__init__("live", **node_options)
+        ros_params.declare(self, LiveConfig)
+        self.config = ros_params.read(self, LiveConfig)
+        ros_params.refuse_changes(self, "live view parameters are fixed once it runs")
+        unknown = [t for t in self.config.topics if t not in LIVE_TOPICS]
+        if unknown:
+            raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(LIVE_TOPICS)}")
+        self.done = False
+        self.exit_code = 0
+        self.forwarded = dict.fromkeys(self.config.topics, 0)
+        self.foxglove = foxglove.Context()
+        store = run_typestore()
+        self.channels: dict[str, foxglove.Channel] = {}
+        for topic in self.config.topics:
+            msgtype = LIVE_TOPICS[topic]
+            msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
+            self.channels[topic] = foxglove.Channel(
+                topic, message_encoding="cdr", context=self.foxglove,
+                schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=msgdef.encode()),
+                metadata={"topic_type_hash": store.hash_rihs01(msgtype)},
+            )
+        self.server: WebSocketServer | None = None
+        try:
+            self.server = foxglove.start_server(name="arm_controller", host=self.config.host, port=self.config.port,
+                                                context=self.foxglove)
+        except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
+            raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
+        self.subscriptions_by_topic = {
+            topic: self.create_subscription(
+                _import_type(LIVE_TOPICS[topic]), topic, self._forwarder(topic), SENSOR_QOS, raw=True)
+            for topic in self.config.topics
+        }
+        self.get_logger().info(
+            f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
+            f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
+
+    def _forwarder(self, topic: str) -> Any:
+        channel = self.channels[topic]
+        counts = self.forwarded
+        if topic in wire.EVENT_TOPICS:
+            def forward_all(data: bytes) -> None:
+                if channel.has_sinks():
+                    channel.log(data, log_time=stamp_of(data) if len(data) >= 12 else None)
+                    counts[topic] += 1
+            return forward_all
+        decimator = Decimator(self.config.rate)
+        now = time.monotonic_ns
+
+        def forward_decimated(data: bytes) -> None:
+            if decimator.take(now()) and channel.has_sinks() and len(data) >= 12:
+                channel.log(data, log_time=stamp_of(data))
+                counts[topic] += 1
+        return forward_decimated
+
+    def close(self) -> None:
+        """Stop the WebSocket server (once) and log what was forwarded."""
+        server, self.server = self.server, None
+        if server is not None:
+            server.stop()
+            counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
+            self.get_logger().info(f"live view stopped; forwarded {counts}")
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    """``live`` executable: serve the graph to Foxglove until signalled (exits with its status)."""
+    code = run_node(LiveNode, args)
+    if args is None:
+        sys.exit(code)
+    return code
+
+
+if __name__ == "__main__":
+    main()

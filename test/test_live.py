@@ -1,0 +1,130 @@
+"""The Foxglove live view (arm_controller.nodes.live_node): a graph served over WebSocket.
+
+A graph run with the live node (``run_graph(live=...)``, as ``arm-experiment --live``
+starts it) is watched by a plain WebSocket client speaking Foxglove's WebSocket protocol
+(serverInfo, advertise, subscribe, binary message data): it must see the channels
+advertised, subscribe, and receive the run's CDR messages, decimated to the rate asked
+for. foxglove-sdk's server (0.25 and later, 0.30.3 here) negotiates the subprotocol
+``foxglove.sdk.v1`` and refuses a client that offers only the older name
+``foxglove.websocket.v1`` (HTTP 400); the client offers both, as the Foxglove app does.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import re
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+import websockets
+
+from arm_controller import wire
+from arm_controller.bagwrite import run_typestore
+from arm_controller.cdr import CONTROLLER_STATE, JOINT_STATE, decode
+from arm_controller.experiment import load_controller, load_plant
+from arm_controller.graph import run_graph
+from arm_controller.nodes.live_node import DEFAULT_TOPICS, Decimator
+from arm_controller.paths import config_dir
+
+RATE = 40.0  # msg/s per lockstep topic asked of the live node
+LISTEN_S = 2.0  # wall s the client counts messages
+_PORT = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
+SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # type: ignore[list-item]
+_MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time (ns), then the payload
+
+
+def test_decimator_lets_one_event_through_per_period() -> None:
+    d = Decimator(100.0)  # 10 ms
+    times = [0, 1_000_000, 9_999_999, 10_000_000, 10_000_001, 25_000_000, 30_000_000, 35_000_001]
+    assert [t for t in times if d.take(t)] == [0, 10_000_000, 25_000_000, 35_000_001]
+
+
+async def _watch(port: int) -> tuple[dict[str, Any], list[dict[str, Any]], dict[int, list[tuple[int, bytes]]]]:
+    """serverInfo, the advertised channels, and the messages per channel id over LISTEN_S s."""
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+        assert ws.subprotocol == "foxglove.sdk.v1"
+        info: dict[str, Any] = {}
+        channels: list[dict[str, Any]] = []
+        while not info or len(channels) < len(DEFAULT_TOPICS):
+            frame = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
+            if frame["op"] == "serverInfo":
+                info = frame
+            elif frame["op"] == "advertise":
+                channels += frame["channels"]
+        await ws.send(json.dumps({"op": "subscribe",
+                                  "subscriptions": [{"id": c["id"] + 100, "channelId": c["id"]} for c in channels]}))
+        got: dict[int, list[tuple[int, bytes]]] = {}
+        deadline = time.monotonic() + LISTEN_S
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                frame = await asyncio.wait_for(ws.recv(), timeout=left)
+            except TimeoutError:
+                break
+            if isinstance(frame, bytes) and frame[0] == 0x01:
+                _, sub, log_time = _MESSAGE_DATA.unpack_from(frame)
+                got.setdefault(sub - 100, []).append((log_time, frame[_MESSAGE_DATA.size:]))
+        return info, channels, got
+
+
+def _port(log: Path, runner: threading.Thread, timeout: float = 60.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and runner.is_alive():
+        match = _PORT.search(log.read_text(errors="replace")) if log.exists() else None
+        if match:
+            return int(match.group(1))
+        time.sleep(0.05)
+    raise AssertionError(f"no live view port in {log}:\n{log.read_text() if log.exists() else '(no log)'}")
+
+
+def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None:
+    plant = load_plant(config_dir(), {"duration": 3.0})
+    controller = load_controller(config_dir(), "nftsmc_arbnn", {"trajectory": "periodic"})
+    outcome: dict[str, Any] = {}
+
+    def run() -> None:
+        try:
+            outcome["run"] = run_graph(plant, controller, tmp_path, live={"port": 0, "rate": RATE})
+        except BaseException as exc:  # handed to the test thread
+            outcome["error"] = exc
+
+    runner = threading.Thread(target=run, daemon=True)
+    runner.start()
+    port = _port(tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log", runner)
+    info, channels, got = asyncio.run(_watch(port))
+    runner.join(timeout=240)
+    assert not runner.is_alive(), "the graph run did not end"
+    assert "error" not in outcome, outcome.get("error")
+    result, bag = outcome["run"]
+    assert result.steps == plant.steps  # the run itself is whole: the live view took nothing from it
+
+    assert info["name"] == "arm_controller"
+    by_topic = {c["topic"]: c for c in channels}
+    assert set(by_topic) == set(DEFAULT_TOPICS)
+    store = run_typestore()
+    for topic, channel in by_topic.items():
+        msgtype = wire.RUN_TOPICS[topic]
+        assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == ("cdr", msgtype, "ros2msg")
+        assert channel["schema"] == store.generate_msgdef(msgtype, ros_version=2)[0]
+
+    for topic, schema, names in ((wire.JOINT_STATES, JOINT_STATE, "name"),
+                                 (wire.CONTROLLER_STATE, CONTROLLER_STATE, "joint_names")):
+        messages = got.get(by_topic[topic]["id"], [])
+        assert messages, f"no {topic} message reached the client"
+        # Decimated: at most one per 1/RATE s of wall time (plus the one at the window's edge).
+        assert len(messages) <= RATE * LISTEN_S + 2, (topic, len(messages))
+        stamps = []
+        for log_time, payload in messages:
+            msg = decode(schema, payload)
+            assert msg["stamp"] == log_time  # log time = the header stamp (sim time)
+            assert tuple(msg[names]) == ("joint1", "joint2")
+            stamps.append(log_time)
+        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+        if len(stamps) > 2:  # lockstep at >> RATE steps/s: the forwarded stamps skip many steps
+            assert min(b - a for a, b in zip(stamps, stamps[1:], strict=False)) > 10 * round(plant.dt * 1e9)
+    live_log = (tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log").read_text()
+    assert "live view stopped; forwarded" in live_log and "Traceback" not in live_log

@@ -12,6 +12,7 @@ for. foxglove-sdk's server (0.25 and later, 0.30.3 here) negotiates the subproto
 from __future__ import annotations
 
 import asyncio
+import itertools
 import json
 import re
 import struct
@@ -20,7 +21,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import pytest
 import websockets
 
 from arm_controller import wire
@@ -99,7 +99,7 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
     runner.join(timeout=240)
     assert not runner.is_alive(), "the graph run did not end"
     assert "error" not in outcome, outcome.get("error")
-    result, bag = outcome["run"]
+    result, _bag = outcome["run"]
     assert result.steps == plant.steps  # the run itself is whole: the live view took nothing from it
 
     assert info["name"] == "arm_controller"
@@ -125,6 +125,6 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
             stamps.append(log_time)
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
         if len(stamps) > 2:  # lockstep at >> RATE steps/s: the forwarded stamps skip many steps
-            assert min(b - a for a, b in zip(stamps, stamps[1:], strict=False)) > 10 * round(plant.dt * 1e9)
+            assert min(b - a for a, b in itertools.pairwise(stamps)) > 10 * round(plant.dt * 1e9)
     live_log = (tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log").read_text()
     assert "live view stopped; forwarded" in live_log and "Traceback" not in live_log

@@ -48,6 +48,7 @@ class RunSpec:
     controller: ControllerConfig
     config_dir: Path
     output_dir: Path | None = None
+    live: dict[str, Any] | None = None  # the live node's parameters (--live), else no live view
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]
@@ -67,7 +68,8 @@ def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> 
 
     assert spec.output_dir is not None
     result, bag = run_graph(
-        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed
+        spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed,
+        live=spec.live,
     )
     return RunSummary(
         controller=result.controller, trajectory=result.trajectory, engine=result.engine,
@@ -84,6 +86,10 @@ def _composed(spec: RunSpec, progress: Progress | None) -> RunSummary:
 # one process on one executor; inprocess: the ROS-free lockstep engine.
 ENGINES: dict[str, Engine] = {"graph": _graph, "composed": _composed, "inprocess": _inprocess}
 DEFAULT_ENGINE = "graph"
+# --live: the Foxglove live view (arm_controller.nodes.live_node), its port and rate.
+DEFAULT_LIVE_PORT = 8765
+DEFAULT_LIVE_RATE = 100.0
+MAX_LIVE_RATE = 10_000.0
 
 
 def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
@@ -239,7 +245,29 @@ def build_parser() -> argparse.ArgumentParser:
                         help="override a parameter: TARGET is plant, controller (every planned controller with KEY) "
                              "or a planned controller type; seed, duration, trajectory have their own options")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
+    parser.add_argument("--live", action="store_true",
+                        help="graph and composed engines: serve each run to Foxglove over WebSocket "
+                             "(one more node, `live`; see README, Foxglove)")
+    parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
+                        help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
+    parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
+                        help=f"with --live: messages per second per lockstep topic (default {DEFAULT_LIVE_RATE:g})")
     return parser
+
+
+def live_parameters(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The live node's parameters from --live, --live-port, --live-rate (None without --live)."""
+    if not args.live:
+        if args.live_port != DEFAULT_LIVE_PORT or args.live_rate != DEFAULT_LIVE_RATE:
+            raise ConfigError("--live-port/--live-rate", "given without --live; add --live")
+        return None
+    if args.engine not in budget.RECORDING_ENGINES:
+        raise ConfigError("--live", f"the {args.engine} engine runs no ROS graph; use --engine graph or composed")
+    if not 0 <= args.live_port <= 65535:
+        raise ConfigError("--live-port", f"got {args.live_port}; expected an integer in [0, 65535]")
+    if not 0 < args.live_rate <= MAX_LIVE_RATE:
+        raise ConfigError("--live-rate", f"got {args.live_rate!r}; expected a float in (0, {MAX_LIVE_RATE:g}]")
+    return {"port": args.live_port, "rate": float(args.live_rate)}
 
 
 def _output_error(path: Path, exc: OSError, given: bool) -> ConfigError:
@@ -298,6 +326,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
                          "--controllers")
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
+    live = live_parameters(args)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
     if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
@@ -317,7 +346,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
-    return [RunSpec(plant, controls[c, t], directory, output) for t in trajectories for c in controllers]
+    return [RunSpec(plant, controls[c, t], directory, output, live) for t in trajectories for c in controllers]
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -342,6 +371,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         engine = ENGINES[args.engine]
         if args.engine in ("graph", "composed"):
             print(f"arm-experiment: bags go to {specs[0].output_dir}", file=sys.stderr)
+        if specs[0].live is not None:
+            port = specs[0].live["port"]
+            where = f"ws://127.0.0.1:{port}" if port else "a free port (named in logs/<run>-live.log)"
+            print(f"arm-experiment: live view on {where} for each run "
+                  "(Foxglove: Open connection; layout docs/foxglove/arm_controller.json)", file=sys.stderr)
         summaries: list[RunSummary] = []
         finished: list[str] = []
         failed = 0

@@ -21,9 +21,10 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 import websockets
 
-from arm_controller import wire
+from arm_controller import experiment, wire
 from arm_controller.bagwrite import run_typestore
 from arm_controller.cdr import CONTROLLER_STATE, JOINT_STATE, decode
 from arm_controller.experiment import load_controller, load_plant
@@ -128,3 +129,16 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
             assert min(b - a for a, b in itertools.pairwise(stamps)) > 10 * round(plant.dt * 1e9)
     live_log = (tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log").read_text()
     assert "live view stopped; forwarded" in live_log and "Traceback" not in live_log
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--live", "--engine", "inprocess"], "parameter '--live': the inprocess engine runs no ROS graph"),
+    (["--live", "--live-rate", "0"], "parameter '--live-rate': got 0.0; expected a float in (0, 10000]"),
+    (["--live", "--live-port", "70000"], "parameter '--live-port': got 70000; expected an integer in [0, 65535]"),
+    (["--live-rate", "50"], "given without --live; add --live"),
+])
+def test_bad_live_options_are_one_line_and_exit_2(argv: list[str], message: str,
+                                                  capsys: pytest.CaptureFixture[str]) -> None:
+    assert experiment.main([*argv, "--duration", "0.01", "--controllers", "pid", "--trajectories", "periodic"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1, err

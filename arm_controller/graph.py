@@ -59,6 +59,9 @@ NODE_MODULES = {
     "recorder": "arm_controller.nodes.recorder_node",
     "live": "arm_controller.nodes.live_node",  # only with run_graph(live=...): the Foxglove live view
 }
+# The names of the graph's nodes (the plant refuses others): the live view has two, `live`
+# and `live_taps` (arm_controller.nodes.live_node.TAPS_NODE, the subscriptions it polls).
+GRAPH_NODES = (*NODE_MODULES, "live_taps")
 _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well
 # inside the publishers' history depth (1000), so a lagging recorder loses nothing.
@@ -135,7 +138,7 @@ def run_graph(
     node_params: dict[str, dict[str, Any]] = {
         "plant": {
             **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
-            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(NODE_MODULES),
+            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(GRAPH_NODES),
         },
         "controller": to_parameters(controller),
         "recorder": {

@@ -1,11 +1,16 @@
 #!/usr/bin/env python3
-"""Scoring speed: seconds to read one recorded 10 s run back from its bag and score it.
+"""Bag size and scoring speed of one recorded 10 s run, uncompressed and zstd, side by side.
 
 Records one run through the composed graph (``--duration``, default 10 s = 100,000 steps,
-four topics), then times ``arm_controller.bag.read_run(bag).scores()`` (rosbags reader,
-vectorised CDR decoding, RMSE and the low-pass filter) ``--repeats`` times and prints the
-median, beside the time to merely iterate the bag's messages with rosbags (the anchor:
-what any reader of this bag pays).
+four topics; the recorder's default compression), or takes ``--bag``, then writes two
+twins of it with :class:`arm_controller.bagwrite.CrcWriter`: every message, CDR bytes,
+log times, topics, types, offered QoS and run status unchanged, once with uncompressed
+chunks (``compression: none``, the bags of before zstd) and once with zstd chunks (the
+default now). For each twin it prints the size on disk and the median over
+``--repeats`` of the time to read it back and score it
+(``arm_controller.bag.read_run(bag).scores()``: rosbags reader, chunk decompression,
+vectorised CDR decoding, RMSE and the low-pass filter), the two timed alternately; and
+the time to merely iterate the two scored topics with rosbags (what any reader pays).
 
     python bench/score.py [--duration 10] [--repeats 5] [--bag EXISTING_BAG]
 """
@@ -24,45 +29,82 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` importab
 
 from rosbags.highlevel import AnyReader
 
-from arm_controller.bag import JOINT_TOPIC, STATE_TOPIC, read_run
+from arm_controller.bag import read_run
+from arm_controller.bagwrite import COMPRESSIONS, CrcWriter
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
 from arm_controller.paths import config_dir
+from arm_controller.runstatus import read_status
+from arm_controller.wire import CONTROLLER_STATE, JOINT_STATES
+
+
+def bag_bytes(bag: Path) -> int:
+    """Bytes on disk of a bag directory (metadata.yaml and the .mcap)."""
+    return sum(p.stat().st_size for p in bag.iterdir())
+
+
+def copy_bag(source: Path, target: Path, compression: str) -> Path:
+    """``source`` rewritten message for message into the new bag ``target`` with ``compression``."""
+    writer = CrcWriter(target, compression=compression)
+    writer.open()
+    with AnyReader([source]) as reader:
+        conns = {c.id: writer.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, rihs01=c.digest,
+                                             offered_qos_profiles=c.ext.offered_qos_profiles)  # type: ignore[union-attr]
+                 for c in reader.connections}
+        for conn, stamp, raw in reader.messages():
+            writer.write(conns[conn.id], stamp, raw)
+    status = read_status(source)
+    if status is not None:
+        writer.set_status(status)
+    writer.close()
+    return target
 
 
 def _iterate(bag: Path) -> int:
     with AnyReader([bag]) as reader:
-        conns = [c for c in reader.connections if c.topic in (STATE_TOPIC, JOINT_TOPIC)]
+        conns = [c for c in reader.connections if c.topic in (CONTROLLER_STATE, JOINT_STATES)]
         return sum(1 for _ in reader.messages(connections=conns))
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Record (or take) a bag, write its twins, time scoring each; print sizes, medians and ratios."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--bag", type=Path, default=None, help="score this bag instead of recording one")
+    parser.add_argument("--bag", type=Path, default=None, help="use this bag instead of recording one")
     args = parser.parse_args(argv)
+    if args.duration <= 0 or args.repeats < 1:
+        parser.error("--duration must be > 0 and --repeats >= 1")
     with tempfile.TemporaryDirectory(prefix="bench-score-") as tmp:
-        bag = args.bag
-        if bag is None:
+        source = args.bag
+        if source is None:
             plant = load_plant(config_dir(), {"duration": args.duration})
             controller = load_controller(config_dir(), "nftsmc_arbnn", {"trajectory": "periodic"})
-            _, bag = run_graph(plant, controller, Path(tmp), composed=True)
-        score_s, iterate_s = [], []
-        for _ in range(args.repeats):
-            t = time.perf_counter()
-            result = read_run(bag)
-            result.scores()
-            score_s.append(time.perf_counter() - t)
-            t = time.perf_counter()
-            messages = _iterate(bag)
-            iterate_s.append(time.perf_counter() - t)
-        size = sum(p.stat().st_size for p in bag.iterdir()) / 1e6
-        print(f"bag: {result.steps:,} steps, {messages:,} messages on the two scored topics, {size:.1f} MB")
-        print(f"  read_run + scores      median {statistics.median(score_s):.2f} s   "
-              f"({', '.join(f'{x:.2f}' for x in score_s)})   target < 1 s")
-        print(f"  rosbags iteration only median {statistics.median(iterate_s):.2f} s   "
-              f"({', '.join(f'{x:.2f}' for x in iterate_s)})")
+            _, source = run_graph(plant, controller, Path(tmp) / "recorded", composed=True)
+        twins = {c: copy_bag(source, Path(tmp) / c, c) for c in COMPRESSIONS}
+        score_s: dict[str, list[float]] = {c: [] for c in twins}
+        iterate_s: dict[str, list[float]] = {c: [] for c in twins}
+        steps = messages = 0
+        for i in range(args.repeats):
+            for c in (COMPRESSIONS if i % 2 == 0 else COMPRESSIONS[::-1]):
+                t = time.perf_counter()
+                result = read_run(twins[c])
+                result.scores()
+                score_s[c].append(time.perf_counter() - t)
+                t = time.perf_counter()
+                messages = _iterate(twins[c])
+                iterate_s[c].append(time.perf_counter() - t)
+                steps = result.steps
+        print(f"one run: {steps:,} steps, {messages:,} messages on the two scored topics; "
+              f"medians of {args.repeats}, timed alternately")
+        print(f"  {'chunks':<8} {'bag MB':>8} {'read_run + scores s':>20} {'rosbags iteration s':>20}")
+        for c in ("none", "zstd"):
+            print(f"  {c:<8} {bag_bytes(twins[c]) / 1e6:>8.1f} {statistics.median(score_s[c]):>20.3f} "
+                  f"{statistics.median(iterate_s[c]):>20.3f}   "
+                  f"(scores: {', '.join(f'{x:.2f}' for x in score_s[c])})")
+        size = bag_bytes(twins["zstd"]) / bag_bytes(twins["none"])
+        slower = statistics.median(score_s["zstd"]) / statistics.median(score_s["none"])
+        print(f"  zstd / none: size {size:.3f} (target <= 0.5), scoring time {slower:.3f} (target <= 1.2)")
     return 0
 
 

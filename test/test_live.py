@@ -29,7 +29,7 @@ from arm_controller.bagwrite import run_typestore
 from arm_controller.cdr import CONTROLLER_STATE, JOINT_STATE, decode
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
-from arm_controller.nodes.live_node import DEFAULT_TOPICS, Decimator
+from arm_controller.nodes.live_node import DEFAULT_TOPICS
 from arm_controller.paths import config_dir
 
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
@@ -37,12 +37,6 @@ LISTEN_S = 2.0  # wall s the client counts messages
 _PORT = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # type: ignore[list-item]
 _MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time (ns), then the payload
-
-
-def test_decimator_lets_one_event_through_per_period() -> None:
-    d = Decimator(100.0)  # 10 ms
-    times = [0, 1_000_000, 9_999_999, 10_000_000, 10_000_001, 25_000_000, 30_000_000, 35_000_001]
-    assert [t for t in times if d.take(t)] == [0, 10_000_000, 25_000_000, 35_000_001]
 
 
 async def _watch(port: int) -> tuple[dict[str, Any], list[dict[str, Any]], dict[int, list[tuple[int, bytes]]]]:
@@ -116,7 +110,7 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
                                  (wire.CONTROLLER_STATE, CONTROLLER_STATE, "joint_names")):
         messages = got.get(by_topic[topic]["id"], [])
         assert messages, f"no {topic} message reached the client"
-        # Decimated: at most one per 1/RATE s of wall time (plus the one at the window's edge).
+        # Decimated: at most one per 1/RATE s of wall time (the live node polls at RATE).
         assert len(messages) <= RATE * LISTEN_S + 2, (topic, len(messages))
         stamps = []
         for log_time, payload in messages:

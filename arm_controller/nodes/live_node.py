@@ -5,15 +5,18 @@ by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection
 ``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
 ``docs/foxglove/``.
 
-Each topic of ``topics`` is subscribed raw (``raw=True``) and best effort, newest only
-(:data:`~arm_controller.nodes.qos.SENSOR_QOS`): a reliable lockstep publisher never
-waits for this node, and a slow browser loses samples here, never in the run. The CDR
-bytes go to Foxglove unchanged on a channel of the same name (encoding ``cdr``, schema
-``ros2msg`` from the run's typestore, the RIHS01 type hash in the channel metadata), with
-the header stamp (sim time) as log time. The lockstep topics are decimated to ``rate``
-messages per wall-clock second each (the first message of every 1/rate s interval is
-sent, the others dropped before any decoding); ``/diagnostics`` (faults, seldom) is
-sent whole. Nothing is forwarded while no client is connected.
+The lockstep topics are decimated to ``rate`` messages per wall-clock second each, and
+without costing Python anything per message: they are subscribed raw (``raw=True``),
+best effort, newest only (:data:`~arm_controller.nodes.qos.SENSOR_QOS`), by a second
+node, ``live_taps``, that no executor spins, so each sample only replaces the previous
+one in the middleware's one-deep history; a steady timer of ``live`` takes the newest
+sample of each topic ``rate`` times a second (nothing when none came since). A reliable
+lockstep publisher never waits for this node, and a slow browser loses samples here,
+never in the run. ``/diagnostics`` (faults, seldom) is subscribed by ``live`` itself and
+forwarded whole. The CDR bytes go to Foxglove unchanged on a channel of the same name
+(encoding ``cdr``, schema ``ros2msg`` from the run's typestore, the RIHS01 type hash in
+the channel metadata), with the header stamp (sim time) as log time. Nothing is
+forwarded while no client is connected.
 
 SIGINT and SIGTERM stop the server and end the node with status 0, like every node
 (:func:`arm_controller.nodes.runtime.run_node`). A port that cannot be bound is one
@@ -23,14 +26,16 @@ line, exit status 2.
 from __future__ import annotations
 
 import sys
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import foxglove
 from foxglove.websocket import WebSocketServer
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from arm_controller import wire
 from arm_controller.bagwrite import run_typestore
@@ -58,19 +63,7 @@ class LiveConfig:
         default=DEFAULT_TOPICS, metadata=param("Topics to forward (known: " + ", ".join(LIVE_TOPICS) + ")"))
 
 
-class Decimator:
-    """Lets through the first event of every ``1 / rate`` s interval of the monotonic clock."""
-
-    def __init__(self, rate: float) -> None:
-        self.period_ns = round(1e9 / rate)
-        self.next_ns = 0
-
-    def take(self, now_ns: int) -> bool:
-        """Whether the event at ``now_ns`` is sent (and, if so, when the next one may be)."""
-        if now_ns < self.next_ns:
-            return False
-        self.next_ns = now_ns + self.period_ns
-        return True
+TAPS_NODE = "live_taps"  # the unspun node holding the lockstep subscriptions (a node of the graph)
 
 
 class LiveNode(Node):
@@ -104,40 +97,52 @@ class LiveNode(Node):
                                                 context=self.foxglove)
         except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
             raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
-        self.subscriptions_by_topic = {
-            topic: self.create_subscription(
-                _import_type(LIVE_TOPICS[topic]), topic, self._forwarder(topic), SENSOR_QOS, raw=True)
-            for topic in self.config.topics
-        }
+        # Never added to an executor: its samples wait, one deep, for _poll to take them.
+        self.taps = Node(TAPS_NODE, context=self.context, start_parameter_services=False,
+                         enable_rosout=False)
+        self.polled: list[tuple[str, Subscription[Any]]] = []
+        for topic in self.config.topics:
+            cls = _import_type(LIVE_TOPICS[topic])
+            if topic in wire.EVENT_TOPICS:
+                self.create_subscription(cls, topic, self._forwarder(topic), SENSOR_QOS, raw=True)
+            else:
+                self.polled.append((topic, self.taps.create_subscription(cls, topic, _never, SENSOR_QOS, raw=True)))
+        self.create_timer(1.0 / self.config.rate, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
             f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
             f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
 
     def _forwarder(self, topic: str) -> Any:
-        channel = self.channels[topic]
-        counts = self.forwarded
-        if topic in wire.EVENT_TOPICS:
-            def forward_all(data: bytes) -> None:
-                if channel.has_sinks():
-                    channel.log(data, log_time=stamp_of(data) if len(data) >= 12 else None)
-                    counts[topic] += 1
-            return forward_all
-        decimator = Decimator(self.config.rate)
-        now = time.monotonic_ns
+        def forward(data: bytes) -> None:
+            self._forward(topic, data)
+        return forward
 
-        def forward_decimated(data: bytes) -> None:
-            if decimator.take(now()) and channel.has_sinks() and len(data) >= 12:
-                channel.log(data, log_time=stamp_of(data))
-                counts[topic] += 1
-        return forward_decimated
+    def _forward(self, topic: str, data: bytes) -> None:
+        channel = self.channels[topic]
+        if channel.has_sinks() and len(data) >= 12:
+            channel.log(data, log_time=stamp_of(data))
+            self.forwarded[topic] += 1
+
+    def _poll(self) -> None:
+        """Take the newest sample of each lockstep topic (if one came) and forward it."""
+        for topic, sub in self.polled:
+            with sub.handle:
+                taken = sub.handle.take_message(sub.msg_type, True)
+            if taken is not None:
+                self._forward(topic, taken[0])
 
     def close(self) -> None:
         """Stop the WebSocket server (once) and log what was forwarded."""
         server, self.server = self.server, None
         if server is not None:
+            self.taps.destroy_node()
             server.stop()
             counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
             self.get_logger().info(f"live view stopped; forwarded {counts}")
+
+
+def _never(_data: bytes) -> None:
+    """The callback of a polled subscription (no executor ever calls it)."""
 
 
 def main(args: Sequence[str] | None = None) -> int:

@@ -1,0 +1,175 @@
+"""A recorded bag as other tools see it: rosbag2's conventions, independent readers, Foxglove.
+
+One short graph run (plant, controller and the real recorder node as processes) is
+recorded; then
+
+- its MCAP file has zstd chunks with CRCs, and each channel the metadata rosbag2's MCAP
+  writer sets (``offered_qos_profiles``, ``topic_type_hash``), the hash being the one
+  the installed ROS 2 type support carries (rosidl's ``share/<pkg>/msg/<Type>.json``);
+- ``ros_distro`` is the distribution (``ROS_DISTRO``, else the installed rclpy's), not
+  ``rosbags``, in ``metadata.yaml`` and in the MCAP ``rosbag2`` metadata record;
+- Foxglove's ``mcap`` + ``mcap-ros2-support`` decode every message, and
+  ``rosbags-convert`` writes an sqlite3 bag that holds the same messages;
+- the Foxglove layout ``docs/foxglove/arm_controller.json`` refers only to topics and
+  fields the bag has, and each ``terms[k]`` it plots is the term its label names.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import pytest
+import yaml
+from ament_index_python.packages import get_package_share_directory
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from arm_controller import wire
+from arm_controller.bagwrite import RunBagWriter, ros_distro, run_typestore
+from arm_controller.experiment import load_controller, load_plant
+from arm_controller.graph import run_graph
+from arm_controller.paths import config_dir
+
+LAYOUT = Path(__file__).resolve().parents[1] / "docs" / "foxglove" / "arm_controller.json"
+_PATH = re.compile(r"^(?P<topic>/[\w/]+)\.(?P<field>\w+)(?:\[(?P<index>\d+)\])?$")
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A bag recorded by the recorder node of a short graph run (the proposed controller)."""
+    plant = load_plant(config_dir(), {"duration": 0.3})
+    controller = load_controller(config_dir(), "nftsmc_arbnn", {"trajectory": "periodic"})
+    _, path = run_graph(plant, controller, tmp_path_factory.mktemp("interop"))
+    return path
+
+
+def _mcap(bag: Path) -> Path:
+    (path,) = bag.glob("*.mcap")
+    return path
+
+
+def _installed_hash(msgtype: str) -> str:
+    """The RIHS01 hash rosidl generated for ``msgtype`` in the installed type support."""
+    package, _, name = msgtype.split("/")
+    description = json.loads((Path(get_package_share_directory(package)) / "msg" / f"{name}.json").read_text())
+    (found,) = [h["hash_string"] for h in description["type_hashes"] if h["type_name"] == msgtype]
+    return str(found)
+
+
+def test_the_joint_state_hash_is_the_installed_type_supports() -> None:
+    installed = _installed_hash(wire.JOINT_STATE_TYPE)
+    assert re.fullmatch(r"RIHS01_[0-9a-f]{64}", installed)
+    assert run_typestore().hash_rihs01(wire.JOINT_STATE_TYPE) == installed
+
+
+def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None:
+    with _mcap(bag).open("rb") as stream:
+        reader = make_reader(stream, validate_crcs=True)
+        summary = reader.get_summary()
+        assert summary is not None
+        channels = {c.topic: c for c in summary.channels.values()}
+        assert set(channels) == set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS}  # no fault: no /diagnostics
+        for topic, channel in channels.items():
+            assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
+            assert channel.metadata["topic_type_hash"] == _installed_hash(wire.RUN_TOPICS[topic]), topic
+            assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == 1  # reliable
+        assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
+        assert sum(c.compressed_size for c in summary.chunk_indexes) < 0.5 * sum(
+            c.uncompressed_size for c in summary.chunk_indexes)
+        (record,) = [m for m in reader.iter_metadata() if m.name == "rosbag2"]
+    listed = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    for info in (listed, yaml.safe_load(record.metadata["serialized_metadata"])):
+        assert info["ros_distro"] == ros_distro() != "rosbags"
+        hashes = {t["topic_metadata"]["name"]: t["topic_metadata"]["type_description_hash"]
+                  for t in info["topics_with_message_count"]}
+        assert hashes == {t: c.metadata["topic_type_hash"] for t, c in channels.items()}
+        assert (info["compression_format"], info["compression_mode"]) == ("", "")  # the storage's own
+
+
+def test_ros_distro_comes_from_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("ROS_DISTRO", "jazzy")
+    with RunBagWriter(tmp_path / "b", compression="none") as writer:
+        writer.write_command(0, ("joint1", "joint2"), (0.0, 0.0))
+    assert yaml.safe_load((tmp_path / "b" / "metadata.yaml").read_text())[
+        "rosbag2_bagfile_information"]["ros_distro"] == "jazzy"
+    monkeypatch.delenv("ROS_DISTRO")
+    assert ros_distro() == "kilted"  # the PyPI wheels: ros-rclpy 9.x, no ROS_DISTRO set
+
+
+def test_mcap_ros2_support_decodes_every_message(bag: Path) -> None:
+    listed = {t["topic_metadata"]["name"]: t["message_count"] for t in yaml.safe_load(
+        (bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]["topics_with_message_count"]}
+    counts: Counter[str] = Counter()
+    steps = []
+    with _mcap(bag).open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        for _schema, channel, message, decoded in reader.iter_decoded_messages():
+            counts[channel.topic] += 1
+            stamp = decoded.clock if channel.topic == wire.CLOCK else decoded.header.stamp
+            assert stamp.sec * 1_000_000_000 + stamp.nanosec == message.log_time  # log time = the stamp
+            if channel.topic == wire.CONTROLLER_STATE:
+                steps.append(decoded.step)
+                assert list(decoded.joint_names) == ["joint1", "joint2"]
+                assert len(decoded.terms) == 2 * len(decoded.term_names)
+    assert counts == listed and counts[wire.CONTROLLER_STATE] == 3000
+    assert steps == list(range(3000))
+
+
+def test_rosbags_convert_to_sqlite3_keeps_every_message(bag: Path, tmp_path: Path) -> None:
+    converted = tmp_path / "converted"
+    convert = Path(sys.executable).with_name("rosbags-convert")
+    done = subprocess.run([str(convert), "--src", str(bag), "--dst", str(converted), "--dst-storage", "sqlite3"],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    assert list(converted.glob("*.db3"))
+
+    def messages(path: Path) -> list[tuple[str, int, bytes]]:
+        with AnyReader([path]) as reader:
+            return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+
+    original = messages(bag)
+    assert messages(converted) == original and len(original) > 9000
+
+
+def _layout_paths() -> list[tuple[str, str]]:
+    layout = json.loads(LAYOUT.read_text())
+    out = []
+    for panel_id, config in layout["configById"].items():
+        assert panel_id.split("!")[0] == "Plot", panel_id
+        out += [(p["value"], p["label"]) for p in config["paths"]]
+    return out
+
+
+def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
+    first: dict[str, Any] = {}
+    with _mcap(bag).open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        for _s, channel, _m, decoded in reader.iter_decoded_messages():
+            first.setdefault(channel.topic, decoded)
+    paths = _layout_paths()
+    wanted = {"position", "reference_position", "effort", "nn_weight_norm"}
+    assert wanted <= {_PATH.match(v)["field"] for v, _ in paths if _PATH.match(v)}  # type: ignore[index]
+    plotted_terms = set()
+    for value, label in paths:
+        match = _PATH.match(value)
+        assert match, f"{value}: not a topic.field[index] path"
+        topic, name, index = match["topic"], match["field"], match["index"]
+        assert topic in first, f"{value}: the bag has no {topic}"
+        field = getattr(first[topic], name, None)
+        assert field is not None, f"{value}: {wire.RUN_TOPICS[topic]} has no field {name!r}"
+        if index is None:
+            assert isinstance(field, float), value
+            continue
+        assert int(index) < len(field), f"{value}: {name} has {len(field)} values"
+        if name == "terms":  # term-major: terms[i * n_joints + j] is term_names[i] of joint j
+            term = first[topic].term_names[int(index) // 2]
+            assert label == f"{term} j{int(index) % 2 + 1}", (value, label, term)
+            plotted_terms.add(term)
+    assert {"s", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms  # the sliding surface and the effort's parts

@@ -9,7 +9,9 @@ names its port, subscribes to every advertised channel and reads everything: the
 measured is that of a live view somebody watches (the node forwards nothing while no
 client is connected). The figure is the lockstep rate, steps / (wall time between the
 plant's "graph matched" and "run complete" log lines, :func:`bench.graph.loop_seconds`);
-the medians and their ratio are printed, with the messages the client received.
+the medians, their ratio and the median of the per-repeat ratios (the two runs of a
+repeat are back to back, so they share the machine's load) are printed, with the
+messages the client received.
 
     python bench/live.py [--duration 2] [--repeats 5] [--rate 100] [--composed]
 """
@@ -132,7 +134,11 @@ def main(argv: list[str] | None = None) -> int:
           f"({', '.join(f'{x:,.0f}' for x in on)}); client received {received} messages "
           f"at {args.rate:g} msg/s per lockstep topic")
     ratio = statistics.median(on) / statistics.median(off)
-    print(f"  ratio with / without: {ratio:.3f} (slow-down {100 * (1 - ratio):.1f} %; target <= 10 %)")
+    pairs = [a / b for a, b in zip(on, off, strict=True)]  # each repeat's two runs, back to back
+    paired = statistics.median(pairs)
+    print(f"  ratio of the medians with / without: {ratio:.3f} (slow-down {100 * (1 - ratio):.1f} %)")
+    print(f"  median of the per-repeat ratios:     {paired:.3f} (slow-down {100 * (1 - paired):.1f} %; "
+          f"pairs {', '.join(f'{x:.2f}' for x in pairs)}); target <= 10 %")
     return 0
 
 

@@ -25,7 +25,9 @@ line, exit status 2.
 
 from __future__ import annotations
 
+import resource
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -79,6 +81,7 @@ class LiveNode(Node):
             raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(LIVE_TOPICS)}")
         self.done = False
         self.exit_code = 0
+        self.started = time.monotonic()
         self.forwarded = dict.fromkeys(self.config.topics, 0)
         self.foxglove = foxglove.Context()
         store = run_typestore()
@@ -138,7 +141,10 @@ class LiveNode(Node):
             self.taps.destroy_node()
             server.stop()
             counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
-            self.get_logger().info(f"live view stopped; forwarded {counts}")
+            usage = resource.getrusage(resource.RUSAGE_SELF)
+            cpu = usage.ru_utime + usage.ru_stime
+            self.get_logger().info(f"live view stopped; forwarded {counts}; CPU {cpu:.2f} s "
+                                   f"in {time.monotonic() - self.started:.1f} s")
 
 
 def _never(_data: bytes) -> None:

@@ -3,8 +3,9 @@
 A recorder that dies without closing its bag (SIGKILL, OOM killer, power cut of the
 process) leaves ``<bag>/<bag>.mcap`` without summary or footer and no ``metadata.yaml``:
 rosbags and ``mcap``'s seeking reader refuse it. The data section is intact up to the
-last chunk written (rosbags' writer closes a chunk every MiB of messages and writes the
-schemas and channels into the chunk where they first appear), so the file can be read
+last chunk written (rosbags' writer closes a chunk every MiB of messages, zstd-compressed
+by default, and writes the schemas and channels into the chunk where they first appear;
+each chunk's CRC is checked once it is decompressed), so the file can be read
 front to back, chunk by chunk, with ``mcap``'s :class:`~mcap.stream_reader.StreamReader`
 until the truncated record; those messages are rewritten unchanged (CDR bytes, log
 times, topics, types, offered QoS) into a new, complete rosbag2 bag.
@@ -19,7 +20,8 @@ line). The broken bag is left untouched.
 The new bag is written under a temporary directory beside the target
 (``.<name>.recovering-<pid>/<name>``) and renamed into place at the end, so a failure
 (unwritable place, full disk, a signal) leaves nothing behind and a retry works. It
-carries chunk CRCs and a run status (:mod:`arm_controller.runstatus`): the source's own
+is written as the recorder writes (zstd chunks with CRCs, rosbag2's channel metadata)
+and carries a run status (:mod:`arm_controller.runstatus`): the source's own
 status when it had one and every message it counted was recovered, else
 ``interrupted`` with the detail "recovered by arm-bag-recover", the recorded steps
 (its /controller_state messages) and the planned ones (from the run's

@@ -119,6 +119,12 @@ class GraphBench:
 
 def loop_seconds(plant_log: Path) -> float:
     """Wall seconds between the plant's start and end-of-run log lines."""
+    start, end = loop_window(plant_log)
+    return end - start
+
+
+def loop_window(plant_log: Path) -> tuple[float, float]:
+    """Wall clock (epoch s) of the plant's start and end-of-run log lines."""
     start = end = None
     for line in plant_log.read_text(errors="replace").splitlines():
         match = _LOG_TIME.match(line)
@@ -131,7 +137,7 @@ def loop_seconds(plant_log: Path) -> float:
             end = stamp
     if start is None or end is None:
         raise RuntimeError(f"{plant_log}: no start / run-complete lines")
-    return end - start
+    return start, end
 
 
 def bench_graph(

@@ -11,7 +11,11 @@ client is connected). The figure is the lockstep rate, steps / (wall time betwee
 plant's "graph matched" and "run complete" log lines, :func:`bench.graph.loop_seconds`);
 the medians, their ratio and the median of the per-repeat ratios (the two runs of a
 repeat are back to back, so they share the machine's load) are printed, with the
-messages the client received.
+messages the client received. On a machine loaded by other work the wall-time rates
+scatter widely; the CPU seconds each node spends per 1000 lockstep steps during the loop
+(sampled from /proc) do not depend on the load, and the lockstep is CPU-bound (three
+processes on two cores), so their sum with and without the live view is the figure to
+trust there.
 
     python bench/live.py [--duration 2] [--repeats 5] [--rate 100] [--composed]
 """
@@ -21,6 +25,7 @@ from __future__ import annotations
 import argparse
 import asyncio
 import json
+import os
 import re
 import statistics
 import sys
@@ -33,21 +38,24 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` and `ben
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 import websockets
+from websockets.typing import Subprotocol
 
 from arm_controller.experiment import load_controller, load_plant
 from arm_controller.graph import run_graph
 from arm_controller.paths import config_dir
-from bench.graph import loop_seconds
+from bench.graph import loop_window
+
+_TICK = os.sysconf("SC_CLK_TCK")
+NODES = ("plant", "controller", "recorder", "live")
 
 _PORT = re.compile(r"live view on ws://[^:]+:(\d+)")
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
+SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
 
 
 async def _consume(port: int, stop: threading.Event) -> int:
     """Subscribe to every channel and read until ``stop``; the data messages received."""
     received = 0
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS,  # type: ignore[list-item]
-                                  max_size=None) as ws:
+    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None) as ws:
         subscribed = False
         while not stop.is_set():
             try:
@@ -79,8 +87,59 @@ def _watcher(log: Path, stop: threading.Event, out: list[int]) -> None:
         time.sleep(0.02)
 
 
-def one_run(duration: float, controller_type: str, live_rate: float | None, composed: bool) -> tuple[float, int]:
-    """Lockstep steps/s of one graph run, and the messages a client received (-1: no live view)."""
+class CpuSampler:
+    """CPU seconds of this process's children (the graph's nodes) over wall time, from /proc."""
+
+    def __init__(self) -> None:
+        self.series: dict[int, list[tuple[float, float]]] = {}
+        self.names: dict[int, str] = {}
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self) -> CpuSampler:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2)
+
+    def _run(self) -> None:
+        me = os.getpid()
+        while not self._stop.wait(0.05):
+            for path in Path("/proc").iterdir():
+                entry = path.name
+                if not entry.isdigit():
+                    continue
+                try:
+                    stat = Path(f"/proc/{entry}/stat").read_text().rsplit(")", 1)[1].split()
+                    if int(stat[1]) != me:  # field 4, ppid
+                        continue
+                    pid = int(entry)
+                    if pid not in self.names:
+                        cmd = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
+                        module = next((c.decode() for c in cmd if c.startswith(b"arm_controller.nodes.")), "")
+                        self.names[pid] = module.rsplit(".", 1)[-1].removesuffix("_node")
+                    cpu = (int(stat[11]) + int(stat[12])) / _TICK  # fields 14, 15: utime, stime
+                    self.series.setdefault(pid, []).append((time.time(), cpu))
+                except (OSError, IndexError, ValueError):
+                    continue
+
+    def cpu_between(self, start: float, end: float) -> dict[str, float]:
+        """CPU seconds each node used between the wall times ``start`` and ``end`` (epoch s)."""
+        out: dict[str, float] = {}
+        for pid, series in self.series.items():
+            before = [c for t, c in series if t <= start] or [series[0][1]]
+            upto = [c for t, c in series if t <= end] or [series[0][1]]
+            name = self.names.get(pid, "") or "other"
+            out[name] = out.get(name, 0.0) + upto[-1] - before[-1]
+        return out
+
+
+def one_run(duration: float, controller_type: str, live_rate: float | None, composed: bool,
+            topics: tuple[str, ...] = ()) -> tuple[float, int, dict[str, float]]:
+    """Lockstep steps/s of one graph run, the messages a client received (-1: no live view)
+    and each node's CPU seconds per 1000 lockstep steps."""
     plant = load_plant(config_dir(), {"duration": duration})
     controller = load_controller(config_dir(), controller_type, {"trajectory": "periodic"})
     name = f"{controller_type}-periodic"
@@ -93,15 +152,22 @@ def one_run(duration: float, controller_type: str, live_rate: float | None, comp
             watcher = threading.Thread(target=_watcher, args=(out / "logs" / f"{name}-live.log", stop, received),
                                        daemon=True)
             watcher.start()
-        try:
-            result, _ = run_graph(plant, controller, out, composed=composed,
-                                  live=None if live_rate is None else {"port": 0, "rate": live_rate})
-        finally:
-            stop.set()
-            if watcher is not None:
-                watcher.join(timeout=5)
-        log = out / "logs" / f"{name}-{'composed' if composed else 'plant'}.log"
-        return result.steps / loop_seconds(log), received[0] if received else -1
+        with CpuSampler() as sampler:
+            try:
+                live = {"port": 0, "rate": live_rate, **({"topics": list(topics)} if topics else {})}
+                result, _ = run_graph(plant, controller, out, composed=composed,
+                                      live=None if live_rate is None else live)
+            finally:
+                stop.set()
+                if watcher is not None:
+                    watcher.join(timeout=5)
+        start, end = loop_window(out / "logs" / f"{name}-{'composed' if composed else 'plant'}.log")
+        cpu = {n: 1000.0 * c / result.steps for n, c in sampler.cpu_between(start, end).items()}
+        return result.steps / (end - start), received[0] if received else -1, cpu
+
+
+def _median(runs: list[dict[str, float]], name: str) -> float:
+    return statistics.median(c.get(name, 0.0) for c in runs)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -112,17 +178,22 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rate", type=float, default=100.0, help="the live view's rate (default 100 msg/s)")
     parser.add_argument("--controller", default="nftsmc_arbnn")
     parser.add_argument("--composed", action="store_true", help="the composed engine instead of 3 processes")
+    parser.add_argument("--topics", default="", help="comma list: the live node's topics (default: its own)")
     args = parser.parse_args(argv)
     if args.duration <= 0 or args.repeats < 1 or args.rate <= 0:
         parser.error("--duration and --rate must be > 0, --repeats >= 1")
     off: list[float] = []
     on: list[float] = []
+    cpu_off: list[dict[str, float]] = []
+    cpu_on: list[dict[str, float]] = []
     received: list[int] = []
     for i in range(args.repeats):
         order = (None, args.rate) if i % 2 == 0 else (args.rate, None)
         for rate in order:
-            steps_per_s, got = one_run(args.duration, args.controller, rate, args.composed)
+            steps_per_s, got, cpu = one_run(args.duration, args.controller, rate, args.composed,
+                                            tuple(t for t in args.topics.split(",") if t))
             (off if rate is None else on).append(steps_per_s)
+            (cpu_off if rate is None else cpu_on).append(cpu)
             if rate is not None:
                 received.append(got)
     engine = "composed" if args.composed else "graph (3 processes)"
@@ -139,6 +210,14 @@ def main(argv: list[str] | None = None) -> int:
     print(f"  ratio of the medians with / without: {ratio:.3f} (slow-down {100 * (1 - ratio):.1f} %)")
     print(f"  median of the per-repeat ratios:     {paired:.3f} (slow-down {100 * (1 - paired):.1f} %; "
           f"pairs {', '.join(f'{x:.2f}' for x in pairs)}); target <= 10 %")
+    # CPU per 1000 lockstep steps, loop only: what the live view costs however loaded the machine is.
+    names = [n for n in (*NODES, "composed") if any(n in c for c in cpu_off + cpu_on)]
+    print("  CPU s per 1000 steps during the loop (medians): "
+          + ", ".join(f"{n} {_median(cpu_off, n):.3f} -> {_median(cpu_on, n):.3f}" for n in names))
+    total_off = statistics.median(sum(c.values()) for c in cpu_off)
+    total_on = statistics.median(sum(c.values()) for c in cpu_on)
+    print(f"  all nodes: {total_off:.3f} -> {total_on:.3f} CPU s per 1000 steps "
+          f"(+{100 * (total_on / total_off - 1):.1f} %; the live node itself {_median(cpu_on, 'live'):.3f})")
     return 0
 
 

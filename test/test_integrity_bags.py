@@ -264,6 +264,7 @@ def _chunk_crcs(bag: Path) -> list[tuple[int, int, int]]:
         assert count == summary.statistics.message_count  # type: ignore[union-attr]
         out = []
         for index in summary.chunk_indexes:
+            assert index.compression == "zstd"  # every bag written here: zstd chunks by default
             stream.seek(index.chunk_start_offset + 1 + 8 + 24)
             out.append((index.chunk_start_offset, index.chunk_length, int.from_bytes(stream.read(4), "little")))
     return out

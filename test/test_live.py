@@ -23,6 +23,7 @@ from typing import Any
 
 import pytest
 import websockets
+from websockets.typing import Subprotocol
 
 from arm_controller import experiment, wire
 from arm_controller.bagwrite import run_typestore
@@ -35,7 +36,7 @@ from arm_controller.paths import config_dir
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
 LISTEN_S = 2.0  # wall s the client counts messages
 _PORT = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
-SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]  # type: ignore[list-item]
+SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
 _MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time (ns), then the payload
 
 

@@ -152,7 +152,8 @@ def test_colcon_finds_both_packages(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_colcon_build_installs_every_executable(colcon_install: Path) -> None:
     prefix = colcon_install / PACKAGE
-    assert set(NODE_EXECUTABLES) == {"plant", "controller", "recorder", "pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn"}
+    assert set(NODE_EXECUTABLES) == {"plant", "controller", "recorder", "live", "pid", "nftsmc", "nftsmc_tde",
+                                     "nftsmc_arbnn"}
     for name in NODE_EXECUTABLES:
         exe = prefix / "lib" / PACKAGE / name
         assert exe.is_file() and os.access(exe, os.X_OK), exe

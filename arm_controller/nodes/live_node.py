@@ -9,8 +9,8 @@ The lockstep topics are decimated to ``rate`` messages per wall-clock second eac
 without costing Python anything per message: they are subscribed raw (``raw=True``),
 best effort, newest only (:data:`~arm_controller.nodes.qos.SENSOR_QOS`), by a second
 node, ``live_taps``, that no executor spins, so each sample only replaces the previous
-one in the middleware's one-deep history; a steady timer of ``live`` takes the newest
-sample of each topic ``rate`` times a second (nothing when none came since). A reliable
+one in the middleware's one-deep history; a thread of ``live`` takes the newest sample
+of each topic ``rate`` times a wall second (nothing when none came since). A reliable
 lockstep publisher never waits for this node, and a slow browser loses samples here,
 never in the run. ``/diagnostics`` (faults, seldom) is subscribed by ``live`` itself and
 forwarded whole. The CDR bytes go to Foxglove unchanged on a channel of the same name
@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import resource
 import sys
+import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -34,8 +35,6 @@ from typing import Any
 
 import foxglove
 from foxglove.websocket import WebSocketServer
-from rclpy.clock import Clock
-from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
@@ -110,7 +109,11 @@ class LiveNode(Node):
                 self.create_subscription(cls, topic, self._forwarder(topic), SENSOR_QOS, raw=True)
             else:
                 self.polled.append((topic, self.taps.create_subscription(cls, topic, _never, SENSOR_QOS, raw=True)))
-        self.create_timer(1.0 / self.config.rate, self._poll, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # A plain thread, not an rclpy timer: a timer costs the executor ~0.2 ms a tick
+        # (2 % of a core at 100 Hz, measured), the thread's wake-up a few microseconds.
+        self._stop = threading.Event()
+        self._poller = threading.Thread(target=self._poll_loop, name="live-poll", daemon=True)
+        self._poller.start()
         self.get_logger().info(
             f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
             f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
@@ -126,18 +129,25 @@ class LiveNode(Node):
             channel.log(data, log_time=stamp_of(data))
             self.forwarded[topic] += 1
 
-    def _poll(self) -> None:
-        """Take the newest sample of each lockstep topic (if one came) and forward it."""
-        for topic, sub in self.polled:
-            with sub.handle:
-                taken = sub.handle.take_message(sub.msg_type, True)
-            if taken is not None:
-                self._forward(topic, taken[0])
+    def _poll_loop(self) -> None:
+        """``rate`` times a wall second: take the newest sample of each lockstep topic and forward it."""
+        period = 1.0 / self.config.rate
+        next_at = time.monotonic()
+        while not self._stop.is_set():
+            for topic, sub in self.polled:
+                with sub.handle:
+                    taken = sub.handle.take_message(sub.msg_type, True)
+                if taken is not None:
+                    self._forward(topic, taken[0])
+            next_at = max(next_at + period, time.monotonic())
+            self._stop.wait(next_at - time.monotonic())
 
     def close(self) -> None:
         """Stop the WebSocket server (once) and log what was forwarded."""
         server, self.server = self.server, None
         if server is not None:
+            self._stop.set()
+            self._poller.join(timeout=1.0)
             self.taps.destroy_node()
             server.stop()
             counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())

@@ -55,10 +55,18 @@ def _mcap(bag: Path) -> Path:
     return path
 
 
+def _share(package: str) -> Path:
+    """``share/<package>`` of the installed package: the ament index, else this venv (an ament prefix)."""
+    try:
+        return Path(get_package_share_directory(package))
+    except (OSError, LookupError):  # AMENT_PREFIX_PATH unset: the wheels install into sys.prefix
+        return Path(sys.prefix) / "share" / package
+
+
 def _installed_hash(msgtype: str) -> str:
     """The RIHS01 hash rosidl generated for ``msgtype`` in the installed type support."""
     package, _, name = msgtype.split("/")
-    description = json.loads((Path(get_package_share_directory(package)) / "msg" / f"{name}.json").read_text())
+    description = json.loads((_share(package) / "msg" / f"{name}.json").read_text())
     (found,) = [h["hash_string"] for h in description["type_hashes"] if h["type_name"] == msgtype]
     return str(found)
 
@@ -79,7 +87,7 @@ def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None
         for topic, channel in channels.items():
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
             assert channel.metadata["topic_type_hash"] == _installed_hash(wire.RUN_TOPICS[topic]), topic
-            assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == 1  # reliable
+            assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == "reliable"  # v9 (Jazzy+) QoS YAML
         assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
         assert sum(c.compressed_size for c in summary.chunk_indexes) < 0.5 * sum(
             c.uncompressed_size for c in summary.chunk_indexes)
@@ -172,4 +180,4 @@ def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
             term = first[topic].term_names[int(index) // 2]
             assert label == f"{term} j{int(index) % 2 + 1}", (value, label, term)
             plotted_terms.add(term)
-    assert {"s", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms  # the sliding surface and the effort's parts
+    assert {"sliding_surface", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms  # the sliding surface and the effort's parts

@@ -87,7 +87,8 @@ def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None
         for topic, channel in channels.items():
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
             assert channel.metadata["topic_type_hash"] == _installed_hash(wire.RUN_TOPICS[topic]), topic
-            assert yaml.safe_load(channel.metadata["offered_qos_profiles"])[0]["reliability"] == "reliable"  # v9 (Jazzy+) QoS YAML
+            qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])  # rosbag2 v9 (Jazzy+) QoS YAML
+            assert qos[0]["reliability"] == "reliable", topic
         assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
         assert sum(c.compressed_size for c in summary.chunk_indexes) < 0.5 * sum(
             c.uncompressed_size for c in summary.chunk_indexes)
@@ -180,4 +181,5 @@ def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
             term = first[topic].term_names[int(index) // 2]
             assert label == f"{term} j{int(index) % 2 + 1}", (value, label, term)
             plotted_terms.add(term)
-    assert {"sliding_surface", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms  # the sliding surface and the effort's parts
+    # The sliding surface and the effort's parts.
+    assert {"sliding_surface", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms

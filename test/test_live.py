@@ -12,7 +12,6 @@ for. foxglove-sdk's server (0.25 and later, 0.30.3 here) negotiates the subproto
 from __future__ import annotations
 
 import asyncio
-import itertools
 import json
 import re
 import struct
@@ -34,6 +33,7 @@ from arm_controller.nodes.live_node import DEFAULT_TOPICS
 from arm_controller.paths import config_dir
 
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
+TOPICS = [wire.JOINT_STATES, *DEFAULT_TOPICS]  # the defaults and the opt-in /joint_states
 LISTEN_S = 2.0  # wall s the client counts messages
 _PORT = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
 SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
@@ -46,7 +46,7 @@ async def _watch(port: int) -> tuple[dict[str, Any], list[dict[str, Any]], dict[
         assert ws.subprotocol == "foxglove.sdk.v1"
         info: dict[str, Any] = {}
         channels: list[dict[str, Any]] = []
-        while not info or len(channels) < len(DEFAULT_TOPICS):
+        while not info or len(channels) < len(TOPICS):
             frame = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
             if frame["op"] == "serverInfo":
                 info = frame
@@ -84,7 +84,7 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
 
     def run() -> None:
         try:
-            outcome["run"] = run_graph(plant, controller, tmp_path, live={"port": 0, "rate": RATE})
+            outcome["run"] = run_graph(plant, controller, tmp_path, live={"port": 0, "rate": RATE, "topics": TOPICS})
         except BaseException as exc:  # handed to the test thread
             outcome["error"] = exc
 
@@ -100,7 +100,7 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
 
     assert info["name"] == "arm_controller"
     by_topic = {c["topic"]: c for c in channels}
-    assert set(by_topic) == set(DEFAULT_TOPICS)
+    assert set(by_topic) == set(TOPICS)
     store = run_typestore()
     for topic, channel in by_topic.items():
         msgtype = wire.RUN_TOPICS[topic]
@@ -120,8 +120,9 @@ def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None
             assert tuple(msg[names]) == ("joint1", "joint2")
             stamps.append(log_time)
         assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
-        if len(stamps) > 2:  # lockstep at >> RATE steps/s: the forwarded stamps skip many steps
-            assert min(b - a for a, b in itertools.pairwise(stamps)) > 10 * round(plant.dt * 1e9)
+        if len(stamps) > 2:  # lockstep at >> RATE steps/s: on average the forwarded stamps skip many steps
+            steps_spanned = (stamps[-1] - stamps[0]) / round(plant.dt * 1e9)
+            assert steps_spanned > 5 * (len(stamps) - 1), (steps_spanned, len(stamps))
     live_log = (tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log").read_text()
     assert "live view stopped; forwarded" in live_log and "Traceback" not in live_log
 

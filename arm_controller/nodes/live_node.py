@@ -46,7 +46,10 @@ from arm_controller.nodes.recorder_node import _import_type, stamp_of
 from arm_controller.nodes.runtime import run_node
 from arm_sim.params import ConfigError, param
 
-DEFAULT_TOPICS = (wire.JOINT_STATES, wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
+# /controller_state has what the layout plots but the applied torque; /joint_states (also the
+# plant's lockstep output) doubles the cost of a watched live view (CPU +24 % instead of +5.5 %
+# per lockstep step, bench/live.py), so it is forwarded only when asked for.
+DEFAULT_TOPICS = (wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
 LIVE_TOPICS = {t: wire.RUN_TOPICS[t] for t in (*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS)}
 
 

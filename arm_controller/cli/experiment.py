@@ -22,6 +22,7 @@ import sys
 from collections.abc import Sequence
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 from arm_controller import paths
 from arm_controller.analysis.report import RunSummary, format_tables
@@ -50,6 +51,11 @@ from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
 from arm_sim.params import ConfigError
+
+# --live: the Foxglove live view (arm_controller.nodes.live_node), its port and rate.
+DEFAULT_LIVE_PORT = 8765
+DEFAULT_LIVE_RATE = 100.0
+MAX_LIVE_RATE = 10_000.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -81,7 +87,29 @@ def build_parser() -> argparse.ArgumentParser:
                         help="graph and composed engines: run every node under the ROS namespace NS (e.g. /arm); "
                              "the bags record the namespaced topics, /clock and /diagnostics stay absolute")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
+    parser.add_argument("--live", action="store_true",
+                        help="graph and composed engines: serve each run to Foxglove over WebSocket "
+                             "(one more node, `live`; see README, Foxglove)")
+    parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
+                        help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
+    parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
+                        help=f"with --live: messages per second per lockstep topic (default {DEFAULT_LIVE_RATE:g})")
     return parser
+
+
+def live_parameters(args: argparse.Namespace) -> dict[str, Any] | None:
+    """The live node's parameters from --live, --live-port, --live-rate (None without --live)."""
+    if not args.live:
+        if args.live_port != DEFAULT_LIVE_PORT or args.live_rate != DEFAULT_LIVE_RATE:
+            raise ConfigError("--live-port/--live-rate", "given without --live; add --live")
+        return None
+    if args.engine not in budget.RECORDING_ENGINES:
+        raise ConfigError("--live", f"the {args.engine} engine runs no ROS graph; use --engine graph or composed")
+    if not 0 <= args.live_port <= 65535:
+        raise ConfigError("--live-port", f"got {args.live_port}; expected an integer in [0, 65535]")
+    if not 0 < args.live_rate <= MAX_LIVE_RATE:
+        raise ConfigError("--live-rate", f"got {args.live_rate!r}; expected a float in (0, {MAX_LIVE_RATE:g}]")
+    return {"port": args.live_port, "rate": float(args.live_rate)}
 
 
 def _output_error(path: Path, exc: OSError, given: bool) -> ConfigError:
@@ -140,6 +168,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
                          "--controllers")
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
+    live = live_parameters(args)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigError("--duration", f"got {args.duration!r}; expected a number of seconds > 0")
     if args.seed is not None and not 0 <= args.seed <= params.INT64_MAX:
@@ -174,7 +203,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     for seed in seeds:
         seeded = dataclasses.replace(plant, seed=seed)
         where = output if output is None or len(seeds) == 1 else output / f"seed-{seed}"
-        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace) for t in trajectories
+        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace, live) for t in trajectories
                   for c in controllers]
     return specs
 
@@ -222,6 +251,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             assert bags is not None
             print(f"arm-experiment: bags go to {bags if specs[-1].output_dir == bags else bags.parent}",
                   file=sys.stderr)
+        if specs[0].live is not None:
+            port = specs[0].live["port"]
+            where = f"ws://127.0.0.1:{port}" if port else "a free port (named in logs/<run>-live.log)"
+            print(f"arm-experiment: live view on {where} for each run "
+                  "(Foxglove: Open connection; layout docs/foxglove/arm_controller.json)", file=sys.stderr)
         summaries: list[RunSummary] = []
         finished: list[str] = []
         failed = 0

@@ -34,6 +34,7 @@ class RunSpec:
     config_dir: Path
     output_dir: Path | None = None
     namespace: str = ""  # graph engines: every node under this ROS namespace ("" none)
+    live: dict[str, Any] | None = None  # the live node's parameters (--live), else no live view
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]
@@ -54,7 +55,7 @@ def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> 
     assert spec.output_dir is not None
     result, bag = run_graph(
         spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed,
-        namespace=spec.namespace,
+        namespace=spec.namespace, live=spec.live,
     )
     return RunSummary(
         controller=result.controller, trajectory=result.trajectory, engine=result.engine,

@@ -59,7 +59,12 @@ NODE_MODULES = {
     "plant": "arm_controller.nodes.plant_node",
     "controller": "arm_controller.nodes.controller_node",
     "recorder": "arm_controller.nodes.recorder_node",
+    "live": "arm_controller.nodes.live_node",  # only with run_graph(live=...): the Foxglove live view
 }
+# The names of the graph's nodes (the plant refuses others): the live view has two, `live`
+# and `live_taps` (arm_controller.nodes.live_node.TAPS_NODE, the subscriptions it polls).
+GRAPH_NODES = (*NODE_MODULES, "live_taps")
+LIVE_NODES = ("live", "live_taps")
 _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well
 # inside the publishers' history depth (1000), so a lagging recorder loses nothing.
@@ -128,6 +133,7 @@ def run_graph(
     remaps: Mapping[str, str] | None = None,
     lease: DomainLease | None = None,
     peers: Sequence[str] = (),
+    live: Mapping[str, Any] | None = None,
 ) -> tuple[RunResult, Path]:
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
@@ -137,7 +143,11 @@ def run_graph(
     (e.g. ``{"/clock": "/arm/clock"}``); the bag records the names the recorder resolved.
     The run leases a ROS domain of its own, or runs on ``lease``, shared with the graphs
     under the namespaces ``peers``: the plant takes their nodes for its own, and each
-    graph's ``/clock`` goes into its namespace (one domain holds one /clock). Raises
+    graph's ``/clock`` goes into its namespace (one domain holds one /clock).
+    ``live`` (the live
+    node's parameters, e.g. ``{"port": 8765, "rate": 100.0}``) starts the Foxglove live
+    view (arm_controller.nodes.live_node) as one more process; it dying early fails the
+    run. Raises
     :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
     :class:`~arm_controller.engines.isolation.NoFreeDomainError`.
     """
@@ -148,7 +158,8 @@ def run_graph(
     plant = start_on_reference(plant, controller.trajectory)
     steps = plant.steps
     namespaces = [check_namespace(ns, "namespace") for ns in (namespace, *peers)]
-    own = [f"{ns}/{n}" for ns in namespaces for n in NODE_MODULES] if any(namespaces) else list(NODE_MODULES)
+    members = [n for n in GRAPH_NODES if live is not None or n not in LIVE_NODES]  # the live view only when asked
+    own = [f"{ns}/{n}" for ns in namespaces for n in members] if any(namespaces) else members
     if peers and namespaces[0]:
         # Two simulations cannot share one /clock: on a shared domain each graph's goes into its namespace.
         remaps = {CLOCK: f"{namespaces[0]}{CLOCK}", **(remaps or {})}
@@ -167,9 +178,11 @@ def run_graph(
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },
     }
+    if live is not None:
+        node_params["live"] = dict(live)
     paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
     logs = output_dir / "logs"
-    nodes = ("composed",) if composed else tuple(NODE_MODULES)
+    nodes = (("composed",) if composed else ("plant", "controller", "recorder")) + (("live",) if live else ())
     log = {n: logs / f"{name}-{n}.log" for n in nodes}
     for path in (*paths.values(), *log.values()):
         if path.exists():
@@ -243,14 +256,21 @@ class _GraphRun:
         self._own_pids.add(proc.pid)
         return proc
 
+    def start_live(self, files: Mapping[str, Path]) -> dict[str, ManagedProcess]:
+        """The live view's process when the run has one (``{"live": process}``), else nothing."""
+        if "live" not in files:
+            return {}
+        return {"live": self.start("live", _node_command("live", files["live"], {}, self.ros_args))}
+
     def processes(self, files: Mapping[str, Path]) -> None:
-        """Recorder, controller and plant as three processes."""
+        """Recorder, controller and plant as three processes (and the live view when asked)."""
         try:
+            live = self.start_live(files)
             recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}, self.ros_args))
             ctrl = self.start("controller", _node_command("controller", files["controller"], {}, self.ros_args))
             plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args),
                                stderr=subprocess.PIPE)
-            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder})
+            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder, **live})
             if code != 0:
                 meaning = EXIT_MEANINGS.get(code, "see log")
                 raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
@@ -274,8 +294,9 @@ class _GraphRun:
         if self.ros_args:
             cmd += ["--ros-args", *self.ros_args]
         try:
+            live = self.start_live(files)
             proc = self.start("composed", cmd, stderr=subprocess.PIPE)
-            code = self.follow_plant(proc, {})
+            code = self.follow_plant(proc, live)
             if code != 0:
                 raise self.failed(f"composed graph exited with status {code} "
                                   f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(self.log['composed'], 2)}")

@@ -100,7 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--study-name", default=None, help="study in the storage (default <controller>-<objective>)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="evaluate on the workers of an existing dask cluster (e.g. tcp://host:8786)")
-    parser.add_argument("--engine", default="inprocess", help=f"evaluation engine: {', '.join(ENGINES)}")
+    parser.add_argument("--engine", default="batch",
+                        help=f"evaluation engine (default batch; all give the same numbers): {', '.join(ENGINES)}")
     parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
     return parser
 

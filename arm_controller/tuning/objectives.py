@@ -28,6 +28,7 @@ import numpy as np
 from arm_controller.analysis.metrics import score_run
 from arm_controller.analysis.paper import paper_rmse
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines import batch
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
 from arm_controller.result import RunResult
 from arm_sim.plant import PlantConfig
@@ -46,8 +47,19 @@ def _inprocess(plant: PlantConfig, control: ControllerConfig) -> RunResult:
     return run_inprocess(plant, control, record_weights=False)
 
 
+def _batch(plant: PlantConfig, control: ControllerConfig) -> RunResult:
+    """One run on the compiled batch engine (bitwise the in-process samples); in process when
+    the law or the option has no compiled kernel."""
+    if batch.unsupported(control) is not None:
+        return _inprocess(plant, control)
+    (outcome,) = batch.run_batch([batch.Job(plant, control)], record=True)
+    if outcome.result is None:
+        raise RunFailed(outcome.error or f"{control.controller_type}/{control.trajectory}: the run failed")
+    return outcome.result
+
+
 # name -> (plant, controller) -> RunResult; every engine must give the in-process engine's samples.
-ENGINES: dict[str, Callable[[PlantConfig, ControllerConfig], RunResult]] = {"inprocess": _inprocess}
+ENGINES: dict[str, Callable[[PlantConfig, ControllerConfig], RunResult]] = {"batch": _batch, "inprocess": _inprocess}
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,7 @@ class TuneSettings:
     scheduler: str | None = None
     extras: tuple[str, ...] = ()
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    engine: str = "inprocess"
+    engine: str = "batch"
 
     @property
     def dims(self) -> tuple[Dimension, ...]:

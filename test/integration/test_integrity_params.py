@@ -419,7 +419,7 @@ def test_study_bounds(tmp_path):
     with pytest.raises(ConfigError, match=r"--duration.*\(2 at once\) of 1,000,000,000 steps"):
         study_plan.check_budget(settings, 64 * 2**30, 10**12)
     many = study_plan.Settings(seeds=10**8, duration=0.2, out=tmp_path, jobs=2, graph_cells=0)
-    with pytest.raises(ConfigError, match=r"--seeds.*4,700,000,000 runs"):
+    with pytest.raises(ConfigError, match=r"--seeds.*5,500,000,000 runs"):
         study_plan.check_budget(many, 64 * 2**30, 10**12)  # refused before building 4.7e9 tasks
     small = study_plan.Settings(seeds=2, duration=0.2, out=tmp_path, jobs=2, graph_cells=1, graph_duration=10.0)
     study_plan.check_budget(small, 64 * 2**30, 10**12)

@@ -215,7 +215,7 @@ def test_node_runs_from_install_through_the_ament_index(workspace: Workspace, tm
 
 def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) -> None:
     env = workspace.sourced
-    assert "arm-score" in TOOLS and len(TOOLS) == 7
+    assert "arm-score" in TOOLS and "arm-tune" in TOOLS and len(TOOLS) == 8
     bin_dir = workspace.install / PACKAGE / "bin"
     assert sorted(p.name for p in bin_dir.iterdir()) == sorted(TOOLS)
     for tool in TOOLS:

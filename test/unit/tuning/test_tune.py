@@ -188,3 +188,15 @@ def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys: pytest.CaptureF
     assert tune_cli.main([*args, "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"arm-tune: parameter '{option}'"), err
+
+
+@pytest.mark.parametrize("controller", ["nftsmc", "nftsmc_tde", "nftsmc_arbnn"])
+def test_batch_and_inprocess_evaluations_agree(controller: str) -> None:
+    # The tuning's default engine (compiled) gives the in-process numbers, to the bit.
+    from arm_controller.engines.experiment import load_controller, load_plant
+    from arm_controller.tuning.objectives import ENGINES, metrics_of
+
+    plant = load_plant(config_dir(), {"duration": 0.2})
+    control = load_controller(config_dir(), controller, {"trajectory": "periodic", "delta": [0.3, 0.2]})
+    batch, local = (metrics_of(ENGINES[name](plant, control)) for name in ("batch", "inprocess"))
+    assert batch == local and math.isfinite(batch.position[0])

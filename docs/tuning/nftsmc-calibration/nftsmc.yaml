@@ -5,14 +5,14 @@ controller:
   ros__parameters:
     controller_type: nftsmc  # Control law
     # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
-    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent)
+    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent; README, Modelling choices)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)
     l: 7  # Surface exponent denominator l (odd)
     alpha: 1.5  # Surface exponent alpha (> p/l)
     c1: [1120.0, 320.0]  # c1 = diag(...)
     c2: [25.0, 15.0]  # c2 = diag(...)
-    delta: [6.882998618036808, 9.956380281520934]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
+    delta: [2.3726664776316917, 0.8853073962642645]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
     switching: sign  # Switching function: sign (paper) or saturation sat(s/boundary_layer)
     boundary_layer: 0.001  # Boundary layer of the saturation switching [s units]
-    lumped_bound: [20.275058740516805, 12.513348057676897]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)
+    lumped_bound: [8.973587445338742, 21.565638562960306]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)

@@ -5,14 +5,14 @@ controller:
   ros__parameters:
     controller_type: nftsmc  # Control law
     # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
-    initial_velocity: zero  # Velocity assumed before a second sample exists (paper silent)
+    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent; README, Modelling choices)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)
     l: 7  # Surface exponent denominator l (odd)
     alpha: 1.5  # Surface exponent alpha (> p/l)
     c1: [1120.0, 320.0]  # c1 = diag(...)
     c2: [25.0, 15.0]  # c2 = diag(...)
-    delta: [5.393773485842617, 2.5467285641728132]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
+    delta: [9.68553406496089, 3.9696346876630195]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
     switching: sign  # Switching function: sign (paper) or saturation sat(s/boundary_layer)
     boundary_layer: 0.001  # Boundary layer of the saturation switching [s units]
-    lumped_bound: [7.613283908189808, 26.894501037174656]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)
+    lumped_bound: [4.0376453270160875, 24.789276132116797]  # eta: bound on |Delta + N| [rad/s^2] (Eq. 32)

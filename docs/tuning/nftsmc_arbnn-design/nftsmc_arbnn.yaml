@@ -5,21 +5,21 @@ controller:
   ros__parameters:
     controller_type: nftsmc_arbnn  # Control law
     # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
-    initial_velocity: zero  # Velocity assumed before a second sample exists (paper silent)
+    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent; README, Modelling choices)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)
     l: 7  # Surface exponent denominator l (odd)
     alpha: 1.5  # Surface exponent alpha (> p/l)
     c1: [1120.0, 320.0]  # c1 = diag(...)
     c2: [25.0, 15.0]  # c2 = diag(...)
-    delta: [0.007555415866095324, 0.026656369416967505]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
+    delta: [0.06515647187511231, 0.10962499208416678]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
     switching: sign  # Switching function: sign (paper) or saturation sat(s/boundary_layer)
     boundary_layer: 0.001  # Boundary layer of the saturation switching [s units]
     tde_delay: 1  # TDE delay L in samples (Eq. 40)
     tde_alignment: central  # Which measured acceleration stands for a(t-L)
-    tde_error_bound: [0.17366774058819692, 0.1407021711915544]  # rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)
+    tde_error_bound: [0.07748195287861095, 0.018486529617831742]  # rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)
     varpi: [1.0, 1.0]  # varpi = diag(...) (Eq. 45)
-    nn_error_bound: [2.5498796264883555e-06, 0.001063022156035885]  # varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)
+    nn_error_bound: [8.311490331464303e-06, 0.10211888166803647]  # varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)
     nn_inputs: state  # NN input: state [q, q'] or error [e, e'] (paper silent)
     nn_centres: [-1.0, -0.5, 0.0, 0.5, 1.0]  # Centre levels; node j sits at level_j * (1,1,1,1) (paper silent)
     nn_width: 1.0  # Gaussian width b (paper silent)

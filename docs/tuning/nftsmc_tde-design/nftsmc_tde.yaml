@@ -5,16 +5,16 @@ controller:
   ros__parameters:
     controller_type: nftsmc_tde  # Control law
     # trajectory (default periodic): set by arm-experiment --trajectories; a node takes -p trajectory:=...
-    initial_velocity: zero  # Velocity assumed before a second sample exists (paper silent)
+    initial_velocity: reference  # Velocity assumed before a second sample exists (paper silent; README, Modelling choices)
     joint_names: [joint1, joint2]  # Joint names, in order
     p: 9  # Surface exponent numerator p (odd, 1 < p/l < 2)
     l: 7  # Surface exponent denominator l (odd)
     alpha: 1.5  # Surface exponent alpha (> p/l)
     c1: [1120.0, 320.0]  # c1 = diag(...)
     c2: [25.0, 15.0]  # c2 = diag(...)
-    delta: [0.0023169133225514095, 0.0017803358870637543]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
+    delta: [0.002121935642401276, 0.08646757507470149]  # delta: reaching margin [rad/s^2] (Eqs. 32, 45)
     switching: sign  # Switching function: sign (paper) or saturation sat(s/boundary_layer)
     boundary_layer: 0.001  # Boundary layer of the saturation switching [s units]
     tde_delay: 1  # TDE delay L in samples (Eq. 40)
     tde_alignment: central  # Which measured acceleration stands for a(t-L)
-    tde_error_bound: [0.3352776544932413, 0.2642257400883244]  # rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)
+    tde_error_bound: [0.2035569674420129, 0.11255374353603087]  # rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)

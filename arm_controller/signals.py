@@ -7,11 +7,12 @@ Used by the tools (through :func:`arm_controller.cli.common.guard`), the graph e
 from __future__ import annotations
 
 import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["HANDLED_SIGNALS", "Interrupted", "signals_raise"]
+__all__ = ["HANDLED_SIGNALS", "Interrupted", "signals_deferred", "signals_raise"]
 
 HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -54,3 +55,21 @@ def signals_raise(signals: tuple[signal.Signals, ...] = HANDLED_SIGNALS) -> Iter
     finally:
         for sig, old in previous.items():
             signal.signal(sig, old)
+
+
+@contextmanager
+def signals_deferred(signals: tuple[signal.Signals, ...] = HANDLED_SIGNALS) -> Iterator[None]:
+    """Within the block, ``signals`` wait (blocked) and are delivered when it ends.
+
+    For a step that must not be cut in two, such as creating a record in a shared store
+    and keeping hold of it: the signal's handler (and its :class:`Interrupted`) runs right
+    after the block, when the record is held. Main thread only; elsewhere a no-op.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)

@@ -40,7 +40,7 @@ from arm_controller.controllers import registry
 from arm_controller.controllers.config import SlidingModeConfig
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.pool import Executor
-from arm_controller.signals import Interrupted
+from arm_controller.signals import Interrupted, signals_deferred
 from arm_controller.tuning.objectives import (
     PAPER_TRAJECTORIES,
     Calibration,
@@ -227,14 +227,16 @@ def tune(settings: TuneSettings, study: optuna.Study,
             batch: list[optuna.Trial] = []
             try:
                 for _ in range(want):
-                    batch.append(study.ask())
+                    with signals_deferred():  # a trial created in the storage is held before a signal lands
+                        batch.append(study.ask())
                 jobs = [_job(settings, plant, t) for t in batch]
                 results = {}
                 for _, (number, runs) in executor.map_unordered(evaluate, jobs):
                     results[number] = runs
                     check()
                 for t in batch:
-                    frozen = _tell(study, settings, t, results[t.number])
+                    with signals_deferred():  # told whole, or not at all (then failed below)
+                        frozen = _tell(study, settings, t, results[t.number])
                     if progress is not None:
                         progress(frozen, len(finished(study)), settings.trials)
             except BaseException:

@@ -180,6 +180,8 @@ def run_graph(
     }
     if live is not None:
         node_params["live"] = dict(live)
+        # The recorder, which receives every message anyway, republishes them decimated for it.
+        node_params["recorder"]["live_rate"] = float(live.get("rate", 100.0))
     paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
     logs = output_dir / "logs"
     nodes = (("composed",) if composed else ("plant", "controller", "recorder")) + (("live",) if live else ())

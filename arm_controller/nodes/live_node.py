@@ -5,15 +5,18 @@ by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection
 ``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
 ``docs/foxglove/``.
 
-The lockstep topics are decimated to ``rate`` messages per wall-clock second each, and
-without costing Python anything per message: they are subscribed raw (``raw=True``),
-best effort, newest only (:data:`~arm_controller.wire.qos.SENSOR_QOS`), by a second
-node, ``live_taps``, that no executor spins, so each sample only replaces the previous
-one in the middleware's one-deep history; a thread of ``live`` takes the newest sample
-of each topic ``rate`` times a wall second (nothing when none came since). A reliable
-lockstep publisher never waits for this node, and a slow browser loses samples here,
-never in the run. ``/diagnostics`` (faults, seldom) is subscribed by ``live`` itself and
-forwarded whole. The CDR bytes go to Foxglove unchanged on a channel of the same name
+The lockstep topics are decimated to ``rate`` messages per wall-clock second each.
+With ``source: recorder`` (the default, what ``arm-experiment --live`` runs) the
+recorder, which receives every message anyway, republishes one per ``1/rate`` wall
+seconds on ``live/<topic>`` (its ``live_rate``), so the lockstep's publishers gain no
+reader and this node sees only the decimated copies. With ``source: direct`` (no
+recorder, e.g. on hardware) the topics themselves are subscribed raw, best effort, newest
+only (:data:`~arm_controller.wire.qos.SENSOR_QOS`), by a second node, ``live_taps``, that
+no executor spins, so each sample only replaces the previous one in the middleware's
+one-deep history; a thread of ``live`` takes the newest sample of each topic ``rate``
+times a wall second. Either way a reliable lockstep publisher never waits for this node,
+and a slow browser loses samples here, never in the run. ``/diagnostics`` (faults,
+seldom) is subscribed by ``live`` itself and forwarded whole. The CDR bytes go to Foxglove unchanged on a channel of the same name
 (encoding ``cdr``, schema ``ros2msg`` from the run's typestore, the RIHS01 type hash in
 the channel metadata), with the header stamp (sim time) as log time. Nothing is
 forwarded while no client is connected.
@@ -63,6 +66,10 @@ class LiveConfig:
     rate: float = field(default=100.0, metadata=param(
         "Messages per wall-clock second forwarded per lockstep topic", minimum=0.0, maximum=10_000.0,
         minimum_open=True))
+    source: str = field(default="recorder", metadata=param(
+        "Where the lockstep topics come from: recorder (its decimated copies on live/<topic>; set the "
+        "recorder's live_rate) or direct (the topics themselves: every message reaches this node)",
+        choices=("recorder", "direct")))
     topics: tuple[str, ...] = field(
         default=DEFAULT_TOPICS, metadata=param("Topics to forward (known: " + ", ".join(LIVE_TOPICS) + ")"))
 
@@ -102,15 +109,19 @@ class LiveNode(Node):
                                                 context=self.foxglove)
         except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
             raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
+        direct = self.config.source == "direct"
         # Never added to an executor: its samples wait, one deep, for _poll to take them.
         self.taps = Node(TAPS_NODE, context=self.context, start_parameter_services=False,
-                         enable_rosout=False)
+                         enable_rosout=False) if direct else None
         self.polled: list[tuple[str, Subscription[Any]]] = []
         for topic in self.config.topics:
             cls = _import_type(LIVE_TOPICS[topic])
-            if topic in wire.EVENT_TOPICS:
+            if not direct and topic not in wire.EVENT_TOPICS:  # the recorder's copies, already decimated
+                self.create_subscription(cls, wire.live_topic(topic), self._forwarder(topic), SENSOR_QOS, raw=True)
+            elif topic in wire.EVENT_TOPICS:
                 self.create_subscription(cls, wire.node_topic(topic), self._forwarder(topic), SENSOR_QOS, raw=True)
             else:  # relative names: under a namespace, the run's topics in it (/clock, /diagnostics absolute)
+                assert self.taps is not None
                 self.polled.append((topic, self.taps.create_subscription(cls, wire.node_topic(topic), _never,
                                                                          SENSOR_QOS, raw=True)))
         # A plain thread, not an rclpy timer: a timer costs the executor ~0.2 ms a tick
@@ -152,7 +163,8 @@ class LiveNode(Node):
         if server is not None:
             self._stop.set()
             self._poller.join(timeout=1.0)
-            self.taps.destroy_node()
+            if self.taps is not None:
+                self.taps.destroy_node()
             server.stop()
             counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
             usage = resource.getrusage(resource.RUSAGE_SELF)

@@ -55,6 +55,7 @@ from __future__ import annotations
 
 import struct
 import sys
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,7 +76,7 @@ from arm_controller.nodes.runtime import run_node
 from arm_controller.result import COMPLETE, FAILED, INTERRUPTED, RunStatus
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import CdrError
-from arm_controller.wire.qos import LOCKSTEP_QOS, PROGRESS_QOS
+from arm_controller.wire.qos import LOCKSTEP_QOS, PROGRESS_QOS, SENSOR_QOS
 from arm_sim.params import ConfigError, param
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
@@ -122,6 +123,12 @@ class RecorderConfig:
     )
     progress_every: int = field(
         default=50, metadata=param("Publish /recorder_progress every N recorded steps", minimum=1)
+    )
+    live_rate: float = field(
+        default=0.0, metadata=param(
+            "For the live view: republish each recorded lockstep topic on live/<topic> at most this many "
+            "times a wall second (0: off), so that only these messages reach the live node", minimum=0.0,
+            maximum=10_000.0),
     )
     compression: str = field(
         default=DEFAULT_COMPRESSION,
@@ -192,6 +199,14 @@ class RecorderNode(Node):
             )
             for topic in self.config.topics
         }
+        # The live view's decimated copies (arm_controller.nodes.live_node): one publish per
+        # 1/live_rate wall seconds and topic, so the lockstep's publishers gain no reader.
+        self._live: dict[str, Any] = {
+            topic: self.create_publisher(_import_type(wire.RUN_TOPICS[topic]), wire.live_topic(topic), SENSOR_QOS)
+            for topic in self.config.topics if topic in wire.LOCKSTEP_TOPICS and self.config.live_rate > 0
+        }
+        self._live_period = 1.0 / self.config.live_rate if self.config.live_rate > 0 else 0.0
+        self._live_next = dict.fromkeys(self._live, 0.0)
         # What the bag calls each topic: the name the subscription resolved to (namespace, remaps).
         self.recorded_names = {topic: sub.topic_name for topic, sub in self.subscriptions_by_topic.items()}
         self.status_name = diagnostics.status_name(self.get_namespace())  # its plant's, on the shared /diagnostics
@@ -279,6 +294,12 @@ class RecorderNode(Node):
             self.last_stamp[topic] = max(stamp, last if last is not None else stamp)
         if not self._write(topic, stamp, data):
             return
+        live = self._live.get(topic)
+        if live is not None:
+            now = time.monotonic()
+            if now >= self._live_next[topic]:
+                self._live_next[topic] = now + self._live_period
+                live.publish(data)
         count = self.counts[topic] = self.counts[topic] + 1
         if count < self._next_progress and count < self.config.expected_steps and topic in wire.LOCKSTEP_TOPICS:
             return  # the common case: nothing to announce or check yet

@@ -46,6 +46,7 @@ __all__ = [
     "TOPIC_TYPES",
     "UINT64_TYPE",
     "check_namespace",
+    "live_topic",
     "node_topic",
     "relative",
     "run_topic",
@@ -90,6 +91,12 @@ GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)  # absolute in every namespace (one clock, 
 def relative(topic: str) -> str:
     """``topic`` without the leading slash, so that it follows the node's namespace."""
     return topic.lstrip("/")
+
+
+def live_topic(topic: str) -> str:
+    """Where the recorder republishes a lockstep ``topic`` for the live view, decimated:
+    ``live/joint_states`` (relative: under the node's namespace)."""
+    return "live/" + relative(topic)
 
 
 def node_topic(topic: str) -> str:

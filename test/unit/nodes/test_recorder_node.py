@@ -19,6 +19,7 @@ from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
 from std_msgs.msg import UInt64
 
+from arm_controller import wire
 from arm_controller.bags import runstatus
 from arm_controller.nodes.recorder_node import RecorderNode, stamp_of
 from arm_controller.nodes.runtime import spin_while
@@ -183,3 +184,20 @@ def test_under_a_namespace_and_remaps_the_bag_records_the_resolved_names(context
         node.close()
         node.destroy_node()
     assert set(messages(tmp_path / "bag")) == {"/cell/arm/sensors/joint_states", "/cell/arm/robot_joint_commands"}
+
+
+def test_live_rate_republishes_one_message_per_period_per_topic(context: Context, tmp_path: Path) -> None:
+    # The live view's copies: at most live_rate a wall second, on live/<topic>; off by default.
+    assert recorder(context, tmp_path / "off")._live == {}
+    node = recorder(context, tmp_path / "bag", live_rate=0.5)  # one per 2 s: a burst gives one
+    try:
+        published: dict[str, list[bytes]] = {t: [] for t in node._live}
+        for topic, pub in node._live.items():
+            assert pub.topic_name == "/" + wire.live_topic(topic)
+            pub.publish = published[topic].append  # type: ignore[method-assign]
+        feed(node, [0, 100_000, 200_000])
+        assert set(published) == {t for t in TOPICS if t in wire.LOCKSTEP_TOPICS}
+        assert all(len(sent) == 1 for sent in published.values()), published
+    finally:
+        node.close()
+        node.destroy_node()

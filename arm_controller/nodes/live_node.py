@@ -16,8 +16,8 @@ no executor spins, so each sample only replaces the previous one in the middlewa
 one-deep history; a thread of ``live`` takes the newest sample of each topic ``rate``
 times a wall second. Either way a reliable lockstep publisher never waits for this node,
 and a slow browser loses samples here, never in the run. ``/diagnostics`` (faults,
-seldom) is subscribed by ``live`` itself and forwarded whole. The CDR bytes go to Foxglove unchanged on a channel of the same name
-(encoding ``cdr``, schema ``ros2msg`` from the run's typestore, the RIHS01 type hash in
+seldom) is subscribed by ``live`` itself and forwarded whole. The CDR bytes go to
+Foxglove unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` from the run's typestore, the RIHS01 type hash in
 the channel metadata), with the header stamp (sim time) as log time. Nothing is
 forwarded while no client is connected.
 

@@ -5,21 +5,21 @@ by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection
 ``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
 ``docs/foxglove/``.
 
-The lockstep topics are decimated to ``rate`` messages per wall-clock second each.
-With ``source: recorder`` (the default, what ``arm-experiment --live`` runs) the
-recorder, which receives every message anyway, republishes one per ``1/rate`` wall
-seconds on ``live/<topic>`` (its ``live_rate``), so the lockstep's publishers gain no
-reader and this node sees only the decimated copies. With ``source: direct`` (no
-recorder, e.g. on hardware) the topics themselves are subscribed raw, best effort, newest
-only (:data:`~arm_controller.wire.qos.SENSOR_QOS`), by a second node, ``live_taps``, that
-no executor spins, so each sample only replaces the previous one in the middleware's
-one-deep history; a thread of ``live`` takes the newest sample of each topic ``rate``
-times a wall second. Either way a reliable lockstep publisher never waits for this node,
-and a slow browser loses samples here, never in the run. ``/diagnostics`` (faults,
-seldom) is subscribed by ``live`` itself and forwarded whole. The CDR bytes go to
-Foxglove unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` from the run's typestore, the RIHS01 type hash in
-the channel metadata), with the header stamp (sim time) as log time. Nothing is
-forwarded while no client is connected.
+The lockstep topics are decimated to ``rate`` messages per wall-clock second each. With
+``source: recorder`` (the default, what ``arm-experiment --live`` runs) the recorder,
+which receives every message anyway, republishes one per ``1/rate`` wall seconds on
+``live/<topic>`` (its ``live_rate``), so the lockstep's publishers gain no reader and
+this node sees only the decimated copies. With ``source: direct`` (no recorder, e.g. on
+hardware) the topics themselves are subscribed raw, best effort, newest only
+(:data:`~arm_controller.wire.qos.SENSOR_QOS`), by a second node, ``live_taps``, that no
+executor spins, so each sample only replaces the previous one in the middleware's one-
+deep history; a thread of ``live`` takes the newest sample of each topic ``rate`` times
+a wall second. Either way a reliable lockstep publisher never waits for this node, and a
+slow browser loses samples here, never in the run. ``/diagnostics`` (faults, seldom) is
+subscribed by ``live`` itself and forwarded whole. The CDR bytes go to Foxglove
+unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` from the
+run's typestore, the RIHS01 type hash in the channel metadata), with the header stamp
+(sim time) as log time. Nothing is forwarded while no client is connected.
 
 SIGINT and SIGTERM stop the server and end the node with status 0, like every node
 (:func:`arm_controller.nodes.runtime.run_node`). A port that cannot be bound is one

@@ -144,8 +144,10 @@ def node_runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[int |
     with DomainLease() as lease:
         hung = _run_node_cases(cases, root / "all", lease.env(), out)
         # Fast DDS's shared-memory transport can, rarely, stall a participant that is created
-        # while a dozen others start at once (seen once in CI: no output for 40 s); such a
-        # case gets one more try on its own, so what is tested is the node, not that race.
+        # while a dozen others start at once (seen once in CI: no output for 40 s), or end its
+        # process before it wrote a line (seen once in CI: exit, empty output); such a case
+        # gets one more try on its own, so what is tested is the node, not that race.
+        hung += [key for key, (_, text, _) in out.items() if not text.strip()]
         if hung:
             _run_node_cases([c for c in cases if c[0] in hung], root / "retry", lease.env(), out)
     return out

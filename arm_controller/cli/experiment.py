@@ -35,7 +35,6 @@ from arm_controller.engines.experiment import (
     ENGINE_NAMES,
     ENGINES,
     RunSpec,
-    _names,
     check_files,
     load_controller,
     load_plant,
@@ -95,6 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
                         help=f"with --live: messages per second per lockstep topic (default {DEFAULT_LIVE_RATE:g})")
     return parser
+
+
+def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for name in names:
+        if name not in allowed:
+            raise ConfigError(option, f"got {name!r}; expected a comma list of {', '.join(allowed)}")
+        if names.count(name) > 1:
+            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
+    if not names:
+        raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
+    return names
 
 
 def live_parameters(args: argparse.Namespace) -> dict[str, Any] | None:

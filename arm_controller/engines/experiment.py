@@ -106,18 +106,6 @@ def parse_seeds(text: str) -> list[int]:
 
 
 
-def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    for name in names:
-        if name not in allowed:
-            raise ConfigError(option, f"got {name!r}; expected a comma list of {', '.join(allowed)}")
-        if names.count(name) > 1:
-            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
-    if not names:
-        raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
-    return names
-
-
 # Keys a run's configuration gets from the command line or the engine, never from --set or
 # a parameter file: (target kind, key) -> what to do instead.
 CLI_OWNED = {

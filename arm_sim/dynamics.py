@@ -8,9 +8,10 @@ and q2 relative to link 1 (see docs/paper-conventions.md):
     C   = h [[-q2', -(q1' + q2')], [q1', 0]],       h = m2 l1 lc2 sin q2
     G   = [(m1 lc1 + m2 l1) g cos q1 + m2 lc2 g cos(q1 + q2), m2 lc2 g cos(q1 + q2)]
 
-The arm has two joints, so the hot path works on plain floats (:func:`terms`): for 2x2
-systems that is several times faster than numpy. The numpy functions (``mass_matrix``,
-``coriolis``, ``gravity``) are built on the same scalar code and serve tests and analysis.
+The hot path is :func:`model_terms` over the five coefficients of a :class:`ScaledModel`
+(``coefficients``), compiled (:mod:`arm_sim.jit`) and called by the plant, the laws and
+the batch engine alike. The numpy functions (``mass_matrix``, ``coriolis``, ``gravity``)
+are built on the same code and serve tests and analysis.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from arm_sim.jit import jit
 from arm_sim.params import param
 
 FloatArray = npt.NDArray[np.float64]
@@ -68,24 +70,41 @@ class ScaledModel:
         set_(self, "g1", k * (p.m1 * p.lc1 + p.m2 * p.l1) * p.g)
         set_(self, "g2", k * p.m2 * p.lc2 * p.g)
 
+    @property
+    def coefficients(self) -> FloatArray:
+        """``[a, b, d, g1, g2]``, what :func:`model_terms` takes."""
+        return np.array([self.a, self.b, self.d, self.g1, self.g2])
+
     def terms(
         self, q1: float, q2: float, v1: float, v2: float
     ) -> tuple[float, float, float, float, float]:
-        """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)``."""
-        c2 = math.cos(q2)
-        h = self.b * math.sin(q2)
-        m12 = self.d + self.b * c2
-        g12 = self.g2 * math.cos(q1 + q2)
-        # C q' = h [-(2 q1' q2' + q2'^2), q1'^2]
-        n1 = -h * (2.0 * v1 + v2) * v2 + self.g1 * math.cos(q1) + g12
-        n2 = h * v1 * v1 + g12
-        return self.a + 2.0 * self.b * c2, m12, self.d, n1, n2
+        """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)`` (:func:`model_terms`)."""
+        return model_terms(self.coefficients, q1, q2, v1, v2)  # type: ignore[no-any-return]
 
     def potential_energy(self, q1: float, q2: float) -> float:
         """P(q) with G = dP/dq (heights measured from the shoulder)."""
         return self.g1 * math.sin(q1) + self.g2 * math.sin(q1 + q2)
 
 
+N_COEFFICIENTS = 5  # a, b, d, g1, g2
+
+
+@jit
+def model_terms(m: FloatArray, q1: float, q2: float, v1: float, v2: float
+                ) -> tuple[float, float, float, float, float]:
+    """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)``, coefficients ``m = [a, b, d, g1, g2]``."""
+    a, b, d, g1, g2 = m[0], m[1], m[2], m[3], m[4]
+    c2 = math.cos(q2)
+    h = b * math.sin(q2)
+    m12 = d + b * c2
+    g12 = g2 * math.cos(q1 + q2)
+    # C q' = h [-(2 q1' q2' + q2'^2), q1'^2]
+    n1 = -h * (2.0 * v1 + v2) * v2 + g1 * math.cos(q1) + g12
+    n2 = h * v1 * v1 + g12
+    return a + 2.0 * b * c2, m12, d, n1, n2
+
+
+@jit
 def solve2(m11: float, m12: float, m22: float, r1: float, r2: float) -> tuple[float, float]:
     """``M^-1 r`` for a symmetric 2x2 ``M`` (Cramer's rule)."""
     inv_det = 1.0 / (m11 * m22 - m12 * m12)

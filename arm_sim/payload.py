@@ -1,57 +1,71 @@
 """Payload torque Up(t) on the left-hand side of the dynamics (paper Section 4.1).
 
-The paper's payload is Up = [0.5 sin t, 0.3 sin t] N m. A payload is any object with
-``torque(t) -> (Up1, Up2)``; :class:`SinusoidalPayload` is the paper's, and
-:class:`SwitchedPayload` switches a constant-mass payload on at grasp and off at
-release (a pick-and-place cycle after the paper's Fig. 2).
+The paper's payload is Up = [0.5 sin t, 0.3 sin t] N m. A payload is a kind
+(:data:`NONE`, :data:`SINUSOIDAL`, :data:`SWITCHED`) and four numbers, evaluated by
+:func:`payload_torque` (compiled, the plant's and the batch engine's); the classes wrap
+it for Python callers: :class:`SinusoidalPayload` is the paper's, and
+:class:`SwitchedPayload` switches a constant-mass payload on at grasp and off at release
+(a pick-and-place cycle after the paper's Fig. 2).
 """
 
 from __future__ import annotations
 
 import math
-from typing import Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim.jit import jit
+
+FloatArray = npt.NDArray[np.float64]
+
+NONE, SINUSOIDAL, SWITCHED = 0, 1, 2
+N_PARAMETERS = 4  # sinusoidal: a1, a2, frequency, 0; switched: Up1, Up2, grasp, release
 
 
-class Payload(Protocol):
-    """A payload torque Up(t) per joint."""
+@jit
+def payload_torque(kind: int, p: FloatArray, t: float) -> tuple[float, float]:
+    """Up(t) per joint: ``a sin(frequency t)``, or the constant pair while ``grasp <= t < release``, or zero."""
+    if kind == SINUSOIDAL:
+        s = math.sin(p[2] * t)
+        return p[0] * s, p[1] * s
+    if kind == SWITCHED and p[2] <= t < p[3]:
+        return p[0], p[1]
+    return 0.0, 0.0
+
+
+class Payload:
+    """A payload torque Up(t) per joint: ``kind`` and ``parameters`` for :func:`payload_torque`."""
+
+    kind = NONE
+
+    def __init__(self, parameters: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+        self.parameters: FloatArray = np.array(parameters, dtype=float)
 
     def torque(self, t: float) -> tuple[float, float]:
         """Up at time ``t`` [N m]."""
-        ...
+        return payload_torque(self.kind, self.parameters, t)  # type: ignore[no-any-return]
 
 
-class NoPayload:
+class NoPayload(Payload):
     """No payload (``enable_payload`` false)."""
 
-    def torque(self, t: float) -> tuple[float, float]:
-        """Zero at every ``t``."""
-        return 0.0, 0.0
 
-
-class SinusoidalPayload:
+class SinusoidalPayload(Payload):
     """Up = scale * amplitude * sin(frequency * t)."""
+
+    kind = SINUSOIDAL
 
     def __init__(
         self, amplitude: tuple[float, float], frequency: float = 1.0, scale: float = 1.0
     ) -> None:
-        self.a1 = scale * amplitude[0]
-        self.a2 = scale * amplitude[1]
-        self.frequency = frequency
-
-    def torque(self, t: float) -> tuple[float, float]:
-        """Up(t) = a sin(frequency t) per joint."""
-        s = math.sin(self.frequency * t)
-        return self.a1 * s, self.a2 * s
+        super().__init__((scale * amplitude[0], scale * amplitude[1], frequency, 0.0))
 
 
-class SwitchedPayload:
+class SwitchedPayload(Payload):
     """A constant torque pair applied only while ``grasp <= t < release``."""
 
-    def __init__(self, torque: tuple[float, float], grasp: float, release: float) -> None:
-        self._torque = torque
-        self.grasp = grasp
-        self.release = release
+    kind = SWITCHED
 
-    def torque(self, t: float) -> tuple[float, float]:
-        """The torque pair between grasp and release, zero outside."""
-        return self._torque if self.grasp <= t < self.release else (0.0, 0.0)
+    def __init__(self, torque: tuple[float, float], grasp: float, release: float) -> None:
+        super().__init__((torque[0], torque[1], grasp, release))

@@ -7,6 +7,11 @@ bounded white noise d, payload Up and backlash V on the commanded torque U. The
 controllers know only M0, C0, G0. Integration: fixed-step classical RK4, the applied
 torque V and the noise sample d held over the step (zero-order hold), Up evaluated at
 each RK4 stage time.
+
+The math is pure functions over arrays (:func:`acceleration`, :func:`integrate`,
+:func:`advance`, compiled by :mod:`arm_sim.jit`) on the parameters :func:`pack` makes of
+a :class:`PlantConfig`; :class:`ArmPlant` holds the state for Python callers and the
+batch engine calls the same functions in its loop.
 """
 
 from __future__ import annotations
@@ -14,12 +19,20 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from arm_sim.backlash import Backlash
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim import payload as payloads
+from arm_sim.backlash import Backlash, play_joints
 from arm_sim.disturbance import UniformDisturbance
-from arm_sim.dynamics import ArmParameters, ScaledModel
+from arm_sim.dynamics import N_COEFFICIENTS, ArmParameters, ScaledModel, model_terms
 from arm_sim.errors import ArmControllerError
+from arm_sim.friction import friction
+from arm_sim.jit import jit
 from arm_sim.params import ConfigError, param
-from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload
+from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_torque
+
+FloatArray = npt.NDArray[np.float64]
 
 State = tuple[float, float, float, float]  # q1, q2, q1', q2'
 
@@ -104,26 +117,117 @@ class PlantConfig(ArmParameters):
             )
 
 
+# Layout of the plant's parameter vector (pack).
+P_DT = 0
+P_MODEL = 1  # N_COEFFICIENTS values: a, b, d, g1, g2 of the true model (dynamics.ScaledModel)
+P_VISCOUS = P_MODEL + N_COEFFICIENTS
+P_COULOMB = P_VISCOUS + 1
+P_HALF_WIDTH = P_COULOMB + 1
+P_PAYLOAD_KIND = P_HALF_WIDTH + 1  # payload.NONE, SINUSOIDAL or SWITCHED
+P_PAYLOAD = P_PAYLOAD_KIND + 1  # payload.N_PARAMETERS values
+N_PARAMETERS = P_PAYLOAD + payloads.N_PARAMETERS
+
+
+def true_model(config: PlantConfig) -> ScaledModel:
+    """M = (1 + e) M0 and the same for C and G (or the nominal model without model error)."""
+    return config.scaled(1.0 + config.model_error if config.enable_model_error else 1.0)
+
+
+def make_payload(config: PlantConfig) -> Payload:
+    """The payload the config asks for."""
+    c = config
+    if c.enable_payload and c.payload_mode == "switched":
+        return SwitchedPayload((c.payload_scale * c.payload_torque[0], c.payload_scale * c.payload_torque[1]),
+                               c.payload_grasp, c.payload_release)
+    if c.enable_payload:
+        return SinusoidalPayload(c.payload_amplitude, c.payload_frequency, c.payload_scale)
+    return NoPayload()
+
+
+def pack(config: PlantConfig) -> FloatArray:
+    """The parameter vector of :func:`advance` (layout ``P_*``)."""
+    c = config
+    p = np.zeros(N_PARAMETERS)
+    p[P_DT] = c.dt
+    p[P_MODEL:P_MODEL + N_COEFFICIENTS] = true_model(c).coefficients
+    p[P_VISCOUS] = c.viscous_friction if c.enable_friction else 0.0
+    p[P_COULOMB] = c.coulomb_friction if c.enable_friction else 0.0
+    p[P_HALF_WIDTH] = 0.5 * (c.backlash_width if c.enable_backlash else 0.0)
+    load = make_payload(c)
+    p[P_PAYLOAD_KIND] = load.kind
+    p[P_PAYLOAD:P_PAYLOAD + payloads.N_PARAMETERS] = load.parameters
+    return p
+
+
+@jit
+def acceleration(p: FloatArray, q1: float, q2: float, v1: float, v2: float, f1: float, f2: float
+                 ) -> tuple[float, float]:
+    """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage (2x2 Cramer)."""
+    m11, m12, m22, n1, n2 = model_terms(p[P_MODEL:P_MODEL + N_COEFFICIENTS], q1, q2, v1, v2)
+    b, qc = p[P_VISCOUS], p[P_COULOMB]
+    r1 = f1 - n1 - friction(v1, b, qc)
+    r2 = f2 - n2 - friction(v2, b, qc)
+    inv_det = 1.0 / (m11 * m22 - m12 * m12)
+    return (m22 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
+
+
+@jit
+def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) -> bool:
+    """One RK4 step over [t_k, t_k+1] of ``x = [q1, q2, q1', q2']`` with ``tau = V - d`` held.
+
+    Up is evaluated at the three distinct stage times t, t + h/2, t + h. ``x`` is updated
+    in place; False (``x`` unchanged) when the new state is not finite.
+    """
+    h = p[P_DT]
+    hh = 0.5 * h
+    t = k * h
+    kind = int(p[P_PAYLOAD_KIND])
+    load = p[P_PAYLOAD:P_PAYLOAD + 4]
+    p00, p01 = payload_torque(kind, load, t)
+    pm0, pm1 = payload_torque(kind, load, t + hh)
+    p10, p11 = payload_torque(kind, load, t + h)
+    q1, q2, w1, w2 = x[0], x[1], x[2], x[3]
+    a1, a2 = acceleration(p, q1, q2, w1, w2, tau1 - p00, tau2 - p01)
+    x2q1, x2q2, x2w1, x2w2 = q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2
+    b1, b2 = acceleration(p, x2q1, x2q2, x2w1, x2w2, tau1 - pm0, tau2 - pm1)
+    x3q1, x3q2, x3w1, x3w2 = q1 + hh * x2w1, q2 + hh * x2w2, w1 + hh * b1, w2 + hh * b2
+    c1, c2 = acceleration(p, x3q1, x3q2, x3w1, x3w2, tau1 - pm0, tau2 - pm1)
+    x4q1, x4q2, x4w1, x4w2 = q1 + h * x3w1, q2 + h * x3w2, w1 + h * c1, w2 + h * c2
+    e1, e2 = acceleration(p, x4q1, x4q2, x4w1, x4w2, tau1 - p10, tau2 - p11)
+    s = h / 6.0
+    n0 = q1 + s * (w1 + 2.0 * x2w1 + 2.0 * x3w1 + x4w1)
+    n1 = q2 + s * (w2 + 2.0 * x2w2 + 2.0 * x3w2 + x4w2)
+    n2 = w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
+    n3 = w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+    if not (math.isfinite(n0) and math.isfinite(n1) and math.isfinite(n2) and math.isfinite(n3)):
+        return False
+    x[0], x[1], x[2], x[3] = n0, n1, n2, n3
+    return True
+
+
+@jit
+def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: FloatArray,
+            d1: float, d2: float) -> bool:
+    """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held."""
+    play_joints(command, p[P_HALF_WIDTH], applied)
+    return integrate(p, k, x, applied[0] - d1, applied[1] - d2)
+
+
 class ArmPlant:
     """The true arm, stepped at a fixed dt with the command held over the step."""
 
     def __init__(self, config: PlantConfig) -> None:
         self.config = config
         c = config
-        self.model: ScaledModel = c.scaled(1.0 + c.model_error if c.enable_model_error else 1.0)
+        self.model: ScaledModel = true_model(c)
         self.dt = c.dt
-        self._b = c.viscous_friction if c.enable_friction else 0.0
-        self._qc = c.coulomb_friction if c.enable_friction else 0.0
+        self.parameters = pack(c)
         self.backlash = Backlash(c.backlash_width if c.enable_backlash else 0.0)
         self.disturbance = UniformDisturbance(
             c.disturbance_bound if c.enable_disturbance else (0.0, 0.0), c.seed
         )
-        self.payload: Payload = NoPayload()
-        if c.enable_payload and c.payload_mode == "switched":
-            torque = (c.payload_scale * c.payload_torque[0], c.payload_scale * c.payload_torque[1])
-            self.payload = SwitchedPayload(torque, c.payload_grasp, c.payload_release)
-        elif c.enable_payload:
-            self.payload = SinusoidalPayload(c.payload_amplitude, c.payload_frequency, c.payload_scale)
+        self.payload: Payload = make_payload(c)
+        self.x: FloatArray = np.zeros(4)
         self.reset()
 
     def reset(self, position: tuple[float, float] | None = None,
@@ -131,7 +235,8 @@ class ArmPlant:
         """Back to step 0 at ``position``/``velocity`` (default: the config's initial state)."""
         q = self.config.initial_position if position is None else position
         v = self.config.initial_velocity if velocity is None else velocity
-        self.state: State = (q[0], q[1], v[0], v[1])
+        self.x[:] = (q[0], q[1], v[0], v[1])
+        self.state: State = (float(q[0]), float(q[1]), float(v[0]), float(v[1]))
         self.step_index = 0
         self.applied: tuple[float, float] = (0.0, 0.0)  # V of the last step [N m]
         self.backlash.reset()
@@ -150,58 +255,25 @@ class ArmPlant:
     def acceleration(self, t: float, x: State, tau1: float, tau2: float) -> tuple[float, float]:
         """q'' = M^-1 (tau - C q' - G - f - Up(t)), tau = V - d."""
         up1, up2 = self.payload.torque(t)
-        return self._acceleration(x, tau1 - up1, tau2 - up2)
+        return acceleration(self.parameters, x[0], x[1], x[2], x[3], tau1 - up1, tau2 - up2)  # type: ignore[no-any-return]
 
-    def _acceleration(self, x: State, f1: float, f2: float) -> tuple[float, float]:
-        """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage.
-
-        The hot path of the simulation (4 calls a step): friction (arm_sim.friction) and the
-        2x2 solve (dynamics.solve2) are written out here; tests check them against both.
-        """
-        q1, q2, v1, v2 = x
-        m11, m12, m22, n1, n2 = self.model.terms(q1, q2, v1, v2)
-        b, qc = self._b, self._qc
-        r1 = f1 - n1 - (b * v1 + qc if v1 > 0.0 else b * v1 - qc if v1 < 0.0 else 0.0)
-        r2 = f2 - n2 - (b * v2 + qc if v2 > 0.0 else b * v2 - qc if v2 < 0.0 else 0.0)
-        inv_det = 1.0 / (m11 * m22 - m12 * m12)
-        return (m22 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
-
-    def step(self, command: tuple[float, float]) -> State:
+    def step(self, command: npt.ArrayLike) -> State:
         """Apply ``command`` (torque U before backlash) for one dt; return the new state."""
-        v_1, v_2 = self.applied = self.backlash(command)
         d1, d2 = self.disturbance.next()
-        tau1, tau2 = v_1 - d1, v_2 - d2
-        h = self.dt
-        hh = 0.5 * h
-        t = self.time
-        acc = self._acceleration
-        payload = self.payload.torque
+        u = np.asarray(command, dtype=float)
         try:
-            # Up at the three distinct RK4 stage times t, t + h/2, t + h.
-            p0, pm, p1 = payload(t), payload(t + hh), payload(t + h)
-            q1, q2, w1, w2 = self.state
-            a1, a2 = acc(self.state, tau1 - p0[0], tau2 - p0[1])
-            x2 = (q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2)
-            b1, b2 = acc(x2, tau1 - pm[0], tau2 - pm[1])
-            x3 = (q1 + hh * x2[2], q2 + hh * x2[3], w1 + hh * b1, w2 + hh * b2)
-            c1, c2 = acc(x3, tau1 - pm[0], tau2 - pm[1])
-            x4 = (q1 + h * x3[2], q2 + h * x3[3], w1 + h * c1, w2 + h * c2)
-            e1, e2 = acc(x4, tau1 - p1[0], tau2 - p1[1])
-            s = h / 6.0
-            new = (
-                q1 + s * (w1 + 2.0 * x2[2] + 2.0 * x3[2] + x4[2]),
-                q2 + s * (w2 + 2.0 * x2[3] + 2.0 * x3[3] + x4[3]),
-                w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1),
-                w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2),
-            )
+            ok = advance(self.parameters, self.step_index, self.x, self.backlash.output, u, d1, d2)
         except (ValueError, OverflowError, ZeroDivisionError):
-            # An infinite intermediate (math.cos(inf) is a ValueError) or an overflow: the
-            # same failure as a non-finite result, reported the same way.
-            new = (math.nan,) * 4
-        if not (math.isfinite(new[0]) and math.isfinite(new[1])
-                and math.isfinite(new[2]) and math.isfinite(new[3])):
-            raise SimulationDiverged(f"plant state became non-finite at t = {self.time + h:.4f} s")
-        self.state = new
+            # Python speed (NUMBA_DISABLE_JIT): an infinite intermediate (math.cos(inf) is a
+            # ValueError) or an overflow is the same failure as a non-finite result.
+            ok = False
+            self.x[:] = self.state
+        out = self.backlash.output
+        self.applied = (float(out[0]), float(out[1]))
+        if not ok:
+            raise SimulationDiverged(f"plant state became non-finite at t = {self.time + self.dt:.4f} s")
+        x = self.x
+        self.state = new = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
         self.step_index += 1
         return new
 

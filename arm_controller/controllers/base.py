@@ -6,20 +6,32 @@ the law's config dataclass (parameter specs with :func:`arm_sim.params.param`), 
 of the internal terms it reports and a factory. The law itself (:class:`Controller`) has
 ``reset`` and ``step`` plus optional hooks; :class:`ControllerBase` gives every hook a
 default, so no node or engine reaches into a law's attributes.
+
+A law's math is best written once as a :class:`LawKernel`: ``pack(config, joints)``
+makes its parameters (one float vector), ``initial(params)`` its state (a tuple of
+arrays) and ``step(params, state, stamp_ns, q, reference, out)`` answers one sample, all
+over joint vectors in the subset of Python numba compiles (:func:`arm_sim.jit.jit`).
+:class:`CompiledController` is then the law for nodes and the in-process engine (a thin
+wrapper calling that step), and the batch engine compiles the same step into its
+parallel loop (after Drake's systems: stateless math, the state kept apart).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, NamedTuple, Protocol
 
-from arm_controller.controllers.blocks.rbf import weight_norm
+import numpy as np
+import numpy.typing as npt
+
+from arm_controller.controllers.blocks.rbf import frobenius, weight_norm
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.trajectories import ReferenceSample
 
 Pair = tuple[float, float]
 ZERO: Pair = (0.0, 0.0)
+FloatArray = npt.NDArray[np.float64]
 
 # The internal terms the paper's four laws report, in this order (ControllerState.term_names).
 PAPER_TERMS: tuple[str, ...] = ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")
@@ -117,6 +129,104 @@ class ControllerBase:
         return weight_norm(self.weights())
 
 
+# Rows of a compiled step's ``out`` (rows x joints): the effort U, the velocity estimate v,
+# then one row per term (ControlOutput.terms is ``out[OUT_TERMS:]`` flattened, term-major).
+OUT_EFFORT, OUT_VELOCITY, OUT_TERMS = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class LawKernel:
+    """A law's math as data plus pure functions (see the module docstring).
+
+    ``pack(config, joints)`` -> params (float vector); ``initial(params)`` -> state (a tuple
+    of arrays); ``step(params, state, stamp_ns, q, reference, out) -> dt`` with
+    ``reference`` the (3, joints) rows qd, qd', qd'' and ``out`` the (2 + terms, joints)
+    rows of :data:`OUT_EFFORT`, :data:`OUT_VELOCITY`, :data:`OUT_TERMS`; dt < 0 means the
+    stamp was not after the previous one (nothing changed). ``sample_gap(params, state)``
+    forgets the sample history (None: start over from ``initial``); ``weights(params,
+    state)`` gives the adaptive weights to record (an array, empty if none; None: no
+    weights). ``structure`` lists the config fields a change of which needs a new state
+    (the rest are taken in place by :meth:`CompiledController.reconfigure`).
+    ``initial``, ``step``, ``sample_gap`` and ``weights`` are compiled
+    (:func:`arm_sim.jit.jit`) for the batch engine; plain Python runs in process only.
+    """
+
+    pack: Callable[[Any, int], FloatArray]
+    initial: Callable[[FloatArray], Any]
+    step: Callable[..., float]
+    sample_gap: Callable[[FloatArray, Any], None] | None = None
+    weights: Callable[[FloatArray, Any], FloatArray] | None = None
+    structure: frozenset[str] = field(default=frozenset({"joint_names"}))
+
+
+class CompiledController(ControllerBase):
+    """The :class:`Controller` of a :class:`LawKernel`: its params and state, and its step called per sample."""
+
+    def __init__(self, config: Any, kernel: LawKernel, term_names: tuple[str, ...]) -> None:
+        self.controller_type = config.controller_type
+        self.term_names = term_names
+        self.kernel = kernel
+        self.joints = len(config.joint_names)
+        self.config = config
+        self.params = self._pack(config)
+        self.state = kernel.initial(self.params)
+        self.out = np.zeros((OUT_TERMS + len(term_names), self.joints))
+
+    def _pack(self, config: Any) -> FloatArray:
+        """The params of ``config`` (a law with settings outside its config extends this)."""
+        return self.kernel.pack(config, self.joints)
+
+    def reset(self) -> None:
+        """Back to the initial state (history, integrals, weights)."""
+        self.state = self.kernel.initial(self.params)
+
+    def sample_gap(self) -> None:
+        """Forget the sample history (the kernel's ``sample_gap``; without one, start over)."""
+        if self.kernel.sample_gap is None:
+            self.reset()
+        else:
+            self.kernel.sample_gap(self.params, self.state)
+
+    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
+        """New params in place, the state kept; False (rebuild me) for another type or a change of structure."""
+        if type(config) is not type(self.config) or changed & self.kernel.structure:
+            return False
+        params = self._pack(config)
+        if params.shape != self.params.shape:
+            return False
+        self.config, self.params = config, params
+        return True
+
+    def advance(self, stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
+        """One sample on arrays (q: joints, reference: 3 x joints); returns ``out`` (reused next call)."""
+        dt = self.kernel.step(self.params, self.state, stamp_ns, q, reference, self.out)
+        if dt < 0.0:
+            raise ValueError(f"stamp {stamp_ns} ns is not after the previous sample's")
+        self.dt = dt
+        return self.out
+
+    def step(self, stamp_ns: int, position: Pair, reference: Any) -> ControlOutput:
+        """U for the state measured at ``stamp_ns``; terms in ``term_names`` order."""
+        out = self.advance(stamp_ns, np.asarray(position, dtype=float), np.asarray(reference, dtype=float))
+        return ControlOutput(tuple(out[OUT_EFFORT].tolist()), self.dt, tuple(out[OUT_VELOCITY].tolist()),
+                             tuple(out[OUT_TERMS:].ravel().tolist()))
+
+    def _weights(self) -> FloatArray | None:
+        if self.kernel.weights is None:
+            return None
+        return self.kernel.weights(self.params, self.state)
+
+    def weights(self) -> list[float]:
+        """The kernel's adaptive weights, flattened row-major; empty if none."""
+        w = self._weights()
+        return [] if w is None else w.ravel().tolist()  # type: ignore[no-any-return]
+
+    def weight_norm(self) -> float:
+        """Frobenius norm of the weights (0 for none)."""
+        w = self._weights()
+        return 0.0 if w is None else float(frobenius(w))
+
+
 @dataclass(frozen=True)
 class ControllerPlugin:
     """What an entry point of ``arm_controller.controllers`` names.
@@ -125,10 +235,10 @@ class ControllerPlugin:
     frozen config dataclass, ``factory`` builds the law from a parsed config,
     ``term_names`` the internal terms every step reports, ``label`` its name in tables
     and legends, ``defaults`` the YAML parameter file used when the config directory has
-    no ``<name>.yaml``, ``rank`` its place in listings (then the name). ``kernel`` names
-    the compiled law of the batch engine that computes this law (``"pid"`` or
-    ``"sliding_mode"``, :data:`arm_controller.engines.batch.KERNELS`), packed from the
-    config's fields; None (the default): the batch engine runs it in process.
+    no ``<name>.yaml``, ``rank`` its place in listings (then the name). ``kernel`` is the
+    law's math (:class:`LawKernel`), which the batch engine compiles into its loop; None
+    (the default), or a kernel numba cannot compile: the batch engine runs the law in
+    process.
     """
 
     name: str
@@ -138,7 +248,7 @@ class ControllerPlugin:
     label: str = ""
     defaults: str | None = None
     rank: int = 100
-    kernel: str | None = None
+    kernel: LawKernel | None = None
 
     @property
     def title(self) -> str:

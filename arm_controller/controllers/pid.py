@@ -1,59 +1,81 @@
 """PID per joint, paper Section 4.1 (P = 100, I = 50, D = 100): U = -(P e + I int e + D e').
 
 No model terms. The integral is a rectangle sum of e_k dt_k; e' uses the backward-
-difference velocity, like the other laws.
+difference velocity, like the other laws. The math is :func:`step` over joint vectors
+(compiled; :class:`~arm_controller.controllers.base.LawKernel`).
 """
 
 from __future__ import annotations
 
-from typing import Any
+import numpy as np
 
-from arm_controller.controllers.base import PAPER_TERMS, ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
-from arm_controller.controllers.blocks.measurement import BackwardDifference
+from arm_controller.controllers.base import (
+    OUT_EFFORT,
+    OUT_TERMS,
+    OUT_VELOCITY,
+    PAPER_TERMS,
+    CompiledController,
+    ControllerPlugin,
+    FloatArray,
+    LawKernel,
+)
+from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.config import PIDConfig
-from arm_controller.trajectories import ReferenceSample
+from arm_sim.jit import jit
+
+# Params: [joints, initial velocity is the reference's, kp (joints), ki (joints), kd (joints)].
+P_JOINTS, P_GUESS, P_GAINS = 0, 1, 2
+U_EQ = OUT_TERMS + PAPER_TERMS.index("u_eq")  # the whole PID torque; the other terms are zero
 
 
-class PIDController(ControllerBase):
+def pack(config: PIDConfig, joints: int) -> FloatArray:
+    """The params of ``config`` for ``joints`` joints."""
+    return np.array([joints, config.initial_velocity == "reference", *config.kp, *config.ki, *config.kd],
+                    dtype=float)
+
+
+@jit
+def initial(p: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """Differentiator state, the integral of e, the acceleration scratch."""
+    n = int(p[P_JOINTS])
+    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n)
+
+
+@jit
+def sample_gap(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray]) -> None:
+    """Forget the sample history; the integral stays."""
+    measurement.forget(state[0])
+
+
+@jit
+def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray], stamp_ns: int,
+         q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
+    """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order."""
+    counts, last, integral, a = state
+    n = q.shape[0]
+    dt, _ = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, out[OUT_VELOCITY], a)
+    if dt < 0.0:
+        return dt
+    out[OUT_TERMS:] = 0.0
+    for j in range(n):
+        e = q[j] - reference[0, j]
+        ed = out[OUT_VELOCITY, j] - reference[1, j]
+        integral[j] = integral[j] + e * dt
+        kp, ki, kd = p[P_GAINS + j], p[P_GAINS + n + j], p[P_GAINS + 2 * n + j]
+        u = -(kp * e + ki * integral[j] + kd * ed)
+        out[OUT_EFFORT, j] = u
+        out[U_EQ, j] = u
+    return dt
+
+
+KERNEL = LawKernel(pack, initial, step, sample_gap)
+
+
+class PIDController(CompiledController):
     """PID per joint; reports the paper's terms (u_eq is the whole PID torque, the rest zero)."""
 
-    controller_type = "pid"
-    term_names = PAPER_TERMS
-
     def __init__(self, config: PIDConfig) -> None:
-        self.config = config
-        self.differentiator = BackwardDifference()
-        self.reset()
-
-    def reset(self) -> None:
-        """Forget the sample history and the integral."""
-        self.differentiator.reset()
-        self.integral: Pair = (0.0, 0.0)
-
-    def sample_gap(self) -> None:
-        """Forget the sample history; the integral stays."""
-        self.differentiator.reset()
-
-    def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
-        """New gains in place: the integral and the sample history stay (new joints: rebuild)."""
-        if "joint_names" in changed or not isinstance(config, PIDConfig):
-            return False
-        self.config = config
-        return True
-
-    def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
-        """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order."""
-        qd, qd_dot, _ = reference
-        guess = qd_dot if self.config.initial_velocity == "reference" else ZERO
-        dt, v, _ = self.differentiator.update(stamp_ns, position, guess)
-        e1, e2 = position[0] - qd[0], position[1] - qd[1]
-        ed1, ed2 = v[0] - qd_dot[0], v[1] - qd_dot[1]
-        i1 = self.integral[0] + e1 * dt
-        i2 = self.integral[1] + e2 * dt
-        self.integral = (i1, i2)
-        kp, ki, kd = self.config.kp, self.config.ki, self.config.kd
-        u = (-(kp[0] * e1 + ki[0] * i1 + kd[0] * ed1), -(kp[1] * e2 + ki[1] * i2 + kd[1] * ed2))
-        return ControlOutput(u, dt, v, (0.0, 0.0, *u, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0))
+        super().__init__(config, KERNEL, PAPER_TERMS)
 
 
-PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0, kernel="pid")
+PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0, kernel=KERNEL)

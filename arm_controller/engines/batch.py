@@ -1,19 +1,20 @@
-"""The batch engine: many runs in one compiled, parallel loop (:mod:`arm_controller.engines.kernels`).
+"""The batch engine: many runs in one compiled, parallel loop (:mod:`arm_controller.engines.loop`).
 
 Each run (a plant config and a controller config, as for the in-process engine) is
-packed into rows of numbers; runs of equal length go through
-:func:`~arm_controller.engines.kernels.simulate` together, on all cores, in chunks of at
-most ``chunk`` runs (what one chunk holds: budget.BATCH_BYTES_PER_STEP per step and run). The disturbance
-of each (bound, seed) is drawn once per chunk by :class:`arm_sim.disturbance.UniformDisturbance`,
-the generator the plant uses.
+packed into rows of numbers by the plant's and the law's own ``pack``; runs of equal
+length and the same law go through the law's compiled loop together, on all cores, in
+chunks of at most ``chunk`` runs (what one chunk holds: budget.BATCH_BYTES_PER_STEP per
+step and run). The disturbance of each (bound, seed) is drawn once per chunk by
+:class:`arm_sim.disturbance.UniformDisturbance`, the generator the plant uses, and the
+reference of each trajectory is sampled once by the registered reference itself.
 
 Results equal the in-process engine's bit for bit: every sample and the NN weight norm,
 hence every RMSE and every study metric (``test/test_batch.py``). A run whose plant state becomes non-finite fails
 with the in-process engine's message.
 
-A law takes part when its plugin names a kernel (``ControllerPlugin.kernel``, one of
-:data:`KERNELS`) and its trajectory is one of :data:`TRAJECTORIES`; :func:`unsupported`
-says why another does not (the callers run it in process).
+A law takes part when its plugin carries a kernel (``ControllerPlugin.kernel``) that
+numba compiles; :func:`unsupported` says why another does not (the callers run it in
+process).
 """
 
 from __future__ import annotations
@@ -28,25 +29,15 @@ import numpy as np
 
 from arm_controller.analysis.metrics import Scores, filter_coefficients, rmse, sample_spacing
 from arm_controller.controllers import registry
-from arm_controller.controllers.blocks.rbf import RadialBasisNetwork, grid_centres
-from arm_controller.controllers.blocks.tde import TimeDelayEstimator
-from arm_controller.controllers.config import (
-    ControllerConfig,
-    NFTSMCTDEConfig,
-    PIDConfig,
-    ProposedConfig,
-    SlidingModeConfig,
-)
-from arm_controller.engines import budget
-from arm_controller.engines import kernels as K  # noqa: N812 - the kernel's layout names read as K.I_*, K.F_*
-from arm_controller.engines.inprocess import _ROW, sample_times, start_on_reference
-from arm_controller.result import RunResult
-from arm_controller.trajectories import AperiodicReference, PickAndPlaceReference
+from arm_controller.controllers.base import LawKernel
+from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines import budget, loop
+from arm_controller.engines.inprocess import reference_table, sample_times, start_on_reference
+from arm_controller.result import SIGNALS, RunResult
+from arm_sim import jit
+from arm_sim import plant as arm_plant
 from arm_sim.disturbance import UniformDisturbance
-from arm_sim.dynamics import ScaledModel
 from arm_sim.plant import PlantConfig
-
-TRAJECTORIES = {"periodic": K.TRAJ_PERIODIC, "aperiodic": K.TRAJ_APERIODIC, "pick_and_place": K.TRAJ_PICK}
 
 
 @dataclass(frozen=True)
@@ -80,50 +71,38 @@ class Outcome:
     result: RunResult | None = None
 
 
-def _model(model: ScaledModel) -> tuple[float, float, float, float, float]:
-    return model.a, model.b, model.d, model.g1, model.g2
+_COMPILED: dict[int, tuple[LawKernel, Callable[..., None] | None, str | None]] = {}
 
 
-def _pack_pid(config: ControllerConfig, ip: np.ndarray, fp: np.ndarray) -> list[tuple[float, float]]:
-    if not isinstance(config, PIDConfig):
-        raise TypeError(type(config).__name__)
-    ip[K.I_LAW] = K.LAW_PID
-    fp[K.F_KP:K.F_KP + 2], fp[K.F_KI:K.F_KI + 2], fp[K.F_KD:K.F_KD + 2] = config.kp, config.ki, config.kd
-    return []
+def _simulator(kernel: LawKernel, name: str, config: ControllerConfig) -> tuple[Callable[..., None] | None, str | None]:
+    """The kernel's compiled loop, or None and why not (built and tried once per process)."""
+    known = _COMPILED.get(id(kernel))
+    if known is not None and known[0] is kernel:
+        return known[1], known[2]
+    simulate: Callable[..., None] | None = None
+    reason: str | None = None
+    try:
+        simulate = loop.simulator(kernel, jit.cache_dir() / "loops")
+        if simulate is None:
+            reason = f"{name}'s kernel functions are not importable by name"
+        else:
+            _probe(simulate, kernel, config)
+    except Exception as exc:  # numba's typing or lowering errors: the law runs in process
+        simulate, reason = None, f"{name}'s kernel does not compile ({type(exc).__name__})"
+    _COMPILED[id(kernel)] = (kernel, simulate, reason)
+    return simulate, reason
 
 
-def _pack_sliding(config: ControllerConfig, ip: np.ndarray, fp: np.ndarray) -> list[tuple[float, float]]:
-    if not isinstance(config, SlidingModeConfig):
-        raise TypeError(type(config).__name__)
-    ip[K.I_LAW] = K.LAW_SLIDING
-    fp[K.F_LAW_MODEL:K.F_LAW_MODEL + 5] = _model(config.scaled(1.0))
-    fp[K.F_C1:K.F_C1 + 2], fp[K.F_C2:K.F_C2 + 2] = config.c1, config.c2
-    fp[K.F_ALPHA], fp[K.F_RATIO] = config.alpha, config.ratio
-    fp[K.F_GAIN:K.F_GAIN + 2] = config.switching_gain()
-    ip[K.I_SATURATION] = config.switching == "saturation"
-    fp[K.F_INV_LAYER] = 1.0 / config.boundary_layer
-    if isinstance(config, NFTSMCTDEConfig):
-        TimeDelayEstimator(config.tde_delay, config.tde_alignment)  # the same checks as the law
-        ip[K.I_TDE], ip[K.I_TDE_DELAY] = 1, config.tde_delay
-        ip[K.I_TDE_CENTRAL] = config.tde_alignment == "central"
-    nodes: list[tuple[float, float]] = []
-    if isinstance(config, ProposedConfig):
-        fp[K.F_VARPI:K.F_VARPI + 2] = config.varpi
-        ip[K.I_NN_STATE] = config.nn_inputs == "state"
-        if config.enable_nn:
-            network = RadialBasisNetwork(grid_centres(config.nn_centres, 4), config.nn_width,
-                                         config.nn_learning_rate, config.nn_leakage)
-            if network.diagonal is None:  # grid centres are always on the diagonal
-                raise TypeError("centres off the diagonal")
-            ip[K.I_NN], ip[K.I_NN_NODES] = 1, network.nodes
-            fp[K.F_NN_LEARNING_RATE], fp[K.F_NN_LEAKAGE] = network.learning_rate, network.leakage
-            nodes = [*network.diagonal, (network.scale, 0.0)]
-    return nodes
-
-
-# Compiled laws a plugin may name (ControllerPlugin.kernel): each packs a config's fields.
-Packer = Callable[[ControllerConfig, np.ndarray, np.ndarray], list[tuple[float, float]]]
-KERNELS: dict[str, Packer] = {"pid": _pack_pid, "sliding_mode": _pack_sliding}
+def _probe(simulate: Callable[..., None], kernel: LawKernel, config: ControllerConfig) -> None:
+    """Two steps of one run (compiled now, or loaded from the cache): raises if numba cannot compile it."""
+    joints, steps = len(config.joint_names), 2
+    law = kernel.pack(config, joints)
+    terms = len(registry.get(config.controller_type).term_names)
+    simulate(arm_plant.pack(PlantConfig())[None], np.zeros((1, 2 * joints)), law[None],
+             np.array([len(law)], dtype=np.int64), np.zeros((1, steps, 3, joints)), np.zeros(1, dtype=np.int64),
+             np.zeros((1, steps, 2)), np.zeros(1, dtype=np.int64), steps, 100_000, 0.5, 0.5, terms,
+             np.empty((1, steps, joints)), np.empty((1, steps, joints)), np.empty((1, steps, joints)),
+             np.empty((1, steps)), np.empty((1, 0, len(SIGNALS) + terms, joints)), np.empty(1, dtype=np.int64))
 
 
 def unsupported(controller: ControllerConfig) -> str | None:
@@ -131,53 +110,11 @@ def unsupported(controller: ControllerConfig) -> str | None:
     plugin = registry.get(controller.controller_type)
     if plugin.kernel is None:
         return f"{plugin.name} has no compiled kernel"
-    packer = KERNELS.get(plugin.kernel)
-    if packer is None:
-        return f"{plugin.name} names kernel {plugin.kernel!r}, which is not one of {', '.join(KERNELS)}"
-    if controller.trajectory not in TRAJECTORIES:
-        return f"trajectory {controller.trajectory!r} has no compiled kernel"
     try:
-        packer(controller, np.zeros(K.N_INT, dtype=np.int64), np.zeros(K.N_FLOAT))
-    except TypeError:
-        return f"{plugin.name}'s config {type(controller).__name__} does not fit kernel {plugin.kernel!r}"
-    return None
-
-
-def _pack(job: Job, noise_row: int) -> tuple[np.ndarray, np.ndarray, list[tuple[float, float]]]:
-    """The integer and float rows and the NN node table of one run."""
-    ip = np.zeros(K.N_INT, dtype=np.int64)
-    fp = np.zeros(K.N_FLOAT)
-    plant = start_on_reference(job.plant, job.controller.trajectory)
-    c = plant
-    ip[K.I_DT_NS], ip[K.I_NOISE], ip[K.I_TDE_DELAY] = c.dt_ns, noise_row, 1
-    ip[K.I_TRAJECTORY] = TRAJECTORIES[job.controller.trajectory]
-    ip[K.I_REFERENCE_GUESS] = job.controller.initial_velocity == "reference"
-    fp[K.F_DT] = c.dt
-    fp[K.F_PLANT_MODEL:K.F_PLANT_MODEL + 5] = _model(c.scaled(1.0 + c.model_error if c.enable_model_error else 1.0))
-    fp[K.F_VISCOUS] = c.viscous_friction if c.enable_friction else 0.0
-    fp[K.F_COULOMB] = c.coulomb_friction if c.enable_friction else 0.0
-    fp[K.F_HALF_WIDTH] = 0.5 * (c.backlash_width if c.enable_backlash else 0.0)
-    if c.enable_payload and c.payload_mode == "switched":
-        ip[K.I_PAYLOAD] = K.PAYLOAD_SWITCHED
-        fp[K.F_SWITCHED_TORQUE:K.F_SWITCHED_TORQUE + 2] = (c.payload_scale * c.payload_torque[0],
-                                                          c.payload_scale * c.payload_torque[1])
-        fp[K.F_GRASP], fp[K.F_RELEASE] = c.payload_grasp, c.payload_release
-    elif c.enable_payload:
-        ip[K.I_PAYLOAD] = K.PAYLOAD_SINUSOIDAL
-        fp[K.F_PAYLOAD_A:K.F_PAYLOAD_A + 2] = (c.payload_scale * c.payload_amplitude[0],
-                                              c.payload_scale * c.payload_amplitude[1])
-        fp[K.F_PAYLOAD_FREQUENCY] = c.payload_frequency
-    fp[K.F_INITIAL:K.F_INITIAL + 4] = (*c.initial_position, *c.initial_velocity)
-    fp[K.F_APERIODIC_A:K.F_APERIODIC_A + 2] = AperiodicReference.amplitude
-    pick = PickAndPlaceReference
-    fp[K.F_PICK:K.F_PICK + 2], fp[K.F_PLACE:K.F_PLACE + 2] = pick.pick, pick.place
-    fp[K.F_CARRY:K.F_CARRY + 2], fp[K.F_BACK:K.F_BACK + 2] = pick.carry, pick.back
-    fp[K.F_FILTER_GAIN], fp[K.F_FILTER_KEEP] = filter_coefficients(sample_spacing(sample_times(2, c.dt_ns)))
-    plugin = registry.get(job.controller.controller_type)
-    if plugin.kernel is None or plugin.kernel not in KERNELS:
-        raise ValueError(f"{plugin.name}: no compiled kernel (check batch.unsupported first)")
-    nodes = KERNELS[plugin.kernel](job.controller, ip, fp)
-    return ip, fp, nodes
+        plugin.kernel.pack(controller, len(controller.joint_names))
+    except (TypeError, AttributeError, ValueError) as exc:
+        return f"{plugin.name}'s config {type(controller).__name__} does not fit its kernel ({exc})"
+    return _simulator(plugin.kernel, plugin.name, controller)[1]
 
 
 def _failure(job: Job, step: int) -> str:
@@ -186,57 +123,96 @@ def _failure(job: Job, step: int) -> str:
             f"the plant state became non-finite at t = {(step + 1) * job.plant.dt:.4f} s")
 
 
-def _chunk(jobs: Sequence[Job], record: bool, arrays: bool, threads: int) -> list[Outcome]:
+def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
+           references: dict[tuple[str, int, int, int], np.ndarray]) -> list[Outcome]:
+    """Runs of one law, one length and one number of joints through the law's loop."""
     steps = jobs[0].plant.steps
+    plugin = registry.get(jobs[0].controller.controller_type)
+    kernel = plugin.kernel
+    assert kernel is not None
+    simulate, reason = _simulator(kernel, plugin.name, jobs[0].controller)
+    if simulate is None:
+        raise ValueError(f"batch engine: {reason}")
+    joints = len(jobs[0].controller.joint_names)
+    terms = len(plugin.term_names)
     sources: dict[tuple[tuple[float, float], int], int] = {}
-    packed = []
+    trajectories: dict[str, int] = {}
+    params, initial, laws, noise_rows, ref_rows, weighted = [], [], [], [], [], []
+    dt_ns = jobs[0].plant.dt_ns
     for job in jobs:
-        p = job.plant
+        p = start_on_reference(job.plant, job.controller.trajectory)
+        params.append(arm_plant.pack(p))
+        initial.append((*p.initial_position, *p.initial_velocity))
+        law = kernel.pack(job.controller, joints)
+        laws.append(law)
+        weighted.append(kernel.weights is not None and kernel.weights(law, kernel.initial(law)).size > 0)
         key = (p.disturbance_bound if p.enable_disturbance else (0.0, 0.0), p.seed)
-        packed.append(_pack(job, sources.setdefault(key, len(sources))))
+        noise_rows.append(sources.setdefault(key, len(sources)))
+        ref_rows.append(trajectories.setdefault(job.controller.trajectory, len(trajectories)))
     noise = np.empty((len(sources), steps, 2))
     for (bound, seed), row in sources.items():
         noise[row] = UniformDisturbance(bound, seed).draw(steps)
+    refs = np.empty((len(trajectories), steps, 3, joints))
+    for name, row in trajectories.items():
+        key_ref = (name, steps, dt_ns, joints)
+        if key_ref not in references:
+            references[key_ref] = reference_table(name, steps, dt_ns)
+        refs[row] = references[key_ref]
     runs = len(jobs)
-    width = max(len(n) for _, _, n in packed) or 1
-    ip = np.stack([p[0] for p in packed])
-    fp = np.stack([p[1] for p in packed])
-    nn = np.zeros((runs, width, 2))
-    for r, (_, _, nodes) in enumerate(packed):
-        if nodes:
-            nn[r, :len(nodes)] = nodes
-    pos_err = np.empty((runs, steps, 2))
-    vel_err = np.empty((runs, steps, 2))
-    effort = np.empty((runs, steps, 2))
+    lengths = np.array([len(law) for law in laws], dtype=np.int64)
+    lp = np.zeros((runs, max(int(lengths.max()), 1)))
+    for r, law in enumerate(laws):
+        lp[r, :len(law)] = law
+    pos_err = np.empty((runs, steps, joints))
+    vel_err = np.empty((runs, steps, joints))
+    effort = np.empty((runs, steps, joints))
     wnorm = np.empty((runs, steps))
-    record_rows = np.empty((runs, steps if record else 0, K.RECORD_WIDTH))
+    record_rows = np.empty((runs, steps if record else 0, len(SIGNALS) + terms, joints))
     failed = np.empty(runs, dtype=np.int64)
+    gain, keep = filter_coefficients(sample_spacing(sample_times(2, dt_ns)))
     started = _time.perf_counter()
-    K.simulate(ip, fp, nn, noise, steps, pos_err, vel_err, effort, wnorm, record_rows, failed)
+    with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
+        simulate(np.stack(params), np.array(initial, dtype=float), lp, lengths, refs,
+                 np.array(ref_rows, dtype=np.int64), noise, np.array(noise_rows, dtype=np.int64), steps, dt_ns,
+                 gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed)
     wall = (_time.perf_counter() - started) * threads / runs
-    time = sample_times(steps, jobs[0].plant.dt_ns)
+    time = sample_times(steps, dt_ns)
+    names = (*SIGNALS, *plugin.term_names)
     out = []
     for r, job in enumerate(jobs):
-        with_nn = bool(ip[r, K.I_NN])
+        with_nn = weighted[r]
         if failed[r] >= 0:
             out.append(Outcome(job, int(failed[r]), None, wall, error=_failure(job, int(failed[r]))))
             continue
         pe, ve = rmse(pos_err[r]), rmse(vel_err[r])  # metrics.score's RMSE of the same arrays
-        outcome = Outcome(job, steps, Scores((pe[0], pe[1]), (ve[0], ve[1])), wall, records_weights=with_nn)
+        outcome = Outcome(job, steps, Scores(tuple(pe), tuple(ve)), wall, records_weights=with_nn)
         if arrays:
             outcome.time, outcome.position_error, outcome.effort = time, pos_err[r], effort[r]
             outcome.nn_weight_norm = wnorm[r] if with_nn else np.zeros(steps)
         if record:
-            names = (*_ROW, *registry.get(job.controller.controller_type).term_names)
             rows = record_rows[r]
             outcome.result = RunResult(
                 controller=job.controller.controller_type, trajectory=job.controller.trajectory,
                 seed=job.plant.seed, dt=job.plant.dt, time=time,
-                signals={name: rows[:, 2 * i:2 * i + 2] for i, name in enumerate(names)},
+                signals={name: rows[:, i, :] for i, name in enumerate(names)},
                 nn_weight_norm=wnorm[r].copy() if with_nn else np.zeros(steps), wall_s=wall, engine="batch",
                 records_weights=with_nn)
         out.append(outcome)
     return out
+
+
+def _chunk(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
+           references: dict[tuple[str, int, int, int], np.ndarray]) -> list[Outcome]:
+    """Jobs of one length: each law's runs through its loop, outcomes in the jobs' order."""
+    groups: dict[tuple[str, int], list[int]] = {}
+    for i, job in enumerate(jobs):
+        groups.setdefault((job.controller.controller_type, len(job.controller.joint_names)), []).append(i)
+    outcomes: list[Outcome | None] = [None] * len(jobs)
+    for indices in groups.values():
+        for i, outcome in zip(indices, _group([jobs[i] for i in indices], record, arrays, threads, references),
+                              strict=True):
+            outcomes[i] = outcome
+    return [o for o in outcomes if o is not None]
 
 
 def threads() -> int:
@@ -271,11 +247,12 @@ def run_batch(jobs: Sequence[Job], *, record: bool = False, arrays: bool = False
         if reason is not None:
             raise ValueError(f"batch engine: {reason}")
     n = threads()
+    references: dict[tuple[str, int, int, int], np.ndarray] = {}
     start = 0
     while start < len(jobs):
         steps = jobs[start].plant.steps
         end = start + 1
         while end < len(jobs) and end - start < chunk and jobs[end].plant.steps == steps:
             end += 1
-        yield from _chunk(jobs[start:end], record, arrays, n)
+        yield from _chunk(jobs[start:end], record, arrays, n, references)
         start = end

@@ -21,18 +21,13 @@ import numpy.typing as npt
 from arm_controller.controllers import make_controller
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
-from arm_controller.result import RunResult
+from arm_controller.result import SIGNALS, RunResult
 from arm_controller.trajectories import make_reference
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
 FloatArray = npt.NDArray[np.float64]
 ProgressCallback = Callable[[int, int], None]  # (steps done, steps total)
 
-# The layout of one engine row: (q1, q2) first, then the true velocity from the state; the terms follow.
-_ROW = (
-    "position", "true_velocity", "velocity", "reference_position", "reference_velocity",
-    "reference_acceleration", "effort", "applied_effort",
-)
 
 
 class RunFailed(ArmControllerError, RuntimeError):
@@ -42,6 +37,12 @@ class RunFailed(ArmControllerError, RuntimeError):
 def sample_times(steps: int, dt_ns: int) -> FloatArray:
     """t_k = k dt [s] of ``steps`` samples, from the integer stamps (as the graph stamps them)."""
     return (np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64)
+
+
+def reference_table(trajectory: str, steps: int, dt_ns: int) -> FloatArray:
+    """qd, qd', qd'' of ``steps`` samples (steps x 3 x joints), from the registered reference at the stamps."""
+    sample = make_reference(trajectory).sample
+    return np.array([sample(k * dt_ns * 1e-9) for k in range(steps)], dtype=float)
 
 
 def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:
@@ -62,7 +63,7 @@ def run_inprocess(
     reference = make_reference(controller_config.trajectory)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
     norm_of = controller.weight_norm if record_weights and controller.weights() else None
-    row = (*_ROW, *controller.term_names)
+    row = (*SIGNALS, *controller.term_names)
 
     # One flat row of doubles per step, in SIGNALS order (2 per signal): the tuples made
     # by the step die at once, and the arrays are a view of the buffer after the loop.
@@ -85,7 +86,8 @@ def run_inprocess(
                 f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
             ) from None
         p, v, a = ref
-        extend((*state, *out.velocity, *p, *v, *a, *out.effort, *applied, *out.terms))
+        extend((state[0], state[1], *out.velocity, state[2], state[3], *p, *v, *a, *out.effort, *applied,
+                *out.terms))
         if norm_of is not None:
             norms.append(norm_of())
         state = next_state

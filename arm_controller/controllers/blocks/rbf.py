@@ -6,8 +6,14 @@ Adaptive law               W_hat' = Lambda mu (O2 s)^T - phi W_hat     (Eq. 52)
 
 integrated with explicit Euler once per control step. Lambda = lambda I and phi = phi I
 (the paper: Lambda = I, phi = I). The paper gives neither inputs, centres, widths nor
-the node count; they are configuration (see README). Plain floats: a few nodes and two
-outputs are far cheaper without numpy per step.
+the node count; they are configuration (see README).
+
+The math is compiled functions over arrays (:func:`hidden`, :func:`output`, :func:`adapt`,
+:func:`frobenius`); :class:`RadialBasisNetwork` holds the weights for Python callers.
+Centres on the diagonal (level * (1, ..., 1), the grid of :func:`grid_centres`) take one
+pass over x for all nodes: ||x - l 1||^2 = sum x^2 - 2 l sum x + m l^2, so
+mu_j = exp(scale sum x^2 + a_j sum x + c_j) with the per-node table (a_j, c_j) of
+:func:`diagonal_table`.
 """
 
 from __future__ import annotations
@@ -15,9 +21,129 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim.jit import jit
+
+FloatArray = npt.NDArray[np.float64]
+
+
+def diagonal_table(levels: Sequence[float], inputs: int, width: float) -> FloatArray:
+    """Per node ``(a_j, c_j) = (-2 l_j scale, m l_j^2 scale)`` for centres ``l_j (1, ..., 1)`` of ``m`` inputs."""
+    scale = -0.5 / (width * width)
+    return np.array([(-2.0 * c * scale, inputs * c * c * scale) for c in levels], dtype=float).reshape(-1, 2)
+
+
+@jit
+def hidden(table: FloatArray, scale: float, x: FloatArray, mu: FloatArray) -> None:
+    """mu(x) of Eq. 18 into ``mu``, centres on the diagonal (``table`` of :func:`diagonal_table`)."""
+    sx = 0.0
+    sxx = 0.0
+    for i in range(x.shape[0]):
+        sx += x[i]
+        sxx += x[i] * x[i]
+    base = scale * sxx
+    for j in range(table.shape[0]):
+        mu[j] = math.exp(base + table[j, 0] * sx + table[j, 1])
+
+
+@jit
+def hidden_general(centres: FloatArray, scale: float, x: FloatArray, mu: FloatArray) -> None:
+    """mu(x) of Eq. 18 into ``mu`` for any centres (rows of ``centres``)."""
+    for j in range(centres.shape[0]):
+        d2 = 0.0
+        for i in range(x.shape[0]):
+            d2 += (x[i] - centres[j, i]) * (x[i] - centres[j, i])
+        mu[j] = math.exp(scale * d2)
+
+
+@jit
+def output(weights: FloatArray, mu: FloatArray, out: FloatArray) -> None:
+    """N_hat = W_hat^T mu (Eq. 35) into ``out``; ``weights`` is nodes x joints."""
+    for i in range(out.shape[0]):
+        out[i] = 0.0
+    for j in range(weights.shape[0]):
+        for i in range(out.shape[0]):
+            out[i] += weights[j, i] * mu[j]
+
+
+@jit
+def adapt(weights: FloatArray, mu: FloatArray, o2s: FloatArray, learning_rate: float, leakage: float,
+          dt: float) -> None:
+    """One Euler step of Eq. 52 with ``o2s`` = O2 . s (element-wise): W += dt (lambda mu (O2 s)^T - phi W)."""
+    n = o2s.shape[0]
+    keep = 1.0 - dt * leakage
+    for j in range(weights.shape[0]):
+        for i in range(n):
+            weights[j, i] = keep * weights[j, i] + dt * (learning_rate * o2s[i]) * mu[j]
+
+
+@jit
+def _split(x: float) -> tuple[float, float]:
+    t = x * 134217729.0  # Veltkamp: 2^27 + 1
+    hi = t - (t - x)
+    return hi, x - hi
+
+
+@jit
+def _product(x: float, y: float) -> tuple[float, float]:
+    """x * y exactly as hi + lo (Dekker's mul12)."""
+    xh, xl = _split(x)
+    yh, yl = _split(y)
+    p = xh * yh
+    q = xh * yl + xl * yh
+    z = p + q
+    return z, p - z + q + xl * yl
+
+
+@jit
+def frobenius(values: FloatArray) -> float:
+    """``math.hypot(*values)`` (row-major for a matrix), computed as CPython 3.11 does
+    (``vector_norm``: scaling by a power of two, exact squares, compensated sums, one
+    correction step), so compiled and Python callers agree bit for bit."""
+    flat = values.ravel()
+    count = flat.shape[0]
+    top = 0.0
+    nan = False
+    for i in range(count):
+        x = abs(flat[i])
+        nan = nan or math.isnan(x)
+        if x > top:  # noqa: PLR1730 - CPython's comparison (max() differs on NaN)
+            top = x
+    if math.isinf(top):
+        return top
+    if nan:
+        return math.nan
+    if top == 0.0 or count <= 1:
+        return top
+    pre = 1.0
+    _, exponent = math.frexp(top)
+    if exponent < -1023:  # subnormal maximum: CPython divides everything by DBL_MIN first
+        pre = 2.2250738585072014e-308
+        top /= pre
+        _, exponent = math.frexp(top)
+    scale = math.ldexp(1.0, -exponent)
+    total, frac1, frac2 = 1.0, 0.0, 0.0
+    for i in range(count):
+        x = abs(flat[i]) / pre * scale
+        hi, lo = _product(x, x)
+        s = total + hi
+        frac2 += hi - (s - total)
+        total = s
+        frac1 += lo
+    h = math.sqrt(total - 1.0 + (frac1 + frac2))
+    hi, lo = _product(-h, h)
+    s = total + hi
+    frac2 += hi - (s - total)
+    total = s
+    frac1 += lo
+    h += (total - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return pre * (h / scale)
+
 
 class RadialBasisNetwork:
-    """k Gaussian nodes over an m-dimensional input, two outputs (one per joint)."""
+    """k Gaussian nodes over an m-dimensional input, one output per joint (two by default)."""
 
     def __init__(
         self,
@@ -25,24 +151,20 @@ class RadialBasisNetwork:
         width: float,
         learning_rate: float = 1.0,
         leakage: float = 1.0,
+        joints: int = 2,
     ) -> None:
         if not centres or len({len(c) for c in centres}) != 1:
             raise ValueError("centres must be a non-empty list of equal-length vectors")
         if not width > 0.0:
             raise ValueError(f"width must be > 0, got {width!r}")
-        self.centres = [tuple(float(x) for x in c) for c in centres]
+        self.centres = np.array([[float(x) for x in c] for c in centres])
         self.width = width
         self.learning_rate = learning_rate
         self.leakage = leakage
+        self.joints = joints
         self._scale = -0.5 / (width * width)
-        # Centres on the diagonal (level * (1, ..., 1), the usual grid): then
-        # ||x - l 1||^2 = sum x^2 - 2 l sum x + m l^2, one pass over x for all nodes.
-        first = self.centres[0]
-        m = len(first)
-        diagonal = all(all(ci == c[0] for ci in c) for c in self.centres)
-        self._diagonal = (
-            [(-2.0 * c[0] * self._scale, m * c[0] * c[0] * self._scale) for c in self.centres] if diagonal else None
-        )
+        on_diagonal = bool(np.all(self.centres == self.centres[:, :1]))
+        self._table = diagonal_table(self.centres[:, 0], self.centres.shape[1], width) if on_diagonal else None
         self.reset()
 
     @property
@@ -51,69 +173,55 @@ class RadialBasisNetwork:
         return self._scale
 
     @property
-    def diagonal(self) -> list[tuple[float, float]] | None:
-        """Per node (a_j, c_j) with mu_j = exp(scale sum x^2 + a_j sum x + c_j), for centres
-        on the diagonal (None otherwise): what :meth:`hidden` evaluates."""
-        return self._diagonal
-
-    @property
     def nodes(self) -> int:
         """k, the number of hidden nodes."""
-        return len(self.centres)
+        return int(self.centres.shape[0])
+
+    @property
+    def weights(self) -> FloatArray:
+        """W_hat: rows are hidden nodes, columns joints."""
+        return self._weights
+
+    @weights.setter
+    def weights(self, value: npt.ArrayLike) -> None:
+        self._weights = np.array(value, dtype=float).reshape(self.nodes, self.joints)
 
     def reset(self) -> None:
         """W_hat = 0, the initial weights."""
-        # W_hat(0) = 0: rows are hidden nodes, columns joints.
-        self.weights = [[0.0, 0.0] for _ in self.centres]
+        self._weights = np.zeros((self.nodes, self.joints))
 
     def hidden(self, x: Sequence[float]) -> list[float]:
         """mu(x), Eq. 18."""
-        scale = self._scale
-        exp = math.exp
-        if self._diagonal is not None:
-            sx = sxx = 0.0
-            for xi in x:
-                sx += xi
-                sxx += xi * xi
-            base = scale * sxx
-            return [exp(base + a * sx + b) for a, b in self._diagonal]
-        out = []
-        for c in self.centres:
-            d2 = 0.0
-            for xi, ci in zip(x, c, strict=True):
-                d2 += (xi - ci) * (xi - ci)
-            out.append(math.exp(scale * d2))
-        return out
+        mu = np.empty(self.nodes)
+        if self._table is not None:
+            hidden(self._table, self._scale, np.asarray(x, dtype=float), mu)
+        else:
+            hidden_general(self.centres, self._scale, np.asarray(x, dtype=float), mu)
+        return mu.tolist()  # type: ignore[no-any-return]
 
-    def output(self, mu: Sequence[float]) -> tuple[float, float]:
+    def output(self, mu: Sequence[float]) -> tuple[float, ...]:
         """N_hat = W_hat^T mu, Eq. 35."""
-        n1 = n2 = 0.0
-        for m, (w1, w2) in zip(mu, self.weights):  # noqa: B905 - equal lengths by construction
-            n1 += w1 * m
-            n2 += w2 * m
-        return n1, n2
+        out = np.empty(self.joints)
+        output(self._weights, np.asarray(mu, dtype=float), out)
+        return tuple(out.tolist())
 
-    def adapt(self, mu: Sequence[float], o2s: tuple[float, float], dt: float) -> None:
+    def adapt(self, mu: Sequence[float], o2s: Sequence[float], dt: float) -> None:
         """One Euler step of Eq. 52 with ``o2s`` = O2 . s (element-wise)."""
-        lam, phi = self.learning_rate, self.leakage
-        g1, g2 = lam * o2s[0], lam * o2s[1]
-        keep = 1.0 - dt * phi
-        for m, w in zip(mu, self.weights):  # noqa: B905 - equal lengths by construction
-            w[0] = keep * w[0] + dt * g1 * m
-            w[1] = keep * w[1] + dt * g2 * m
+        adapt(self._weights, np.asarray(mu, dtype=float), np.asarray(o2s, dtype=float), self.learning_rate,
+              self.leakage, dt)
 
     def flat_weights(self) -> list[float]:
         """W_hat row-major (hidden x joints)."""
-        return [x for row in self.weights for x in row]
+        return self._weights.ravel().tolist()  # type: ignore[no-any-return]
 
     def weight_norm(self) -> float:
         """Frobenius norm of W_hat."""
-        return math.hypot(*(x for row in self.weights for x in row))
+        return float(frobenius(self._weights))
 
 
 def weight_norm(weights: Sequence[float]) -> float:
-    """Frobenius norm of flattened weights (0 for none)."""
-    return math.hypot(*weights)
+    """Frobenius norm of flattened weights (0 for none): :func:`frobenius`, which is ``math.hypot``."""
+    return float(frobenius(np.asarray(weights, dtype=float)))
 
 
 def grid_centres(levels: Sequence[float], inputs: int) -> list[tuple[float, ...]]:

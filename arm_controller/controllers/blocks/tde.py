@@ -21,28 +21,170 @@ all. With regular stamps and ``delay_time = L dt`` both modes give bit-identical
 estimates. A history older than the delay by more than ``max_age`` is not used: the
 estimate is zero until fresh history exists (the controller node also resets the
 estimator after a gap in the samples).
+
+The math is compiled functions over a ring buffer of entries ``j`` (stamp, a centred on
+t_j, a backward at t_j, g_j): :func:`push`, :func:`estimate`, :func:`record` and
+:func:`amend`, on the state :func:`initial` makes. With the delay in samples the ring
+holds L + 1 entries and the estimate reads the oldest once it is full; with a delay in
+time it holds every entry back to the newest one at or before ``t_k - delay`` and grows
+when full (:class:`TimeDelayEstimator` grows it; :func:`full` says when).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim.jit import jit
+
+FloatArray = npt.NDArray[np.float64]
+IntArray = npt.NDArray[np.int64]
 Pair = tuple[float, float]
 ALIGNMENTS = ("central", "backward")
 
+# Columns of the ring's integer part: the stamp and whether a central a, a backward a, g are known.
+R_STAMP, R_CENTRAL, R_BACKWARD, R_MODEL = 0, 1, 2, 3
+
+
+def initial(joints: int, capacity: int) -> tuple[IntArray, IntArray, FloatArray]:
+    """An empty history: ``[head, size]``, the ring's flags (capacity x 4) and values (capacity x 3n)."""
+    return np.zeros(2, dtype=np.int64), np.zeros((capacity, 4), dtype=np.int64), np.zeros((capacity, 3 * joints))
+
+
+@jit
+def forget(ring: IntArray) -> None:
+    """Forget the history of a and g: Delta_hat is zero until enough of it exists again."""
+    ring[0] = 0
+    ring[1] = 0
+
+
+@jit
+def full(ring: IntArray, flags: IntArray) -> bool:
+    """Whether the ring holds as many entries as it can."""
+    return bool(ring[1] == flags.shape[0])
+
+
+@jit
+def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: FloatArray, known: bool) -> None:
+    """Sample k: a_k is the central a of entry k-1; a new entry k with a_k as its backward a.
+
+    A full ring drops its oldest entry (the L + 1 entries of a delay in samples).
+    """
+    n = a.shape[0]
+    capacity = flags.shape[0]
+    head, size = ring[0], ring[1]
+    if size > 0:
+        newest = (head + size - 1) % capacity
+        flags[newest, R_CENTRAL] = 1 if known else 0
+        for j in range(n):
+            values[newest, j] = a[j]
+    if size == capacity:
+        head = (head + 1) % capacity
+        size -= 1
+    row = (head + size) % capacity
+    flags[row, R_STAMP] = stamp_ns
+    flags[row, R_CENTRAL] = 0
+    flags[row, R_BACKWARD] = 1 if known else 0
+    flags[row, R_MODEL] = 0
+    for j in range(n):
+        values[row, n + j] = a[j]
+    ring[0], ring[1] = head, size + 1
+
+
+@jit
+def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, delay: int, delay_ns: int,
+             max_age_ns: int, central: bool, out: FloatArray) -> None:
+    """Delta_hat_k = a(t_{k-L}) - g_{k-L} into ``out`` (Eq. 42), zero while the history is short.
+
+    After :func:`push` of sample k. ``delay_ns`` > 0: the delay is a time, the entry the
+    newest one at or before ``t_k - delay_ns`` (older ones are dropped), not older than
+    ``max_age_ns`` past it (0: no limit); else the delay is ``delay`` samples.
+    """
+    n = out.shape[0]
+    capacity = flags.shape[0]
+    head, size = ring[0], ring[1]
+    for j in range(n):
+        out[j] = 0.0
+    if delay_ns:
+        target = stamp_ns - delay_ns
+        while size > 1 and flags[(head + 1) % capacity, R_STAMP] <= target:
+            head = (head + 1) % capacity
+            size -= 1
+        ring[0], ring[1] = head, size
+        t_j = flags[head, R_STAMP]
+        if t_j > target or (max_age_ns and target - t_j > max_age_ns):
+            return
+    elif size <= delay:
+        return
+    column = R_CENTRAL if central else R_BACKWARD
+    if not (flags[head, column] and flags[head, R_MODEL]):
+        return
+    offset = 0 if central else n
+    for j in range(n):
+        out[j] = values[head, offset + j] - values[head, 2 * n + j]
+
+
+@jit
+def record(ring: IntArray, flags: IntArray, values: FloatArray, g: FloatArray) -> None:
+    """g_k = M0^-1 U_k + F_k + N_hat_k of the newest entry, once U_k is known."""
+    n = g.shape[0]
+    if ring[1] == 0:
+        return
+    newest = (ring[0] + ring[1] - 1) % flags.shape[0]
+    flags[newest, R_MODEL] = 1
+    for j in range(n):
+        values[newest, 2 * n + j] = g[j]
+
+
+@jit
+def amend(ring: IntArray, flags: IntArray, values: FloatArray, change: FloatArray) -> None:
+    """Add ``change`` to the newest g (when the command sent differs from U_k, e.g. clamped)."""
+    n = change.shape[0]
+    if ring[1] == 0:
+        return
+    newest = (ring[0] + ring[1] - 1) % flags.shape[0]
+    if flags[newest, R_MODEL]:
+        for j in range(n):
+            values[newest, 2 * n + j] = values[newest, 2 * n + j] + change[j]
+
+
+def check(delay: int, alignment: str) -> None:
+    """A ValueError for a delay under one sample or an unknown alignment."""
+    if delay < 1:
+        raise ValueError(f"TDE delay must be >= 1 sample, got {delay}")
+    if alignment not in ALIGNMENTS:
+        raise ValueError(f"TDE alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+
+
+def delay_times(seconds: float, max_age: float) -> tuple[int, int]:
+    """The delay and the maximum age in ns; a ValueError unless both are finite and >= 0."""
+    if not (math.isfinite(seconds) and seconds >= 0.0 and math.isfinite(max_age) and max_age >= 0.0):
+        raise ValueError(f"TDE delay time and max age must be finite and >= 0, got {seconds}, {max_age}")
+    return round(seconds * 1e9), round(max_age * 1e9)
+
+
+def grown(state: tuple[IntArray, IntArray, FloatArray]) -> tuple[IntArray, IntArray, FloatArray]:
+    """The history in a ring twice as large, oldest entry first."""
+    ring, flags, values = state
+    capacity = flags.shape[0]
+    order = (ring[0] + np.arange(ring[1])) % capacity
+    new = np.zeros((2 * capacity, 4), dtype=np.int64), np.zeros((2 * capacity, values.shape[1]))
+    new[0][:ring[1]] = flags[order]
+    new[1][:ring[1]] = values[order]
+    return np.array([0, ring[1]], dtype=np.int64), new[0], new[1]
+
 
 class TimeDelayEstimator:
-    """Ring buffers of the last L+1 measured accelerations and L model accelerations."""
+    """The estimator's history for Python callers (see the module docstring)."""
 
-    def __init__(self, delay: int = 1, alignment: str = "central", delay_time: float = 0.0) -> None:
-        if delay < 1:
-            raise ValueError(f"TDE delay must be >= 1 sample, got {delay}")
-        if alignment not in ALIGNMENTS:
-            raise ValueError(f"TDE alignment must be one of {ALIGNMENTS}, got {alignment!r}")
+    def __init__(self, delay: int = 1, alignment: str = "central", delay_time: float = 0.0, joints: int = 2) -> None:
+        check(delay, alignment)
         self.delay = delay
         self.alignment = alignment
-        self._index = 1 if alignment == "central" else 0
+        self.joints = joints
+        self._central = alignment == "central"
         self.delay_ns = 0
         self.max_age_ns = 0
         self.use_delay_time(delay_time)
@@ -52,71 +194,34 @@ class TimeDelayEstimator:
 
         ``max_age`` > 0: a sample older than ``t_k - seconds - max_age`` is stale and not used.
         """
-        if not (math.isfinite(seconds) and seconds >= 0.0 and math.isfinite(max_age) and max_age >= 0.0):
-            raise ValueError(f"TDE delay time and max age must be finite and >= 0, got {seconds}, {max_age}")
-        self.delay_ns = round(seconds * 1e9)
-        self.max_age_ns = round(max_age * 1e9)
-        self.reset()
+        self.delay_ns, self.max_age_ns = delay_times(seconds, max_age)
+        self._state = initial(self.joints, 16 if self.delay_ns else self.delay + 1)
 
     def reset(self) -> None:
         """Forget the history of a and g: Delta_hat is zero until enough of it exists again."""
-        self._measured: deque[Pair | None] = deque(maxlen=self.delay + 1)  # a_{k-L} .. a_k
-        self._model: deque[Pair] = deque(maxlen=self.delay)  # g_{k-L} .. g_{k-1}
-        # Time mode: [t_j, a centred on t_j, a backward at t_j, g_j], oldest first.
-        self._history: deque[list[object]] = deque()
+        forget(self._state[0])
 
     def estimate(self, measured: Pair | None, stamp_ns: int | None = None) -> Pair:
         """Push a_k (None while unknown) and return Delta_hat_k (Eq. 42).
 
         ``stamp_ns`` (the stamp of sample k) is needed when the delay is a time.
         """
-        if self.delay_ns:
-            return self._estimate_timed(measured, stamp_ns)
-        self._measured.append(measured)
-        if len(self._model) < self.delay or len(self._measured) <= self.delay:
-            return 0.0, 0.0
-        a = self._measured[self._index]
-        if a is None:
-            return 0.0, 0.0
-        g = self._model[0]
-        return a[0] - g[0], a[1] - g[1]
-
-    def _estimate_timed(self, measured: Pair | None, stamp_ns: int | None) -> Pair:
         if stamp_ns is None:
-            raise ValueError("a TDE with a delay in time needs the stamp of each sample")
-        history = self._history
-        if history:
-            history[-1][1] = measured  # a_k is the second difference centred on t_{k-1}
-        history.append([stamp_ns, None, measured, None])
-        target = stamp_ns - self.delay_ns
-        # Keep the newest entry at or before the target as the oldest one (targets only grow).
-        while len(history) > 1 and history[1][0] <= target:  # type: ignore[operator]
-            history.popleft()
-        entry = history[0]
-        t_j = entry[0]
-        if t_j > target or (self.max_age_ns and target - t_j > self.max_age_ns):  # type: ignore[operator]
-            return 0.0, 0.0
-        a = entry[1] if self._index else entry[2]
-        g = entry[3]
-        if a is None or g is None:
-            return 0.0, 0.0
-        return a[0] - g[0], a[1] - g[1]  # type: ignore[index]
+            if self.delay_ns:
+                raise ValueError("a TDE with a delay in time needs the stamp of each sample")
+            stamp_ns = 0
+        if self.delay_ns and full(self._state[0], self._state[1]):
+            self._state = grown(self._state)
+        a = np.zeros(self.joints) if measured is None else np.asarray(measured, dtype=float)
+        push(*self._state, stamp_ns, a, measured is not None)
+        out = np.empty(self.joints)
+        estimate(*self._state, stamp_ns, self.delay, self.delay_ns, self.max_age_ns, self._central, out)
+        return tuple(out.tolist())  # type: ignore[return-value]
 
     def record(self, model_acceleration: Pair) -> None:
         """Push g_k = M0^-1 U_k + F_k + N_hat_k once U_k is known."""
-        if self.delay_ns:
-            if self._history:
-                self._history[-1][3] = model_acceleration
-            return
-        self._model.append(model_acceleration)
+        record(*self._state, np.asarray(model_acceleration, dtype=float))
 
     def amend(self, change: Pair) -> None:
         """Add ``change`` to the newest g (when the command sent differs from U_k, e.g. clamped)."""
-        if self.delay_ns:
-            if self._history and self._history[-1][3] is not None:
-                g = self._history[-1][3]
-                self._history[-1][3] = (g[0] + change[0], g[1] + change[1])  # type: ignore[index]
-            return
-        if self._model:
-            g = self._model[-1]
-            self._model[-1] = (g[0] + change[0], g[1] + change[1])
+        amend(*self._state, np.asarray(change, dtype=float))

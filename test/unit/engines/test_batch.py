@@ -1,8 +1,8 @@
-"""The batch engine (arm_controller/engines/batch.py, kernels.py) against the in-process engine.
+"""The batch engine (arm_controller/engines/batch.py, loop.py) against the in-process engine.
 
-The kernels are a second copy of the plant and the laws, so every paper law is compared
-sample by sample, bit for bit, with the in-process engine on every trajectory and with
-every switch of the plant config, the laws' options, and the CLI's --seeds.
+The batch loop compiles the laws' and the plant's own functions, so every paper law is
+compared sample by sample, bit for bit, with the in-process engine on every trajectory
+and with every switch of the plant config, the laws' options, and the CLI's --seeds.
 """
 
 from __future__ import annotations
@@ -26,13 +26,16 @@ from arm_controller.controllers import ControllerPlugin, registry
 from arm_controller.controllers.base import PAPER_TERMS
 from arm_controller.controllers.config import PIDConfig, controller_type_field
 from arm_controller.controllers.pid import PIDController
-from arm_controller.engines import experiment, kernels
+from arm_controller.controllers import pid
+from arm_controller.controllers.blocks.rbf import frobenius
+from arm_controller.engines import experiment
 from arm_controller.engines.batch import Job, run_batch, unsupported
 from arm_controller.engines.experiment import load_controller, load_plant, parse_seeds
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
 from arm_controller.paths import config_dir
 from arm_controller.result import RunResult
-from arm_controller.trajectories import TRAJECTORIES, make_reference
+from arm_controller.trajectories import TRAJECTORIES, ReferenceSample
+from arm_sim import jit
 from arm_sim.params import ConfigError
 
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
@@ -136,22 +139,6 @@ def test_pick_and_place_moves_and_payload_are_bitwise_the_in_process_run() -> No
     assert _compare([_job("nftsmc_arbnn", "pick_and_place", duration=1.6, plant=plant)], ["pick_and_place"]) == 0
 
 
-def test_references_are_bitwise_the_registered_ones() -> None:
-    fp = np.zeros(kernels.N_FLOAT)
-    from arm_controller.engines.batch import _pack  # the packed trajectory constants
-
-    _, fp, _ = _pack(_job("pid", "pick_and_place"), 0)
-    out = np.empty(6)
-    times = [0.0, 1e-4, 0.1592, 0.16, 0.1592 * 3, 1.0, 1.5, 2.2, 4.5, 5.99, 6.0, 7.77, 9.0, 12.0]
-    for name, kind in (("periodic", kernels.TRAJ_PERIODIC), ("aperiodic", kernels.TRAJ_APERIODIC),
-                       ("pick_and_place", kernels.TRAJ_PICK)):
-        ref = make_reference(name)
-        for t in times:
-            kernels.reference(kind, t, fp, out)
-            p, v, a = ref.sample(t)
-            assert np.array_equal(_bits(out), _bits(np.array([*p, *v, *a]))), (name, t)
-
-
 def test_a_diverging_run_fails_as_in_process_and_the_others_go_on() -> None:
     bad = _job("pid", "periodic", duration=0.5, control={"kp": (1e12, 1e12)})
     good = _job("nftsmc", "periodic", duration=0.5)
@@ -188,9 +175,9 @@ class _NoKernelConfig(PIDConfig):
 
 @pytest.fixture
 def plugins(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Two plugins: one reusing the compiled PID (kernel="pid"), one with no kernel."""
+    """Two plugins: one reusing the compiled PID (its kernel), one with no kernel."""
     installed = dict(registry._plugins())
-    installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel="pid")
+    installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel=pid.KERNEL)
     installed["no_kernel"] = ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)
     monkeypatch.setattr(registry, "_plugins", lambda: installed)
 
@@ -213,16 +200,17 @@ def test_a_plugin_without_kernel_runs_in_process_and_one_line_says_so() -> None:
     assert summaries[0].scores == summaries[1].scores == summaries[2].scores
 
 
-def test_a_trajectory_without_kernel_is_named(monkeypatch: pytest.MonkeyPatch) -> None:
-    class Still:
+def test_any_registered_trajectory_runs_in_the_batch_engine(monkeypatch: pytest.MonkeyPatch) -> None:
+    class Slow:  # a reference the batch engine has never seen: sampled by its own code
         def sample(self, t: float) -> Any:
-            return make_reference("periodic").sample(0.0)
+            s, c = math.sin(0.3 * t), math.cos(0.3 * t)
+            return ReferenceSample((0.2 * s, -0.1 * c), (0.06 * c, 0.03 * s), (-0.018 * s, 0.009 * c))
 
-    monkeypatch.setitem(TRAJECTORIES, "still", Still)
-    config = dataclasses.replace(PIDConfig(), trajectory="still")
-    assert unsupported(config) == "trajectory 'still' has no compiled kernel"
-    with pytest.raises(ValueError, match="no compiled kernel"):
-        list(run_batch([Job(load_plant(CONFIG, {"duration": 0.01}), config)]))
+    monkeypatch.setitem(TRAJECTORIES, "slow", Slow)
+    jobs = [dataclasses.replace(j, controller=dataclasses.replace(j.controller, trajectory="slow"))
+            for j in (_job(c, "periodic", duration=0.05) for c in PAPER_LAWS)]
+    assert all(unsupported(j.controller) is None for j in jobs)
+    assert _compare(jobs, list(PAPER_LAWS)) == 0
 
 
 # ---------------------------------------------------------------- the CLI: --engine batch, --seeds
@@ -285,25 +273,26 @@ def test_graph_runs_of_several_seeds_go_to_one_directory_per_seed(tmp_path: Path
 
 def test_cache_dir_is_writable_and_follows_the_environment(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "given"))
-    assert kernels.cache_dir() == tmp_path / "given"
+    assert jit.cache_dir() == tmp_path / "given"
     monkeypatch.delenv("NUMBA_CACHE_DIR")
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert kernels.cache_dir() == tmp_path / "xdg" / "arm_controller" / "numba"
-    assert kernels.cache_dir().is_dir()
+    assert jit.cache_dir() == tmp_path / "xdg" / "arm_controller" / "numba"
+    assert jit.cache_dir().is_dir()
 
 
-def test_kernels_are_cached_on_disk() -> None:
+def test_the_loop_and_the_laws_are_cached_on_disk() -> None:
     list(run_batch([_job("nftsmc_arbnn", "periodic", duration=0.01)]))  # compiled and cached here at the latest
-    cached = list(Path(kernels.numba.config.CACHE_DIR).rglob("*.nbi"))
-    assert any(p.name.startswith("kernels.") for p in cached), cached
-    # A new process loads the kernels from the cache instead of compiling them.
-    code = ("from arm_controller.engines import kernels; from arm_controller.engines.batch import Job, run_batch; "
+    cached = list(Path(jit.numba.config.CACHE_DIR).rglob("*.nbi"))
+    assert any(p.name.startswith("arm_loop_") for p in cached), cached
+    assert any(p.name.startswith("sliding_mode.step") for p in cached), cached
+    # A new process loads the loop from the cache instead of compiling it.
+    code = ("from arm_controller.engines import loop; from arm_controller.engines.batch import Job, run_batch; "
             "from arm_controller.engines.experiment import load_controller, load_plant; "
             "from arm_controller.paths import config_dir as d; "
             "list(run_batch([Job(load_plant(d(), {'duration': 0.01}), load_controller(d(), 'pid', {}))])); "
-            "stats = kernels._simulate.stats; "
+            "(module,) = loop._LOADED.values(); stats = module.simulate.stats; "
             "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False,
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False,
                           cwd=Path(__file__).resolve().parents[3])
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.split() == ["1", "0"]
@@ -314,13 +303,13 @@ def test_weight_norm_is_math_hypot_bit_for_bit() -> None:
     for n in range(1, 12):
         for scale in (1e-310, 1e-200, 1e-9, 1.0, 3e5, 1e300):
             w = rng.normal(size=(n, 2)) * scale
-            assert kernels.weight_norm(w, n) == math.hypot(*w.ravel()), (n, scale)
+            assert frobenius(w) == math.hypot(*w.ravel()), (n, scale)
     zero = np.zeros((3, 2))
-    assert kernels.weight_norm(zero, 3) == 0.0
+    assert frobenius(zero) == 0.0
     zero[1, 0] = math.inf
-    assert kernels.weight_norm(zero, 3) == math.inf
+    assert frobenius(zero) == math.inf
     zero[1, 0] = math.nan
-    assert math.isnan(kernels.weight_norm(zero, 3))
+    assert math.isnan(frobenius(zero))
 
 
 def test_composed_runs_of_several_seeds_equal_the_batch_runs(tmp_path: Path) -> None:

@@ -6,7 +6,7 @@ from arm_controller.trajectories import TRAJECTORIES, make_reference
 from arm_sim.dynamics import solve2
 from arm_sim.friction import friction
 from arm_sim.params import ConfigError
-from arm_sim.plant import ArmPlant, PlantConfig
+from arm_sim.plant import P_COULOMB, P_VISCOUS, ArmPlant, PlantConfig
 
 PROG = "arm-gains"
 
@@ -18,7 +18,7 @@ def stability_bounds(plant: PlantConfig, trajectory: str, delay: int = 1, sample
     true = ArmPlant(plant)
     nominal = plant.scaled(1.0)
     reference = make_reference(trajectory)
-    b, qc = true._b, true._qc
+    b, qc = float(true.parameters[P_VISCOUS]), float(true.parameters[P_COULOMB])
     dist = true.disturbance.bound
     half_band = true.backlash.half_width
     duration = plant.duration

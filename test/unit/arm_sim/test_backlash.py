@@ -86,6 +86,6 @@ def test_reset_and_initial():
     assert bl((0.2, 0.2)) == (0.2, 0.2)
     bl((1.0, -1.0))
     bl.reset()
-    assert bl.output == [0.2, 0.2]
+    assert bl.output.tolist() == [0.2, 0.2]
     with pytest.raises(ValueError, match="width"):
         Backlash(-0.1)

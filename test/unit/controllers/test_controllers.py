@@ -266,7 +266,7 @@ def test_network_in_the_loop_is_eq_35_and_52(inputs):
 
 def test_enable_nn_false_has_no_network():
     controller = make_controller(ProposedConfig(enable_nn=False))
-    assert controller.network is None
+    assert controller.weights() == []
     _, data = _closed_loop(ProposedConfig(enable_nn=False), 30)
     assert all(d[2].nn_output == (0.0, 0.0) for d in data)
     assert controller.nn_weights() == []
@@ -318,11 +318,11 @@ def test_hooks_sample_gap_keeps_what_was_learnt():
     for k in range(5):
         pid.step(k * DT_NS, (0.01 * k, -0.02 * k), ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0]))
     smc, _ = _closed_loop(ProposedConfig(), 50)
-    integral, weights = pid.integral, smc.weights()
-    assert integral != (0.0, 0.0) and any(weights)
+    integral, weights = pid.state[2].tolist(), smc.weights()  # PID's state: differentiator, integral, ...
+    assert integral != [0.0, 0.0] and any(weights)
     pid.sample_gap()
     smc.sample_gap()
-    assert pid.integral == integral and smc.weights() == weights
+    assert pid.state[2].tolist() == integral and smc.weights() == weights
     assert pid.step(10 * DT_NS, (0.0, 0.0), ref([0.0, 0.0], [0.0, 0.0], [0.0, 0.0])).dt == 0.0
     assert smc.use_delay_time(1e-3, 0.05) and not pid.use_delay_time(1e-3, 0.05)
     assert pid.weights() == [] and pid.weight_norm() == 0.0
@@ -346,9 +346,7 @@ def test_reconfigure_takes_new_gains_and_keeps_the_state(ctype):
     law, _ = _closed_loop(old, 50)
     twin = copy.deepcopy(law.law)  # the same state, to be given the new gains by construction
     built = registry.make_controller(new)
-    for name in ("differentiator", "tde", "network", "integral"):
-        if hasattr(twin, name):
-            setattr(built, name, getattr(twin, name))
+    built.state = twin.state  # differentiator, TDE history, NN weights, integral: the law's state arrays
     stale = copy.deepcopy(law.law)  # the same state, keeping the old gains
     before = law.weights()
     assert law.reconfigure(new, frozenset({field_name}))

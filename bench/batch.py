@@ -37,7 +37,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from arm_controller.engines import kernels
+from arm_controller.engines import batch as batch_engine
 from arm_controller.engines.batch import Job, limited_threads, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import run_inprocess
@@ -60,15 +60,22 @@ def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
     control = load_controller(directory, "nftsmc_arbnn", {"trajectory": "periodic"})
     jobs = [Job(plant, control)] * runs
     loop, whole, local, loop_cpu, local_cpu = [], [], [], [], []
-    original = kernels.simulate
+    original = batch_engine._simulator
     spent: list[tuple[float, float]] = []
 
-    def timed(*args: Any) -> None:
-        wall, cpu = time.perf_counter(), time.process_time()
-        original(*args)
-        spent.append((time.perf_counter() - wall, time.process_time() - cpu))
+    def timed_simulator(*args: Any) -> Any:
+        simulate, reason = original(*args)
+        if simulate is None:
+            return simulate, reason
 
-    kernels.simulate = timed  # type: ignore[assignment]
+        def timed(*loop_args: Any) -> None:
+            wall, cpu = time.perf_counter(), time.process_time()
+            simulate(*loop_args)
+            spent.append((time.perf_counter() - wall, time.process_time() - cpu))
+
+        return timed, reason
+
+    batch_engine._simulator = timed_simulator  # type: ignore[assignment]
     try:
         with limited_threads(1):
             list(run_batch(jobs[:1]))  # load the cached kernels
@@ -84,7 +91,7 @@ def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
                 local_cpu.append(plant.steps / (time.process_time() - cpu))
                 local.append(plant.steps / result.wall_s)
     finally:
-        kernels.simulate = original  # type: ignore[assignment]
+        batch_engine._simulator = original  # type: ignore[assignment]
     return {"kernel_steps_per_s_per_core": _median(loop), "batch_call_steps_per_s_per_core": _median(whole),
             "inprocess_steps_per_s": _median(local), "kernel_steps_per_cpu_s": _median(loop_cpu),
             "inprocess_steps_per_cpu_s": _median(local_cpu), "runs_per_repeat": runs, "repeats": repeats}

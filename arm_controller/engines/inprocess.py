@@ -18,11 +18,12 @@ from collections.abc import Callable
 import numpy as np
 import numpy.typing as npt
 
-from arm_controller.controllers import make_controller
+from arm_controller.controllers import Controller, make_controller
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
-from arm_controller.trajectories import make_reference
+from arm_controller.trajectories import ReferenceSample, make_reference
+from arm_sim.jit import jit
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
 FloatArray = npt.NDArray[np.float64]
@@ -37,6 +38,50 @@ class RunFailed(ArmControllerError, RuntimeError):
 def sample_times(steps: int, dt_ns: int) -> FloatArray:
     """t_k = k dt [s] of ``steps`` samples, from the integer stamps (as the graph stamps them)."""
     return (np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64)
+
+
+@jit
+def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: FloatArray, applied: FloatArray) -> None:
+    """One table row (signals x joints) in SIGNALS order, then the terms, from the plant state ``x``
+    (q, q'), the reference rows, the law's ``out`` rows (effort, velocity, terms) and V."""
+    n = row.shape[1]
+    for j in range(n):
+        row[0, j] = x[j]
+        row[1, j] = out[1, j]
+        row[2, j] = x[n + j]
+        row[3, j] = reference[0, j]
+        row[4, j] = reference[1, j]
+        row[5, j] = reference[2, j]
+        row[6, j] = out[0, j]
+        row[7, j] = applied[j]
+    for i in range(out.shape[0] - 2):
+        for j in range(n):
+            row[8 + i, j] = out[2 + i, j]
+
+
+# record_sample's layout.
+assert SIGNALS == ("position", "velocity", "true_velocity", "reference_position", "reference_velocity",  # noqa: S101
+                   "reference_acceleration", "effort", "applied_effort")
+
+
+def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray], FloatArray]:
+    """``controller.advance`` (stamp, q, reference rows -> out rows), or the same through its ``step``."""
+    advance: Callable[[int, FloatArray, FloatArray], FloatArray] | None = getattr(controller, "advance", None)
+    if advance is not None:
+        return advance
+    rows: list[FloatArray] = []
+
+    def through_step(stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
+        p, v, a = (tuple(r) for r in reference.tolist())
+        o = controller.step(stamp_ns, tuple(q.tolist()), ReferenceSample(p, v, a))  # type: ignore[arg-type]
+        n = len(o.effort)
+        if not rows:
+            rows.append(np.zeros((2 + len(o.terms) // n, n)))
+        out = rows[0]
+        out[0], out[1], out[2:] = o.effort, o.velocity, np.reshape(o.terms, (-1, n))
+        return out
+
+    return through_step
 
 
 def reference_table(trajectory: str, steps: int, dt_ns: int) -> FloatArray:
@@ -60,44 +105,39 @@ def run_inprocess(
     """Run ``plant_config.duration`` seconds in lockstep and return every sample."""
     plant = ArmPlant(start_on_reference(plant_config, controller_config.trajectory))
     controller = make_controller(controller_config)
-    reference = make_reference(controller_config.trajectory)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
     norm_of = controller.weight_norm if record_weights and controller.weights() else None
     row = (*SIGNALS, *controller.term_names)
 
-    # One flat row of doubles per step, in SIGNALS order (2 per signal): the tuples made
-    # by the step die at once, and the arrays are a view of the buffer after the loop.
-    rows = array("d")
+    # The law on arrays (its compiled step, or its Python step through an adapter), the
+    # reference as the registered one's samples, one table row per step in SIGNALS order.
+    advance = array_step(controller)
+    joints = len(controller_config.joint_names)
     norms = array("d")
     chunk = max(1, steps // 100)
-    sample, step_law, step_plant, extend = reference.sample, controller.step, plant.step, rows.extend
+    step_plant, x, applied = plant.step, plant.x, plant.backlash.output
     started = _time.perf_counter()
-    state = plant.state
+    refs = reference_table(controller_config.trajectory, steps, dt_ns)
+    table = np.empty((steps, len(row), joints))
     for k in range(steps):
-        stamp = k * dt_ns
-        ref = sample(stamp * 1e-9)
-        out = step_law(stamp, (state[0], state[1]), ref)
-        applied = plant.applied  # V that brought the arm to this state (JointState.effort)
+        ref = refs[k]
+        out = advance(k * dt_ns, x[:joints], ref)
+        record_sample(table[k], x, ref, out, applied)  # applied: V that brought the arm here (JointState.effort)
         try:
-            next_state = step_plant(out.effort)
+            step_plant(out[0])
         except SimulationDiverged:
             raise RunFailed(
                 f"{controller_config.controller_type} on {controller_config.trajectory}: "
                 f"the plant state became non-finite at t = {(k + 1) * plant.dt:.4f} s"
             ) from None
-        p, v, a = ref
-        extend((state[0], state[1], *out.velocity, state[2], state[3], *p, *v, *a, *out.effort, *applied,
-                *out.terms))
         if norm_of is not None:
             norms.append(norm_of())
-        state = next_state
         if progress is not None and k % chunk == 0:
             progress(k, steps)
     wall = _time.perf_counter() - started
     if progress is not None:
         progress(steps, steps)
-    table = np.frombuffer(rows, dtype=float).reshape(steps, 2 * len(row)).copy()
-    signals = {name: table[:, 2 * i:2 * i + 2] for i, name in enumerate(row)}
+    signals = {name: table[:, i, :] for i, name in enumerate(row)}
     return RunResult(
         controller=controller_config.controller_type,
         trajectory=controller_config.trajectory,

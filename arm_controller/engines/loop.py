@@ -3,8 +3,9 @@
 :func:`simulator` returns, for a :class:`~arm_controller.controllers.base.LawKernel`, a
 function that runs many runs of that law in one ``prange`` loop: per sample the
 reference (rows precomputed by the registered reference itself), the law's own compiled
-``step``, the score's low-pass filter, then the plant's :func:`arm_sim.plant.advance`
-(backlash, noise held, RK4). Nothing of the law is copied: the loop calls its functions.
+``step``, the score's low-pass filter, the in-process engine's record of the sample
+(:func:`~arm_controller.engines.inprocess.record_sample`), then the plant's
+:func:`arm_sim.plant.advance` (backlash, noise held, RK4). Nothing of the law is copied: the loop calls its functions.
 
 numba caches a function by its source file, and a function that takes another one as an
 argument or closes over it is never cached. So the loop is written here once as a
@@ -34,14 +35,12 @@ import numba
 import numpy as np
 
 from arm_controller.controllers.blocks.rbf import frobenius
+from arm_controller.engines.inprocess import record_sample
 from arm_sim.jit import jit, parallel_jit
 from arm_sim.plant import advance
 from {step_module} import {step_name} as law_step
 from {initial_module} import {initial_name} as law_initial
 {weights_import}
-
-SIGNAL_ROWS = {signal_rows}
-
 
 @jit
 def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record):
@@ -65,18 +64,7 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
             effort[k, j] = out[0, j]
         wnorm[k] = {weight_norm}
         if full:
-            rec = record[k]
-            for j in range(n):
-                rec[0, j] = q[j]
-                rec[1, j] = out[1, j]
-                rec[2, j] = x[n + j]
-                rec[3, j] = ref[k, 0, j]
-                rec[4, j] = ref[k, 1, j]
-                rec[5, j] = ref[k, 2, j]
-                rec[6, j] = out[0, j]
-                rec[7, j] = applied[j]
-                for i in range(terms):
-                    rec[SIGNAL_ROWS + i, j] = out[2 + i, j]
+            record_sample(record[k], x, ref[k], out, applied)
         if not advance(pp, k, x, applied, out[0], noise[k, 0], noise[k, 1]):
             return k
     return -1
@@ -86,7 +74,7 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
 def simulate(pp, x0, lp, lengths, refs, ref_rows, noise, noise_rows, steps, dt_ns, gain, keep, terms,
              pos_err, vel_err, effort, wnorm, record, failed):
     for r in numba.prange(pp.shape[0]):
-        failed[r] = run_one(pp[r], x0[r], lp[r, :lengths[r]], refs[ref_rows[r]], noise[noise_rows[r]], steps,
+        failed[r] = run_one(pp[r], x0[r], lp[r, :lengths[r]].copy(), refs[ref_rows[r]], noise[noise_rows[r]], steps,
                             dt_ns, gain, keep, terms, pos_err[r], vel_err[r], effort[r], wnorm[r], record[r])
 '''
 
@@ -103,21 +91,21 @@ def _where(fn: Any) -> tuple[str, str] | None:
 
 def source_of(kernel: LawKernel) -> str | None:
     """The loop module's text for ``kernel``, or None when its functions are not importable by name."""
-    from arm_controller.result import SIGNALS  # noqa: PLC0415 - the record's row layout
+    from arm_controller.result import SIGNALS
 
     step, initial = _where(kernel.step), _where(kernel.initial)
     weights = _where(kernel.weights) if kernel.weights is not None else None
     if step is None or initial is None or (kernel.weights is not None and weights is None):
         return None
-    files = {inspect.getsourcefile(sys.modules[m]) for m, _ in (step, initial, *([weights] if weights else []))}
+    modules = {m for m, _ in (step, initial, *([weights] if weights else []))} | {"arm_controller.engines.inprocess"}
+    files = {inspect.getsourcefile(sys.modules[m]) for m in modules}
     digest = hashlib.sha256((source_digest() + TEMPLATE + "".join(
         Path(f).read_text() for f in sorted(f for f in files if f))).encode()).hexdigest()[:16]
     return TEMPLATE.format(
         law=f"{step[0]}.{step[1]}", digest=digest, step_module=step[0], step_name=step[1],
         initial_module=initial[0], initial_name=initial[1],
         weights_import=f"from {weights[0]} import {weights[1]} as law_weights" if weights else "",
-        weight_norm="frobenius(law_weights(lp, state))" if weights else "0.0",
-        signal_rows=len(SIGNALS))
+        weight_norm="frobenius(law_weights(lp, state))" if weights else "0.0")
 
 
 _LOADED: dict[str, ModuleType] = {}

@@ -19,6 +19,7 @@ import pytest
 
 from arm_controller.bags.read import read_run
 from arm_controller.controllers import registry
+from arm_controller.engines.batch import Job, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import run_inprocess
 from arm_controller.paths import config_dir
@@ -120,12 +121,19 @@ def test_plugin_through_graph_score_replay_plot_and_study(installed: Path, tmp_p
     assert {r["controller"] for r in study_runs if r["group"] == "mc"} == {"pid", LAW}
 
 
-def test_plugin_without_kernel_runs_in_process_on_the_batch_engine(installed: Path) -> None:
+def test_plugin_kernel_runs_on_the_batch_engine_bitwise_as_in_process(installed: Path) -> None:
     proc = _run(sys.executable, "-m", "arm_controller.cli.experiment", "--engine", "batch",
                 "--controllers", f"pid,{LAW}",
                 "--trajectories", "periodic", "--duration", "0.1", "--format", "json", "--no-progress")
-    assert proc.stderr.strip().splitlines() == [
-        f"arm-experiment: batch engine: {LAW} has no compiled kernel; its runs go through the in-process engine"]
+    assert proc.stderr.strip() == ""  # no fallback line: the plugin's own step is compiled into the loop
     runs = {r["controller"]: r for r in json.loads(proc.stdout)["runs"]}
-    assert runs["pid"]["engine"] == "batch" and runs[LAW]["engine"] == "inprocess"
+    assert runs["pid"]["engine"] == "batch" and runs[LAW]["engine"] == "batch"
     assert runs[LAW]["rmse"] == _experiment("inprocess", None)["rmse"]
+    plant = load_plant(config_dir(), {"duration": 0.1, "seed": 0})
+    for trajectory in ("periodic", "aperiodic", "pick_and_place"):
+        control = load_controller(config_dir(), LAW, {"trajectory": trajectory})
+        (outcome,) = run_batch([Job(plant, control)], record=True)
+        local = run_inprocess(plant, control)
+        assert outcome.result is not None and set(outcome.result.signals) == set(local.signals)
+        for name, values in local.signals.items():
+            assert np.array_equal(outcome.result[name].view(np.int64), values.view(np.int64)), (trajectory, name)

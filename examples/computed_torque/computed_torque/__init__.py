@@ -6,6 +6,11 @@ with v the backward-difference velocity. It reports two terms, ``u_model`` (M0 q
 C0 v + G0, the feed-forward from the nominal model) and ``u_feedback`` (-M0 (Kp e +
 Kd e')); they add up to the effort. Installed, it is a law like the paper's four:
 ``arm-experiment --controllers computed_torque``, ``controller_type:=computed_torque``.
+
+The math is written once, as :func:`step` over joint vectors in the subset of Python
+numba compiles (:func:`arm_sim.jit.jit`): the law object the nodes and the in-process
+engine call is a thin wrapper around it, and ``--engine batch`` compiles the same step
+into its parallel loop.
 """
 
 from __future__ import annotations
@@ -13,10 +18,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from arm_controller.controllers.base import ZERO, ControllerBase, ControllerPlugin, ControlOutput, Pair
-from arm_controller.controllers.blocks.measurement import BackwardDifference
+import numpy as np
+
+from arm_controller.controllers.base import (
+    OUT_EFFORT,
+    OUT_TERMS,
+    OUT_VELOCITY,
+    CompiledController,
+    ControllerPlugin,
+    FloatArray,
+    LawKernel,
+)
+from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
-from arm_controller.trajectories import ReferenceSample
+from arm_sim.dynamics import N_COEFFICIENTS, model_terms
+from arm_sim.jit import jit
 from arm_sim.params import param
 
 TERMS = ("u_model", "u_feedback")
@@ -33,41 +49,63 @@ class ComputedTorqueConfig(ModelBasedConfig):
                                     metadata=param("Kd per joint [1/s]", length=2, minimum=0.0))
 
 
-class ComputedTorque(ControllerBase):
-    """The law; the hooks keep their defaults except the sample gap (the differentiator only)."""
+# Params: [joints, initial velocity is the reference's, kp (joints), kd (joints), nominal model].
+P_JOINTS, P_GUESS, P_GAINS = 0, 1, 2
+U_MODEL, U_FEEDBACK = OUT_TERMS, OUT_TERMS + 1
 
-    controller_type = "computed_torque"
-    term_names = TERMS
+
+def pack(config: ComputedTorqueConfig, joints: int) -> FloatArray:
+    """The params of ``config`` for ``joints`` joints."""
+    return np.array([joints, config.initial_velocity == "reference", *config.kp, *config.kd,
+                     *config.scaled(1.0).coefficients], dtype=float)
+
+
+@jit
+def initial(p: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """Differentiator state, its acceleration, the outer loop's acceleration."""
+    n = int(p[P_JOINTS])
+    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n)
+
+
+@jit
+def sample_gap(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray]) -> None:
+    """Forget the sample history (there is nothing else)."""
+    measurement.forget(state[0])
+
+
+@jit
+def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray], stamp_ns: int,
+         q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
+    """U for the state measured at ``stamp_ns``; terms u_model, u_feedback."""
+    counts, last, a, acc = state
+    n = q.shape[0]
+    v = out[OUT_VELOCITY]
+    dt, _ = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
+    if dt < 0.0:
+        return dt
+    qd, qd_dot, qdd = reference[0], reference[1], reference[2]
+    for j in range(n):  # the outer PD loop: qd'' - Kp e - Kd e' without qd''
+        acc[j] = -p[P_GAINS + j] * (q[j] - qd[j]) - p[P_GAINS + n + j] * (v[j] - qd_dot[j])
+    model = p[P_GAINS + 2 * n:P_GAINS + 2 * n + N_COEFFICIENTS]
+    m11, m12, m22, n1, n2 = model_terms(model, q[0], q[1], v[0], v[1])
+    out[U_MODEL, 0], out[U_MODEL, 1] = m11 * qdd[0] + m12 * qdd[1] + n1, m12 * qdd[0] + m22 * qdd[1] + n2
+    out[U_FEEDBACK, 0], out[U_FEEDBACK, 1] = m11 * acc[0] + m12 * acc[1], m12 * acc[0] + m22 * acc[1]
+    for j in range(n):
+        out[OUT_EFFORT, j] = out[U_MODEL, j] + out[U_FEEDBACK, j]
+    return dt
+
+
+KERNEL = LawKernel(pack, initial, step, sample_gap)
+
+
+class ComputedTorque(CompiledController):
+    """The law: a thin wrapper around :data:`KERNEL` (every hook its default)."""
 
     def __init__(self, config: ComputedTorqueConfig) -> None:
-        self.config = config
-        self.model = config.scaled(1.0)
-        self.differentiator = BackwardDifference()
-
-    def reset(self) -> None:
-        """Forget the sample history."""
-        self.differentiator.reset()
-
-    def sample_gap(self) -> None:
-        """Forget the sample history (there is nothing else)."""
-        self.differentiator.reset()
-
-    def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
-        """U for the state measured at ``stamp_ns``."""
-        qd, qd_dot, qdd = reference
-        guess = qd_dot if self.config.initial_velocity == "reference" else ZERO
-        dt, v, _ = self.differentiator.update(stamp_ns, position, guess)
-        kp, kd = self.config.kp, self.config.kd
-        a1 = -kp[0] * (position[0] - qd[0]) - kd[0] * (v[0] - qd_dot[0])
-        a2 = -kp[1] * (position[1] - qd[1]) - kd[1] * (v[1] - qd_dot[1])
-        m11, m12, m22, n1, n2 = self.model.terms(position[0], position[1], v[0], v[1])
-        model = (m11 * qdd[0] + m12 * qdd[1] + n1, m12 * qdd[0] + m22 * qdd[1] + n2)
-        feedback = (m11 * a1 + m12 * a2, m12 * a1 + m22 * a2)
-        effort = (model[0] + feedback[0], model[1] + feedback[1])
-        return ControlOutput(effort, dt, v, (*model, *feedback))
+        super().__init__(config, KERNEL, TERMS)
 
 
 PLUGIN = ControllerPlugin(
     "computed_torque", ComputedTorqueConfig, ComputedTorque, TERMS, label="Comp. torque",
-    defaults=str(Path(__file__).with_name("computed_torque.yaml")),
+    defaults=str(Path(__file__).with_name("computed_torque.yaml")), kernel=KERNEL,
 )

@@ -22,12 +22,11 @@ import pytest
 
 from arm_controller.analysis.metrics import score_run
 from arm_controller.cli import experiment as experiment_cli
-from arm_controller.controllers import ControllerPlugin, registry
-from arm_controller.controllers.base import PAPER_TERMS
+from arm_controller.controllers import ControllerPlugin, pid, registry
+from arm_controller.controllers.base import PAPER_TERMS, CompiledController, LawKernel
+from arm_controller.controllers.blocks.rbf import frobenius
 from arm_controller.controllers.config import PIDConfig, controller_type_field
 from arm_controller.controllers.pid import PIDController
-from arm_controller.controllers import pid
-from arm_controller.controllers.blocks.rbf import frobenius
 from arm_controller.engines import experiment
 from arm_controller.engines.batch import Job, run_batch, unsupported
 from arm_controller.engines.experiment import load_controller, load_plant, parse_seeds
@@ -173,12 +172,36 @@ class _NoKernelConfig(PIDConfig):
     controller_type: str = controller_type_field("no_kernel")
 
 
+@dataclass(frozen=True)
+class _PlainPythonConfig(PIDConfig):
+    controller_type: str = controller_type_field("plain_python")
+
+
+_CALLS: dict[str, int] = {}
+
+
+def _plain_step(p: Any, state: Any, stamp_ns: int, q: Any, reference: Any, out: Any) -> float:
+    """PID's step, counting its calls in a dict: plain Python that numba cannot compile."""
+    _CALLS["step"] = _CALLS.get("step", 0) + 1
+    return float(pid.step.py_func(p, state, stamp_ns, q, reference, out))
+
+
+PLAIN_KERNEL = LawKernel(pid.pack, pid.initial.py_func, _plain_step, pid.sample_gap.py_func)
+
+
+class _PlainPython(CompiledController):
+    def __init__(self, config: _PlainPythonConfig) -> None:
+        super().__init__(config, PLAIN_KERNEL, PAPER_TERMS)
+
+
 @pytest.fixture
 def plugins(monkeypatch: pytest.MonkeyPatch) -> None:
     """Two plugins: one reusing the compiled PID (its kernel), one with no kernel."""
     installed = dict(registry._plugins())
     installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel=pid.KERNEL)
     installed["no_kernel"] = ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)
+    installed["plain_python"] = ControllerPlugin("plain_python", _PlainPythonConfig, _PlainPython, PAPER_TERMS,
+                                                 kernel=PLAIN_KERNEL)
     monkeypatch.setattr(registry, "_plugins", lambda: installed)
 
 
@@ -198,6 +221,22 @@ def test_a_plugin_without_kernel_runs_in_process_and_one_line_says_so() -> None:
     assert [s.controller for s in summaries] == ["no_kernel", "my_pid", "pid", "no_kernel"]
     # The same law, compiled or not, scores the same.
     assert summaries[0].scores == summaries[1].scores == summaries[2].scores
+
+
+@pytest.mark.usefixtures("plugins")
+def test_a_kernel_numba_cannot_compile_runs_in_process_at_python_speed_and_one_line_says_so() -> None:
+    plant = load_plant(CONFIG, {"duration": 0.05})
+    specs = [experiment.RunSpec(plant, cfg, CONFIG) for cfg in (_PlainPythonConfig(), PIDConfig())]
+    reason = unsupported(specs[0].controller)
+    assert reason is not None and reason.startswith("plain_python's kernel does not compile (")
+    lines: list[str] = []
+    _CALLS.clear()
+    summaries, failures = experiment.run_batch(specs, lines.append)
+    assert failures == []
+    assert lines == [f"batch engine: {reason}; its runs go through the in-process engine"]
+    assert [s.engine for s in summaries] == ["inprocess", "batch"]
+    assert _CALLS["step"] == plant.steps  # its own Python step, once a sample
+    assert summaries[0].scores == summaries[1].scores  # the same math, compiled or not
 
 
 def test_any_registered_trajectory_runs_in_the_batch_engine(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -1,0 +1,61 @@
+#!/usr/bin/env python3
+"""First compile of every kernel with an empty cache, and the same with the cache warm.
+
+For each tree (this one, and ``--old`` trees side by side, e.g. a checkout of main), a
+fresh Python process with an empty ``NUMBA_CACHE_DIR`` runs each paper law for 10 ms in
+process and on the batch engine (what compiles every law, the plant and the loop), then
+a second process does the same with the cache filled. Prints wall seconds per tree:
+
+    python bench/compile.py --old /path/to/old/tree [--repeats 1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CODE = """
+from arm_controller.engines.batch import Job, run_batch
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.paths import config_dir as d
+plant = load_plant(d(), {'duration': 0.01})
+jobs = [Job(plant, load_controller(d(), law, {})) for law in ('pid', 'nftsmc', 'nftsmc_tde', 'nftsmc_arbnn')]
+for job in jobs:
+    run_inprocess(job.plant, job.controller)
+list(run_batch(jobs))
+"""
+
+
+def _run(tree: Path, cache: Path) -> float:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(tree)}
+    started = time.perf_counter()
+    subprocess.run([sys.executable, "-c", CODE], check=True, env=env, cwd=tree, timeout=3600)
+    return time.perf_counter() - started
+
+
+def main() -> None:
+    """Time the trees (see the module docstring)."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--old", type=Path, action="append", default=[], help="another tree to time beside this one")
+    parser.add_argument("--repeats", type=int, default=1)
+    args = parser.parse_args()
+    trees = [*args.old, Path(__file__).resolve().parents[1]]
+    for tree in trees:
+        cold, warm = [], []
+        for _ in range(args.repeats):
+            with tempfile.TemporaryDirectory() as cache:
+                cold.append(_run(tree, Path(cache)))
+                warm.append(_run(tree, Path(cache)))
+        print(f"{tree}: empty cache {statistics.median(cold):.1f} s, warm cache {statistics.median(warm):.1f} s "
+              f"(process start to end, 4 laws in process and in batch)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,6 +1,6 @@
 """What every command-line tool shares: exit statuses, one-line errors, signals (no rclpy).
 
-Exit statuses (documented in the README, "Exit statuses"):
+Exit statuses (documented once, in docs/integrity.md):
 
 ====  ==========================================================================
 0     success

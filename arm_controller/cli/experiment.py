@@ -88,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument("--live", action="store_true",
                         help="graph and composed engines: serve each run to Foxglove over WebSocket "
-                             "(one more node, `live`; see README, Foxglove)")
+                             "(one more node, `live`; see docs/foxglove.md)")
     parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
                         help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
     parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
@@ -231,7 +231,7 @@ def _print(summaries: Sequence[RunSummary], form: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Plan, run and print the experiment; see the README for the exit statuses.
+    """Plan, run and print the experiment; see docs/integrity.md for the exit statuses.
 
     SIGINT, SIGTERM and SIGHUP stop the current run (a graph within 2 s, its bag closed
     and marked interrupted) and end the tool with one line and 130, 143 or 129; no free

@@ -37,11 +37,16 @@ def main(argv: list[str] | None = None) -> int:
     return guard(PROG, lambda: _main(argv))
 
 
-def _main(argv: list[str] | None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-gains``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--delay", type=int, default=1, help="TDE delay L in samples (1-1000, default 1)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _main(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         require_stdout()
         names = parse_trajectories(args.trajectories)

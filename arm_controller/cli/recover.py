@@ -46,11 +46,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     return guard(PROG, lambda: _main(argv))
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-bag-recover``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("bag", type=Path, help="the broken bag (directory or .mcap file)")
     parser.add_argument("output", type=Path, nargs="?", help="the new bag (default: BAG-recovered)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         result = recover(args.bag, args.output)
     except OutputError as exc:

@@ -7,8 +7,8 @@ parameter is declared once. A law that uses the nominal model M0, C0, G0 extends
 from ``config/model.yaml``); no law ever sees the true plant. PID uses no model.
 
 Defaults are the paper's gains (Section 4.1). The switching gains the paper omits
-(eta, delta, varphi, rho) are chosen from its stability conditions: see README,
-"Modelling choices", and ``arm-gains``.
+(eta, delta, varphi, rho) are chosen from its stability conditions: see docs/modelling.md
+and ``arm-gains``.
 """
 
 from __future__ import annotations

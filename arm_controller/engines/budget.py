@@ -2,7 +2,7 @@
 
 A run is refused before it starts, with the reason and the estimate, when it is too
 short for the metrics or too long for the machine. The per-step figures were measured
-on this project's machine (README, "Bounds"), for the costliest controller
+on this project's machine (docs/integrity.md, "Bounds"), for the costliest controller
 (nftsmc_arbnn, whose ControllerState carries the NN weights):
 
 - in-process engine: peak resident memory grows by 505 B per step (the engine's flat row

@@ -129,3 +129,10 @@ def test_plugin_without_kernel_runs_in_process_on_the_batch_engine(installed: Pa
     runs = {r["controller"]: r for r in json.loads(proc.stdout)["runs"]}
     assert runs["pid"]["engine"] == "batch" and runs[LAW]["engine"] == "inprocess"
     assert runs[LAW]["rmse"] == _experiment("inprocess", None)["rmse"]
+
+
+def test_the_plugin_template_test_passes_on_the_example(installed: Path) -> None:
+    """docs/plugins.md's template test, run as a plugin author runs it, on the installed example."""
+    proc = _run(sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                str(EXAMPLE / "tests"), timeout=TIMEOUT)
+    assert " passed" in proc.stdout and "failed" not in proc.stdout, proc.stdout

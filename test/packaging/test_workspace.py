@@ -1,13 +1,13 @@
-"""A ROS 2 workspace made as the README's "In a ROS 2 workspace" says, from a clone of HEAD.
+"""A ROS 2 workspace made as docs/workspace.md says, from a clone of HEAD.
 
 The venv stands for the ROS 2 installation (what ``source /opt/ros/<distro>/setup.bash``
 sets: ``AMENT_PREFIX_PATH``, ``CMAKE_PREFIX_PATH``, ``PATH``, ``LD_LIBRARY_PATH``); colcon
-is the PyPI one. The commands are read from the README's code block and run as written:
+is the PyPI one. The commands are read from that page's code block and run as written:
 ``git clone`` (the URL placeholder replaced by this repository), the ``colcon build``
 line exactly, ``source install/setup.bash``; ``ros2 run`` is done as ros2cli does it
 (ament index lookup, exec of ``<prefix>/lib/<pkg>/<exe>``). This machine has no rosdep
 database, so rosdep gets a private one holding only ``rosdep.yaml``, and ``rosdep keys``
-is run with the README's paths instead of ``rosdep install``. The clone holds the
+is run with the page's paths instead of ``rosdep install``. The clone holds the
 committed HEAD: uncommitted changes are not tested here.
 """
 
@@ -31,7 +31,7 @@ import yaml
 from ros2_run import PACKAGE, REPO, run, setup_py_entry_points, start_and_interrupt
 
 VENV = Path(sys.prefix)
-README_SECTION = "## In a ROS 2 workspace"
+WORKSPACE_SECTION = "## Build and run"  # of docs/workspace.md, the page the README links
 URL_PLACEHOLDER = "<url-of-this-repository>"
 CLONE_DIR = Path("src") / PACKAGE
 BUILD_TIMEOUT = 600.0
@@ -42,19 +42,19 @@ pytestmark = pytest.mark.skipif(not (VENV / "bin" / "colcon").exists(), reason="
 
 
 def readme_commands() -> list[list[str]]:
-    """The shell commands of the README's workspace code block, split as the shell would."""
-    text = (REPO / "README.md").read_text()
-    assert f"\n{README_SECTION}\n" in text, f"README.md has no section {README_SECTION!r}"
-    section = text.split(f"\n{README_SECTION}\n", 1)[1].split("\n## ", 1)[0]
+    """The shell commands of the workspace page's code block, split as the shell would."""
+    text = (REPO / "docs" / "workspace.md").read_text()
+    assert f"\n{WORKSPACE_SECTION}\n" in text, f"docs/workspace.md has no section {WORKSPACE_SECTION!r}"
+    section = text.split(f"\n{WORKSPACE_SECTION}\n", 1)[1].split("\n## ", 1)[0]
     block = re.search(r"```bash\n(.*?)```", section, re.S)
-    assert block, f"no bash code block in {README_SECTION!r}"
+    assert block, f"no bash code block in {WORKSPACE_SECTION!r}"
     return [words for line in block.group(1).splitlines() if (words := shlex.split(line, comments=True))]
 
 
 def readme_command(*head: str) -> list[str]:
-    """The one README command starting with the words ``head``."""
+    """The one workspace-page command starting with the words ``head``."""
     found = [c for c in readme_commands() if tuple(c[: len(head)]) == head]
-    assert len(found) == 1, f"README: {len(found)} commands start with {' '.join(head)!r}"
+    assert len(found) == 1, f"docs/workspace.md: {len(found)} commands start with {' '.join(head)!r}"
     return found[0]
 
 
@@ -101,7 +101,7 @@ class Workspace:
 
 @pytest.fixture(scope="module")
 def workspace(tmp_path_factory: pytest.TempPathFactory) -> Workspace:
-    """Clone HEAD into ws/src/arm_controller, build with the README's command, source it."""
+    """Clone HEAD into ws/src/arm_controller, build with the workspace page's command, source it."""
     home = tmp_path_factory.mktemp("workspace")
     root = home / "arm_ws"
     (root / "src").mkdir(parents=True)
@@ -164,7 +164,7 @@ def test_colcon_builds_both_packages_from_the_clone(workspace: Workspace) -> Non
 
 
 def test_plain_colcon_sees_only_the_outer_package(workspace: Workspace) -> None:
-    """Why the README names arm_msgs: colcon does not enter a package's folder."""
+    """Why the workspace page names arm_msgs: colcon does not enter a package's folder."""
     colcon = str(VENV / "bin" / "colcon")
     plain = run([colcon, "--log-base", os.devnull, "list", "--names-only", "--base-paths", "src"],
                 cwd=workspace.root, env=workspace.underlay, timeout=60.0)  # fmt: skip
@@ -172,10 +172,10 @@ def test_plain_colcon_sees_only_the_outer_package(workspace: Workspace) -> None:
 
 
 def test_plain_colcon_build_with_the_readme_workspace_defaults(workspace: Workspace) -> None:
-    """The README's colcon_defaults.yaml in the workspace root: `colcon build` alone builds both."""
-    section = (REPO / "README.md").read_text().split(f"\n{README_SECTION}\n", 1)[1].split("\n## ", 1)[0]
+    """The workspace page's colcon_defaults.yaml in the workspace root: `colcon build` alone builds both."""
+    section = (REPO / "docs" / "workspace.md").read_text().split(f"\n{WORKSPACE_SECTION}\n", 1)[1].split("\n## ", 1)[0]
     block = re.search(r"```yaml\n(.*?)```", section, re.S)
-    assert block, "no colcon_defaults.yaml block in the README"
+    assert block, "no colcon_defaults.yaml block in docs/workspace.md"
     defaults = yaml.safe_load(textwrap.dedent(block.group(1)))
     paths = _option_values(readme_command("colcon", "build"), "--base-paths")
     assert defaults == {"build": {"base-paths": paths}, "test": {"base-paths": paths}}
@@ -230,7 +230,7 @@ def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) 
     for tool, proc in procs.items():
         out, _ = proc.communicate(timeout=TOOL_TIMEOUT)
         assert proc.returncode == 0 and out.decode().startswith(f"usage: {tool}"), (tool, out.decode())
-    # The README's arm-score line, on no bag yet: exit 2 and one line naming the path.
+    # The workspace page's arm-score line, on no bag yet: exit 2 and one line naming the path.
     score = readme_command("arm-score")
     result = run(score, cwd=tmp_path, env=env, timeout=TOOL_TIMEOUT)
     assert result.returncode == 2, result.stdout
@@ -238,10 +238,10 @@ def test_tools_are_on_path_after_sourcing(workspace: Workspace, tmp_path: Path) 
 
 
 def test_graph_run_and_score_from_path(workspace: Workspace, tmp_path: Path) -> None:
-    """A short graph run by arm-experiment from PATH (its own leased domain), then the README's arm-score line."""
+    """A short graph run by arm-experiment from PATH (its own leased domain), then the page's arm-score line."""
     env = workspace.sourced
     score = readme_command("arm-score")
-    controller, trajectory = score[1].split("-")  # the bag name the README's launch line gives
+    controller, trajectory = score[1].split("-")  # the bag name the workspace page's launch line gives
     experiment = ["arm-experiment", "--engine", "graph", "--controllers", controller, "--trajectories", trajectory,
                   "--duration", "0.02", "--output-dir", str(tmp_path), "--format", "json"]  # fmt: skip
     ran = run(experiment, cwd=tmp_path, env=env, timeout=120.0)
@@ -279,7 +279,7 @@ def rosdep_env(workspace: Workspace, tmp_path_factory: pytest.TempPathFactory) -
 
 
 def test_rosdep_takes_arm_msgs_from_the_workspace(workspace: Workspace, rosdep_env: dict[str, str]) -> None:
-    """The README's rosdep paths: every key of both packages, arm_msgs satisfied from source."""
+    """The workspace page's rosdep paths: every key of both packages, arm_msgs satisfied from source."""
     rosdep = readme_command("PIP_BREAK_SYSTEM_PACKAGES=1", "rosdep", "install")
     paths = _option_values(rosdep, "--from-paths")
     keys = run([str(VENV / "bin" / "rosdep"), "keys", "--from-paths", *paths, "--ignore-src"],

@@ -6,7 +6,7 @@ Adaptive law               W_hat' = Lambda mu (O2 s)^T - phi W_hat     (Eq. 52)
 
 integrated with explicit Euler once per control step. Lambda = lambda I and phi = phi I
 (the paper: Lambda = I, phi = I). The paper gives neither inputs, centres, widths nor
-the node count; they are configuration (see README). Plain floats: a few nodes and two
+the node count; they are configuration (see docs/modelling.md). Plain floats: a few nodes and two
 outputs are far cheaper without numpy per step.
 """
 

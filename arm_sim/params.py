@@ -91,6 +91,24 @@ class ConfigError(ArmControllerError, ValueError):
 
 
 @dataclass(frozen=True)
+class Tune:
+    """How ``arm-tune`` may search a parameter (``param(..., tune=Tune(...))``).
+
+    A number (per joint when the parameter is an array) in ``[low, high]``, on a log scale
+    unless ``log`` is False; a parameter with ``choices`` is searched over them and needs
+    no range. ``symbol`` names it in ``--range`` and in the study (default: the field's
+    name), e.g. the paper's ``rho`` for ``tde_error_bound``. ``default`` True: searched
+    unless told otherwise; False: only when asked for (``arm-tune --tune NAME``).
+    """
+
+    low: float = 0.0
+    high: float = 0.0
+    log: bool = True
+    symbol: str = ""
+    default: bool = True
+
+
+@dataclass(frozen=True)
 class ParamSpec:
     """What one parameter may hold. Ranges are closed unless ``*_open`` is set."""
 
@@ -101,6 +119,7 @@ class ParamSpec:
     maximum_open: bool = False
     choices: tuple[str, ...] = ()
     length: int | None = None  # arrays only: required number of elements
+    tune: Tune | None = None  # how arm-tune may search it; None: never tuned
 
     def allowed(self, kind: type | str) -> str:
         """Human-readable statement of the allowed values."""

@@ -1,14 +1,17 @@
 """``arm-tune``: tune the gains the paper leaves open, for design or to match its tables.
 
-Searches a sliding-mode law's switching gains (delta with eta, rho, varphi, per joint),
+Searches the parameters a law declares tunable (:mod:`arm_controller.tuning.space`): for
+the sliding-mode laws their switching gains (delta with eta, rho, varphi, per joint),
 optionally varpi, the NN width and learning rate, and the velocity's start
-(``--tune``), with optuna's TPE sampler in a resumable storage (default
+(``--tune``); for any other installed law what its config declares, with optuna's TPE
+sampler in a resumable storage (default
 ``sqlite:///<out>/study.db``). Objectives (docs/tuning.md):
 
 - ``design``: the lowest position RMSE over both trajectories (geometric mean of the
   four cells) with torque RMS <= --max-torque-rms and chattering (the torque's total
   variation per second) <= --max-chattering on every run and joint;
-- ``calibration``: closest to the paper's Tables 2 and 3 (mean of ln(ours/paper)^2).
+- ``calibration``: closest to the paper's Tables 2 and 3 (mean of ln(ours/paper)^2), to
+  the law's own row or to the one named by ``--paper-row``.
 
 Writes ``<out>/params/`` (a parameter directory for ``arm-experiment --config-dir``,
 repeating the best trial), ``<out>/best.json``, and prints the outcome. Several
@@ -31,7 +34,9 @@ from types import FrameType
 
 from optuna.trial import FrozenTrial
 
+from arm_controller.analysis.paper import PAPER_CONTROLLERS
 from arm_controller.cli.common import guard, require_stdout
+from arm_controller.controllers.config import ProposedConfig
 from arm_controller.engines.pool import check_scheduler
 from arm_controller.paths import config_dir
 from arm_controller.signals import HANDLED_SIGNALS
@@ -57,7 +62,7 @@ from arm_controller.tuning.run import (
     write_params,
     write_summary,
 )
-from arm_controller.tuning.space import EXTRAS, check_controller, parse_ranges
+from arm_controller.tuning.space import check_controller, dimensions_of, parse_ranges
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
 from arm_sim.params import ConfigError
 
@@ -70,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-tune``."""
     parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--controller", default="nftsmc_arbnn",
-                        help="the sliding-mode law to tune (default nftsmc_arbnn)")
+                        help="the law to tune: any installed law whose config declares tunable parameters "
+                             "(default nftsmc_arbnn)")
     parser.add_argument("--objective", default="design", help="design or calibration (default design)")
     parser.add_argument("--trials", type=int, default=40, help="finished trials the study should hold (default 40)")
     parser.add_argument("--workers", type=int, default=None,
@@ -80,7 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0, help="the sampler's seed (default 0)")
     parser.add_argument("--run-seed", type=int, default=None, help="the runs' disturbance seed (default plant.yaml's)")
     parser.add_argument("--tune", default="", metavar="NAME,...",
-                        help="extras to tune: " + ", ".join(d.describe() for _, d in EXTRAS))
+                        help="the law's parameters tuned on request only, e.g. for nftsmc_arbnn: "
+                             + ", ".join(d.describe() for d in dimensions_of(ProposedConfig) if not d.default))
     parser.add_argument("--range", action="append", default=[], metavar="SYMBOL=LOW:HIGH",
                         help="the search range of a tuned gain (log scale), e.g. rho=0.01:10")
     parser.add_argument("--max-torque-rms", type=float, default=DEFAULT_MAX_TORQUE_RMS,
@@ -91,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                              f"[N m/s] (default {DEFAULT_MAX_CHATTERING:g})")
     parser.add_argument("--cells", default="all",
                         help="calibration: the paper's cells compared: all, position or velocity (default all)")
+    parser.add_argument("--paper-row", default=None, metavar="LAW",
+                        help="calibration: the paper's row to match, one of " + ", ".join(PAPER_CONTROLLERS)
+                             + " (default: the tuned law's own row)")
     parser.add_argument("--config-dir", type=Path, default=None, help="parameter files (default: the package's)")
     parser.add_argument("--out", type=Path, default=None,
                         help="output directory (default tuning/<controller>-<objective>)")
@@ -123,13 +133,20 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
     if args.engine not in ENGINES:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
     objective: Objective
+    if args.paper_row is not None and args.objective != "calibration":
+        raise ConfigError("--paper-row", "is for --objective calibration only")
     if args.objective == "design":
         objective = Design(check_positive(args.max_torque_rms, "--max-torque-rms", "a torque > 0 [N m]"),
                            check_positive(args.max_chattering, "--max-chattering", "a rate > 0 [N m/s]"))
     else:
         if args.cells not in CELL_METRICS:
             raise ConfigError("--cells", f"got {args.cells!r}; expected one of {', '.join(CELL_METRICS)}")
-        objective = Calibration(CELL_METRICS[args.cells])
+        row = args.paper_row or controller
+        if row not in PAPER_CONTROLLERS:
+            given = "--paper-row" if args.paper_row else "--objective"
+            raise ConfigError(given, f"the paper has no row for {row!r} to calibrate against; name one with "
+                                     f"--paper-row ({', '.join(PAPER_CONTROLLERS)})")
+        objective = Calibration(CELL_METRICS[args.cells], paper_row=None if row == controller else row)
     extras = tuple(n.strip() for n in args.tune.split(",") if n.strip())
     out = args.out if args.out is not None else Path("tuning") / f"{controller}-{args.objective}"
     storage = args.storage if args.storage is not None else f"sqlite:///{out / 'study.db'}"

@@ -6,7 +6,8 @@ parameter is declared once. A law that uses the nominal model M0, C0, G0 extends
 :class:`ModelBasedConfig` (it inherits :class:`~arm_sim.dynamics.ArmParameters`, read
 from ``config/model.yaml``); no law ever sees the true plant. PID uses no model.
 
-Defaults are the paper's gains (Section 4.1). The switching gains the paper omits
+Defaults are the paper's gains (Section 4.1). What ``arm-tune`` may search is declared
+here too, on each field (``tune=Tune(...)``, :mod:`arm_controller.tuning.space`). The switching gains the paper omits
 (eta, delta, varphi, rho) are chosen from its stability conditions: see README,
 "Modelling choices", and ``arm-gains``.
 """
@@ -19,7 +20,7 @@ from typing import Any
 from arm_controller.controllers.blocks.tde import ALIGNMENTS
 from arm_controller.trajectories import TRAJECTORIES
 from arm_sim.dynamics import ArmParameters
-from arm_sim.params import ConfigError, param
+from arm_sim.params import ConfigError, Tune, param
 
 _NONNEG = {"minimum": 0.0}
 _POS = {"minimum": 0.0, "minimum_open": True}
@@ -44,7 +45,7 @@ class ControllerConfig:
         default="zero",
         metadata=param(
             "Velocity assumed before a second sample exists (paper silent)",
-            choices=("reference", "zero"),
+            choices=("reference", "zero"), tune=Tune(default=False),
         ),
     )
     joint_names: tuple[str, ...] = field(
@@ -60,9 +61,13 @@ class PIDConfig(ControllerConfig):
     """U = -(P e + I int e + D e') per joint, no model terms (Section 4.1)."""
 
     controller_type: str = controller_type_field("pid")
-    kp: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("P gain per joint", length=2, **_NONNEG))
-    ki: tuple[float, float] = field(default=(50.0, 50.0), metadata=param("I gain per joint", length=2, **_NONNEG))
-    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param("D gain per joint", length=2, **_NONNEG))
+    # Tunable (arm-tune), though the paper gives them: the one law it specifies fully.
+    kp: tuple[float, float] = field(default=(100.0, 100.0), metadata=param(
+        "P gain per joint", length=2, tune=Tune(1.0, 1e4), **_NONNEG))
+    ki: tuple[float, float] = field(default=(50.0, 50.0), metadata=param(
+        "I gain per joint", length=2, tune=Tune(0.1, 1e4), **_NONNEG))
+    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param(
+        "D gain per joint", length=2, tune=Tune(0.1, 1e3), **_NONNEG))
 
 
 @dataclass(frozen=True)
@@ -81,7 +86,7 @@ class SlidingModeConfig(ModelBasedConfig):
         default="reference",
         metadata=param(
             "Velocity assumed before a second sample exists (paper silent)",
-            choices=("reference", "zero"),
+            choices=("reference", "zero"), tune=Tune(default=False),
         ),
     )
 
@@ -91,7 +96,8 @@ class SlidingModeConfig(ModelBasedConfig):
     c1: tuple[float, float] = field(default=(1120.0, 320.0), metadata=param("c1 = diag(...)", length=2, **_POS))
     c2: tuple[float, float] = field(default=(25.0, 15.0), metadata=param("c2 = diag(...)", length=2, **_POS))
     delta: tuple[float, float] = field(
-        default=(0.1, 0.1), metadata=param("delta: reaching margin [rad/s^2] (Eqs. 32, 45)", length=2, **_NONNEG)
+        default=(0.1, 0.1), metadata=param("delta: reaching margin [rad/s^2] (Eqs. 32, 45)", length=2,
+                                           tune=Tune(1e-3, 10.0), **_NONNEG)
     )
     switching: str = field(
         default="sign",
@@ -131,7 +137,8 @@ class NFTSMCConfig(SlidingModeConfig):
     controller_type: str = controller_type_field("nftsmc")
     lumped_bound: tuple[float, float] = field(
         default=(13.0, 30.0),
-        metadata=param("eta: bound on |Delta + N| [rad/s^2] (Eq. 32)", length=2, **_NONNEG),
+        metadata=param("eta: bound on |Delta + N| [rad/s^2] (Eq. 32)", length=2,
+                       tune=Tune(1e-2, 50.0, symbol="eta"), **_NONNEG),
     )
 
     def switching_gain(self) -> tuple[float, float]:
@@ -149,7 +156,8 @@ class NFTSMCTDEConfig(SlidingModeConfig):
         default="central", metadata=param("Which measured acceleration stands for a(t-L)", choices=ALIGNMENTS)
     )
     tde_error_bound: tuple[float, float] = field(
-        default=(4.1, 23.1), metadata=param("rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)", length=2, **_NONNEG)
+        default=(4.1, 23.1), metadata=param("rho: bound on the TDE error |eps| [rad/s^2] (Eq. 44)", length=2,
+                                            tune=Tune(1e-2, 50.0, symbol="rho"), **_NONNEG)
     )
 
     def switching_gain(self) -> tuple[float, float]:
@@ -163,11 +171,13 @@ class ProposedConfig(NFTSMCTDEConfig):
 
     controller_type: str = controller_type_field("nftsmc_arbnn")
     varpi: tuple[float, float] = field(
-        default=(1.0, 1.0), metadata=param("varpi = diag(...) (Eq. 45)", length=2, **_NONNEG)
+        default=(1.0, 1.0), metadata=param("varpi = diag(...) (Eq. 45)", length=2,
+                                           tune=Tune(1e-2, 100.0, default=False), **_NONNEG)
     )
     nn_error_bound: tuple[float, float] = field(
         default=(1e-4, 1e-3),
-        metadata=param("varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)", length=2, **_NONNEG),
+        metadata=param("varphi: bound on the NN error |Delta N| [rad/s^2] (Eq. 44)", length=2,
+                       tune=Tune(1e-6, 1.0, symbol="varphi"), **_NONNEG),
     )
     nn_inputs: str = field(
         default="state",
@@ -177,8 +187,10 @@ class ProposedConfig(NFTSMCTDEConfig):
         default=(-1.0, -0.5, 0.0, 0.5, 1.0),
         metadata=param("Centre levels; node j sits at level_j * (1,1,1,1) (paper silent)"),
     )
-    nn_width: float = field(default=1.0, metadata=param("Gaussian width b (paper silent)", **_POS))
-    nn_learning_rate: float = field(default=1.0, metadata=param("Lambda = lambda I (paper: I)", **_NONNEG))
+    nn_width: float = field(default=1.0, metadata=param("Gaussian width b (paper silent)",
+                                                        tune=Tune(0.1, 10.0, default=False), **_POS))
+    nn_learning_rate: float = field(default=1.0, metadata=param("Lambda = lambda I (paper: I)",
+                                                                tune=Tune(1e-2, 100.0, default=False), **_NONNEG))
     nn_leakage: float = field(default=1.0, metadata=param("phi = phi I (paper: I)", **_NONNEG))
     enable_nn: bool = field(default=True, metadata=param("Use the ARBNN term (ablation switch)"))
 

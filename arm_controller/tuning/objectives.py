@@ -187,6 +187,7 @@ class Calibration(Objective):
     """Closest to the paper's Tables 2 and 3: mean squared log ratio over ``metrics``' cells."""
 
     metrics: tuple[str, ...] = ("position", "velocity")
+    paper_row: str | None = None  # the paper's row matched (None: the tuned law's own)
     name = "calibration"
 
     def cells(self) -> tuple[Cell, ...]:
@@ -197,10 +198,11 @@ class Calibration(Objective):
         """(cell, ours, paper's, ours / paper) for each compared cell."""
         by = {r.trajectory: r for r in runs}
         out = []
+        row = self.paper_row or controller
         for cell in self.cells():
-            paper = paper_rmse(cell.trajectory, controller)
+            paper = paper_rmse(cell.trajectory, row)
             if paper is None:
-                raise ValueError(f"the paper has no value for {controller} on {cell.trajectory}")
+                raise ValueError(f"the paper has no value for {row} on {cell.trajectory}")
             ours = getattr(by[cell.trajectory], cell.metric)[cell.joint]
             theirs = paper[cell.metric][cell.joint]
             out.append((cell, ours, theirs, ours / theirs))
@@ -213,4 +215,5 @@ class Calibration(Objective):
 
     def settings(self) -> dict[str, Any]:
         """Objective and compared metrics."""
-        return {"objective": self.name, "metrics": list(self.metrics)}
+        row = {"paper_row": self.paper_row} if self.paper_row else {}  # a study of the law's own row as before
+        return {"objective": self.name, "metrics": list(self.metrics), **row}

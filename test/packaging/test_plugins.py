@@ -129,3 +129,24 @@ def test_plugin_without_kernel_runs_in_process_on_the_batch_engine(installed: Pa
     runs = {r["controller"]: r for r in json.loads(proc.stdout)["runs"]}
     assert runs["pid"]["engine"] == "batch" and runs[LAW]["engine"] == "inprocess"
     assert runs[LAW]["rmse"] == _experiment("inprocess", None)["rmse"]
+
+
+def test_the_plugin_is_tuned_with_both_objectives(installed: Path, tmp_path: Path) -> None:
+    """arm-tune takes any law whose config declares tunable fields: the example's kp and kd."""
+    out = tmp_path / "design"
+    proc = _run(str(BIN / "arm-tune"), "--controller", LAW, "--trials", "10", "--duration", "0.2", "--workers", "1",
+                "--out", str(out), "--no-progress")
+    best = json.loads((out / "best.json").read_text())
+    assert set(best["best"]["overrides"]) == {"kp", "kd"}, best
+    assert best["trials"]["complete"] >= 10 and (out / "params" / f"{LAW}.yaml").is_file(), proc.stdout
+    # The paper has no row for the plugin: calibration names the row to match, or says it needs one.
+    refused = subprocess.run([str(BIN / "arm-tune"), "--controller", LAW, "--objective", "calibration",
+                              "--out", str(tmp_path / "none")], capture_output=True, text=True, timeout=TIMEOUT,
+                             check=False)
+    assert refused.returncode == 2 and refused.stderr.strip().count("\n") == 0, refused.stderr
+    assert "--paper-row" in refused.stderr and "computed_torque" in refused.stderr, refused.stderr
+    calibrated = tmp_path / "calibration"
+    _run(str(BIN / "arm-tune"), "--controller", LAW, "--objective", "calibration", "--paper-row", "nftsmc_arbnn",
+         "--trials", "3", "--duration", "0.2", "--workers", "1", "--out", str(calibrated), "--no-progress")
+    cells = json.loads((calibrated / "best.json").read_text())["best"]["cells"]
+    assert len(cells) == 8 and all(c["paper"] > 0 for c in cells)

@@ -17,7 +17,7 @@ from arm_controller.controllers.base import ZERO, ControllerBase, ControllerPlug
 from arm_controller.controllers.blocks.measurement import BackwardDifference
 from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
 from arm_controller.trajectories import ReferenceSample
-from arm_sim.params import param
+from arm_sim.params import Tune, param
 
 TERMS = ("u_model", "u_feedback")
 
@@ -27,10 +27,11 @@ class ComputedTorqueConfig(ModelBasedConfig):
     """Gains of the outer PD loop; the nominal model comes from ModelBasedConfig."""
 
     controller_type: str = controller_type_field("computed_torque")
-    kp: tuple[float, float] = field(default=(2500.0, 2500.0),
-                                    metadata=param("Kp per joint [1/s^2]", length=2, minimum=0.0))
-    kd: tuple[float, float] = field(default=(100.0, 100.0),
-                                    metadata=param("Kd per joint [1/s]", length=2, minimum=0.0))
+    # tune=Tune(low, high): arm-tune may search it (log scale, one value per joint).
+    kp: tuple[float, float] = field(default=(2500.0, 2500.0), metadata=param(
+        "Kp per joint [1/s^2]", length=2, minimum=0.0, tune=Tune(10.0, 1e5)))
+    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param(
+        "Kd per joint [1/s]", length=2, minimum=0.0, tune=Tune(1.0, 1e3)))
 
 
 class ComputedTorque(ControllerBase):

@@ -15,15 +15,15 @@ from arm_controller.cli import tune as tune_cli
 from arm_controller.paths import config_dir
 from arm_controller.tuning.objectives import CELLS, Calibration, Design, RunMetrics
 from arm_controller.tuning.run import TuneSettings, best_trial, open_study, set_parameters, tune, write_params
-from arm_controller.tuning.space import overrides_from, parse_ranges, sliding_mode_types, space_for
+from arm_controller.tuning.space import check_controller, dimensions_of, overrides_from, parse_ranges, space_for
 from arm_sim.params import ConfigError, read_parameter_file
 
 ROOT = Path(__file__).resolve().parents[3]
 
 
 def test_space_follows_each_law() -> None:
-    assert set(sliding_mode_types()) >= {"nftsmc", "nftsmc_tde", "nftsmc_arbnn"}
-    assert "pid" not in sliding_mode_types()
+    assert [check_controller(n) for n in ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")]  # every paper law
+    assert [d.symbol for d in space_for("pid")] == ["kp", "ki", "kd"]
     assert [d.symbol for d in space_for("nftsmc")] == ["delta", "eta"]
     assert [d.symbol for d in space_for("nftsmc_tde")] == ["delta", "rho"]
     assert [d.symbol for d in space_for("nftsmc_arbnn", ("varpi", "nn_width"))] == [
@@ -34,8 +34,21 @@ def test_space_follows_each_law() -> None:
     assert overrides_from(params, space_for("nftsmc_tde")) == {"delta": (0.5, 0.25), "tde_error_bound": (1.0, 2.0)}
 
 
+def test_the_space_is_what_the_config_declares() -> None:
+    """The paper's laws declare their space in field metadata, as a plugin does: nothing else lists it."""
+    from arm_controller.controllers.config import ProposedConfig
+
+    dims = {d.symbol: d for d in dimensions_of(ProposedConfig)}
+    assert [s for s, d in dims.items() if d.default] == ["delta", "rho", "varphi"]
+    assert [s for s, d in dims.items() if not d.default] == ["initial_velocity", "varpi", "nn_width",
+                                                            "nn_learning_rate"]
+    assert (dims["varphi"].field, dims["varphi"].low, dims["varphi"].high, dims["varphi"].joints) == (
+        "nn_error_bound", 1e-6, 1.0, 2)
+    assert dims["nn_width"].names == ("nn_width",) and dims["initial_velocity"].choices == ("reference", "zero")
+
+
 @pytest.mark.parametrize(("call", "option"), [
-    (lambda: space_for("pid"), "--controller"),
+    (lambda: space_for("bogus_law"), "--controller"),
     (lambda: space_for("nftsmc", ("varpi",)), "--tune"),
     (lambda: space_for("nftsmc_arbnn", ("bogus",)), "--tune"),
     (lambda: space_for("nftsmc", (), {"rho": (0.1, 1.0)}), "--range"),
@@ -169,7 +182,9 @@ def test_cli_writes_params_and_summary(tmp_path: Path, capsys: pytest.CaptureFix
 
 
 @pytest.mark.parametrize(("args", "option"), [
-    (["--controller", "pid"], "--controller"),
+    (["--controller", "bogus"], "--controller"),
+    (["--objective", "calibration", "--controller", "nftsmc", "--paper-row", "bogus"], "--paper-row"),
+    (["--paper-row", "pid"], "--paper-row"),
     (["--objective", "fast"], "--objective"),
     (["--trials", "0"], "--trials"),
     (["--workers", "0"], "--workers"),

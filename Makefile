@@ -28,6 +28,7 @@ $(STAMP): requirements.txt setup.py setup.cfg package.xml
 	@touch $(PREFIX_PKG)
 	@ln -sfn $(CURDIR)/package.xml $(VENV)/share/arm_controller/package.xml
 	@ln -sfn $(CURDIR)/config $(VENV)/share/arm_controller/config
+	@ln -sfn $(CURDIR)/urdf $(VENV)/share/arm_controller/urdf
 	@for t in $(TOOLS); do ln -sf ../lib/arm_controller/$$t $(VENV)/bin/$$t; done
 	@touch $(STAMP)
 

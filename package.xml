@@ -11,8 +11,8 @@
   <license>Apache-2.0</license>
 
   <!-- One key per import of arm_sim/, arm_controller/, launch/ and test/ (checked by
-       test/test_package_xml.py). The -pip keys are defined in rosdep.yaml (README,
-       "In a ROS 2 workspace"); arm_msgs is the package in arm_msgs/. -->
+       test/packaging/test_package_xml.py). The -pip keys are defined in rosdep.yaml
+       (docs/workspace.md); arm_msgs is the package in arm_msgs/. -->
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
@@ -32,6 +32,8 @@
   <exec_depend>python3-optuna-pip</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <!-- Pinocchio reads the URDFs (arm_sim.chain) and is the tests' independent dynamics. -->
+  <exec_depend>pinocchio</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>

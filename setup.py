@@ -115,6 +115,7 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(str(p) for p in Path("config").glob("*.yaml"))),
         (f"share/{PACKAGE}/launch", sorted(str(p) for p in Path("launch").glob("*.py"))),
+        (f"share/{PACKAGE}/urdf", sorted(str(p) for p in Path("urdf").glob("*.urdf"))),
     ],
     install_requires=["setuptools", "numpy", "pyyaml", "rosbags", "mcap"],
     zip_safe=True,

@@ -49,6 +49,7 @@ IMPORT_KEYS = {
     "distributed": "python3-distributed-pip",
     "foxglove": "python3-foxglove-sdk-pip",
     "websockets": "python3-websockets-pip",
+    "pinocchio": "pinocchio",
 }
 # NAME_TYPE = "pkg/msg/Type" (wire): a message package the recorder imports by name at run time.
 MSG_TYPE = re.compile(r"([a-z][a-z0-9_]*)/msg/[A-Z][A-Za-z0-9]*")

@@ -1,0 +1,77 @@
+"""One source of math: the plant's and the laws' pure functions, compiled by numba.
+
+:func:`jit` compiles a function that works on floats, ints and numpy arrays (the subset
+of Python numba compiles) and caches the machine code on disk, so the Python callers
+(:class:`arm_sim.plant.ArmPlant`, the laws' wrappers) and the batch engine's parallel
+loop run the very same code (robosuite's ``utils/numba.py`` does the same). Without
+``fastmath`` LLVM neither reorders nor fuses floating-point operations, and
+``math.sin``/``cos``/``exp`` and ``**`` call the same libm as CPython, so a compiled
+function gives the numbers its Python source gives, bit for bit; ``NUMBA_DISABLE_JIT=1``
+runs the source itself, at Python speed.
+
+The cache (:func:`cache_dir`) is ``$NUMBA_CACHE_DIR`` when set, else
+``$XDG_CACHE_HOME/arm_controller/numba`` or ``~/.cache/arm_controller/numba``: each
+function compiles once per machine, never once per run. numba checks only the source
+file of the function it loads, not those of the functions it calls (compiled into it),
+so the code goes to a subdirectory named by a digest of the compiled sources
+(:func:`source_digest`): an edit of any of them compiles everything afresh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar, cast
+
+import numba
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def cache_dir() -> Path:
+    """Where the compiled functions are kept: ``$NUMBA_CACHE_DIR``, else the user's cache directory."""
+    given = os.environ.get("NUMBA_CACHE_DIR")
+    if given:
+        return Path(given)
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    path = Path(base) / "arm_controller" / "numba"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:  # no writable home (a locked-down CI user): the temporary directory
+        path = Path(tempfile.gettempdir()) / "arm_controller-numba"
+    return path
+
+
+# The packages whose functions are compiled into one another.
+_PACKAGES = ("arm_sim", "arm_controller.controllers")
+
+
+def source_digest() -> str:
+    """A digest of every source file of :data:`_PACKAGES` (16 hex digits)."""
+    h = hashlib.sha256()
+    for package in _PACKAGES:
+        spec = importlib.util.find_spec(package.split(".")[0])
+        if spec is None or not spec.submodule_search_locations:
+            continue
+        root = Path(next(iter(spec.submodule_search_locations))).joinpath(*package.split(".")[1:])
+        for path in sorted(root.rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+# Read when a function is decorated: every function below compiles into this directory.
+numba.config.CACHE_DIR = str(cache_dir() / source_digest())  # type: ignore[attr-defined]
+
+
+def jit(fn: F) -> F:
+    """``numba.njit`` with the on-disk cache, no fastmath (IEEE order kept), typed for mypy."""
+    return cast(F, numba.njit(cache=True, nogil=True)(fn))
+
+
+def parallel_jit(fn: F) -> F:
+    """:func:`jit` for a loop with ``numba.prange`` (the batch engine's)."""
+    return cast(F, numba.njit(cache=True, nogil=True, parallel=True)(fn))

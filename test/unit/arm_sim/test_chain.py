@@ -60,7 +60,8 @@ def _random_chain_urdf(rng: np.random.Generator, joints: int = 6) -> str:
 
 
 def _compare_with_pinocchio(text: str, states: int, rng: np.random.Generator) -> float:
-    """Largest difference from Pinocchio over ``states`` random states (M, C q' + G, q'', G)."""
+    """Largest difference from Pinocchio over ``states`` random states (M, C q' + G, q'', G), absolute
+    for quantities up to 1 and relative to the largest entry above."""
     model, data = _pin_model(text)
     arm = chain.chain_from_model(model, "test")
     worst = 0.0
@@ -75,7 +76,9 @@ def _compare_with_pinocchio(text: str, states: int, rng: np.random.Generator) ->
             (chain.forward_dynamics(*arm.arrays, q, qd, tau), pin.aba(model, data, q, qd, tau)),
             (chain.gravity_torque(*arm.arrays, q), pin.computeGeneralizedGravity(model, data, q)),
         ]
-        worst = max(worst, *(float(np.max(np.abs(ours - theirs))) for ours, theirs in pairs))
+        # Relative to the quantity's size, once it exceeds 1: a light wrist's q'' reaches 1e5 rad/s^2.
+        worst = max(worst, *(float(np.max(np.abs(ours - theirs)) / max(1.0, float(np.max(np.abs(theirs)))))
+                             for ours, theirs in pairs))
     return worst
 
 
@@ -201,3 +204,29 @@ def test_a_bad_urdf_is_one_line_naming_what_is_wrong(tmp_path: Path, change: obj
 def test_a_missing_urdf_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(chain.UrdfError, match="cannot be read"):
         chain.load_urdf(tmp_path / "none.urdf")
+
+
+def test_the_ur5e_is_the_manufacturers_dh_chain() -> None:
+    """urdf/ur5e.urdf's joint frames are the product of UR's standard DH transforms, at any q."""
+    arm = chain.load_urdf(REPO / "urdf" / "ur5e.urdf")
+    assert arm.joint_names == ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint",
+                               "wrist_2_joint", "wrist_3_joint")
+    assert np.isclose(arm.mass.sum(), 3.761 + 8.058 + 2.846 + 1.37 + 1.3 + 0.365)
+    d = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)
+    a = (0.0, -0.425, -0.3922, 0.0, 0.0, 0.0)
+    alpha = (np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0)
+
+    def dh(theta: float, i: int) -> np.ndarray:
+        ct, st, ca, sa = np.cos(theta), np.sin(theta), np.cos(alpha[i]), np.sin(alpha[i])
+        return np.array([[ct, -st * ca, st * sa, a[i] * ct], [st, ct * ca, -ct * sa, a[i] * st],
+                         [0.0, sa, ca, d[i]], [0.0, 0.0, 0.0, 1.0]])
+
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        orientation, origin = chain.joint_frames(arm.rotation, arm.translation, arm.axis, q)
+        pose = np.eye(4)
+        for i in range(6):  # URDF joint i's frame is DH frame i-1 turned by q_i: same origin, same z axis
+            assert np.allclose(origin[i], pose[:3, 3], atol=1e-12)
+            assert np.allclose(orientation[i][:, 2], pose[:3, 2], atol=1e-12)
+            pose = pose @ dh(q[i], i)

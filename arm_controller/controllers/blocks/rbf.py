@@ -6,7 +6,7 @@ Adaptive law               W_hat' = Lambda mu (O2 s)^T - phi W_hat     (Eq. 52)
 
 integrated with explicit Euler once per control step. Lambda = lambda I and phi = phi I
 (the paper: Lambda = I, phi = I). The paper gives neither inputs, centres, widths nor
-the node count; they are configuration (see README).
+the node count; they are configuration (see docs/modelling.md).
 
 The math is compiled functions over arrays (:func:`hidden`, :func:`output`, :func:`adapt`,
 :func:`frobenius`); :class:`RadialBasisNetwork` holds the weights for Python callers.

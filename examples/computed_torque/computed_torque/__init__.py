@@ -33,7 +33,7 @@ from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
 from arm_sim.dynamics import N_COEFFICIENTS, model_terms
 from arm_sim.jit import jit
-from arm_sim.params import param
+from arm_sim.params import Tune, param
 
 TERMS = ("u_model", "u_feedback")
 
@@ -43,10 +43,11 @@ class ComputedTorqueConfig(ModelBasedConfig):
     """Gains of the outer PD loop; the nominal model comes from ModelBasedConfig."""
 
     controller_type: str = controller_type_field("computed_torque")
-    kp: tuple[float, float] = field(default=(2500.0, 2500.0),
-                                    metadata=param("Kp per joint [1/s^2]", length=2, minimum=0.0))
-    kd: tuple[float, float] = field(default=(100.0, 100.0),
-                                    metadata=param("Kd per joint [1/s]", length=2, minimum=0.0))
+    # tune=Tune(low, high): arm-tune may search it (log scale, one value per joint).
+    kp: tuple[float, float] = field(default=(2500.0, 2500.0), metadata=param(
+        "Kp per joint [1/s^2]", length=2, minimum=0.0, tune=Tune(10.0, 1e5)))
+    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param(
+        "Kd per joint [1/s]", length=2, minimum=0.0, tune=Tune(1.0, 1e3)))
 
 
 # Params: [joints, initial velocity is the reference's, kp (joints), kd (joints), nominal model].

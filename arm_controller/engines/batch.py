@@ -185,7 +185,7 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
             out.append(Outcome(job, int(failed[r]), None, wall, error=_failure(job, int(failed[r]))))
             continue
         pe, ve = rmse(pos_err[r]), rmse(vel_err[r])  # metrics.score's RMSE of the same arrays
-        outcome = Outcome(job, steps, Scores(tuple(pe), tuple(ve)), wall, records_weights=with_nn)
+        outcome = Outcome(job, steps, Scores((pe[0], pe[1]), (ve[0], ve[1])), wall, records_weights=with_nn)
         if arrays:
             outcome.time, outcome.position_error, outcome.effort = time, pos_err[r], effort[r]
             outcome.nn_weight_norm = wnorm[r] if with_nn else np.zeros(steps)

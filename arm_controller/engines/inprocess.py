@@ -59,11 +59,6 @@ def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: Fl
             row[8 + i, j] = out[2 + i, j]
 
 
-# record_sample's layout.
-assert SIGNALS == ("position", "velocity", "true_velocity", "reference_position", "reference_velocity",  # noqa: S101
-                   "reference_acceleration", "effort", "applied_effort")
-
-
 def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray], FloatArray]:
     """``controller.advance`` (stamp, q, reference rows -> out rows), or the same through its ``step``."""
     advance: Callable[[int, FloatArray, FloatArray], FloatArray] | None = getattr(controller, "advance", None)

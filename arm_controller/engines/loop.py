@@ -91,8 +91,6 @@ def _where(fn: Any) -> tuple[str, str] | None:
 
 def source_of(kernel: LawKernel) -> str | None:
     """The loop module's text for ``kernel``, or None when its functions are not importable by name."""
-    from arm_controller.result import SIGNALS
-
     step, initial = _where(kernel.step), _where(kernel.initial)
     weights = _where(kernel.weights) if kernel.weights is not None else None
     if step is None or initial is None or (kernel.weights is not None and weights is None):

@@ -29,7 +29,7 @@ from arm_sim.jit import jit
 FloatArray = npt.NDArray[np.float64]
 
 
-def diagonal_table(levels: Sequence[float], inputs: int, width: float) -> FloatArray:
+def diagonal_table(levels: Sequence[float] | FloatArray, inputs: int, width: float) -> FloatArray:
     """Per node ``(a_j, c_j) = (-2 l_j scale, m l_j^2 scale)`` for centres ``l_j (1, ..., 1)`` of ``m`` inputs."""
     scale = -0.5 / (width * width)
     return np.array([(-2.0 * c * scale, inputs * c * c * scale) for c in levels], dtype=float).reshape(-1, 2)

@@ -186,7 +186,11 @@ def _plain_step(p: Any, state: Any, stamp_ns: int, q: Any, reference: Any, out: 
     return float(pid.step.py_func(p, state, stamp_ns, q, reference, out))
 
 
-PLAIN_KERNEL = LawKernel(pid.pack, pid.initial.py_func, _plain_step, pid.sample_gap.py_func)
+def _plain_initial(p: Any) -> Any:
+    return pid.initial.py_func(p)
+
+
+PLAIN_KERNEL = LawKernel(pid.pack, _plain_initial, _plain_step, pid.sample_gap.py_func)
 
 
 class _PlainPython(CompiledController):

@@ -18,9 +18,9 @@ import numpy as np
 
 from arm_controller.engines.batch import Job, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
-from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.engines.inprocess import record_sample, run_inprocess
 from arm_controller.paths import config_dir
-from arm_controller.result import RunResult
+from arm_controller.result import SIGNALS, RunResult
 
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 
@@ -56,3 +56,15 @@ def test_disabling_numba_gives_the_same_numbers_at_python_speed() -> None:
                           env={**os.environ, "NUMBA_DISABLE_JIT": "1"}, cwd=Path(__file__).resolve().parent)
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout.strip().splitlines()[-1]) == compiled
+
+
+def test_the_record_row_follows_signals() -> None:
+    """record_sample (the in-process and batch engines' row) writes SIGNALS in order, then the terms."""
+    assert SIGNALS == ("position", "velocity", "true_velocity", "reference_position", "reference_velocity",
+                       "reference_acceleration", "effort", "applied_effort")
+    x, ref, applied = np.array([1.0, 2.0, 3.0, 4.0]), np.arange(6.0).reshape(3, 2) + 10, np.array([7.0, 8.0])
+    out = np.arange(8.0).reshape(4, 2) + 20  # effort, velocity, two terms
+    row = np.zeros((len(SIGNALS) + 2, 2))
+    record_sample(row, x, ref, out, applied)
+    assert row.tolist() == [[1, 2], [22, 23], [3, 4], [10, 11], [12, 13], [14, 15], [20, 21], [7, 8], [24, 25],
+                            [26, 27]]

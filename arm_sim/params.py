@@ -14,7 +14,6 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +21,7 @@ from typing import Any, TypeVar
 
 import yaml
 
+from arm_sim import safe_yaml
 from arm_sim.errors import ArmControllerError
 
 ParamValue = bool | int | float | str | tuple[float, ...] | tuple[str, ...]
@@ -30,25 +30,12 @@ _SPEC_KEY = "arm_param"
 INT64_MIN, INT64_MAX = -(2**63), 2**63 - 1  # a ROS integer parameter is an int64
 
 
-# YAML 1.2 (core schema) and Python spell floats that PyYAML's YAML 1.1 resolver reads as
-# strings: an exponent without sign or dot (1e6, 1.0e6, 1E-3), a signed leading dot (-.5).
-_FLOAT_12 = re.compile(
-    r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+|\.[0-9_]+(?:[eE][-+]?[0-9]+)?"
-    r"|[0-9][0-9_]*\.[0-9_]*)$"
-)
 _SPECIAL_FLOATS = {".inf": math.inf, "+.inf": math.inf, "-.inf": -math.inf, ".nan": math.nan}
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader that also takes every YAML 1.2 float spelling as a float."""
-
-
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT_12, list("-+0123456789."))
-
-
 def load_yaml(text: str) -> Any:
-    """``yaml.safe_load`` with YAML 1.2 floats (``1e6`` is a number, not a string)."""
-    return yaml.load(text, Loader=_Loader)  # a SafeLoader subclass: safe
+    """:func:`arm_sim.safe_yaml.load`: no aliases, no duplicate keys, YAML 1.2 floats."""
+    return safe_yaml.load(text)
 
 
 def as_float(text: str) -> float | None:
@@ -282,6 +269,8 @@ def read_parameter_file(path: str | Path, node: str) -> dict[str, Any]:
         data = load_yaml(path.read_text())
     except OSError as exc:
         raise ConfigError("<file>", f"cannot read: {exc.strerror}", source) from None
+    except safe_yaml.RefusedYamlError as exc:
+        raise ConfigError(exc.key or "<file>", str(exc), source) from None
     except yaml.YAMLError as exc:
         raise ConfigError("<file>", f"not valid YAML ({exc.__class__.__name__})", source) from None
     if not isinstance(data, Mapping):

@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import yaml
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.rosbag2 import ReaderError
 
@@ -40,6 +41,7 @@ from arm_controller.wire.cdr import (
     decode,
     decode_columns,
 )
+from arm_sim import safe_yaml
 
 # RunResult signals taken from ControllerState fields of the same name (the terms follow).
 _FROM_STATE = (
@@ -49,6 +51,62 @@ _FROM_STATE = (
 
 class BagError(ArmControllerError, RuntimeError):
     """A bag cannot be scored; the message names the file and what is missing."""
+
+
+def read_metadata(bag: Path, lenient: bool = False) -> dict[str, Any] | None:
+    """The ``rosbag2_bagfile_information`` of ``bag/metadata.yaml``; None when there is none.
+
+    Read with :func:`arm_sim.safe_yaml.load` before anything else parses the file (rosbags
+    would too): aliases ("billion laughs") and duplicate keys are refused with a BagError
+    naming the file. A file that cannot be read or is not rosbag2 metadata raises BagError
+    too, or gives None when ``lenient``; a refused one raises in both cases."""
+    meta = Path(bag) / "metadata.yaml"
+    try:
+        text = meta.read_text()
+        info = safe_yaml.load(text)["rosbag2_bagfile_information"]
+        if not isinstance(info, dict):
+            raise TypeError("rosbag2_bagfile_information is not a mapping")
+    except FileNotFoundError:
+        return None
+    except safe_yaml.RefusedYamlError as exc:
+        raise BagError(f"{meta}: refused: {exc}") from None
+    except OSError as exc:
+        if lenient:
+            return None
+        raise BagError(f"{meta}: cannot be read ({exc.strerror})") from None
+    except (yaml.YAMLError, KeyError, TypeError, UnicodeDecodeError) as exc:
+        if lenient:
+            return None
+        reason = "no rosbag2_bagfile_information" if isinstance(exc, KeyError) else exc.__class__.__name__
+        raise BagError(f"{meta}: not rosbag2 metadata ({reason})") from None
+    return info
+
+
+def check_yaml(path: Path) -> None:
+    """BagError when YAML of the bag at ``path`` (a directory or an ``.mcap``) is refused by
+    :func:`arm_sim.safe_yaml.load`: its ``metadata.yaml`` and the ``offered_qos_profiles`` of
+    each MCAP channel in the files' summaries. Called before rosbags parses them (with its
+    own YAML loader, which takes aliases)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    path = Path(path)
+    if path.is_dir():
+        read_metadata(path, lenient=True)
+    for mcap in sorted(path.glob("*.mcap")) if path.is_dir() else [path]:
+        try:
+            with mcap.open("rb") as stream:
+                summary = make_reader(stream).get_summary()
+        except (McapError, OSError, EOFError, ValueError, StopIteration):
+            continue  # not readable this way: the reader says what is wrong
+        for channel in summary.channels.values() if summary is not None else ():
+            text = channel.metadata.get("offered_qos_profiles", "")
+            try:
+                safe_yaml.load(text)
+            except safe_yaml.RefusedYamlError as exc:
+                raise BagError(f"{mcap}: channel {channel.topic}: offered_qos_profiles refused: {exc}") from None
+            except yaml.YAMLError:
+                pass  # not ours to judge: rosbags reports it
 
 
 def run_topic_names(names: Iterable[str], where: Path | str) -> dict[str, str]:
@@ -79,6 +137,7 @@ def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
     if not path.exists():
         raise BagError(f"{path}: no such bag")
     out: dict[str, list[bytes]] = {t: [] for t in topics}
+    check_yaml(path)  # refused before rosbags parses it
     try:
         with AnyReader([path]) as reader:
             names = run_topic_names((c.topic for c in reader.connections), path)

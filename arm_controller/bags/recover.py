@@ -9,14 +9,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rosbags.rosbag2 import StoragePlugin
+import yaml
+from rosbags.rosbag2 import ReaderError, StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
 
 from arm_controller import wire
-from arm_controller.bags.read import BagError
+from arm_controller.bags.read import BagError, read_metadata
 from arm_controller.bags.runstatus import read_status
 from arm_controller.bags.write import CrcWriter
 from arm_controller.result import INTERRUPTED, RunStatus
+from arm_sim import safe_yaml
 
 PROG = "arm-bag-recover"
 
@@ -75,6 +77,7 @@ def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
         raise RecoveryError(f"{source}: no such bag")
     mcap = _mcap_file(source)
     bag_dir = source if source.is_dir() else source.parent
+    read_metadata(bag_dir, lenient=True)  # a refused metadata.yaml (aliases, duplicate keys): BagError, first
     output = Path(output) if output is not None else bag_dir.with_name(bag_dir.name + "-recovered")
     if output.exists() or output.is_symlink():
         raise OutputError(f"{output}: exists already")
@@ -166,8 +169,7 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
             channel = channels[msg.channel_id]
             schema = schemas.get(channel.schema_id)
             msgtype = schema.name if schema is not None else channel.topic
-            qos_text = channel.metadata.get("offered_qos_profiles", "")
-            profiles = parse_qos(qos_text) if qos_text else []
+            profiles = _qos(channel, result.source)
             conn = writer.add_connection(channel.topic, msgtype, typestore=store,  # type: ignore[arg-type]
                                          serialization_format=channel.message_encoding,
                                          offered_qos_profiles=profiles)
@@ -180,6 +182,17 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
             if not result.controller:
                 result.controller = _controller_type(msg.data)
     messages.clear()
+
+
+def _qos(channel: Any, source: Path) -> list[Any]:
+    """The channel's offered QoS profiles, its YAML read by :func:`arm_sim.safe_yaml.load`."""
+    text = channel.metadata.get("offered_qos_profiles", "")
+    try:
+        return parse_qos(safe_yaml.load(text) or []) if text else []
+    except safe_yaml.RefusedYamlError as exc:
+        raise BagError(f"{source}: channel {channel.topic}: offered_qos_profiles refused: {exc}") from None
+    except (yaml.YAMLError, ReaderError, TypeError, KeyError, ValueError) as exc:
+        raise BagError(f"{source}: channel {channel.topic}: unreadable offered_qos_profiles ({exc})") from None
 
 
 def _controller_type(data: bytes) -> str:

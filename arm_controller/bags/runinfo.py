@@ -38,13 +38,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from arm_controller.bags.read import BagError, read_run, run_topic_names
+from arm_controller.bags.read import BagError, read_metadata, read_run, run_topic_names
 from arm_controller.bags.runstatus import read_status
 from arm_controller.controllers import registry
 from arm_controller.result import COMPLETE, FAILED, RunResult, RunStatus
 from arm_controller.result import UNKNOWN as UNKNOWN_STATUS
 from arm_controller.trajectories import TRAJECTORIES, make_reference
 from arm_controller.wire import CONTROLLER_STATE as STATE_TOPIC
+from arm_sim import safe_yaml
 from arm_sim.params import ConfigError, node_sections
 
 UNKNOWN = "unknown"
@@ -107,9 +108,11 @@ def _read_params(path: Path, node: str) -> dict[str, Any] | None:
     if not path.is_file():
         return None
     try:
-        data = yaml.safe_load(path.read_text())
+        data = safe_yaml.load(path.read_text())
         keys = [node] if node in data else node_sections(data, node)  # a namespaced run: /ns/<node>
         section = data[keys[0]]["ros__parameters"]
+    except safe_yaml.RefusedYamlError as exc:
+        raise BagError(f"{path}: refused: {exc}") from None
     except (OSError, yaml.YAMLError, KeyError, TypeError, IndexError, ConfigError):
         raise BagError(f"{path}: unreadable run parameter file (expected '{node}: ros__parameters: ...')") from None
     if not isinstance(section, dict):
@@ -262,6 +265,7 @@ def check_files(bag: Path) -> None:
     if not (bag / "metadata.yaml").is_file():
         hint = " (the recorder did not close the bag?)" if mcaps else ""
         raise BagError(f"{bag}: no metadata.yaml{hint}")
+    read_metadata(bag)  # a refused or unreadable metadata.yaml: named before anything parses it
     for mcap in mcaps:
         try:
             with mcap.open("rb") as stream:
@@ -277,12 +281,12 @@ def check_files(bag: Path) -> None:
 def listed_message_counts(bag: Path) -> dict[str, int]:
     """Messages per topic as metadata.yaml lists them (empty when it cannot be read), the run's
     topics by their run names whatever the namespace (BagError for two namespaces)."""
+    info = read_metadata(bag, lenient=True)  # BagError for a refused one
     try:
-        info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
         counts = {
             str(t["topic_metadata"]["name"]): int(t["message_count"]) for t in info["topics_with_message_count"]
-        }
-    except (OSError, yaml.YAMLError, KeyError, TypeError, ValueError):
+        } if info is not None else {}
+    except (KeyError, TypeError, ValueError):
         return {}
     names = run_topic_names(counts, bag)  # a namespaced run's topics under their run names
     return {names.get(name, name): count for name, count in counts.items()}

@@ -18,8 +18,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import yaml
-
+from arm_controller.bags.read import read_metadata
 from arm_controller.result import STATUSES, RunStatus
 
 PREFIX = "arm_controller."
@@ -61,11 +60,8 @@ def from_custom_data(data: dict[str, str] | None) -> RunStatus | None:
 
 def read_status(bag: Path) -> RunStatus | None:
     """The status recorded in ``bag`` (a bag directory), None for a bag written without one
-    (before run statuses existed, or not closed: no ``metadata.yaml``)."""
-    meta = Path(bag) / "metadata.yaml"
-    try:
-        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
-    except (OSError, yaml.YAMLError, KeyError, TypeError):
-        return None
-    custom = info.get("custom_data") if isinstance(info, dict) else None
+    (before run statuses existed, or not closed: no ``metadata.yaml``, or an unreadable one).
+    BagError for a ``metadata.yaml`` refused by :func:`~arm_controller.bags.read.read_metadata`."""
+    info = read_metadata(Path(bag), lenient=True)
+    custom = info.get("custom_data") if info is not None else None
     return from_custom_data(custom if isinstance(custom, dict) else None)

@@ -14,8 +14,9 @@ times, topics, types, offered QoS) into a new, complete rosbag2 bag.
 
 ``RECOVERED_BAG`` defaults to ``BROKEN_BAG-recovered``. Prints one line: the messages
 recovered per topic and why reading stopped. Exit status 0 when something was recovered,
-1 when nothing could be, 2 on bad arguments or an output that cannot be written (one
-line). The broken bag is left untouched.
+1 when nothing could be, 2 on bad arguments, a refused bag (a metadata.yaml with YAML
+aliases or duplicate keys) or an output that cannot be written (one line). The broken
+bag is left untouched.
 
 The new bag is written under a temporary directory beside the target
 (``.<name>.recovering-<pid>/<name>``) and renamed into place at the end, so a failure
@@ -36,6 +37,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from arm_controller import wire
+from arm_controller.bags.read import BagError
 from arm_controller.bags.recover import PROG, OutputError, RecoveryError, recover
 
 
@@ -59,6 +61,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except RecoveryError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return wire.EXIT_RUN_FAILED
+    except BagError as exc:  # a bag refused before reading (e.g. its metadata.yaml)
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return wire.EXIT_BAD_INPUT
     print(result.summary())
     sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0

@@ -12,7 +12,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 from arm_controller import wire
-from arm_controller.bags.read import BagError, run_topic_names
+from arm_controller.bags.read import BagError, check_yaml, run_topic_names
 from arm_controller.bags.runinfo import RunInfo, is_bag, load_run, match_trajectory
 from arm_controller.bags.write import RunBagWriter
 from arm_controller.controllers import registry
@@ -57,6 +57,7 @@ def read_recorded(bag: Path) -> Recorded:
     ref_q: list[tuple[float, ...]] = []
     controller = ""
     qos: list[Any] = []
+    check_yaml(bag)  # refused (aliases, duplicate keys) before rosbags parses it
     try:
         with AnyReader([bag]) as reader:
             topics = run_topic_names((c.topic for c in reader.connections), bag)  # any one namespace

@@ -82,7 +82,12 @@ MAX_SEEDS = 100_000
 def parse_seeds(text: str) -> list[int]:
     """``--seeds``: a range ``A-B`` (both included) or a comma list ``0,3,7`` of distinct seeds."""
     allowed = f"a range A-B or a comma list of distinct integers in [0, {params.INT64_MAX}]"
-    words = [w.strip() for w in text.split(",") if w.strip()]
+    if not text.strip():
+        raise ConfigError("--seeds", f"got an empty list; expected {allowed}")
+    words = [w.strip() for w in text.split(",")]
+    if "" in words:  # 0,,1 or a trailing comma: a seed left out by mistake, not silently skipped
+        raise ConfigError("--seeds", f"got {text!r}: an empty item (two commas in a row, or one at an end); "
+                                     f"expected {allowed}")
     seeds: list[int] = []
     for word in words:
         first, dash, last = word.partition("-")

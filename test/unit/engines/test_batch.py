@@ -235,6 +235,9 @@ def test_parse_seeds() -> None:
     for bad in ("", "a", "3-1", "-1", "1,1", "0-3,2", "1.5", "0-200000"):
         with pytest.raises(ConfigError, match="--seeds"):
             parse_seeds(bad)
+    for bad in ("0,,1", "0,1,", ",0", " , "):
+        with pytest.raises(ConfigError, match=r"--seeds.*an empty item"):
+            parse_seeds(bad)
 
 
 def _cli(*args: str) -> subprocess.CompletedProcess[str]:

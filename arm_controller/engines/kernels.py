@@ -20,7 +20,8 @@ many of them in one parallel loop (``prange`` over runs).
 
 The compiled code is cached on disk (:func:`cache_dir`: ``$NUMBA_CACHE_DIR`` when set,
 else ``$XDG_CACHE_HOME/arm_controller/numba`` or ``~/.cache/arm_controller/numba``), so
-only the first run on a machine pays for compiling.
+only the first run on a machine pays for compiling; a cache that cannot be loaded is
+discarded and compiled again (:mod:`arm_sim.compile_cache`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ import numpy.typing as npt
 
 from arm_controller import trajectories
 from arm_controller.controllers.blocks import sliding_surface
-from arm_sim import dynamics
+from arm_sim import compile_cache, dynamics
 
 F = TypeVar("F", bound=Callable[..., Any])
 FloatArray = npt.NDArray[np.float64]
@@ -59,7 +60,7 @@ def cache_dir() -> Path:
     return path
 
 
-numba.config.CACHE_DIR = str(cache_dir())  # type: ignore[attr-defined]  # read when the kernels below are decorated
+compile_cache.configure(cache_dir())  # read when the kernels below are decorated; an unreadable cache is rebuilt
 
 
 def _jit(fn: F) -> F:

@@ -7,7 +7,10 @@ called through their ``main`` (as in test_integrity_bags.py) or as subprocesses.
 from __future__ import annotations
 
 import ast
+import os
 import shutil
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -186,3 +189,62 @@ def test_config_files_refuse_aliases_and_duplicate_keys(case: str, tmp_path: Pat
     code = experiment_main(["--engine", "inprocess", "--controllers", "pid", "--trajectories", "periodic",
                             "--duration", "0.01", "--config-dir", str(config), "--no-progress"])
     one_line(capsys, code, "arm-experiment", must)
+
+
+# -- the compiled-kernel cache ---------------------------------------------------------------------
+
+_CACHE_NOTE = "arm_controller: compiled-kernel cache unreadable ("
+
+
+def _python(code: str, cache: Path) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=900, check=False,
+                          env=env, cwd=REPO)
+
+
+def _notes(stderr: str) -> list[str]:
+    return [line for line in stderr.splitlines() if line.startswith(_CACHE_NOTE)]
+
+
+def test_unreadable_cache_of_any_function_is_discarded_and_rebuilt(tmp_path: Path) -> None:
+    # The guard is numba's, not a kernel's: a function of its own module, with garbage in its files.
+    (tmp_path / "tiny_kernel.py").write_text("import numba\n\n@numba.njit(cache=True)\ndef f(x):\n    return x * 3.5\n")
+    code = (f"import sys; sys.path.insert(0, {str(tmp_path)!r}); from arm_sim import compile_cache; "
+            f"from pathlib import Path; compile_cache.configure(Path({str(tmp_path / 'cache')!r})); "
+            "import tiny_kernel; print(tiny_kernel.f(2.0), tiny_kernel.f.stats.cache_hits)")
+    first = _python(code, tmp_path / "cache")
+    assert first.returncode == 0 and first.stdout.startswith("7.0 "), first.stderr
+    for damage in (b"", b"\x80\x04garbage", b"\x00" * 100):
+        files = sorted((tmp_path / "cache").rglob("*.nb[ci]"))
+        assert {p.suffix for p in files} == {".nbi", ".nbc"}, files
+        for path in files:
+            path.write_bytes(damage)
+        again = _python(code, tmp_path / "cache")
+        assert again.returncode == 0 and again.stdout.startswith("7.0 "), again.stderr
+        assert len(_notes(again.stderr)) == 1, again.stderr
+        assert "tiny_kernel.f" in again.stderr and "discarded and rebuilt" in again.stderr
+        rebuilt = _python(code, tmp_path / "cache")  # the rebuilt cache loads: no note, a cache hit
+        assert rebuilt.returncode == 0 and not _notes(rebuilt.stderr), rebuilt.stderr
+        assert rebuilt.stdout.strip().endswith("1})"), rebuilt.stdout
+
+
+def test_truncated_kernel_cache_is_rebuilt_with_the_same_numbers(tmp_path: Path) -> None:
+    # Before: every --engine batch run crashed with EOFError (Ran out of input) until the cache was deleted.
+    code = ("from arm_controller.engines.batch import Job, run_batch; "
+            "from arm_controller.engines.experiment import load_controller, load_plant; "
+            "from arm_controller.paths import config_dir as d; "
+            "jobs = [Job(load_plant(d(), {'duration': 0.02, 'seed': 3}), load_controller(d(), c, {})) "
+            "for c in ('pid', 'nftsmc_arbnn')]; "
+            "print([(o.scores, o.error) for o in run_batch(jobs)])")
+    cache = tmp_path / "cache"
+    first = _python(code, cache)
+    assert first.returncode == 0 and "Scores" in first.stdout, first.stderr
+    files = list(cache.rglob("*.nb[ci]"))
+    assert any(p.name.startswith("kernels.") for p in files), files
+    for path in files:
+        path.write_bytes(b"")  # truncate -s0
+    again = _python(code, cache)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout == first.stdout  # the same numbers, to the last digit
+    assert len(_notes(again.stderr)) == 1, again.stderr
+    assert "EOFError" in _notes(again.stderr)[0]

@@ -41,6 +41,7 @@ __all__ = [
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
     "LOCKSTEP_TOPICS",
+    "NAMESPACE_MAX_LENGTH",
     "RECORDER_PROGRESS",
     "RUN_TOPICS",
     "TOPIC_TYPES",
@@ -105,13 +106,19 @@ def node_topic(topic: str) -> str:
 
 
 _NAMESPACE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+ROS_NAME_MAX_LENGTH = 247  # rmw: a topic or service name is at most 255 - 8 characters
+# The longest name a run creates under its namespace: a parameter service of the controller
+# node (ros2 lifecycle's get_available_transitions has the same length).
+LONGEST_RUN_NAME = "/controller/set_parameters_atomically"
+NAMESPACE_MAX_LENGTH = ROS_NAME_MAX_LENGTH - len(LONGEST_RUN_NAME)  # 210
 
 
 def check_namespace(namespace: str, option: str = "--namespace") -> str:
     """``namespace`` as an absolute ROS namespace (``arm`` -> ``/arm``; ``""`` and ``/``: none).
 
     ConfigError naming ``option`` unless it is slash-separated tokens of letters, digits
-    and underscores, none starting with a digit (rcl's rules)."""
+    and underscores, none starting with a digit (rcl's rules), and leaves every name the
+    run creates under it within ROS's length limit (:data:`NAMESPACE_MAX_LENGTH`)."""
     text = namespace.strip()
     if text in ("", "/"):
         return ""
@@ -119,7 +126,12 @@ def check_namespace(namespace: str, option: str = "--namespace") -> str:
     if not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):  # an empty token: // or a trailing /
         raise ConfigError(option, f"got {namespace!r}; expected a ROS namespace such as /arm or /cell1/arm "
                                   "(tokens of letters, digits and _, not starting with a digit)")
-    return "/" + "/".join(tokens)
+    full = "/" + "/".join(tokens)
+    if len(full) > NAMESPACE_MAX_LENGTH:
+        raise ConfigError(option, f"got a namespace of {len(full)} characters; at most {NAMESPACE_MAX_LENGTH} "
+                                  f"(a ROS name has at most {ROS_NAME_MAX_LENGTH}, and the run creates "
+                                  f"<namespace>{LONGEST_RUN_NAME})")
+    return full
 
 
 def split_namespace(name: str) -> tuple[str, str] | None:

@@ -1,0 +1,78 @@
+"""Issue 16 item 16: each misleading message replaced by a true one-line message.
+
+Each test states the message before the change; each asserts the new one (exit status,
+one line, the words that name the cause).
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from arm_controller import wire
+
+REPO = Path(__file__).resolve().parents[2]
+BIN = Path(sys.executable).parent
+
+
+def tool(name: str, *args: str, limit: tuple[int, int] | None = None, timeout: float = 300,
+         cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    def preexec() -> None:
+        if limit is not None:
+            resource.setrlimit(resource.RLIMIT_NOFILE, limit)
+
+    return subprocess.run([str(BIN / name), *args], capture_output=True, text=True, timeout=timeout, check=False,
+                          preexec_fn=preexec, cwd=cwd or REPO, env={**os.environ})
+
+
+def one_line(proc: subprocess.CompletedProcess[str], prog: str, *must: str, code: int = 2) -> str:
+    assert proc.returncode == code, (proc.returncode, proc.stderr)
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith(f"{prog}: "), lines[0]
+    for text in must:
+        assert text in lines[0], (text, lines[0])
+    return lines[0]
+
+
+RUN = ("--controllers", "pid", "--trajectories", "periodic", "--duration", "0.01", "--no-progress")
+
+
+# -- --namespace: ROS name rules and length --------------------------------------------------------
+
+
+def test_namespace_limit_is_what_rcl_allows() -> None:
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+    from rclpy.validate_namespace import validate_namespace
+
+    longest = "/" + "a" * (wire.NAMESPACE_MAX_LENGTH - 1)
+    assert wire.check_namespace(longest) == longest
+    validate_namespace(longest)
+    validate_full_topic_name(longest + wire.LONGEST_RUN_NAME, is_service=True)
+    with pytest.raises(Exception, match="length should not exceed"):
+        validate_full_topic_name(longest + "a" + wire.LONGEST_RUN_NAME, is_service=True)
+
+
+def test_long_namespace_is_refused_by_the_cli(tmp_path: Path) -> None:
+    # Before: accepted; the composed graph then exited with status 1 ("namespace should not
+    # exceed 'RMW_NAMESPACE_MAX_NAME_LENGTH'" deep in its log), after the bag directory was made.
+    for length in (300, wire.NAMESPACE_MAX_LENGTH + 1):
+        proc = tool("arm-experiment", "--engine", "composed", *RUN, "--namespace", "/" + "a" * (length - 1),
+                    "--output-dir", str(tmp_path / "out"))
+        one_line(proc, "arm-experiment", "--namespace", f"got a namespace of {length} characters",
+                 f"at most {wire.NAMESPACE_MAX_LENGTH}")
+        assert not (tmp_path / "out").exists()
+
+
+def test_longest_namespace_allowed_runs(tmp_path: Path) -> None:
+    # The bound is tight: a run under the longest namespace allowed creates every node and service.
+    namespace = "/" + "a" * (wire.NAMESPACE_MAX_LENGTH - 1)
+    proc = tool("arm-experiment", "--engine", "composed", *RUN, "--namespace", namespace,
+                "--output-dir", str(tmp_path / "out"))
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "pid-periodic" / "metadata.yaml").is_file()

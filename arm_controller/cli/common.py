@@ -26,6 +26,7 @@ from collections.abc import Callable
 
 from arm_controller.engines.isolation import NoFreeDomainError
 from arm_controller.errors import describe_os_error
+from arm_controller.limits import ensure_open_files
 from arm_controller.signals import Interrupted, signals_raise
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
 
@@ -51,6 +52,7 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     """Run ``main()`` and turn what ends it from outside into one line and an exit status."""
     try:
         with signals_raise():
+            ensure_open_files()  # too few: one true line here, not a misleading error later
             code = main()
             if sys.stdout is not None:
                 sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit

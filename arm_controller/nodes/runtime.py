@@ -39,6 +39,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from arm_controller.engines.processes import PARENT_PID_ENV
+from arm_controller.limits import ensure_open_files
 from arm_controller.nodes import ros_params
 from arm_controller.signals import HANDLED_SIGNALS
 from arm_controller.wire import EXIT_BAD_INPUT
@@ -174,8 +175,14 @@ def init_rclpy(args: Sequence[str] | None) -> bool:
     """rclpy.init without its signal handlers; False (one line printed) when it refuses the arguments.
 
     rcl logs its own ``Failed to parse global arguments`` on fd 2: what init writes there
-    is held back and shown only when init succeeds, so a refusal stays one line.
+    is held back and shown only when init succeeds, so a refusal stays one line; so is an
+    open-file limit too low for ROS (:func:`arm_controller.limits.ensure_open_files`).
     """
+    try:
+        ensure_open_files()
+    except OSError as exc:
+        print(f"{prog_name()}: {exc.strerror}", file=sys.stderr)
+        return False
     sys.stderr.flush()
     saved = os.dup(2)
     with tempfile.TemporaryFile() as held:

@@ -76,3 +76,39 @@ def test_longest_namespace_allowed_runs(tmp_path: Path) -> None:
                 "--output-dir", str(tmp_path / "out"))
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "out" / "pid-periodic" / "metadata.yaml").is_file()
+
+
+# -- too few open files ----------------------------------------------------------------------------
+
+
+def test_open_file_limit_too_low_is_named(tmp_path: Path) -> None:
+    # Before (ulimit -n 20): "composed graph exited with status 1 (see log): ...
+    # PackageNotFoundError: No package metadata was found for rosbags".
+    from arm_controller.limits import MIN_OPEN_FILES
+
+    proc = tool("arm-experiment", "--engine", "composed", *RUN, "--output-dir", str(tmp_path / "out"), limit=(20, 20))
+    one_line(proc, "arm-experiment", "the open-file limit is 20 (ulimit -n, hard limit 20)",
+             f"needs at least {MIN_OPEN_FILES}")
+    assert not (tmp_path / "out").exists()
+    node = subprocess.run([str(BIN.parent / "lib" / "arm_controller" / "plant")], capture_output=True, text=True,
+                          timeout=120, check=False,
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (20, 20)))
+    one_line(node, "plant", "the open-file limit is 20")
+
+
+def test_low_soft_open_file_limit_is_raised(tmp_path: Path) -> None:
+    # A soft limit below the need, a hard limit above it: raised, and the run (its nodes inherit it) works.
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    proc = tool("arm-experiment", "--engine", "composed", *RUN, "--output-dir", str(tmp_path / "out"),
+                limit=(20, hard))
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "out" / "pid-periodic" / "metadata.yaml").is_file()
+
+
+def test_emfile_names_the_limit() -> None:
+    import errno
+
+    from arm_controller.errors import describe_os_error
+
+    text = describe_os_error(OSError(errno.EMFILE, os.strerror(errno.EMFILE), "/x"))
+    assert text.startswith("/x: too many open files (this process may open ") and "ulimit -n" in text

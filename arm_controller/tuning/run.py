@@ -114,6 +114,40 @@ def _retried(make: Callable[[], T], attempts: int = 5) -> T:
     return make()
 
 
+def sqlite_problem(url: str) -> str | None:
+    """Why the ``sqlite:`` storage ``url`` cannot hold a study (None when it can, or is not
+    SQLite): in memory (not shared with another driver, gone at exit: nothing to resume),
+    or a file, or the directory of its journal, that cannot be written (SQLite itself says
+    "attempt to write a readonly database", which optuna reports as "exceeding max length")."""
+    if not url.startswith("sqlite:"):
+        return None
+    import tempfile
+
+    from sqlalchemy.engine import make_url
+
+    try:
+        parsed = make_url(url)
+    except Exception:  # a malformed URL: sqlalchemy says why when it is opened
+        return None
+    database = parsed.database or ""
+    if database in ("", ":memory:") or parsed.query.get("mode") == "memory" or "mode=memory" in database:
+        return (f"got {url!r}, an in-memory SQLite database: it cannot be shared by other drivers or resumed "
+                "after the tool ends; expected sqlite:///PATH (a file)")
+    path = Path(database)
+    try:
+        if path.exists():
+            with path.open("r+b"):  # opened for writing, nothing written
+                pass
+        if path.parent.is_dir():
+            with tempfile.TemporaryFile(dir=path.parent):  # where SQLite writes its journal
+                pass
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else str(path.parent)
+        return (f"{where}: cannot be written ({exc.strerror}); the SQLite storage {path} must be writable "
+                "(every trial is recorded in it)")
+    return None
+
+
 def open_storage(url: str) -> BaseStorage:
     """The storage at ``url``: ``sqlite:///PATH``, ``postgresql://...``, ``mysql://...``
     (optuna's RDB storage) or ``journal:PATH`` (a journal file, safe for many processes
@@ -128,6 +162,8 @@ def open_storage(url: str) -> BaseStorage:
         if scheme not in RDB_SCHEMES or "://" not in url:
             raise ConfigError("--storage", f"got {url!r}; expected sqlite:///PATH, postgresql://..., mysql://... "
                                            "or journal:PATH")
+        if (problem := sqlite_problem(url)) is not None:
+            raise ConfigError("--storage", problem)
         # SQLite: wait for a lock held by another process instead of failing at once.
         kwargs = {"connect_args": {"timeout": 60}} if scheme == "sqlite" else {}
         if url.startswith("sqlite:///") and len(url) > len("sqlite:///"):

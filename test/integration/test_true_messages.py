@@ -10,6 +10,7 @@ import os
 import resource
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -112,3 +113,48 @@ def test_emfile_names_the_limit() -> None:
 
     text = describe_os_error(OSError(errno.EMFILE, os.strerror(errno.EMFILE), "/x"))
     assert text.startswith("/x: too many open files (this process may open ") and "ulimit -n" in text
+
+
+# -- arm-tune's SQLite storage ---------------------------------------------------------------------
+
+
+def _tune(capsys: pytest.CaptureFixture[str], out: Path, storage: str) -> tuple[int, str, float]:
+    from arm_controller.cli.tune import main as tune_main
+
+    start = time.perf_counter()
+    code = tune_main(["--controller", "nftsmc", "--trials", "1", "--duration", "0.01", "--workers", "1",
+                      "--storage", storage, "--out", str(out), "--no-progress"])
+    return code, capsys.readouterr().err, time.perf_counter() - start
+
+
+@pytest.mark.parametrize("storage", ["sqlite://", "sqlite:///:memory:", "sqlite:///file:x?mode=memory&uri=true"])
+def test_in_memory_sqlite_storage_is_refused(storage: str, tmp_path: Path,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    # Before: accepted (26 s of trials that no other driver sees and nothing can resume).
+    code, err, seconds = _tune(capsys, tmp_path / "out", storage)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith("arm-tune: parameter '--storage': ") and "an in-memory SQLite database" in err, err
+    assert "cannot be shared" in err and "sqlite:///PATH" in err
+    assert seconds < 5.0  # no retries
+
+
+def test_read_only_sqlite_storage_is_named(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Before: "cannot open study ... (An exception is raised during the commit. This typically
+    # happens due to invalid data in the commit, e.g. exceeding max length.)" after 28 s of retries.
+    db = tmp_path / "readonly.db"
+    assert _tune(capsys, tmp_path / "first", f"sqlite:///{db}")[0] == 0
+    capsys.readouterr()
+    if os.geteuid() == 0:  # root writes through file modes: make the file immutable instead
+        if subprocess.run(["chattr", "+i", str(db)], capture_output=True, check=False).returncode != 0:
+            pytest.skip("chattr +i is not supported here (root ignores file modes)")
+    else:
+        db.chmod(0o444)
+    try:
+        code, err, seconds = _tune(capsys, tmp_path / "second", f"sqlite:///{db}")
+    finally:
+        if os.geteuid() == 0:
+            subprocess.run(["chattr", "-i", str(db)], check=False)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert err.startswith(f"arm-tune: parameter '--storage': {db}: cannot be written (")
+    assert "must be writable" in err and "max length" not in err
+    assert seconds < 5.0

@@ -298,6 +298,10 @@ def load_run(bag: Path, min_samples: int = 2, partial: bool = False) -> tuple[Ru
     bag = Path(bag)
     check_files(bag)
     listed = listed_message_counts(bag)
+    if listed.get(STATE_TOPIC, 0) < min_samples and read_status(bag) is not None:
+        # A run that ended before its steps were recorded (the recorder adds a topic with its
+        # first message): nothing to score, and the line says how the run ended.
+        raise BagError(_too_short(bag, listed.get(STATE_TOPIC, 0), min_samples))
     if listed and STATE_TOPIC not in listed:
         # Checked here: with no matching connection rosbags yields every message, which
         # read_run reports as a corrupt bag.
@@ -316,7 +320,7 @@ def load_run(bag: Path, min_samples: int = 2, partial: bool = False) -> tuple[Ru
             f"{bag}: truncated: metadata.yaml lists {expected} {STATE_TOPIC} messages, the bag holds {result.steps}"
         )
     if result.steps < min_samples:
-        raise BagError(f"{bag}: {result.steps} {STATE_TOPIC} message(s) in the bag; at least {min_samples} needed")
+        raise BagError(_too_short(bag, result.steps, min_samples))
     info = run_info(bag, result)
     status = effective_status(bag, result, info)
     if not partial and not status.complete:
@@ -327,6 +331,13 @@ def load_run(bag: Path, min_samples: int = 2, partial: bool = False) -> tuple[Ru
     if not result.controller:
         result.controller = info.controller
     return result, info
+
+
+def _too_short(bag: Path, steps: int, min_samples: int) -> str:
+    """The line for a bag with fewer than ``min_samples`` steps, naming its run status if it has one."""
+    status = read_status(bag)
+    ended = f"{status.summary()}; " if status is not None else ""
+    return f"{bag}: {ended}{steps} {STATE_TOPIC} message(s) in the bag; at least {min_samples} needed to score"
 
 
 def duration_of(result: RunResult, info: RunInfo) -> float:

@@ -158,3 +158,44 @@ def test_read_only_sqlite_storage_is_named(tmp_path: Path, capsys: pytest.Captur
     assert err.startswith(f"arm-tune: parameter '--storage': {db}: cannot be written (")
     assert "must be writable" in err and "max length" not in err
     assert seconds < 5.0
+
+
+# -- an interrupted bag with no step --------------------------------------------------------------
+
+
+@pytest.mark.parametrize("steps", [0, 1])
+def test_interrupted_bag_without_steps_names_its_status(steps: int, tmp_path: Path,
+                                                        capsys: pytest.CaptureFixture[str]) -> None:
+    # Before: "no /controller_state messages (not a run recorded by arm_controller?)" (0 steps:
+    # the recorder adds a topic with its first message) or "1 ... message(s); at least 2 needed".
+    from bag_helpers import write_result_bag
+
+    from arm_controller.bags.write import RunBagWriter
+    from arm_controller.cli import plot as plot_cli
+    from arm_controller.cli import replay as replay_cli
+    from arm_controller.cli import score as score_cli
+    from arm_controller.engines.experiment import load_controller, load_plant
+    from arm_controller.engines.inprocess import run_inprocess
+    from arm_controller.paths import config_dir
+    from arm_controller.result import INTERRUPTED, RunStatus
+
+    status = RunStatus(INTERRUPTED, 0.0, 100000, steps, detail="stopped by SIGINT", controller="pid",
+                       trajectory="periodic", seed=0, duration_s=10.0)
+    bag = tmp_path / "pid-periodic"
+    if steps:
+        plant = load_plant(config_dir(), {"duration": 1e-4})
+        result = run_inprocess(plant, load_controller(config_dir(), "pid", {"trajectory": "periodic"}))
+        assert result.steps == 1
+        write_result_bag(bag, result, status=status)
+    else:
+        with RunBagWriter(bag) as writer:
+            writer.set_status(status)
+    words = (str(bag), f"interrupted at t = 0 s, {steps} of 100000 planned steps recorded: stopped by SIGINT",
+             f"{steps} /controller_state message(s) in the bag; at least 2 needed")
+    for prog, main, args in (("arm-score", score_cli.main, []), ("arm-score", score_cli.main, ["--partial"]),
+                             ("arm-plot", plot_cli.main, ["--out", str(tmp_path / "fig"), "--partial"]),
+                             ("arm-replay", replay_cli.main, ["--controller", "pid", "--partial"])):
+        code = main([str(bag), *args])
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+        assert err.startswith(f"{prog}: ") and all(w in err for w in words), err

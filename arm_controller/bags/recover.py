@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import struct
@@ -25,6 +26,10 @@ PROG = "arm-bag-recover"
 
 class RecoveryError(BagError):
     """Nothing could be recovered (one line naming the file); a :class:`BagError`, the bags' one error type."""
+
+
+class LiveBagError(BagError):
+    """The bag is still being recorded: nothing to recover yet (one line; exit status 2)."""
 
 
 class OutputError(RecoveryError):
@@ -70,12 +75,72 @@ def _typestore() -> object:
     return run_typestore()
 
 
+def live_writer(path: Path) -> str | None:
+    """Who is still writing the file ``path`` (``process 1234``), None when nobody is.
+
+    A bag written here holds an exclusive ``flock`` while it is open
+    (:class:`arm_controller.bags.write.CrcMcapWriter`), which the kernel drops when the
+    recorder ends, however it ends; its holder is in ``/proc/locks``. A file opened for
+    writing by another program (without the lock) is found among ``/proc/*/fd``."""
+    try:
+        with path.open("rb") as stream:
+            try:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return _lock_holder(path) or "another process"
+            except OSError:
+                pass  # no flock here: /proc alone
+    except OSError:
+        return None  # the reader says what is wrong with it
+    return _writer_in_proc(path)
+
+
+def _lock_holder(path: Path) -> str | None:
+    """``process N`` holding a lock on ``path``'s inode, from ``/proc/locks``."""
+    info = path.stat()
+    inode = f"{os.major(info.st_dev):02x}:{os.minor(info.st_dev):02x}:{info.st_ino}"
+    try:
+        lines = Path("/proc/locks").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        fields = line.split()
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == inode and fields[4].isdigit():
+            return f"process {fields[4]}"
+    return None
+
+
+def _writer_in_proc(path: Path) -> str | None:
+    """``process N`` with ``path`` open for writing, from ``/proc/*/fd`` (the processes this user may see)."""
+    target = str(path.resolve())
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        pid = fd_dir.parent.name
+        if pid == str(os.getpid()):
+            continue
+        try:
+            for fd in fd_dir.iterdir():
+                if str(fd.readlink()) != target:
+                    continue
+                flags = (fd_dir.parent / "fdinfo" / fd.name).read_text().split("flags:")[1].split()[0]
+                if int(flags, 8) & (os.O_WRONLY | os.O_RDWR):
+                    return f"process {pid}"
+        except (OSError, IndexError, ValueError):
+            continue  # gone, or not ours to look at
+    return None
+
+
 def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
-    """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``."""
+    """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``.
+
+    LiveBagError when ``source`` is still being written (:func:`live_writer`)."""
     source = Path(source)
     if not source.exists():
         raise RecoveryError(f"{source}: no such bag")
     mcap = _mcap_file(source)
+    writer = live_writer(mcap)
+    if writer is not None:
+        raise LiveBagError(f"{mcap}: still being recorded ({writer} has it open for writing); stop the recorder "
+                           "first (it closes the bag itself), or recover a copy of the bag as it is now")
     bag_dir = source if source.is_dir() else source.parent
     read_metadata(bag_dir, lenient=True)  # a refused metadata.yaml (aliases, duplicate keys): BagError, first
     output = Path(output) if output is not None else bag_dir.with_name(bag_dir.name + "-recovered")

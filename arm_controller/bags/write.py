@@ -35,6 +35,8 @@ What rosbag2 writes and rosbags leaves out, :class:`CrcWriter` adds:
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import importlib.metadata
 import json
 import os
@@ -143,7 +145,12 @@ class CrcMcapWriter(McapWriter):
     def __init__(self, path: Path, compression: Any) -> None:
         super().__init__(path, compression)
         self.bio.flush()
-        self.bio = _WriteAll(self.bio.detach())  # type: ignore[assignment]
+        raw = self.bio.detach()
+        # Held while the file is written (the kernel drops it with the process, however it ends):
+        # arm-bag-recover tells a live bag by it. A file system without flock: it looks in /proc.
+        with contextlib.suppress(OSError):
+            fcntl.flock(raw.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        self.bio = _WriteAll(raw)  # type: ignore[assignment]
         self.dropped: dict[int, int] = {}  # channel id -> messages of a chunk that could not be written
         self.written_end_time = 0
 

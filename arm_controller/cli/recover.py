@@ -15,8 +15,9 @@ times, topics, types, offered QoS) into a new, complete rosbag2 bag.
 ``RECOVERED_BAG`` defaults to ``BROKEN_BAG-recovered``. Prints one line: the messages
 recovered per topic and why reading stopped. Exit status 0 when something was recovered,
 1 when nothing could be, 2 on bad arguments, a refused bag (a metadata.yaml with YAML
-aliases or duplicate keys) or an output that cannot be written (one line). The broken
-bag is left untouched.
+aliases or duplicate keys), a bag still being recorded (its recorder holds a lock on the
+.mcap, or another process has it open for writing) or an output that cannot be written
+(one line). The broken bag is left untouched.
 
 The new bag is written under a temporary directory beside the target
 (``.<name>.recovering-<pid>/<name>``) and renamed into place at the end, so a failure

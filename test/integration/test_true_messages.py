@@ -199,3 +199,57 @@ def test_interrupted_bag_without_steps_names_its_status(steps: int, tmp_path: Pa
         err = capsys.readouterr().err
         assert code == 2 and len(err.strip().splitlines()) == 1, err
         assert err.startswith(f"{prog}: ") and all(w in err for w in words), err
+
+
+# -- arm-bag-recover of a bag still being recorded -------------------------------------------------
+
+
+def test_recover_refuses_a_bag_still_being_recorded(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # Before: no warning; it "recovered" the chunks written so far while the recorder went on.
+    from arm_controller.bags.write import RunBagWriter
+    from arm_controller.cli.recover import main as recover_main
+
+    bag = tmp_path / "pid-periodic"
+    with RunBagWriter(bag) as writer:  # as the recorder holds it: open, messages written
+        for k in range(3):
+            writer.write_command(k * 100_000, ("joint1", "joint2"), (1.0, 2.0))
+        code = recover_main([str(bag), str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2 and len(err.strip().splitlines()) == 1, err
+        assert err.startswith(f"arm-bag-recover: {bag / 'pid-periodic.mcap'}: still being recorded "
+                              f"(process {os.getpid()} has it open for writing); stop the recorder first"), err
+        assert not (tmp_path / "out").exists()
+    # Another program writing the file, without the lock: found in /proc.
+    (mcap,) = bag.glob("*.mcap")
+    holder = subprocess.Popen([sys.executable, "-c", f"import sys, time; f = open({str(mcap)!r}, 'ab'); "
+                               "print('open', flush=True); time.sleep(60)"], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "open"
+        code = recover_main([str(bag), str(tmp_path / "out")])
+        err = capsys.readouterr().err
+        assert code == 2 and f"still being recorded (process {holder.pid} has it open for writing)" in err, err
+    finally:
+        holder.kill()
+        holder.wait()
+    # The recorder gone (closed, killed: the kernel drops the lock), the bag is recovered.
+    assert recover_main([str(bag), str(tmp_path / "out")]) == 0, capsys.readouterr().err
+
+
+def test_recover_takes_the_bag_of_a_killed_recorder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from arm_controller.cli.recover import main as recover_main
+
+    bag = tmp_path / "pid-periodic"
+    code = ("import sys, time\nfrom pathlib import Path\nfrom arm_controller.bags.write import RunBagWriter\n"
+            f"w = RunBagWriter(Path({str(bag)!r})).__enter__()\n"
+            "for k in range(20000):\n    w.write_command(k * 100_000, ('joint1', 'joint2'), (1.0, 2.0))\n"
+            "print('written', flush=True)\ntime.sleep(60)\n")
+    writer = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=REPO)
+    try:
+        assert writer.stdout is not None and writer.stdout.readline().strip() == "written"
+        assert recover_main([str(bag), str(tmp_path / "out")]) == 2
+        assert f"still being recorded (process {writer.pid} has it open" in capsys.readouterr().err
+    finally:
+        writer.kill()  # SIGKILL: the kernel drops the lock
+        writer.wait()
+    assert recover_main([str(bag), str(tmp_path / "out")]) == 0, capsys.readouterr().err
+    assert "/robot_joint_commands" in capsys.readouterr().out

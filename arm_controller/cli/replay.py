@@ -34,8 +34,9 @@ from arm_controller import wire
 from arm_controller.bags.read import BagError
 from arm_controller.cli.common import guard
 from arm_controller.controllers import registry
+from arm_controller.engines.inprocess import RunFailed
 from arm_controller.engines.replay import PROG, replay
-from arm_controller.wire import EXIT_BAD_INPUT
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
 from arm_sim.params import ConfigError
 
 
@@ -65,6 +66,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except (BagError, ConfigError) as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except RunFailed as exc:  # the law raised or returned what no engine passes on
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
     print("\n".join(report.lines()))
     sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0

@@ -23,8 +23,10 @@ their outcome :mod:`arm_controller.study.results`, the report text
 
 It writes ``<out>/results.md`` (generated; the command that made it at the top),
 ``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
-smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
-graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
+smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when a run
+failed (one line each: a law that raised, its traceback in ``<out>/logs/``, or a state
+that diverged; the other runs are in the report) or the graph spot check failed or
+disagreed, 2 on bad input or a bad environment (an --out that
 cannot be written, a study too short to score or too big for the memory or disk at hand,
 all refused before any run; a closed stdout), 128 + N on signal N.
 """
@@ -193,11 +195,15 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_BAD_INPUT
     for path in written:
         print(path)
+    # A run that failed (a law that raised, a state that diverged): one line each; the others are in the report.
+    lost = [r for r in results if r.error is not None]
+    for r in lost:
+        print(f"{PROG}: run failed ({r.task.group}/{r.task.variant}): {r.error}", file=sys.stderr)
     failed = [c for c in checks if c.error or not c.identical]
     for c in failed:
         print(f"{PROG}: graph spot check {c.controller}/{c.trajectory}: "
               f"{c.error or 'graph and in-process samples differ'}", file=sys.stderr)
-    return EXIT_CHECK_FAILED if failed else 0
+    return EXIT_CHECK_FAILED if failed or lost else 0
 
 
 def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,

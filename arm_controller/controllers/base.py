@@ -10,6 +10,7 @@ default, so no node or engine reaches into a law's attributes.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
@@ -36,6 +37,69 @@ class ControlOutput(NamedTuple):
     dt: float  # seconds since the previous sample (0 on the first)
     velocity: Pair  # v, the law's velocity estimate (backward difference of q)
     terms: tuple[float, ...]
+
+
+def output_problem(out: object, term_count: int) -> str | None:
+    """What a step returned that no engine may pass on (None: it keeps the contract).
+
+    The one check of a law's output, made by every engine (in process, the batch engine's
+    in-process fallback) and by the controller node before it publishes: a
+    :class:`ControlOutput` with two finite efforts, two finite velocities and
+    ``term_count`` (two per term name) numeric terms. The text says what was returned,
+    e.g. ``returned a non-finite effort [nan, 0.0]``.
+    """
+    try:
+        effort, velocity, terms = out.effort, out.velocity, out.terms  # type: ignore[attr-defined]
+        if (len(effort) == 2 and len(velocity) == 2 and len(terms) == term_count
+                and math.isfinite(effort[0]) and math.isfinite(effort[1])
+                and math.isfinite(velocity[0]) and math.isfinite(velocity[1])):
+            math.fsum(terms)  # TypeError for a term that is not a number
+            return None
+    except (AttributeError, TypeError, ValueError):
+        pass
+    return _describe_problem(out, term_count)
+
+
+def _show(value: object) -> str:
+    text = repr(list(value)) if isinstance(value, tuple | list) else repr(value)
+    text = " ".join(text.split())
+    return text if len(text) <= 120 else text[:117] + "..."
+
+
+def _article(name: str) -> str:
+    return {"effort": "an ", "velocity": "a "}.get(name, "")
+
+
+def _describe_problem(out: object, term_count: int) -> str:
+    """The text of :func:`output_problem` for an output that failed its fast check."""
+    fields = ("effort", "velocity", "terms")
+    if not all(hasattr(out, f) for f in fields):
+        return f"returned {_show(out)} (a {type(out).__name__}, expected a ControlOutput)"
+    for name, size in (("effort", 2), ("velocity", 2), ("terms", term_count)):
+        value = getattr(out, name)
+        try:
+            values = [float(x) for x in value]
+        except (TypeError, ValueError):
+            return f"returned {_article(name)}{name} {_show(value)} (expected {size} numbers)"
+        if len(values) != size:
+            unit = "one per joint" if name != "terms" else "two per term name, term-major"
+            return f"returned {_article(name)}{name} of {len(values)} values {_show(value)} (expected {size}, {unit})"
+        if name != "terms" and not all(math.isfinite(x) for x in values):
+            return f"returned a non-finite {name} {_show(values)}"
+    return f"returned {_show(out)} (expected a ControlOutput)"  # not reached for a well-formed output
+
+
+def law_failure(controller_type: str, stamp_ns: int, what: str) -> str:
+    """One line: ``law 'pid' returned a non-finite effort [nan, 0.0] at t = 0.0120 s``."""
+    return f"law {controller_type!r} {what} at t = {stamp_ns * 1e-9:.4f} s"
+
+
+def law_raised(controller_type: str, stamp_ns: int, exc: BaseException) -> str:
+    """One line for a step that raised: ``law 'x' raised RuntimeError: boom at t = 0.0120 s``."""
+    message = " ".join(str(exc).split())
+    if len(message) > 200:
+        message = message[:197] + "..."
+    return law_failure(controller_type, stamp_ns, f"raised {type(exc).__name__}" + (f": {message}" if message else ""))
 
 
 class Controller(Protocol):

@@ -46,12 +46,12 @@ import yaml
 from arm_controller.bags.read import read_run
 from arm_controller.bags.runstatus import read_status
 from arm_controller.controllers.config import ControllerConfig
-from arm_controller.engines.inprocess import RunFailed, start_on_reference
+from arm_controller.engines.inprocess import RunFailed, run_label, start_on_reference
 from arm_controller.engines.isolation import DomainLease, dds_sockets, describe_participants
 from arm_controller.engines.processes import ManagedProcess, stop_all
 from arm_controller.result import RunResult
 from arm_controller.signals import Interrupted
-from arm_controller.wire import CLOCK, EXIT_MEANINGS, check_namespace
+from arm_controller.wire import CLOCK, EXIT_LAW_FAILED, EXIT_MEANINGS, LAW_FAILED, TRACEBACK_HERE, check_namespace
 from arm_sim.params import to_parameters
 from arm_sim.plant import PlantConfig
 
@@ -203,7 +203,8 @@ def run_graph(
                             "choose another --output-dir") from None
         logs.mkdir(parents=True, exist_ok=True)
         run = _GraphRun(name, bag, leased, log, budget, progress, steps, plant.dt,
-                        ros_arguments(namespaces[0], remaps))
+                        ros_arguments(namespaces[0], remaps),
+                        run_label(controller.controller_type, controller.trajectory, plant.seed))
         if composed:
             run.composed(files)
         else:
@@ -230,8 +231,9 @@ class _GraphRun:
 
     def __init__(self, name: str, bag: Path, lease: DomainLease, log: Mapping[str, Path], budget: float,
                  progress: Callable[[int, int], None] | None, steps: int, dt: float,
-                 ros_args: Sequence[str] = ()) -> None:
+                 ros_args: Sequence[str] = (), label: str = "") -> None:
         self.name = name
+        self.label = label or name  # how a failed law's run is named (as in process)
         self.bag = bag
         self.domain_id = lease.domain_id
         self.env = lease.env()
@@ -299,6 +301,8 @@ class _GraphRun:
             live = self.start_live(files)
             proc = self.start("composed", cmd, stderr=subprocess.PIPE)
             code = self.follow_plant(proc, live)
+            if code == EXIT_LAW_FAILED:
+                raise self.law_failed("composed") or self.failed(f"the law failed: {_tail(self.log['composed'], 2)}")
             if code != 0:
                 raise self.failed(f"composed graph exited with status {code} "
                                   f"({EXIT_MEANINGS.get(code, 'see log')}): {_tail(self.log['composed'], 2)}")
@@ -339,6 +343,18 @@ class _GraphRun:
     def failed(self, message: str) -> RunFailed:
         return RunFailed(f"{self.name}: {message}{self.foreign_note()}")
 
+    def law_failed(self, node: str) -> RunFailed | None:
+        """The controller's own line (:data:`~arm_controller.wire.LAW_FAILED`) in ``node``'s log, as
+        the in-process engine words it: the traceback is in that log (None: no such line)."""
+        try:
+            lines = self.log[node].read_text(errors="replace").splitlines()
+        except OSError:
+            return None
+        found = [line[len(LAW_FAILED):] for line in lines if line.startswith(LAW_FAILED)]
+        if not found:
+            return None
+        return RunFailed(f"{self.label}: {found[-1].replace(TRACEBACK_HERE, f'(traceback in {self.log[node]})')}")
+
     def foreign_note(self) -> str:
         """``; foreign DDS participant(s) on ROS_DOMAIN_ID d: ...`` when the domain holds others."""
         sockets = dds_sockets(self.domain_id, exclude_pids=self._own_pids)
@@ -363,6 +379,10 @@ class _GraphRun:
                 # The recorder ends by itself (status 0) once it has every step, possibly
                 # while the plant is still waiting for its last samples to be acknowledged.
                 if other is not None and not (node == "recorder" and other == 0):
+                    if other == EXIT_LAW_FAILED:
+                        failure = self.law_failed(node)
+                        if failure is not None:
+                            raise failure
                     raise self.failed(f"the {node} exited early with status {other}: {_tail(self.log[node], 2)}")
             if time.monotonic() > deadline:
                 raise self.failed(f"the plant did not finish within {self.budget:.0f} s")

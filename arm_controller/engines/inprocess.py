@@ -11,14 +11,19 @@ it; the plant then integrates over [t_k, t_k+1] with that command held.
 from __future__ import annotations
 
 import dataclasses
+import os
+import tempfile
 import time as _time
+import traceback
 from array import array
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from arm_controller.controllers import make_controller
+from arm_controller.controllers.base import law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import RunResult
@@ -36,7 +41,24 @@ _ROW = (
 
 
 class RunFailed(ArmControllerError, RuntimeError):
-    """A run stopped early (non-finite state); the message names the time and controller."""
+    """A run stopped early (non-finite state, a law that raised or broke its contract); the
+    message names the time and controller."""
+
+
+def run_label(controller_type: str, trajectory: str, seed: int) -> str:
+    """``pid on periodic, seed 0``: how a failed run is named on every engine."""
+    return f"{controller_type} on {trajectory}, seed {seed}"
+
+
+def log_traceback(exc: BaseException, name: str, directory: Path | None = None) -> Path:
+    """Write ``exc``'s traceback to a new file ``<name>-<n>.traceback.log`` in ``directory``
+    (created if missing; default: the system's temporary directory); its path."""
+    where = directory if directory is not None else Path(tempfile.gettempdir())
+    where.mkdir(parents=True, exist_ok=True)
+    fd, path = tempfile.mkstemp(prefix=f"{name}-", suffix=".traceback.log", dir=where)
+    with os.fdopen(fd, "w") as out:
+        out.write("".join(traceback.format_exception(exc)))
+    return Path(path)
 
 
 def sample_times(steps: int, dt_ns: int) -> FloatArray:
@@ -55,14 +77,23 @@ def run_inprocess(
     controller_config: ControllerConfig,
     progress: ProgressCallback | None = None,
     record_weights: bool = True,
+    log_dir: Path | None = None,
 ) -> RunResult:
-    """Run ``plant_config.duration`` seconds in lockstep and return every sample."""
+    """Run ``plant_config.duration`` seconds in lockstep and return every sample.
+
+    Raises :class:`RunFailed` when the plant state becomes non-finite, or when the law's
+    step raises (its traceback written to a file in ``log_dir``, default the temporary
+    directory, that the message names) or returns what
+    :func:`~arm_controller.controllers.base.output_problem` refuses."""
     plant = ArmPlant(start_on_reference(plant_config, controller_config.trajectory))
     controller = make_controller(controller_config)
     reference = make_reference(controller_config.trajectory)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
     norm_of = controller.weight_norm if record_weights and controller.weights() else None
     row = (*_ROW, *controller.term_names)
+    ctype = controller_config.controller_type
+    label = run_label(ctype, controller_config.trajectory, plant_config.seed)
+    term_count = 2 * len(controller.term_names)
 
     # One flat row of doubles per step, in SIGNALS order (2 per signal): the tuples made
     # by the step die at once, and the arrays are a view of the buffer after the loop.
@@ -75,7 +106,14 @@ def run_inprocess(
     for k in range(steps):
         stamp = k * dt_ns
         ref = sample(stamp * 1e-9)
-        out = step_law(stamp, (state[0], state[1]), ref)
+        try:
+            out = step_law(stamp, (state[0], state[1]), ref)
+        except Exception as exc:  # third-party code: one line naming the run, the traceback in a file
+            where = log_traceback(exc, f"{ctype}-{controller_config.trajectory}-seed{plant_config.seed}", log_dir)
+            raise RunFailed(f"{label}: {law_raised(ctype, stamp, exc)} (traceback in {where})") from None
+        problem = output_problem(out, term_count)
+        if problem is not None:
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, problem)}")
         applied = plant.applied  # V that brought the arm to this state (JointState.effort)
         try:
             next_state = step_plant(out.effort)

@@ -16,7 +16,9 @@ from arm_controller.bags.read import BagError, run_topic_names
 from arm_controller.bags.runinfo import RunInfo, is_bag, load_run, match_trajectory
 from arm_controller.bags.write import RunBagWriter
 from arm_controller.controllers import registry
+from arm_controller.controllers.base import law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines.inprocess import RunFailed, log_traceback
 from arm_controller.errors import describe_os_error
 from arm_controller.paths import config_dir
 from arm_controller.safety import joint_order
@@ -215,6 +217,8 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
     """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
     controller_type = config.controller_type
     law = registry.make_controller(config)
+    term_count = 2 * len(law.term_names)
+    output = writer.path
     reference = make_reference(config.trajectory)
     names = tuple(config.joint_names)
     index: list[int] | None = None
@@ -243,7 +247,14 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
             skipped += 1
             continue
         ref = reference.sample(stamp * 1e-9)
-        out = law.step(stamp, q, ref)
+        try:
+            out = law.step(stamp, q, ref)
+        except Exception as exc:  # third-party code: one line, the traceback in a file
+            where = log_traceback(exc, f"{controller_type}-replay", output.parent)
+            raise RunFailed(f"{bag}: {law_raised(controller_type, stamp, exc)} (traceback in {where})") from None
+        problem = output_problem(out, term_count)
+        if problem is not None:
+            raise RunFailed(f"{bag}: {law_failure(controller_type, stamp, problem)}")
         last = stamp
         writer.write_command(stamp, names, out.effort)
         writer.write_controller_state(

@@ -4,7 +4,8 @@ The very same node classes as the separate executables, given their parameters a
 overrides, spun together on one EventsExecutor: the lockstep then crosses no process
 boundary (Fast DDS still carries every message, so the bag and the topics are exactly
 those of the multi-process graph). The process ends when the plant has run
-``duration`` and the recorder has closed the bag; its exit status is the plant's.
+``duration`` and the recorder has closed the bag; its exit status is the plant's, or the
+controller's when its law failed (7).
 
     python -m arm_controller.nodes.composed --plant-params P.yaml --controller-params C.yaml \\
         --recorder-params R.yaml [--ros-args -r __ns:=/arm ...]
@@ -84,8 +85,10 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
             executor.add_node(node)
         # After the plant's last step the recorder may still be draining the bag's tail.
         # An aborted run (plant exit status != 0) ends at once; the recorder closes in close().
-        spin_while(executor, plant, lambda: rclpy.ok() and not stop.requested and not (
+        spin_while(executor, plant, lambda: rclpy.ok() and not stop.requested and not controller.done and not (
             plant.done and (recorder.done or plant.exit_code != 0)))
+        if controller.done:  # its law failed: the controller said why (wire.LAW_FAILED), its status is the run's
+            return controller.exit_code
         if plant.exit_code != 0 and not stop.requested:
             # Let the plant's abort diagnostic reach the recorder, so the bag's run status
             # says why (diverged, timed out) instead of "interrupted".

@@ -18,13 +18,19 @@ torque sent; ``tde_delay_time`` defines the TDE delay in time instead of samples
 between stamps longer than ``max_sample_gap`` resets the differentiator and the TDE
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
-A non-finite command is never sent.
+
+A command the law got wrong is never sent: a step that raises, or returns what
+:func:`arm_controller.controllers.base.output_problem` refuses (a non-finite or
+wrong-length effort, ...), ends the node at once with the traceback (if any) in its log,
+the line ``controller: law failed: <the message the in-process engine gives>`` and
+exit status 7 (:data:`arm_controller.wire.EXIT_LAW_FAILED`).
 """
 
 from __future__ import annotations
 
 import math
 import sys
+import traceback
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -35,6 +41,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_controller import wire
 from arm_controller.controllers import Controller, registry
+from arm_controller.controllers.base import law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.runtime import run_node
@@ -132,7 +139,6 @@ class ControllerNode(Node):
         self.refusals = Refusals()
         self.answered = 0
         self.gaps = 0  # estimator resets after a gap in the stamps
-        self.unsent = 0  # non-finite commands not sent
         self.limiter = EffortLimiter(self.node_config.effort_limit)
         self._log = RateLimitedLog(self.get_logger().warning, 1.0)
         self._last_stamp: int | None = None
@@ -141,6 +147,7 @@ class ControllerNode(Node):
         self._type = ctype
         self._commands = JointStateCodec(self.config.joint_names)
         self._terms = plugin.term_names
+        self._term_count = 2 * len(plugin.term_names)
         self._states = ControllerStateCodec(ctype, self.config.joint_names, plugin.term_names)
         ncfg = self.node_config
         realtime = ncfg.qos_profile == "realtime"
@@ -238,6 +245,8 @@ class ControllerNode(Node):
         self._log(reason, f"refused state #{n} ({reason}): {message}")
 
     def _on_state(self, data: bytes) -> None:
+        if self.done:  # the law failed: the node is ending
+            return
         try:
             msg = self._commands.decode(data)
         except CdrError as exc:
@@ -277,16 +286,19 @@ class ControllerNode(Node):
         if self._origin is None:
             self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
         ref = self.reference.sample((stamp - self._origin) * 1e-9)
-        out = self.law.step(stamp, q, ref)
+        try:
+            out = self.law.step(stamp, q, ref)
+        except Exception as exc:  # third-party code: its traceback in the log, the run ended in one line
+            traceback.print_exc()
+            self._law_failed(f"{law_raised(self._type, stamp, exc)} {wire.TRACEBACK_HERE}")
+            return
+        problem = output_problem(out, self._term_count)
+        if problem is not None:
+            self._law_failed(law_failure(self._type, stamp, problem))
+            return
         self._last_stamp = stamp
 
         effort = out.effort
-        if not (math.isfinite(effort[0]) and math.isfinite(effort[1])):
-            self.unsent += 1
-            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
-                                f"({self.unsent} so far)")
-            self._last_command = b""
-            return
         if self.limiter.active:
             effort = self._clamp(effort, q, out.velocity)
         if self._arrays is None:
@@ -309,6 +321,13 @@ class ControllerNode(Node):
         }))
         self.answered += 1
 
+    def _law_failed(self, message: str) -> None:
+        """End the node: nothing more is sent, the last line says why (read by the graph engine)."""
+        self._last_command = b""
+        self.done = True
+        self.exit_code = wire.EXIT_LAW_FAILED
+        print(f"{wire.LAW_FAILED}{message}", file=sys.stderr, flush=True)
+
     def _clamp(self, effort: tuple[float, float], q: tuple[float, float],
                v: tuple[float, float]) -> tuple[float, float]:
         limited, clamped = self.limiter(effort)
@@ -327,8 +346,6 @@ class ControllerNode(Node):
             extra += f", {self.limiter.clamped} clamped"
         if self.gaps:
             extra += f", {self.gaps} gap reset(s)"
-        if self.unsent:
-            extra += f", {self.unsent} non-finite command(s) not sent"
         self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}{extra}")
 
 

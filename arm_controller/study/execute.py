@@ -74,9 +74,9 @@ def extra_metrics(task: Task, t: np.ndarray, e: np.ndarray, u: np.ndarray, w: np
     return extra
 
 
-def run_task(task: Task, duration: float, directory: Path) -> TaskResult:
+def run_task(task: Task, duration: float, directory: Path, log_dir: Path | None = None) -> TaskResult:
     """One run (in a worker process): configuration, in-process engine, scores."""
-    return run_resolved(*resolve(task, duration, directory))
+    return run_resolved(*resolve(task, duration, directory), log_dir)
 
 
 def resolve(task: Task, duration: float, directory: Path) -> tuple[Task, PlantConfig, ControllerConfig]:
@@ -86,11 +86,13 @@ def resolve(task: Task, duration: float, directory: Path) -> tuple[Task, PlantCo
     return task, plant, control
 
 
-def run_resolved(task: Task, plant: PlantConfig, control: ControllerConfig) -> TaskResult:
-    """One run of resolved configs (on any worker: it reads no file), scored."""
+def run_resolved(task: Task, plant: PlantConfig, control: ControllerConfig,
+                 log_dir: Path | None = None) -> TaskResult:
+    """One run of resolved configs (on any worker: it reads no file), scored; a law that
+    raises leaves its traceback in ``log_dir`` (on that worker)."""
     nan2 = (float("nan"), float("nan"))
     try:
-        result = run_inprocess(plant, control)
+        result = run_inprocess(plant, control, log_dir=log_dir)
     except RunFailed as exc:
         return TaskResult(task, nan2, nan2, {}, 0.0, 0, error=str(exc))
     scores = score_run(result)
@@ -98,11 +100,11 @@ def run_resolved(task: Task, plant: PlantConfig, control: ControllerConfig) -> T
                       result.steps, result=result if task.keep else None)
 
 
-def _run_packed(args: tuple[Task, float, Path]) -> TaskResult:
+def _run_packed(args: tuple[Task, float, Path, Path]) -> TaskResult:
     return run_task(*args)
 
 
-def _run_resolved_packed(args: tuple[Task, PlantConfig, ControllerConfig]) -> TaskResult:
+def _run_resolved_packed(args: tuple[Task, PlantConfig, ControllerConfig, Path]) -> TaskResult:
     return run_resolved(*args)
 
 
@@ -189,12 +191,14 @@ def _execute_inprocess(tasks: Sequence[Task], settings: Settings,
     order = sorted(range(len(tasks)), key=lambda i: -COST.get(tasks[i].controller, 1))
     results: dict[Task, TaskResult] = {}
     started = time.perf_counter()
+    logs = settings.out / "logs"  # tracebacks of laws that raised
     with Executor(settings.jobs, settings.scheduler) as executor:
         if settings.scheduler:
-            resolved = [resolve(tasks[i], settings.duration, settings.config) for i in order]
+            resolved = [(*resolve(tasks[i], settings.duration, settings.config), logs) for i in order]
             done = executor.map_unordered(_run_resolved_packed, resolved)
         else:
-            done = executor.map_unordered(_run_packed, [(tasks[i], settings.duration, settings.config) for i in order])
+            done = executor.map_unordered(_run_packed, [(tasks[i], settings.duration, settings.config, logs)
+                                                        for i in order])
         for n, (_, r) in enumerate(done, 1):
             results[r.task] = r
             if progress:

@@ -31,6 +31,7 @@ __all__ = [
     "EXIT_CHECK_FAILED",
     "EXIT_DIVERGED",
     "EXIT_FOREIGN",
+    "EXIT_LAW_FAILED",
     "EXIT_MEANINGS",
     "EXIT_OK",
     "EXIT_RUN_FAILED",
@@ -40,10 +41,12 @@ __all__ = [
     "GLOBAL_TOPICS",
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
+    "LAW_FAILED",
     "LOCKSTEP_TOPICS",
     "RECORDER_PROGRESS",
     "RUN_TOPICS",
     "TOPIC_TYPES",
+    "TRACEBACK_HERE",
     "UINT64_TYPE",
     "check_namespace",
     "live_topic",
@@ -144,11 +147,18 @@ EXIT_TIMEOUT = 3  # the plant: a command never came
 EXIT_DIVERGED = 4  # the plant: the state diverged
 EXIT_FOREIGN = 5  # the plant: another node shares the domain of an exclusive graph (graph_nodes)
 EXIT_WRITE_FAILED = 6  # the recorder: a write error (full disk) ended the recording
+EXIT_LAW_FAILED = 7  # the controller: the law's step raised or returned what may not be sent
+# The controller's last line on stderr when its law failed: this prefix, then the one-line
+# message the in-process engine gives too (arm_controller.controllers.base.law_failure);
+# TRACEBACK_HERE in it stands for the node's log, where the traceback was written.
+LAW_FAILED = "controller: law failed: "
+TRACEBACK_HERE = "(traceback above in this log)"
 # A node's exit status, as the graph explains it.
 EXIT_MEANINGS = {
     EXIT_BAD_INPUT: "bad parameters", EXIT_TIMEOUT: "timeout (a command never came)",
     EXIT_DIVERGED: "the plant state diverged", EXIT_FOREIGN: "a foreign node on the run's domain",
     EXIT_WRITE_FAILED: "the recorder could not write the bag (disk full?)",
+    EXIT_LAW_FAILED: "the control law failed",
 }
 
 

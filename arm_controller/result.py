@@ -80,6 +80,10 @@ class RunStatus:
     trajectory: str = ""
     seed: int = -1
     duration_s: float | None = None
+    # The law that produced the run, as resolved when it ran (registry.provenance, label).
+    law_distribution: str = ""
+    law_version: str = ""
+    law_label: str = ""
 
     @property
     def complete(self) -> bool:

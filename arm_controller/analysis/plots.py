@@ -49,6 +49,7 @@ class Run:
     result: RunResult
     label: str
     bag: Path
+    law: str = ""  # the law's own label (the start of ``label``)
 
     @property
     def controller(self) -> str:
@@ -88,20 +89,26 @@ def _limits(y: np.ndarray[Any, Any]) -> tuple[float, float] | None:
 def label_runs(results: Sequence[tuple[RunResult, Path]],
                statuses: dict[Path, RunStatus] | None = None) -> list[Run]:
     """Legend labels: the paper's controller names; the bag's parent when one repeats;
-    the status of a run that did not complete."""
+    the status of a run that did not complete. With ``statuses`` (recorded runs) a law's
+    label is the one its bag recorded (:func:`registry.recorded_label`), never that of what
+    is installed now; without, the installed law's."""
     counts: dict[tuple[str, str], int] = {}
     for result, _ in results:
         key = (result.controller, result.trajectory)
         counts[key] = counts.get(key, 0) + 1
     runs = []
     for result, bag in results:
-        label = registry.label(result.controller)
+        status = (statuses or {}).get(bag)
+        if statuses is None:
+            law = registry.label(result.controller)
+        else:
+            law = registry.recorded_label(result.controller, status.law_label if status is not None else "")
+        label = law
         if counts[(result.controller, result.trajectory)] > 1:
             label += f" ({bag.parent.name}/{bag.name})"
-        status = (statuses or {}).get(bag)
         if status is not None and not status.complete:
             label += f" ({status.describe()})"
-        runs.append(Run(result, label, bag))
+        runs.append(Run(result, label, bag, law))
     return sorted(runs, key=_order)
 
 
@@ -328,10 +335,11 @@ def plot_weights(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path
     for i, run in enumerate(nn):
         r = run.result
         tcol = TRAJECTORY_COLOURS.get(run.trajectory, _FALLBACK[i % len(_FALLBACK)])
-        label = _title(run.trajectory) + (run.label[len(registry.label(run.controller)):] if "(" in run.label else "")
+        law = run.law or registry.label(run.controller)
+        label = _title(run.trajectory) + (run.label[len(law):] if "(" in run.label else "")
         style = ("-", "--", ":", "-.")[laws.index(run.controller) % 4]
         if several:
-            label = f"{registry.label(run.controller)}, {label}"
+            label = f"{law}, {label}"
         norm = finite(r.nn_weight_norm)
         axes[0].plot(r.time, norm, color=tcol, ls=style, lw=1.0, label=label)
         with np.errstate(invalid="ignore"):

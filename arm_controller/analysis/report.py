@@ -35,6 +35,8 @@ class RunSummary:
     wall_s: float
     bag: str | None = None
     status: RunStatus | None = None  # set for runs taken with --partial
+    label: str = ""  # the law's label in tables ("" the installed law's: a run of this invocation)
+    law: str = ""  # "<distribution> <version>" of the law that produced the run, when known
 
     @property
     def marked(self) -> bool:
@@ -61,6 +63,8 @@ class RunSummary:
         }
         if self.bag is not None:
             out["bag"] = self.bag
+        if self.law:
+            out["law"] = self.law
         if self.status is not None:
             out["status"] = self.status.status
             out["status_time_s"] = self.status.time_s if math.isfinite(self.status.time_s) else None
@@ -109,7 +113,7 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
                 (paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1])
                 if paper else (None,) * 4
             )
-            label = registry.label(r.controller)
+            label = r.label or registry.label(r.controller)
             text = f"{label:12s}"
             mark = "*" if r.marked else ""
             for o, p in zip(ours, theirs, strict=True):
@@ -120,6 +124,6 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
             lines.append(text)
         for r in rows:
             if r.marked and r.status is not None:
-                lines.append(f"* {registry.label(r.controller)}: {r.status.summary()} ({r.bag})")
+                lines.append(f"* {r.label or registry.label(r.controller)}: {r.status.summary()} ({r.bag})")
         lines.append("")
     return "\n".join(lines)

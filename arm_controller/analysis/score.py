@@ -35,6 +35,8 @@ def score_bag(bag: Path, partial: bool = False) -> tuple[RunSummary, str | None]
         controller=result.controller, trajectory=info.trajectory, engine=ENGINE, seed=info.seed,
         duration_s=duration_of(result, info), steps=result.steps, scores=scores,
         wall_s=time.perf_counter() - started, bag=str(bag), status=info.status if partial else None,
+        label=registry.recorded_label(result.controller, info.status.law_label if info.status else ""),
+        law=" ".join(x for x in (info.status.law_distribution, info.status.law_version) if x) if info.status else "",
     )
     return summary, None if info.known else unknown_trajectory_note(bag)
 

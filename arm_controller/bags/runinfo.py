@@ -119,7 +119,7 @@ def _read_params(path: Path, node: str) -> dict[str, Any] | None:
 
 def name_parts(name: str) -> tuple[str, str] | None:
     """(controller, trajectory) of a bag named ``<controller>-<trajectory>``, if it is one."""
-    for controller in registry.controller_types():
+    for controller in registry.names():  # every registered name; none is imported
         prefix = controller + "-"
         if name.startswith(prefix) and name[len(prefix):] in TRAJECTORIES:
             return controller, name[len(prefix):]

@@ -10,7 +10,10 @@ Statuses: ``complete`` (every planned step recorded), ``interrupted`` (closed be
 that: SIGINT/SIGTERM/SIGHUP, or a bag rebuilt by arm-bag-recover), ``diverged`` and
 ``timed_out`` (the plant aborted the run, at ``time_s``), ``failed`` (e.g. a write
 error). ``unknown`` is never written: it is what a bag without a status reads as
-when its content does not prove it complete.
+when its content does not prove it complete. ``law_distribution``, ``law_version`` and
+``law_label`` say which law produced the run (the distribution that registered the
+controller type when it ran, and its label): tables of the bag use them, whatever is
+installed later (bags recorded before them hold ``""``).
 """
 
 from __future__ import annotations
@@ -24,7 +27,7 @@ from arm_controller.result import STATUSES, RunStatus
 
 PREFIX = "arm_controller."
 _FIELDS = ("status", "time_s", "planned_steps", "recorded_steps", "detail", "controller", "trajectory", "seed",
-           "duration_s")
+           "duration_s", "law_distribution", "law_version", "law_label")
 
 
 def _text(value: object) -> str:
@@ -54,6 +57,7 @@ def from_custom_data(data: dict[str, str] | None) -> RunStatus | None:
             status=get["status"], time_s=time_s, planned_steps=int(get["planned_steps"] or 0),
             recorded_steps=int(get["recorded_steps"] or 0), detail=get["detail"], controller=get["controller"],
             trajectory=get["trajectory"], seed=int(get["seed"] or -1), duration_s=duration,
+            law_distribution=get["law_distribution"], law_version=get["law_version"], law_label=get["law_label"],
         )
     except ValueError:
         return None

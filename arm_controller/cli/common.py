@@ -14,7 +14,8 @@ reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`
 a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a
 signal. While it runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the
 main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they
-hold before the tool exits with ``128 + signal``.
+hold before the tool exits with ``128 + signal``. A ``ConfigError`` that reaches it (a
+broken or ambiguous plugin, say) is one line and exit 2 too.
 """
 
 from __future__ import annotations
@@ -24,10 +25,12 @@ import os
 import sys
 from collections.abc import Callable
 
+from arm_controller.controllers import registry
 from arm_controller.engines.isolation import NoFreeDomainError
 from arm_controller.errors import describe_os_error
 from arm_controller.signals import Interrupted, signals_raise
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
+from arm_sim.params import ConfigError
 
 __all__ = [
     "EXIT_BAD_INPUT",
@@ -35,6 +38,7 @@ __all__ = [
     "EXIT_RUN_FAILED",
     "guard",
     "require_stdout",
+    "skipped_note",
 ]
 
 def _quiet_stdout() -> None:
@@ -68,6 +72,17 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     except NoFreeDomainError as exc:  # every ROS domain leased or in use: the environment, not the input
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ConfigError as exc:  # e.g. a broken or ambiguous plugin met where the tool did not expect one
+        print(f"{prog}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def skipped_note(prog: str, given: str | None) -> None:
+    """Without ``--controllers`` (``given`` None), one line per registered law left out of the
+    default because it cannot be used (``skipping law broken (broken: <dist> <version>: <error>)``)."""
+    if given is None:
+        for name, why in registry.broken().items():
+            print(f"{prog}: skipping law {name} ({why})", file=sys.stderr)
 
 
 def require_stdout() -> None:

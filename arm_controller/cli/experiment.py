@@ -26,7 +26,7 @@ from typing import Any
 
 from arm_controller import paths
 from arm_controller.analysis.report import RunSummary, format_tables
-from arm_controller.cli.common import require_stdout
+from arm_controller.cli.common import require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
@@ -63,7 +63,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
-                        help="comma list of installed control laws (default: all of them)")
+                        help=f"comma list of installed control laws: {', '.join(registry.listing())} "
+                             "(default: all of them that load)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--duration", type=float, default=None,
                         help="seconds of simulated time (default: plant.yaml's duration, 10); "
@@ -105,6 +106,21 @@ def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
             raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
     if not names:
         raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
+    return names
+
+
+def controller_names(text: str | None, option: str = "--controllers") -> list[str]:
+    """The laws of a ``--controllers`` comma list, each resolved (a broken or ambiguous one is a
+    one-line PluginError naming its distribution); None: every installed law that loads."""
+    if text is None:
+        return list(registry.controller_types())
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(registry.listing())}")
+    for name in names:
+        registry.get(name, option)
+        if names.count(name) > 1:
+            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
     return names
 
 
@@ -175,9 +191,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINE_NAMES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
-    installed = registry.controller_types()
-    controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
-                         "--controllers")
+    controllers = controller_names(args.controllers)
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
     live = live_parameters(args)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -246,6 +260,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     def experiment() -> int:
         args = build_parser().parse_args(argv)
         try:
+            skipped_note("arm-experiment", args.controllers)
             specs = plan(args)
         except ConfigError as exc:
             print(f"arm-experiment: {exc}", file=sys.stderr)

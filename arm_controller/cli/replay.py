@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
     parser.add_argument("bag", type=Path, metavar="BAG", help=f"a recorded bag with {wire.JOINT_STATES}")
     parser.add_argument("--controller", required=True, metavar="TYPE",
-                        help=f"an installed control law: {', '.join(registry.controller_types())}")
+                        help=f"an installed control law: {', '.join(registry.listing())}")
     parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="controller parameter file")
     parser.add_argument("--output", type=Path, default=None, metavar="NEWBAG",
                         help="the new bag (default <bag dir>/replay/<bag name>-<TYPE>)")

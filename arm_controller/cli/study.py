@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.cli.common import guard, require_stdout
+from arm_controller.cli.common import guard, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.pool import check_scheduler
@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
-                             "groups (default: all installed)")
+                             f"groups: {', '.join(registry.listing())} (default: all of them that load)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the in-process runs on the workers of an existing dask cluster "
                              "(e.g. tcp://host:8786) instead of --jobs local processes")
@@ -121,7 +121,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
     if args.engine not in ENGINES:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
-    installed = registry.controller_types()
+    installed = registry.controller_types()  # those that load; skipped_note names the others
     controllers = installed
     if args.controllers is not None:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -129,7 +129,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
             registry.get(c, "--controllers")
         if not controllers or len(set(controllers)) != len(controllers):
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
-                                               f"names among {', '.join(installed)}")
+                                               f"names among {', '.join(registry.listing())}")
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
@@ -162,6 +162,7 @@ def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(arguments)
     try:
         require_stdout()
+        skipped_note(PROG, args.controllers)
         settings = settings_from(args)
         check_output(settings.out)
         check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))

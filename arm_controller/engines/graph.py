@@ -45,6 +45,7 @@ import yaml
 
 from arm_controller.bags.read import read_run
 from arm_controller.bags.runstatus import read_status
+from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines.inprocess import RunFailed, run_label, start_on_reference
 from arm_controller.engines.isolation import DomainLease, dds_sockets, describe_participants
@@ -122,6 +123,12 @@ def _tail(path: Path, lines: int = 5) -> str:
     return " | ".join(text[-lines:])
 
 
+def law_provenance(controller_type: str) -> dict[str, str]:
+    """The recorder's parameters naming the law that runs (its run status records them)."""
+    distribution, version = registry.provenance(controller_type)
+    return {"law_distribution": distribution, "law_version": version, "law_label": registry.label(controller_type)}
+
+
 def run_graph(
     plant: PlantConfig,
     controller: ControllerConfig,
@@ -173,7 +180,7 @@ def run_graph(
             "output": str(bag), "expected_steps": steps,
             # What the run is, written into the bag's run status (arm_controller.bags.runstatus).
             "controller_type": controller.controller_type, "trajectory": controller.trajectory,
-            "seed": plant.seed, "duration": plant.duration,
+            "seed": plant.seed, "duration": plant.duration, **law_provenance(controller.controller_type),
             # /clock at steps 0, p, 2p, ... below `steps`; it may come after the lockstep.
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },

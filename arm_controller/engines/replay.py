@@ -204,8 +204,11 @@ def replay(bag: Path, controller_type: str, output: Path | None = None, config_f
             if info.status is not None:
                 n = len(efforts)
                 planned = n if info.status.complete else info.status.planned_steps
+                distribution, version = registry.provenance(controller_type)
                 writer.set_status(info.status.with_(controller=controller_type, trajectory=trajectory,
-                                                    recorded_steps=n, planned_steps=planned))
+                                                    recorded_steps=n, planned_steps=planned,
+                                                    law_distribution=distribution, law_version=version,
+                                                    law_label=registry.label(controller_type)))
     except BaseException:
         shutil.rmtree(output, ignore_errors=True)  # it did not exist: leave nothing half-written
         raise

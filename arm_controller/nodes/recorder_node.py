@@ -37,7 +37,8 @@ On close the bag gets its run status (:mod:`arm_controller.bags.runstatus`, in c
 ``failed`` on a write error, or when the lockstep topics carry more messages than
 planned or stamps out of order (cross-talk: another graph on the domain). What the run
 was comes from the parameters ``controller_type``, ``trajectory``, ``seed``,
-``duration`` (the graph passes them; unknown when left at their defaults).
+``duration``, ``law_distribution``, ``law_version``, ``law_label`` (the graph passes them;
+unknown when left at their defaults).
 
 Every chunk carries its CRC (:class:`arm_controller.bags.write.CrcWriter`) and is
 compressed as ``compression`` says (``zstd``, the default, or ``none``). Each channel
@@ -146,6 +147,10 @@ class RecorderConfig:
     seed: int = field(default=-1, metadata=param("The run's noise seed (for the run status; -1: unknown)",
                                                  minimum=-1))
     duration: float = field(default=0.0, metadata=param("The run's planned duration [s] (0: unknown)", minimum=0.0))
+    law_distribution: str = field(default="", metadata=param("Distribution that registered the run's law "
+                                                             "(for the run status)"))
+    law_version: str = field(default="", metadata=param("Version of that distribution (for the run status)"))
+    law_label: str = field(default="", metadata=param("The law's label in tables (for the run status)"))
 
 
 def open_bag(output: str, compression: str = DEFAULT_COMPRESSION) -> CrcWriter:
@@ -349,7 +354,8 @@ class RecorderNode(Node):
         return RunStatus(
             status=status, time_s=time_s, planned_steps=cfg.expected_steps, recorded_steps=recorded, detail=detail,
             controller=cfg.controller_type, trajectory=cfg.trajectory, seed=cfg.seed,
-            duration_s=cfg.duration or None,
+            duration_s=cfg.duration or None, law_distribution=cfg.law_distribution, law_version=cfg.law_version,
+            law_label=cfg.law_label,
         )
 
     def close(self) -> None:

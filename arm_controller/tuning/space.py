@@ -112,7 +112,10 @@ def sliding_mode_types() -> tuple[str, ...]:
 
 
 def check_controller(name: str, option: str = "--controller") -> str:
-    """``name`` when it is an installed sliding-mode law (else ConfigError naming the allowed ones)."""
+    """``name`` when it is an installed sliding-mode law (else ConfigError naming the allowed ones,
+    or the registry's PluginError for a broken or ambiguous name)."""
+    if name in registry.names():
+        registry.get(name, option)
     allowed = sliding_mode_types()
     if name not in allowed:
         raise ConfigError(option, f"got {name!r}; expected one of the sliding-mode laws {', '.join(allowed)}")

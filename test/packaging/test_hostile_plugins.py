@@ -266,3 +266,100 @@ def test_bad_output_is_the_same_line_on_every_engine(sites: dict[str, Path], tmp
         assert proc.returncode == 1, (engine, proc.stderr)
         assert _failures(proc.stderr) == [expected], (engine, proc.stderr)
         assert "timeout" not in proc.stderr and "struct.error" not in proc.stderr, (engine, proc.stderr)
+
+
+# -- 1. a broken plugin ---------------------------------------------------------------------
+
+
+BROKEN = f"broken (broken: arm-hostile-broken 0.1.0: ImportError: {BROKEN_ERROR})"
+
+
+def test_broken_plugin_is_noticed_only_where_it_is_used(sites: dict[str, Path], pid_bag: Path,
+                                                        tmp_path: Path) -> None:
+    env = _env(sites, "arm-hostile-broken")
+    # Tools that do not use it: a PID run, and arm-score / arm-plot / arm-replay of a PID bag.
+    proc = _tool(env, "experiment", "--engine", "inprocess", "--controllers", "pid", "--trajectories", "periodic",
+                 "--duration", "0.05", "--format", "json", "--no-progress")
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    proc = _tool(env, "arm-score", str(pid_bag), "--format", "json")
+    assert proc.returncode == 0 and proc.stderr == "", proc.stderr
+    assert [r["controller"] for r in json.loads(proc.stdout)["runs"]] == ["pid"]
+    proc = _tool(env, "arm-plot", str(pid_bag), "--out", str(tmp_path / "figures"))
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    assert any((tmp_path / "figures").glob("*.png"))
+    proc = _tool(env, "arm-replay", str(pid_bag), "--controller", "pid", "--output", str(tmp_path / "replayed"))
+    assert proc.returncode == 0 and "identical (bitwise): yes" in proc.stdout, proc.stdout + proc.stderr
+
+    # Listings show it and go on.
+    for tool in ("experiment", "study", "arm-replay"):
+        text = "".join(_tool(env, tool, "--help").stdout.split())  # argparse wraps at spaces and hyphens
+        assert "".join(BROKEN.split()) in text and "pid,nftsmc,nftsmc_tde,nftsmc_arbnn" in text, (tool, text)
+    # The default --controllers skips it with that note.
+    proc = _tool(env, "experiment", "--engine", "inprocess", "--trajectories", "periodic", "--duration", "0.05",
+                 "--format", "json", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    assert _lines(proc.stderr) == [f"arm-experiment: skipping law {BROKEN}"]
+    assert [r["controller"] for r in json.loads(proc.stdout)["runs"]] == ["pid", "nftsmc", "nftsmc_tde",
+                                                                          "nftsmc_arbnn"]
+
+    # Using it: one line, exit 2, naming the distribution and the error.
+    expected = (f"parameter '--controllers': law 'broken' is broken: arm-hostile-broken 0.1.0: ImportError: "
+                f"{BROKEN_ERROR}")
+    for tool in ("experiment", "study"):
+        proc = _tool(env, tool, "--controllers", "pid,broken", "--out" if tool == "study" else "--duration",
+                     str(tmp_path / "study") if tool == "study" else "0.05")
+        prog = f"arm-{tool}"
+        assert proc.returncode == 2 and _lines(proc.stderr) == [f"{prog}: {expected}"], (tool, proc.stderr)
+    proc = _tool(env, "arm-replay", str(pid_bag), "--controller", "broken")
+    assert proc.returncode == 2 and _lines(proc.stderr) == [
+        f"arm-replay: parameter '--controller': law 'broken' is broken: arm-hostile-broken 0.1.0: ImportError: "
+        f"{BROKEN_ERROR}"], proc.stderr
+
+
+# -- 2. two distributions, one name -----------------------------------------------------------------
+
+
+def test_a_second_pid_is_refused_unless_chosen_and_bags_keep_their_law(sites: dict[str, Path], pid_bag: Path,
+                                                                       tmp_path: Path) -> None:
+    env = _env(sites, "arm-hostile-impostor")
+    ambiguous = ("parameter '{key}': law 'pid' (a built-in name) is registered by 2 distributions: "
+                 "{first} and {second}; choose one with ARM_CONTROLLER_OVERRIDE=pid=<distribution>")
+    impostor = "arm-hostile-impostor 0.3.0 (hostile_impostor:PLUGIN)"
+    builtin = "arm-controller 0.1.0 (arm_controller.controllers.pid:PLUGIN)"
+    line = ambiguous.format(key="{key}", first=builtin, second=impostor)  # this package's first
+    for tool, args, key in (("experiment", ("--controllers", "pid", "--duration", "0.05"), "--controllers"),
+                            ("study", ("--controllers", "pid,nftsmc", "--out", str(tmp_path / "s")), "--controllers"),
+                            ("arm-replay", (str(pid_bag), "--controller", "pid"), "--controller"),
+                            ("arm-tune", ("--controller", "pid", "--out", str(tmp_path / "t")), "--controller")):
+        proc = _tool(env, tool, *args)
+        prog = tool if tool.startswith("arm-") else f"arm-{tool}"
+        assert proc.returncode == 2, (tool, proc.stderr)
+        assert _lines(proc.stderr) == [f"{prog}: {line.format(key=key)}"], (tool, proc.stderr)
+
+    # An old PID bag keeps the label its bag recorded, whatever is installed now.
+    proc = _tool(env, "arm-score", str(pid_bag))
+    assert proc.returncode == 0, proc.stderr
+    assert any(x.startswith("PID ") for x in proc.stdout.splitlines()) and "Impostor" not in proc.stdout
+    scored = json.loads(_tool(env, "arm-score", str(pid_bag), "--format", "json").stdout)
+    assert scored["runs"][0]["law"] == "arm-controller 0.1.0"
+
+    # Chosen explicitly, the impostor runs; its bag records it, and keeps it when it is gone.
+    chosen = _env(sites, "arm-hostile-impostor", ARM_CONTROLLER_OVERRIDE="pid=arm-hostile-impostor")
+    out = tmp_path / "runs"
+    proc = _tool(chosen, "experiment", "--controllers", "pid", "--trajectories", "periodic", "--duration", "0.05",
+                 "--output-dir", str(out), "--no-progress")
+    assert proc.returncode == 0 and "Impostor PID" in proc.stdout, proc.stdout + proc.stderr
+    for where in (chosen, env, _env(sites)):  # chosen, ambiguous, not installed
+        proc = _tool(where, "arm-score", str(out / "pid-periodic"), "--format", "json")
+        assert proc.returncode == 0, proc.stderr
+        assert json.loads(proc.stdout)["runs"][0]["law"] == "arm-hostile-impostor 0.3.0"
+        table = _tool(where, "arm-score", str(out / "pid-periodic")).stdout
+        assert any(x.startswith("Impostor PID ") for x in table.splitlines()), table
+    # A choice that names a distribution that does not register the name: one line, exit 2.
+    wrong = _env(sites, "arm-hostile-impostor", ARM_CONTROLLER_OVERRIDE="pid=arm-nobody")
+    proc = _tool(wrong, "experiment", "--controllers", "pid", "--duration", "0.05")
+    assert proc.returncode == 2 and _lines(proc.stderr) == [
+        "arm-experiment: environment: parameter '--controllers': ARM_CONTROLLER_OVERRIDE chooses arm-nobody for "
+        "law 'pid', but arm-nobody does not register it (registered by arm-controller 0.1.0, "
+        "arm-hostile-impostor 0.3.0)"], proc.stderr
+

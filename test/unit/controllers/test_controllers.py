@@ -303,7 +303,8 @@ def test_registry_lists_the_paper_laws_in_order_with_labels():
     assert names[:4] == ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
     assert [registry.label(n) for n in names[:4]] == ["PID", "NFTSMC", "NFTSMC+TDE", "Proposed"]
     assert registry.label("not_installed") == "not_installed"
-    assert registry.rank("not_installed") == len(names)
+    assert [registry.rank(n) for n in names[:4]] == [0, 1, 2, 3]
+    assert registry.rank("not_installed") == registry.UNRANKED > max(registry.rank(n) for n in names)
     for name in names[:4]:
         plugin = registry.get(name)
         assert plugin.term_names == ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")

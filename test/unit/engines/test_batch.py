@@ -189,10 +189,18 @@ class _NoKernelConfig(PIDConfig):
 @pytest.fixture
 def plugins(monkeypatch: pytest.MonkeyPatch) -> None:
     """Two plugins: one reusing the compiled PID (kernel="pid"), one with no kernel."""
-    installed = dict(registry._plugins())
-    installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel="pid")
-    installed["no_kernel"] = ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)
-    monkeypatch.setattr(registry, "_plugins", lambda: installed)
+    class Loaded:  # an entry point that loads the plugin given
+        def __init__(self, plugin: ControllerPlugin) -> None:
+            self.plugin, self.value = plugin, f"test:{plugin.name}"
+
+        def load(self) -> ControllerPlugin:
+            return self.plugin
+
+    installed = dict(registry._registrations())
+    for plugin in (ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel="pid"),
+                   ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)):
+        installed[plugin.name] = (registry.Registration(plugin.name, "test", "0", Loaded(plugin)),)  # type: ignore[arg-type]
+    monkeypatch.setattr(registry, "_registrations", lambda: installed)
 
 
 @pytest.mark.usefixtures("plugins")

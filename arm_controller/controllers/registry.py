@@ -20,6 +20,8 @@ Third-party code is part of every tool that loads it, so (docs/plugins.md):
   that name, unless ``ARM_CONTROLLER_OVERRIDE=name=distribution[,name=distribution]``
   chooses one; so a third party cannot take over a built-in name (the paper's four,
   registered by :data:`BUILTIN_DISTRIBUTION`) unless the user says so;
+- a plugin's config field named like a parameter of the controller node
+  (:func:`arm_controller.nodes.controller_config.node_parameters`) makes it broken.
 
 :func:`provenance` is the distribution and version of the law a name resolves to (a run's
 bag records it). Listings are ordered by the plugins' ``rank`` (the paper's laws first,
@@ -37,6 +39,7 @@ from pathlib import Path
 
 from arm_controller.controllers.base import Controller, ControllerPlugin
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.nodes.controller_config import node_parameters
 from arm_sim.params import ConfigError
 
 GROUP = "arm_controller.controllers"
@@ -129,6 +132,11 @@ def _check(plugin: object, reg: Registration) -> str | None:
     if not (isinstance(plugin.config_class, type) and issubclass(plugin.config_class, ControllerConfig)
             and dataclasses.is_dataclass(plugin.config_class)):
         return "its config_class is not a dataclass extending ControllerConfig"
+    reserved = node_parameters()
+    for f in dataclasses.fields(plugin.config_class):
+        if f.name in reserved:
+            return (f"config field {f.name!r} of {plugin.config_class.__name__} collides with "
+                    f"{reserved[f.name]}; rename the field")
     return None
 
 

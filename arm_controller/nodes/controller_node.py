@@ -31,7 +31,6 @@ from __future__ import annotations
 import math
 import sys
 import traceback
-from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -44,6 +43,7 @@ from arm_controller.controllers import Controller, registry
 from arm_controller.controllers.base import law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.controller_config import ControllerNodeConfig
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
@@ -53,53 +53,7 @@ from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QO
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
-from arm_sim.params import ConfigError, param
-
-
-@dataclass(frozen=True)
-class ControllerNodeConfig:
-    """How the node talks to the arm (the law is the controller_type's config)."""
-
-    command_interface: str = field(
-        default="joint_state",
-        metadata=param("Command topic: joint_state (sensor_msgs/JointState on /robot_joint_commands, stamped "
-                       "with the state answered; needed for lockstep) or effort_controller "
-                       "(std_msgs/Float64MultiArray on /effort_controller/commands, ros2_control)",
-                       choices=("joint_state", "effort_controller")),
-    )
-    command_joints: tuple[str, ...] = field(
-        default=("joint1", "joint2"),
-        metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
-                       "a permutation of joint_names", length=2),
-    )
-    qos_profile: str = field(
-        default="lockstep",
-        metadata=param("lockstep: reliable, 1000 deep on every topic; realtime: /joint_states best effort, "
-                       "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
-                       choices=("lockstep", "realtime")),
-    )
-    effort_limit: tuple[float, float] = field(
-        default=(0.0, 0.0),
-        metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
-                       "(0: no limit)", minimum=0.0, length=2),
-    )
-    tde_delay_time: float = field(
-        default=0.0,
-        metadata=param("TDE delay L as a time [s]: the estimate uses the newest sample at or before t - L "
-                       "(0: tde_delay samples, the lockstep default)", minimum=0.0, maximum=1.0),
-    )
-    max_sample_gap: float = field(
-        default=0.05,
-        metadata=param("A gap between state stamps longer than this [s] resets the differentiator and the "
-                       "TDE history instead of using stale samples (0: never)", minimum=0.0),
-    )
-    reference_time: str = field(
-        default="stamp",
-        metadata=param("Reference sampled at the stamp (stamp: sim time from 0) or at the time since the "
-                       "first sample (first_sample: drivers stamping in system time)",
-                       choices=("stamp", "first_sample")),
-    )
-
+from arm_sim.params import ConfigError
 
 # Fixed once the node runs: the codecs, publishers and QoS are built from them.
 LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})

@@ -26,6 +26,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 
+from arm_controller.nodes.controller_config import ROS_BUILTIN_PARAMETERS, ROS_BUILTIN_PREFIXES
 from arm_sim import params
 
 T = TypeVar("T")
@@ -53,8 +54,8 @@ def _python_value(value: Any) -> Any:
 
 
 # Declared by rclpy itself (Node, TypeDescriptionService, QoS overriding options).
-BUILTIN_PARAMETERS = frozenset({"use_sim_time", "start_type_description_service"})
-BUILTIN_PREFIXES = ("qos_overrides.",)
+BUILTIN_PARAMETERS = ROS_BUILTIN_PARAMETERS
+BUILTIN_PREFIXES = ROS_BUILTIN_PREFIXES
 
 
 def _as_float(value: Any) -> float | None:

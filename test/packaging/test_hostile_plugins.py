@@ -363,3 +363,27 @@ def test_a_second_pid_is_refused_unless_chosen_and_bags_keep_their_law(sites: di
         "law 'pid', but arm-nobody does not register it (registered by arm-controller 0.1.0, "
         "arm-hostile-impostor 0.3.0)"], proc.stderr
 
+
+# -- 5. config fields named like node parameters ------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("law", "field", "owner"), [
+    ("shadow", "effort_limit", "the controller node's parameter 'effort_limit'"),
+    ("shadow_sim", "use_sim_time", "the parameter 'use_sim_time' rclpy declares on every node"),
+])
+def test_config_field_shadowing_a_node_parameter_is_refused(sites: dict[str, Path], law: str, field: str,
+                                                            owner: str) -> None:
+    env = _env(sites, "arm-hostile-laws")
+    cls = "ShadowConfig" if law == "shadow" else "ShadowSimConfig"
+    why = (f"law {law!r} is broken: arm-hostile-laws 0.2.0: config field {field!r} of {cls} collides with "
+           f"{owner}; rename the field")
+    for engine in ("inprocess", "graph"):
+        proc = _tool(env, "experiment", "--engine", engine, "--controllers", law, "--duration", "0.05")
+        assert proc.returncode == 2, proc.stderr
+        assert _lines(proc.stderr) == [f"arm-experiment: parameter '--controllers': {why}"], proc.stderr
+    # The node itself refuses it as well, before it runs.
+    proc = subprocess.run([sys.executable, "-m", "arm_controller.nodes.controller_node", "--ros-args", "-p",
+                           f"controller_type:={law}"], env=env, capture_output=True, text=True, timeout=60,
+                          check=False)
+    assert proc.returncode == 2 and _lines(proc.stderr) == [f"controller_node.py: parameter 'controller_type': {why}"], \
+        proc.stderr

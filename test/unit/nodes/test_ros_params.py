@@ -253,3 +253,24 @@ def test_the_shared_model_file_reaches_the_plant_and_is_refused_by_the_recorder(
             assert "not a parameter of node 'recorder'" in str(info.value)
         finally:
             ctx.try_shutdown()
+
+
+def test_node_parameters_are_what_the_controller_node_declares_besides_its_law(context: Context) -> None:
+    """The registry refuses a law config field named like one of these (issue 16, item 5):
+    the list must be exactly what a controller node declares beyond its law's fields."""
+    from dataclasses import fields
+
+    from arm_controller.controllers import registry
+    from arm_controller.nodes.controller_config import node_parameters
+
+    node = controller(context, "pid")
+    try:
+        law = {f.name for f in fields(registry.config_class("pid"))}
+        assert set(node._parameters) - law == set(node_parameters())
+    finally:
+        node.destroy_node()
+    bare = rclpy.create_node("bare", context=context, start_parameter_services=False)
+    try:  # what rclpy declares on every node
+        assert set(bare._parameters) == ros_params.BUILTIN_PARAMETERS
+    finally:
+        bare.destroy_node()

@@ -666,7 +666,8 @@ def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_v
         lines.append(f"- Graph spot check: {len(checks) - len(bad)} of {len(checks)} cells give bitwise the same "
                      "samples through the ROS graph as in process (section 8).")
     if runs.failures():
-        lines.append(f"- {len(runs.failures())} runs failed (state non-finite): listed at the end.")
+        lines.append(f"- {len(runs.failures())} runs failed (a state that became non-finite, or a law that raised or "
+                     "returned a non-finite or misshapen command): listed at the end.")
     lines.append("")
     return lines
 

@@ -48,16 +48,19 @@ def output_problem(out: object, term_count: int) -> str | None:
     ``term_count`` (two per term name) numeric terms. The text says what was returned,
     e.g. ``returned a non-finite effort [nan, 0.0]``.
     """
+    # The hot path of every engine: a few operations, no call per value. 0 * x is 0 for a
+    # finite x and NaN for an infinite or NaN one (no overflow, unlike a sum of the values).
     try:
-        effort, velocity, terms = out.effort, out.velocity, out.terms  # type: ignore[attr-defined]
-        if (len(effort) == 2 and len(velocity) == 2 and len(terms) == term_count
-                and math.isfinite(effort[0]) and math.isfinite(effort[1])
-                and math.isfinite(velocity[0]) and math.isfinite(velocity[1])):
-            math.fsum(terms)  # TypeError for a term that is not a number
+        (e0, e1), _, (v0, v1), terms = out  # type: ignore[misc]
+        sum(terms)  # TypeError for a term that is not a number
+        if len(terms) == term_count and _isfinite(0.0 * e0 + 0.0 * e1 + 0.0 * v0 + 0.0 * v1):
             return None
-    except (AttributeError, TypeError, ValueError):
+    except (TypeError, ValueError):
         pass
     return _describe_problem(out, term_count)
+
+
+_isfinite = math.isfinite
 
 
 def _show(value: object) -> str:

@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, NamedTuple, Protocol
+from typing import Any, NamedTuple, Protocol, cast
 
 from arm_controller.controllers.blocks.rbf import weight_norm
 from arm_controller.controllers.config import ControllerConfig
@@ -51,7 +51,7 @@ def output_problem(out: object, term_count: int) -> str | None:
     # The hot path of every engine: a few operations, no call per value. 0 * x is 0 for a
     # finite x and NaN for an infinite or NaN one (no overflow, unlike a sum of the values).
     try:
-        (e0, e1), _, (v0, v1), terms = out  # type: ignore[misc]
+        (e0, e1), _, (v0, v1), terms = cast(Any, out)
         sum(terms)  # TypeError for a term that is not a number
         if len(terms) == term_count and _isfinite(0.0 * e0 + 0.0 * e1 + 0.0 * v0 + 0.0 * v1):
             return None

@@ -1,6 +1,6 @@
 """What every command-line tool shares: exit statuses, one-line errors, signals (no rclpy).
 
-Exit statuses (documented in the README, "Exit statuses"):
+Exit statuses (documented once, in docs/integrity.md):
 
 ====  ==========================================================================
 0     success
@@ -20,6 +20,7 @@ broken or ambiguous plugin, say) is one line and exit 2 too.
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import sys
@@ -36,6 +37,7 @@ __all__ = [
     "EXIT_BAD_INPUT",
     "EXIT_OK",
     "EXIT_RUN_FAILED",
+    "LawListingParser",
     "guard",
     "require_stdout",
     "skipped_note",
@@ -75,6 +77,16 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     except ConfigError as exc:  # e.g. a broken or ambiguous plugin met where the tool did not expect one
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+class LawListingParser(argparse.ArgumentParser):
+    """An ArgumentParser whose ``--help`` ends with every registered law, broken ones marked
+    (``name (broken: <distribution> <version>: <error>)``); computed only when help is printed."""
+
+    def format_help(self) -> str:
+        """The help text, the law listing as its epilog."""
+        self.epilog = f"Installed control laws: {', '.join(registry.listing())}."
+        return super().format_help()
 
 
 def skipped_note(prog: str, given: str | None) -> None:

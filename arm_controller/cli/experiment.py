@@ -26,7 +26,7 @@ from typing import Any
 
 from arm_controller import paths
 from arm_controller.analysis.report import RunSummary, format_tables
-from arm_controller.cli.common import require_stdout, skipped_note
+from arm_controller.cli.common import LawListingParser, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
@@ -59,12 +59,11 @@ MAX_LIVE_RATE = 10_000.0
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
-    parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
+    parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
-                        help=f"comma list of installed control laws: {', '.join(registry.listing())} "
-                             "(default: all of them that load)")
+                        help="comma list of installed control laws (default: all of them that load)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--duration", type=float, default=None,
                         help="seconds of simulated time (default: plant.yaml's duration, 10); "
@@ -89,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument("--live", action="store_true",
                         help="graph and composed engines: serve each run to Foxglove over WebSocket "
-                             "(one more node, `live`; see README, Foxglove)")
+                             "(one more node, `live`; see docs/foxglove.md)")
     parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
                         help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
     parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
@@ -245,7 +244,7 @@ def _print(summaries: Sequence[RunSummary], form: str) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Plan, run and print the experiment; see the README for the exit statuses.
+    """Plan, run and print the experiment; see docs/integrity.md for the exit statuses.
 
     SIGINT, SIGTERM and SIGHUP stop the current run (a graph within 2 s, its bag closed
     and marked interrupted) and end the tool with one line and 130, 143 or 129; no free

@@ -32,7 +32,7 @@ from pathlib import Path
 
 from arm_controller import wire
 from arm_controller.bags.read import BagError
-from arm_controller.cli.common import guard
+from arm_controller.cli.common import LawListingParser, guard
 from arm_controller.controllers import registry
 from arm_controller.engines.inprocess import RunFailed
 from arm_controller.engines.replay import PROG, replay
@@ -42,10 +42,10 @@ from arm_sim.params import ConfigError
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-replay``."""
-    parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
+    parser = LawListingParser(prog=PROG, description=__doc__.split("\n")[0].split(": ", 1)[1])
     parser.add_argument("bag", type=Path, metavar="BAG", help=f"a recorded bag with {wire.JOINT_STATES}")
     parser.add_argument("--controller", required=True, metavar="TYPE",
-                        help=f"an installed control law: {', '.join(registry.listing())}")
+                        help=f"an installed control law: {', '.join(registry.controller_types())}")
     parser.add_argument("--config", type=Path, default=None, metavar="FILE", help="controller parameter file")
     parser.add_argument("--output", type=Path, default=None, metavar="NEWBAG",
                         help="the new bag (default <bag dir>/replay/<bag name>-<TYPE>)")

@@ -48,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.cli.common import guard, require_stdout, skipped_note
+from arm_controller.cli.common import LawListingParser, guard, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.pool import check_scheduler
@@ -82,7 +82,7 @@ def provenance() -> dict[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-study``."""
-    parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
+    parser = LawListingParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
@@ -93,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
-                             f"groups: {', '.join(registry.listing())} (default: all of them that load)")
+                             "groups (default: all of them that load)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the in-process runs on the workers of an existing dask cluster "
                              "(e.g. tcp://host:8786) instead of --jobs local processes")

@@ -385,5 +385,5 @@ def test_config_field_shadowing_a_node_parameter_is_refused(sites: dict[str, Pat
     proc = subprocess.run([sys.executable, "-m", "arm_controller.nodes.controller_node", "--ros-args", "-p",
                            f"controller_type:={law}"], env=env, capture_output=True, text=True, timeout=60,
                           check=False)
-    assert proc.returncode == 2 and _lines(proc.stderr) == [f"controller_node.py: parameter 'controller_type': {why}"], \
-        proc.stderr
+    expected = [f"controller_node.py: parameter 'controller_type': {why}"]
+    assert proc.returncode == 2 and _lines(proc.stderr) == expected, proc.stderr

@@ -29,6 +29,8 @@ from typing import Any, TypeVar, cast
 
 import numba
 
+from arm_sim import compile_cache
+
 F = TypeVar("F", bound=Callable[..., Any])
 
 
@@ -63,8 +65,9 @@ def source_digest() -> str:
     return h.hexdigest()[:16]
 
 
-# Read when a function is decorated: every function below compiles into this directory.
-numba.config.CACHE_DIR = str(cache_dir() / source_digest())  # type: ignore[attr-defined]
+# Read when a function is decorated: every function compiles into this directory; a cache
+# file that cannot be loaded is discarded and compiled again (arm_sim.compile_cache).
+compile_cache.configure(cache_dir() / source_digest())
 
 
 def jit(fn: F) -> F:

@@ -23,8 +23,10 @@ their outcome :mod:`arm_controller.study.results`, the report text
 
 It writes ``<out>/results.md`` (generated; the command that made it at the top),
 ``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
-smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
-graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
+smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when a run
+failed (one line each: a law that raised, its traceback in ``<out>/logs/``, or a state
+that diverged; the other runs are in the report) or the graph spot check failed or
+disagreed, 2 on bad input or a bad environment (an --out that
 cannot be written, a study too short to score or too big for the memory or disk at hand,
 all refused before any run; a closed stdout), 128 + N on signal N.
 """
@@ -46,7 +48,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.cli.common import guard, require_stdout
+from arm_controller.cli.common import LawListingParser, guard, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.pool import check_scheduler
@@ -80,7 +82,7 @@ def provenance() -> dict[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-study``."""
-    parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
+    parser = LawListingParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
     parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
@@ -91,7 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
-                             "groups (default: all installed)")
+                             "groups (default: all of them that load)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the in-process runs on the workers of an existing dask cluster "
                              "(e.g. tcp://host:8786) instead of --jobs local processes")
@@ -119,7 +121,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
     if args.engine not in ENGINES:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
-    installed = registry.controller_types()
+    installed = registry.controller_types()  # those that load; skipped_note names the others
     controllers = installed
     if args.controllers is not None:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -127,7 +129,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
             registry.get(c, "--controllers")
         if not controllers or len(set(controllers)) != len(controllers):
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
-                                               f"names among {', '.join(installed)}")
+                                               f"names among {', '.join(registry.listing())}")
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
@@ -160,6 +162,7 @@ def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(arguments)
     try:
         require_stdout()
+        skipped_note(PROG, args.controllers)
         settings = settings_from(args)
         check_output(settings.out)
         check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
@@ -193,11 +196,15 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_BAD_INPUT
     for path in written:
         print(path)
+    # A run that failed (a law that raised, a state that diverged): one line each; the others are in the report.
+    lost = [r for r in results if r.error is not None]
+    for r in lost:
+        print(f"{PROG}: run failed ({r.task.group}/{r.task.variant}): {r.error}", file=sys.stderr)
     failed = [c for c in checks if c.error or not c.identical]
     for c in failed:
         print(f"{PROG}: graph spot check {c.controller}/{c.trajectory}: "
               f"{c.error or 'graph and in-process samples differ'}", file=sys.stderr)
-    return EXIT_CHECK_FAILED if failed else 0
+    return EXIT_CHECK_FAILED if failed or lost else 0
 
 
 def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,

@@ -11,14 +11,20 @@ it; the plant then integrates over [t_k, t_k+1] with that command held.
 from __future__ import annotations
 
 import dataclasses
+import math
+import os
+import tempfile
 import time as _time
+import traceback
 from array import array
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
 
 from arm_controller.controllers import Controller, make_controller
+from arm_controller.controllers.base import ControlOutput, law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
@@ -32,7 +38,24 @@ ProgressCallback = Callable[[int, int], None]  # (steps done, steps total)
 
 
 class RunFailed(ArmControllerError, RuntimeError):
-    """A run stopped early (non-finite state); the message names the time and controller."""
+    """A run stopped early (non-finite state, a law that raised or broke its contract); the
+    message names the time and controller."""
+
+
+def run_label(controller_type: str, trajectory: str, seed: int) -> str:
+    """``pid on periodic, seed 0``: how a failed run is named on every engine."""
+    return f"{controller_type} on {trajectory}, seed {seed}"
+
+
+def log_traceback(exc: BaseException, name: str, directory: Path | None = None) -> Path:
+    """Write ``exc``'s traceback to a new file ``<name>-<n>.traceback.log`` in ``directory``
+    (created if missing; default: the system's temporary directory); its path."""
+    where = directory if directory is not None else Path(tempfile.gettempdir())
+    where.mkdir(parents=True, exist_ok=True)
+    fd, path = tempfile.mkstemp(prefix=f"{name}-", suffix=".traceback.log", dir=where)
+    with os.fdopen(fd, "w") as out:
+        out.write("".join(traceback.format_exception(exc)))
+    return Path(path)
 
 
 def sample_times(steps: int, dt_ns: int) -> FloatArray:
@@ -41,10 +64,13 @@ def sample_times(steps: int, dt_ns: int) -> FloatArray:
 
 
 @jit
-def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: FloatArray, applied: FloatArray) -> None:
+def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: FloatArray, applied: FloatArray) -> bool:
     """One table row (signals x joints) in SIGNALS order, then the terms, from the plant state ``x``
-    (q, q'), the reference rows, the law's ``out`` rows (effort, velocity, terms) and V."""
+    (q, q'), the reference rows, the law's ``out`` rows (effort, velocity, terms) and V.
+
+    Returns whether the effort and the velocity are finite (the check of ``output_problem``)."""
     n = row.shape[1]
+    finite = True
     for j in range(n):
         row[0, j] = x[j]
         row[1, j] = out[1, j]
@@ -54,13 +80,20 @@ def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: Fl
         row[5, j] = reference[2, j]
         row[6, j] = out[0, j]
         row[7, j] = applied[j]
+        finite = finite and math.isfinite(out[0, j]) and math.isfinite(out[1, j])
     for i in range(out.shape[0] - 2):
         for j in range(n):
             row[8 + i, j] = out[2 + i, j]
+    return finite
+
+
+class LawOutputProblem(Exception):
+    """What :func:`~arm_controller.controllers.base.output_problem` found in a step's output."""
 
 
 def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray], FloatArray]:
-    """``controller.advance`` (stamp, q, reference rows -> out rows), or the same through its ``step``."""
+    """``controller.advance`` (stamp, q, reference rows -> out rows), or the same through its ``step``
+    (whose output is checked: :class:`LawOutputProblem`)."""
     advance: Callable[[int, FloatArray, FloatArray], FloatArray] | None = getattr(controller, "advance", None)
     if advance is not None:
         return advance
@@ -69,6 +102,9 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
     def through_step(stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
         p, v, a = (tuple(r) for r in reference.tolist())
         o = controller.step(stamp_ns, tuple(q.tolist()), ReferenceSample(p, v, a))  # type: ignore[arg-type]
+        problem = output_problem(o, 2 * len(controller.term_names))
+        if problem is not None:
+            raise LawOutputProblem(problem)
         n = len(o.effort)
         if not rows:
             rows.append(np.zeros((2 + len(o.terms) // n, n)))
@@ -96,13 +132,21 @@ def run_inprocess(
     controller_config: ControllerConfig,
     progress: ProgressCallback | None = None,
     record_weights: bool = True,
+    log_dir: Path | None = None,
 ) -> RunResult:
-    """Run ``plant_config.duration`` seconds in lockstep and return every sample."""
+    """Run ``plant_config.duration`` seconds in lockstep and return every sample.
+
+    Raises :class:`RunFailed` when the plant state becomes non-finite, or when the law's
+    step raises (its traceback written to a file in ``log_dir``, default the temporary
+    directory, that the message names) or returns what
+    :func:`~arm_controller.controllers.base.output_problem` refuses."""
     plant = ArmPlant(start_on_reference(plant_config, controller_config.trajectory))
     controller = make_controller(controller_config)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
     norm_of = controller.weight_norm if record_weights and controller.weights() else None
     row = (*SIGNALS, *controller.term_names)
+    ctype = controller_config.controller_type
+    label = run_label(ctype, controller_config.trajectory, plant_config.seed)
 
     # The law on arrays (its compiled step, or its Python step through an adapter), the
     # reference as the registered one's samples, one table row per step in SIGNALS order.
@@ -115,9 +159,18 @@ def run_inprocess(
     refs = reference_table(controller_config.trajectory, steps, dt_ns)
     table = np.empty((steps, len(row), joints))
     for k in range(steps):
-        ref = refs[k]
-        out = advance(k * dt_ns, x[:joints], ref)
-        record_sample(table[k], x, ref, out, applied)  # applied: V that brought the arm here (JointState.effort)
+        ref, stamp = refs[k], k * dt_ns
+        try:
+            out = advance(stamp, x[:joints], ref)
+        except LawOutputProblem as problem:
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(problem))}") from None
+        except Exception as exc:  # third-party code: one line naming the run, the traceback in a file
+            where = log_traceback(exc, f"{ctype}-{controller_config.trajectory}-seed{plant_config.seed}", log_dir)
+            raise RunFailed(f"{label}: {law_raised(ctype, stamp, exc)} (traceback in {where})") from None
+        # applied: V that brought the arm here (JointState.effort)
+        if not record_sample(table[k], x, ref, out, applied):
+            found = ControlOutput(tuple(out[0].tolist()), 0.0, tuple(out[1].tolist()), tuple(out[2:].ravel().tolist()))
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(output_problem(found, 2 * len(controller.term_names))))}")
         try:
             step_plant(out[0])
         except SimulationDiverged:

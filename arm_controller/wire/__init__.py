@@ -31,6 +31,7 @@ __all__ = [
     "EXIT_CHECK_FAILED",
     "EXIT_DIVERGED",
     "EXIT_FOREIGN",
+    "EXIT_LAW_FAILED",
     "EXIT_MEANINGS",
     "EXIT_OK",
     "EXIT_RUN_FAILED",
@@ -40,10 +41,13 @@ __all__ = [
     "GLOBAL_TOPICS",
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
+    "LAW_FAILED",
     "LOCKSTEP_TOPICS",
+    "NAMESPACE_MAX_LENGTH",
     "RECORDER_PROGRESS",
     "RUN_TOPICS",
     "TOPIC_TYPES",
+    "TRACEBACK_HERE",
     "UINT64_TYPE",
     "check_namespace",
     "live_topic",
@@ -105,13 +109,19 @@ def node_topic(topic: str) -> str:
 
 
 _NAMESPACE_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+ROS_NAME_MAX_LENGTH = 247  # rmw: a topic or service name is at most 255 - 8 characters
+# The longest name a run creates under its namespace: a parameter service of the controller
+# node (ros2 lifecycle's get_available_transitions has the same length).
+LONGEST_RUN_NAME = "/controller/set_parameters_atomically"
+NAMESPACE_MAX_LENGTH = ROS_NAME_MAX_LENGTH - len(LONGEST_RUN_NAME)  # 210
 
 
 def check_namespace(namespace: str, option: str = "--namespace") -> str:
     """``namespace`` as an absolute ROS namespace (``arm`` -> ``/arm``; ``""`` and ``/``: none).
 
     ConfigError naming ``option`` unless it is slash-separated tokens of letters, digits
-    and underscores, none starting with a digit (rcl's rules)."""
+    and underscores, none starting with a digit (rcl's rules), and leaves every name the
+    run creates under it within ROS's length limit (:data:`NAMESPACE_MAX_LENGTH`)."""
     text = namespace.strip()
     if text in ("", "/"):
         return ""
@@ -119,7 +129,12 @@ def check_namespace(namespace: str, option: str = "--namespace") -> str:
     if not all(_NAMESPACE_TOKEN.fullmatch(t) for t in tokens):  # an empty token: // or a trailing /
         raise ConfigError(option, f"got {namespace!r}; expected a ROS namespace such as /arm or /cell1/arm "
                                   "(tokens of letters, digits and _, not starting with a digit)")
-    return "/" + "/".join(tokens)
+    full = "/" + "/".join(tokens)
+    if len(full) > NAMESPACE_MAX_LENGTH:
+        raise ConfigError(option, f"got a namespace of {len(full)} characters; at most {NAMESPACE_MAX_LENGTH} "
+                                  f"(a ROS name has at most {ROS_NAME_MAX_LENGTH}, and the run creates "
+                                  f"<namespace>{LONGEST_RUN_NAME})")
+    return full
 
 
 def split_namespace(name: str) -> tuple[str, str] | None:
@@ -144,11 +159,18 @@ EXIT_TIMEOUT = 3  # the plant: a command never came
 EXIT_DIVERGED = 4  # the plant: the state diverged
 EXIT_FOREIGN = 5  # the plant: another node shares the domain of an exclusive graph (graph_nodes)
 EXIT_WRITE_FAILED = 6  # the recorder: a write error (full disk) ended the recording
+EXIT_LAW_FAILED = 7  # the controller: the law's step raised or returned what may not be sent
+# The controller's last line on stderr when its law failed: this prefix, then the one-line
+# message the in-process engine gives too (arm_controller.controllers.base.law_failure);
+# TRACEBACK_HERE in it stands for the node's log, where the traceback was written.
+LAW_FAILED = "controller: law failed: "
+TRACEBACK_HERE = "(traceback above in this log)"
 # A node's exit status, as the graph explains it.
 EXIT_MEANINGS = {
     EXIT_BAD_INPUT: "bad parameters", EXIT_TIMEOUT: "timeout (a command never came)",
     EXIT_DIVERGED: "the plant state diverged", EXIT_FOREIGN: "a foreign node on the run's domain",
     EXIT_WRITE_FAILED: "the recorder could not write the bag (disk full?)",
+    EXIT_LAW_FAILED: "the control law failed",
 }
 
 

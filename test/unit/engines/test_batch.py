@@ -200,13 +200,21 @@ class _PlainPython(CompiledController):
 
 @pytest.fixture
 def plugins(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Two plugins: one reusing the compiled PID (its kernel), one with no kernel."""
-    installed = dict(registry._plugins())
-    installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel=pid.KERNEL)
-    installed["no_kernel"] = ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)
-    installed["plain_python"] = ControllerPlugin("plain_python", _PlainPythonConfig, _PlainPython, PAPER_TERMS,
-                                                 kernel=PLAIN_KERNEL)
-    monkeypatch.setattr(registry, "_plugins", lambda: installed)
+    """Three plugins: one reusing the compiled PID (its kernel), one with no kernel, one numba cannot compile."""
+    class Loaded:  # an entry point that loads the plugin given
+        def __init__(self, plugin: ControllerPlugin) -> None:
+            self.plugin, self.value = plugin, f"test:{plugin.name}"
+
+        def load(self) -> ControllerPlugin:
+            return self.plugin
+
+    installed = dict(registry._registrations())
+    for plugin in (ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel=pid.KERNEL),
+                   ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS),
+                   ControllerPlugin("plain_python", _PlainPythonConfig, _PlainPython, PAPER_TERMS,
+                                    kernel=PLAIN_KERNEL)):
+        installed[plugin.name] = (registry.Registration(plugin.name, "test", "0", Loaded(plugin)),)  # type: ignore[arg-type]
+    monkeypatch.setattr(registry, "_registrations", lambda: installed)
 
 
 @pytest.mark.usefixtures("plugins")
@@ -265,6 +273,9 @@ def test_parse_seeds() -> None:
     assert parse_seeds("5, 1,2-3") == [5, 1, 2, 3]
     for bad in ("", "a", "3-1", "-1", "1,1", "0-3,2", "1.5", "0-200000"):
         with pytest.raises(ConfigError, match="--seeds"):
+            parse_seeds(bad)
+    for bad in ("0,,1", "0,1,", ",0", " , "):
+        with pytest.raises(ConfigError, match=r"--seeds.*an empty item"):
             parse_seeds(bad)
 
 

@@ -170,7 +170,8 @@ def run_inprocess(
         # applied: V that brought the arm here (JointState.effort)
         if not record_sample(table[k], x, ref, out, applied):
             found = ControlOutput(tuple(out[0].tolist()), 0.0, tuple(out[1].tolist()), tuple(out[2:].ravel().tolist()))
-            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(output_problem(found, 2 * len(controller.term_names))))}")
+            problem = output_problem(found, 2 * len(controller.term_names))
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(problem))}")
         try:
             step_plant(out[0])
         except SimulationDiverged:

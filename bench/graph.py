@@ -201,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
                                              repeats=1)
         c.runs += bench_graph(args.controller, args.trajectory, args.duration, 1, composed=True)
     raw = statistics.median(raw_rates)
+    c.pingpong_rates = b.pingpong_rates  # one anchor for both (--json failed on an empty list)
     if args.json:
         print(json.dumps({
             "graph": b.as_dict(), "composed": c.as_dict(),

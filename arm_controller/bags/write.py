@@ -39,6 +39,7 @@ import importlib.metadata
 import json
 import os
 import re
+import struct
 from binascii import crc32
 from collections import defaultdict
 from collections.abc import Sequence
@@ -66,6 +67,11 @@ _EMPTY = np.zeros(0, dtype=np.float64)
 
 
 _CHUNK_CRC_OFFSET = 1 + 8 + 24  # opcode, record length, start time, end time, uncompressed size
+# An MCAP Message record's head: opcode 0x05, record length, channel id, sequence 0, log and
+# publish time (both the stamp): the bytes rosbags' McapWriter.write builds field by field.
+_MESSAGE_HEAD = struct.Struct("<BQHIQQ")
+_MESSAGE_FIELDS = 2 + 4 + 8 + 8
+_CHUNK_SIZE = 2**20  # a chunk is closed once its records pass this size, as rosbags does
 
 COMPRESSIONS = ("zstd", "none")  # MCAP chunk compression of the bags written here
 DEFAULT_COMPRESSION = "zstd"
@@ -159,6 +165,25 @@ class CrcMcapWriter(McapWriter):
         self.channel_stats[connection.id] = 0
         write_channel(self.chunk.bio, self.channels[-1], self.schemas)  # type: ignore[arg-type]
 
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """Append one Message record to the pending chunk: rosbags' bytes, in one pack.
+
+        The recorder writes every lockstep message (three per step): rosbags' own
+        write builds the record in a BytesIO field by field."""
+        self.message_start_time = min(self.message_start_time, timestamp)
+        self.message_end_time = max(self.message_end_time, timestamp)
+        cid = connection.id
+        self.channel_stats[cid] += 1
+        chunk = self.chunk
+        chunk.message_start_time = min(chunk.message_start_time, timestamp)
+        chunk.message_end_time = max(chunk.message_end_time, timestamp)
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE_HEAD.pack(0x05, _MESSAGE_FIELDS + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() > _CHUNK_SIZE:
+            self.close_chunk()
+
     def close_chunk(self) -> None:
         """Write the pending chunk with its CRC; on an OSError cut it off and drop its messages."""
         start, known = self.bio.tell(), len(self.chunks)
@@ -206,6 +231,7 @@ class CrcWriter(Writer):
         super().__init__(Path(path), version=version, storage_plugin=storage_plugin)
         if check_compression(compression) == "zstd":
             self.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
+        self._checked: set[int] = set()  # id() of the connections rosbags' write has accepted once
 
     def set_status(self, status: RunStatus) -> None:
         """Store ``status`` in the bag's custom data (written when the bag closes)."""
@@ -213,9 +239,22 @@ class CrcWriter(Writer):
             self.set_custom_data(key, value)
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Write one message; a failed write names the bag and leaves the counts right."""
+        """Write one message; a failed write names the bag and leaves the counts right.
+
+        After rosbags' write has accepted a connection once (open bag, known connection),
+        its messages skip that check (a scan of every connection by equality): what it
+        does besides is done here."""
         try:
-            super().write(connection, timestamp, data)
+            storage = self.storage
+            if id(connection) in self._checked and storage is not None:
+                storage.write(connection, timestamp, data)
+                self.counts[connection.id] += 1
+                self.min_timestamp = min(self.min_timestamp, timestamp)
+                self.max_timestamp = max(self.max_timestamp, timestamp)
+            else:
+                super().write(connection, timestamp, data)
+                if self.compression_mode != CompressionMode.MESSAGE:
+                    self._checked.add(id(connection))  # kept alive by self.connections
         except OSError as exc:
             self.counts[connection.id] += 1  # this message is among the dropped ones, not yet counted
             self._take_back_dropped()

@@ -12,7 +12,7 @@ is ``DIR/.venv/bin/python`` (``make setup`` in that tree) unless ``--python`` na
 
 Usage (from the repository root)::
 
-    python bench/compare_trees.py TREE [TREE ...] [--rounds 3] [--duration 2] [--json]
+    python bench/compare_trees.py TREE [TREE ...] [--rounds 3] [--duration 2] [--pingpong-steps 20000] [--json]
 """
 
 from __future__ import annotations
@@ -53,10 +53,10 @@ def commit_of(tree: Path) -> str:
     return head + ("+dirty" if dirty else "")
 
 
-def run_once(tree: TreeRuns, duration: float, controller: str | None) -> None:
+def run_once(tree: TreeRuns, duration: float, controller: str | None, pingpong_steps: int) -> None:
     """One ``bench/graph.py --repeats 1`` of ``tree``; its figures appended."""
     cmd = [str(tree.python), str(tree.path / "bench" / "graph.py"), "--repeats", "1",
-           "--duration", f"{duration:g}"]
+           "--duration", f"{duration:g}", "--pingpong-steps", str(pingpong_steps)]
     if controller:
         cmd += ["--controller", controller]
     done = subprocess.run(cmd, cwd=tree.path, capture_output=True, text=True, check=False)
@@ -83,11 +83,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="interpreter of each tree, in order (default TREE/.venv/bin/python)")
     parser.add_argument("--rounds", type=int, default=3, help="bench runs per tree (default 3)")
     parser.add_argument("--duration", type=float, default=2.0, help="simulated seconds per run (default 2)")
+    parser.add_argument("--pingpong-steps", type=int, default=20_000, help="round trips per ping-pong (default 20000)")
     parser.add_argument("--controller", default=None, help="law (default: bench/graph.py's default)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
-    if args.rounds < 1 or args.duration <= 0:
-        parser.error("--rounds must be >= 1 and --duration > 0")
+    if args.rounds < 1 or args.duration <= 0 or args.pingpong_steps < 1:
+        parser.error("--rounds and --pingpong-steps must be >= 1 and --duration > 0")
     if args.python and len(args.python) != len(args.trees):
         parser.error(f"--python given {len(args.python)} times for {len(args.trees)} trees (give it for each or none)")
     trees = []
@@ -102,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in range(args.rounds):
         for k in range(len(trees)):
             tree = trees[(r + k) % len(trees)]
-            run_once(tree, args.duration, args.controller)
+            run_once(tree, args.duration, args.controller, args.pingpong_steps)
             print(f"round {r + 1} {tree.commit}: graph {tree.graph[-1]:,.0f} composed {tree.composed[-1]:,.0f} "
                   f"ping-pong {tree.pingpong[-1]:,.0f} steps/s", file=sys.stderr, flush=True)
     pingpong = statistics.median(x for t in trees for x in t.pingpong)

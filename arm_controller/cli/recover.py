@@ -14,8 +14,10 @@ times, topics, types, offered QoS) into a new, complete rosbag2 bag.
 
 ``RECOVERED_BAG`` defaults to ``BROKEN_BAG-recovered``. Prints one line: the messages
 recovered per topic and why reading stopped. Exit status 0 when something was recovered,
-1 when nothing could be, 2 on bad arguments or an output that cannot be written (one
-line). The broken bag is left untouched.
+1 when nothing could be, 2 on bad arguments, a refused bag (a metadata.yaml with YAML
+aliases or duplicate keys), a bag still being recorded (its recorder holds a lock on the
+.mcap, or another process has it open for writing) or an output that cannot be written
+(one line). The broken bag is left untouched.
 
 The new bag is written under a temporary directory beside the target
 (``.<name>.recovering-<pid>/<name>``) and renamed into place at the end, so a failure
@@ -36,6 +38,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from arm_controller import wire
+from arm_controller.bags.read import BagError
 from arm_controller.bags.recover import PROG, OutputError, RecoveryError, recover
 
 
@@ -46,11 +49,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     return guard(PROG, lambda: _main(argv))
 
 
-def _main(argv: Sequence[str] | None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The command line of ``arm-bag-recover``."""
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("bag", type=Path, help="the broken bag (directory or .mcap file)")
     parser.add_argument("output", type=Path, nargs="?", help="the new bag (default: BAG-recovered)")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         result = recover(args.bag, args.output)
     except OutputError as exc:
@@ -59,6 +67,9 @@ def _main(argv: Sequence[str] | None) -> int:
     except RecoveryError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return wire.EXIT_RUN_FAILED
+    except BagError as exc:  # a bag refused before reading (e.g. its metadata.yaml)
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return wire.EXIT_BAD_INPUT
     print(result.summary())
     sys.stdout.flush()  # a closed stdout fails here, inside guard (one line), not at exit
     return 0

@@ -9,8 +9,8 @@ The messages have the layouts the nodes publish (``arm_controller.nodes``):
 - ``/controller_state`` (``arm_msgs/ControllerState``): every field of one control step.
 
 Log time = header stamp, as the recorder writes it. :func:`run_typestore` is the ROS-free
-twin of ``arm_controller.nodes.recorder_node.run_typestore`` (Kilted plus
-``arm_msgs/ControllerState``, read from the installed arm_msgs or the source tree).
+typestore of every bag (Kilted plus ``arm_msgs/ControllerState``, read from the installed
+arm_msgs or the source tree); the recorder and live nodes use it too.
 
 Every bag we write goes through :class:`CrcWriter`: rosbags' MCAP writer leaves each
 chunk's CRC at 0 ("not computed"); ours fills in the CRC32 of the chunk's records

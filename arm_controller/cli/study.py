@@ -22,7 +22,10 @@ their outcome :mod:`arm_controller.study.results`, the report text
 :mod:`arm_controller.study.report` and its figures :mod:`arm_controller.study.figures`.
 
 It writes ``<out>/results.md`` (generated; the command that made it at the top),
-``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
+``<out>/results.json`` (every run's numbers) and ``<out>/figures/``; without ``--out``,
+``<out>`` is a new ``runs/study-<date-time>/`` (made exclusively, as ``arm-experiment``'s
+run directories), so a run from the clone never overwrites the committed ``docs/``
+(regenerating them is an explicit ``--out docs``). ``--quick`` is a
 smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
 graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
 cannot be written, a study too short to score or too big for the memory or disk at hand,
@@ -42,6 +45,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
@@ -60,6 +64,7 @@ from arm_sim.params import ConfigError
 
 PROG = "arm-study"
 ENGINES = ("batch", "inprocess")
+RUNS = Path("runs")  # without --out: a new runs/study-<date-time>/ (new_output)
 
 
 def provenance() -> dict[str, str]:
@@ -83,7 +88,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
-    parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output directory (default: a new runs/study-<date-time>/; --out docs regenerates "
+                             "the committed docs/results.md)")
     parser.add_argument("--engine", default="batch", help="batch (default) or inprocess (worker processes)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="threads of the batch engine, or worker processes (default: the CPU count)")
@@ -129,9 +136,23 @@ def settings_from(args: argparse.Namespace) -> Settings:
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
                                                f"names among {', '.join(installed)}")
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
-    return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
+    out = args.out if args.out is not None else RUNS
+    return Settings(seeds=seeds, duration=duration, out=out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
                     scheduler=scheduler)
+
+
+def new_output(args: argparse.Namespace, settings: Settings) -> Settings:
+    """``settings`` with the directory the results go to: ``--out`` (created if missing), else
+    a new ``runs/study-<date-time>`` made exclusively (``-2``, ``-3``... when taken)."""
+    if args.out is not None:
+        return settings
+    try:
+        out = paths.new_run_dir(RUNS, "study-" + datetime.now().strftime("%Y%m%d-%H%M%S"))
+    except OSError as exc:
+        raise ConfigError("--out", f"{RUNS}: cannot make the results' directory there "
+                                   f"({describe_os_error(exc)})") from None
+    return dataclasses.replace(settings, out=out)
 
 
 def check_output(out: Path) -> None:
@@ -164,6 +185,7 @@ def _main(argv: Sequence[str] | None) -> int:
         check_output(settings.out)
         check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
         tasks = plan(settings)
+        settings = new_output(args, settings)
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

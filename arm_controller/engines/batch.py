@@ -8,8 +8,8 @@ of each (bound, seed) is drawn once per chunk by :class:`arm_sim.disturbance.Uni
 the generator the plant uses.
 
 Results equal the in-process engine's bit for bit: every sample and the NN weight norm,
-hence every RMSE and every study metric (``test/test_batch.py``). A run whose plant state becomes non-finite fails
-with the in-process engine's message.
+hence every RMSE and every study metric (``test/unit/engines/test_batch.py``). A run whose
+plant state becomes non-finite fails with the in-process engine's message.
 
 A law takes part when its plugin names a kernel (``ControllerPlugin.kernel``, one of
 :data:`KERNELS`) and its trajectory is one of :data:`TRAJECTORIES`; :func:`unsupported`

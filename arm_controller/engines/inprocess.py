@@ -45,7 +45,7 @@ def sample_times(steps: int, dt_ns: int) -> FloatArray:
 
 
 def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:
-    """The plant config with q(0) = qd(0), q'(0) = qd'(0) (conventions.md)."""
+    """The plant config with q(0) = qd(0), q'(0) = qd'(0) (docs/paper-conventions.md)."""
     ref = make_reference(trajectory).sample(0.0)
     return dataclasses.replace(plant, initial_position=ref.position, initial_velocity=ref.velocity)
 

@@ -9,7 +9,7 @@ backlash, payload), the references' ``sample``, :mod:`arm_controller.controllers
 objects numba does not compile; it is written with the same operations in the same
 order. Without ``fastmath`` LLVM neither reorders nor fuses floating-point operations,
 and ``math.sin``/``cos``/``exp`` and ``**`` call the same libm as CPython, so every
-sample equals the in-process engine's bit for bit (``test/test_batch.py`` checks it for
+sample equals the in-process engine's bit for bit (``test/unit/engines/test_batch.py`` checks it for
 every law, trajectory, plant switch and law option). The disturbance samples are drawn
 beforehand by :class:`arm_sim.disturbance.UniformDisturbance` itself and passed in. The
 NN weight norm follows CPython 3.11's ``math.hypot`` step by step (:func:`weight_norm`).
@@ -73,7 +73,7 @@ def _jit(fn: F) -> F:
 I_LAW = 0  # LAW_PID or LAW_SLIDING
 I_TRAJECTORY = 1  # TRAJ_*
 I_DT_NS = 2
-I_PAYLOAD = 3  # PAYLOAD_*
+I_PAYLOAD = 3  # 0: no payload, else PAYLOAD_SINUSOIDAL or PAYLOAD_SWITCHED
 I_REFERENCE_GUESS = 4  # 1: the velocity before a second sample is the reference's
 I_TDE = 5
 I_TDE_DELAY = 6
@@ -90,7 +90,6 @@ LAW_SLIDING = 1
 TRAJ_PERIODIC = 0
 TRAJ_APERIODIC = 1
 TRAJ_PICK = 2
-PAYLOAD_NONE = 0
 PAYLOAD_SINUSOIDAL = 1
 PAYLOAD_SWITCHED = 2
 

@@ -25,7 +25,6 @@ from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
-from typing import Protocol
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -49,24 +48,14 @@ _PARAMS_FILE_ERROR = re.compile(r"Couldn't parse params file: '--params-file (?P
                                 r"(?:, at /|$)")
 
 
-def spin_for(executor: Executor, seconds: float) -> None:
-    """Process callbacks for ``seconds`` inside the executor (never without a timeout).
-
-    One ``spin_once`` per callback would return to Python, and re-check rclpy.ok(), for
-    every message: at 10 kHz that loop costs more than a third of a step. Spinning on a
-    future that never completes keeps the dispatch in the executor for the whole slice.
-    Under a steady stream of events the EventsExecutor does not honour that timeout
-    (a composed lockstep never returns): use :func:`spin_while` to be able to stop.
-    """
-    executor.spin_until_future_complete(Future(), timeout_sec=seconds)
-
-
 def spin_while(executor: Executor, node: Node, keep_going: Callable[[], bool], period: float = SPIN_SLICE) -> None:
     """Spin inside the executor while ``keep_going()``, looked at every ``period`` s even under load.
 
     A steady-clock timer of ``node`` evaluates ``keep_going`` between callbacks and
     completes the future the executor spins on, which ends the spin at once (a signal
-    handler cannot do that safely: the future's lock may be held when it runs).
+    handler cannot do that safely: the future's lock may be held when it runs). Spinning
+    on a future keeps the dispatch inside the executor for the whole slice: one
+    ``spin_once`` per message would return to Python, at 10 kHz more than a third of a step.
     """
     future: Future[None] = Future()
 
@@ -80,22 +69,6 @@ def spin_while(executor: Executor, node: Node, keep_going: Callable[[], bool], p
             executor.spin_until_future_complete(future, timeout_sec=period)
     finally:
         node.destroy_timer(timer)
-
-
-class Closable(Protocol):
-    """What the spin loop uses of a node: ``done``, ``exit_code`` and ``close()``."""
-
-    done: bool
-    exit_code: int
-
-    def close(self) -> None:
-        """Finish the node's work (close a bag, log a summary) before it is destroyed."""
-        ...
-
-
-def stamp_to_ns(stamp: object) -> int:
-    """A ``builtin_interfaces/Time`` as integer nanoseconds."""
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)  # type: ignore[attr-defined]
 
 
 class StopFlag:

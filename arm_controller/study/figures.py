@@ -53,6 +53,7 @@ def montecarlo_figure(runs: Runs, trajectory: str, out: Path) -> Path:
     fig, axes = plt.subplots(1, 4, figsize=(14, 4.2), layout="constrained")
     rng = np.random.default_rng(0)  # jitter only
     for ax, (metric, joint) in zip(axes, CELLS, strict=True):
+        star: str | None = "paper"  # the legend's entry, on the first star drawn
         for i, ctrl in enumerate(runs.controllers()):
             values = np.array(runs.values((*MC, ctrl), trajectory, metric, joint)) / unit
             if values.size == 0:
@@ -65,15 +66,16 @@ def montecarlo_figure(runs: Runs, trajectory: str, out: Path) -> Path:
                         fmt="o", color=colour(ctrl), ms=4, capsize=3)
             paper = paper_rmse(trajectory, ctrl)
             if paper:
-                ax.scatter([i], [paper[metric][joint] / unit], marker="*", s=120, color="k", zorder=5,
-                           label="paper" if i == 0 else None)
+                ax.scatter([i], [paper[metric][joint] / unit], marker="*", s=120, color="k", zorder=5, label=star)
+                star = None
         ax.set_xticks(range(len(runs.controllers())), [law_label(c) for c in runs.controllers()], rotation=20)
         if metric == "position":
             ax.set_yscale("log")
         ax.set_ylabel(f"RMSE [{unit:g} {'rad' if metric == 'position' else 'rad/s'}]")
         ax.set_title(cell_name(metric, joint), fontsize=10)
         ax.grid(alpha=0.3, which="both", axis="y")
-    axes[0].legend(fontsize=8, loc="best")
+    if axes[0].get_legend_handles_labels()[0]:  # no star when no law of the paper ran
+        axes[0].legend(fontsize=8, loc="best")
     fig.suptitle(f"{trajectory} trajectory: RMSE of every seed (dots), mean and 95 % t-interval (bars), "
                  "the paper's value (star)")
     return _save(fig, out / f"study-montecarlo-{trajectory}.png")
@@ -113,6 +115,7 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
             ("varpi = 0", ("ablation", "varpi_0"), "nftsmc_arbnn"), ("NFTSMC+TDE", MC, "nftsmc_tde")]
     width = 0.38
     for joint in (0, 1):
+        label: str | None = f"J{joint + 1}"  # on the first bar drawn (a law may not have run)
         for i, (_, variant, ctrl) in enumerate(bars):
             iv = runs.interval((*variant, ctrl), trajectory, "position", joint)
             if iv is None:
@@ -120,7 +123,8 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
             ax.bar(i + (joint - 0.5) * width, iv.mean / unit, width, color=colour(ctrl),
                    alpha=1.0 if joint == 0 else 0.55, capsize=3,
                    yerr=[[(iv.mean - iv.low) / unit], [(iv.high - iv.mean) / unit]],
-                   label=f"J{joint + 1}" if i == 0 else None, edgecolor="k", lw=0.5)
+                   label=label, edgecolor="k", lw=0.5)
+            label = None
     ax.set_xticks(range(len(bars)), [b[0] for b in bars], rotation=15)
     ax.set_ylabel(f"position RMSE [{unit:g} rad]")
     ax.set_title("(a) terms of the law (left J1, right J2)", fontsize=10, loc="left")
@@ -147,7 +151,10 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
     axes[3].set_title("(d) payload scale", fontsize=10, loc="left")
     for ax in axes[1:]:
         ax.set_ylabel(f"position RMSE [{unit:g} rad]")
-    axes[0].legend(fontsize=8)
+    if axes[0].get_legend_handles_labels()[0]:
+        axes[0].legend(fontsize=8)
+    else:
+        axes[0].text(0.5, 0.5, "Proposed and NFTSMC+TDE not run", transform=axes[0].transAxes, ha="center")
     fig.suptitle(f"ablations, {trajectory} trajectory: mean position RMSE and 95 % t-interval over the seeds")
     return _save(fig, out / f"study-ablations-{trajectory}.png")
 

@@ -63,7 +63,7 @@ class Settings:
 
     seeds: int = 20
     duration: float = 10.0
-    out: Path = Path("docs")
+    out: Path = Path("runs")  # the results directory (arm-study without --out: a new runs/study-<date-time>/)
     jobs: int = 1
     graph_cells: int = 2
     graph_duration: float = 0.5

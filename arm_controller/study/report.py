@@ -150,7 +150,12 @@ def claim_verdict(runs: Runs, claim: Claim) -> tuple[str, list[str]]:
                 f"{law_label(c.better)} vs {law_label(c.worse)} ({c.trajectory}, {cell_name(c.metric, c.joint)}): "
                 f"ratio of means {fmt_ratio(p.ratio)}, lower in {p.a_smaller}/{p.n} seeds: {outcome}"
             )
-    if all(o == "holds" for o in outcomes):
+    if "not run" in outcomes:  # a law of the claim was left out (arm-study --controllers)
+        missing = dict.fromkeys(law for c in claim.comparisons for law in (c.better, c.worse)
+                                if not runs.get((*MC, law), c.trajectory))
+        verdict = (f"**not tested**: {', '.join(law_label(m) for m in missing)} not run" if missing
+                   else "**not tested**: no successful runs to compare")
+    elif all(o == "holds" for o in outcomes):
         verdict = "**holds**"
     elif all(o.startswith("holds") for o in outcomes):
         verdict = "**holds by the means**, not significantly in every comparison"
@@ -270,7 +275,8 @@ def section_claims(runs: Runs) -> tuple[list[str], list[tuple[Claim, str]]]:
     lines.append(
         "Each claim of the paper's Section 4.2 as comparisons between controllers (paired by seed). `holds`: "
         "every comparison goes the claimed way and significantly; `holds by the means`: the way claimed but not "
-        "always significantly; `does not hold`: at least one comparison is significantly the other way."
+        "always significantly; `does not hold`: at least one comparison is significantly the other way; `not "
+        "tested`: a law of the claim was not run (`--controllers`)."
     )
     lines.append("")
     verdicts = []
@@ -617,10 +623,18 @@ def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_v
     """The summary at the top of the report."""
     lines = ["## Summary", ""]
     held = [c for c, v in verdicts if v == "**holds**"]
-    lines.append(f"- Of the paper's {len(verdicts)} ranking claims of Section 4.2, {len(held)} hold significantly "
-                 "over the seeds; the verdict of each is in section 3:")
-    for claim, verdict in verdicts:
-        lines.append(f"  - {claim.text}: {verdict}")
+    tested = [(c, v) for c, v in verdicts if not v.startswith("**not tested**")]
+    if tested:
+        untested = len(verdicts) - len(tested)
+        lines.append(f"- Of the paper's {len(verdicts)} ranking claims of Section 4.2, "
+                     + (f"{len(tested)} could be tested with the laws run ({untested} need a law not run); "
+                        if untested else "")
+                     + f"{len(held)} hold significantly over the seeds; the verdict of each is in section 3:")
+        for claim, verdict in tested:
+            lines.append(f"  - {claim.text}: {verdict}")
+    else:
+        lines.append(f"- The paper's {len(verdicts)} ranking claims of Section 4.2 compare laws that were not run "
+                     "(section 3).")
     lines.append(f"- Fig. 17 (the aperiodic trajectory makes the NN weights vary more): {weights_verdict}.")
     for trajectory in PAPER_TRAJECTORIES:
         parts = []

@@ -2,7 +2,7 @@
 
 ros2cli and launch are not installable here (docs/ros2-from-pypi.md), so `ros2 run`
 is done exactly as it does it (test/ros2_run.py). The colcon workspace, built from a
-clone as the README says, is test/test_workspace.py.
+clone as the README says, is test/packaging/test_workspace.py.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ with U_j the commanded torque (before backlash) and a the measured acceleration.
   produced it best.
 - "backward": the backward difference taken at step k-L (a further step older), the
   most literal reading of "a(t - L)" with backward differencing.
-Until enough history exists the estimate is zero (conventions.md).
+Until enough history exists the estimate is zero (docs/paper-conventions.md).
 
 The delay is L samples (``delay``, the lockstep default) or, with ``delay_time`` > 0, a
 time: the estimate then uses the newest sample taken at or before ``t_k - delay_time``

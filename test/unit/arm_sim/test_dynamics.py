@@ -40,7 +40,7 @@ def model(request):
 
 
 def spong(p: ArmParameters, q, v, k: float = 1.0):
-    """M, C, G written out from conventions.md (not from the module's coefficients)."""
+    """M, C, G written out from docs/paper-conventions.md (not from the module's coefficients)."""
     q1, q2 = q
     v1, v2 = v
     m11 = p.m1 * p.lc1**2 + p.m2 * (p.l1**2 + p.lc2**2 + 2 * p.l1 * p.lc2 * math.cos(q2)) + p.i1 + p.i2

@@ -12,7 +12,6 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from types import SimpleNamespace
 
 import pytest
 import rclpy
@@ -26,10 +25,6 @@ from arm_controller.engines.isolation import DomainLease
 from arm_controller.engines.processes import PARENT_PID_ENV
 from arm_controller.nodes import runtime
 from arm_sim.params import ConfigError
-
-
-def test_stamp_to_ns() -> None:
-    assert runtime.stamp_to_ns(SimpleNamespace(sec=2, nanosec=5)) == 2_000_000_005
 
 
 def test_a_signal_sets_the_stop_flag_only_while_installed() -> None:
@@ -145,7 +140,6 @@ def test_spin_while_stops_when_told_even_under_a_steady_stream(leased: DomainLea
         deadline = time.monotonic() + 0.3
         runtime.spin_while(executor, node, lambda: time.monotonic() < deadline, period=0.05)
         assert time.monotonic() - deadline < 1.0 and count[0] > 10
-        runtime.spin_for(executor, 0.05)  # a bounded slice, too
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
     finally:

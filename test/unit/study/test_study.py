@@ -61,6 +61,20 @@ def test_bad_settings_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         study_cli.settings_from(study_cli.build_parser().parse_args(["--graph-cells", "5"]))
 
 
+def test_default_output_is_a_new_run_directory_never_docs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run from the clone without --out, arm-study must not overwrite the committed docs/."""
+    monkeypatch.chdir(tmp_path)
+    parser = study_cli.build_parser()
+    args = parser.parse_args(["--quick"])
+    first = study_cli.new_output(args, study_cli.settings_from(args)).out
+    second = study_cli.new_output(args, study_cli.settings_from(args)).out
+    assert first.parent == second.parent == Path("runs") and first != second
+    assert first.name.startswith("study-") and first.is_dir() and second.is_dir()
+    assert not (tmp_path / "docs").exists()
+    explicit = parser.parse_args(["--out", "docs"])
+    assert study_cli.new_output(explicit, study_cli.settings_from(explicit)).out == Path("docs")
+
+
 def test_t_quantiles_and_intervals() -> None:
     for df, expected in ((1, 12.706), (4, 2.776), (19, 2.093), (60, 2.000)):
         assert t_quantile(0.975, df) == pytest.approx(expected, abs=1e-3)
@@ -84,6 +98,9 @@ def test_verdicts() -> None:
     assert claim_verdict(Runs(rows), claim)[0] == "**holds**"
     flipped = [_result(r.task.controller, "periodic", r.task.seed, 20 - r.position[0]) for r in rows]
     assert claim_verdict(Runs(flipped), claim)[0] == "**does not hold**"
+    # A law left out (--controllers pid,nftsmc) is named, never read as "reversed within the noise".
+    some = [r for r in rows if r.task.controller in ("pid", "nftsmc")]
+    assert claim_verdict(Runs(some), claim)[0] == "**not tested**: NFTSMC+TDE, Proposed not run"
 
 
 def test_pick_and_place_reference() -> None:

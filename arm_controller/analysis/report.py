@@ -15,10 +15,9 @@ from typing import Any
 
 from arm_controller.analysis.metrics import Scores
 from arm_controller.analysis.paper import TABLE_NUMBERS, TABLE_UNITS, paper_rmse
+from arm_controller.analysis.stats import mean_interval
 from arm_controller.controllers import registry
 from arm_controller.result import DIVERGED, RunStatus
-
-CELL = 27  # characters of one table cell (ours, paper, ratio)
 
 
 @dataclass(frozen=True)
@@ -69,57 +68,127 @@ class RunSummary:
         return out
 
 
-def _fmt(x: float, mark: str = "") -> str:
-    width = 9 - len(mark)
-    return (f"{x:{width}.3f}" if x < 1000 else f"{x:{width}.1f}") + mark
+# The widths of the paper's layout; a column widens to its longest entry (a plugin's label,
+# a mean with its interval, a diverged run's note).
+LABEL_WIDTH = 12
+FIELD_WIDTHS = (9, 9, 7)  # ours, paper, ratio
+CELLS = ("J1 position", "J1 velocity", "J2 position", "J2 velocity")
 
 
-def _cell(ours: float, paper: float | None, unit: float, mark: str) -> str:
-    if not math.isfinite(ours):
-        return f"{'not finite':>{CELL}s}"
+@dataclass(frozen=True)
+class Cell:
+    """One cell of a table: ours, the paper's value and the ratio, or one ``note`` spanning them."""
+
+    ours: str = ""
+    paper: str = "-"
+    ratio: str = "-"
+    note: str | None = None
+
+
+def _number(x: float) -> str:
+    return f"{x:.3f}" if x < 1000 else f"{x:.1f}"
+
+
+def _cell(ours: float, paper: float | None, unit: float, mark: str = "", spread: float | None = None) -> Cell:
+    """Ours (``± spread`` when given) beside the paper's value and the ratio ours / paper."""
+    if not math.isfinite(ours) or (spread is not None and not math.isfinite(spread)):
+        return Cell(note="not finite")
+    text = _number(ours / unit) + (f" ± {_number(spread / unit)}" if spread is not None else "") + mark
     if paper is None:
-        return f"{_fmt(ours / unit, mark)}{'-':>10s}{'-':>8s}"
-    return f"{_fmt(ours / unit, mark)}{_fmt(paper / unit):>10s}{ours / paper:8.2f}"
+        return Cell(text)
+    return Cell(text, _number(paper / unit), f"{ours / paper:.2f}")
+
+
+def render_table(title: str, rows: Sequence[tuple[str, Sequence[Cell]]], notes: Sequence[str] = ()) -> list[str]:
+    """A table of controllers x the four cells, every column as wide as its longest entry."""
+    cells = [c for _, row in rows for c in row]
+    fields = [c for c in cells if c.note is None]
+    wo, wp, wr = (max([w, *(len(getattr(c, name)) for c in fields)])
+                  for w, name in zip(FIELD_WIDTHS, ("ours", "paper", "ratio"), strict=True))
+    width = max([wo + wp + wr + 2, *(len(c.note) for c in cells if c.note is not None), *(len(h) for h in CELLS)])
+    wo = width - wp - wr - 2  # a wider note or heading widens "ours"
+    label = max([LABEL_WIDTH, *(len(name) for name, _ in rows)])
+    lines = [title, f"{'':{label}s}" + "".join(f" | {h:^{width}s}" for h in CELLS)]
+    lines.append(f"{'Controller':{label}s}" + f" | {'ours':>{wo}s} {'paper':>{wp}s} {'ratio':>{wr}s}" * len(CELLS))
+    lines.append("-" * (label + (width + 3) * len(CELLS)))
+    for name, row in rows:
+        lines.append(f"{name:{label}s}" + "".join(
+            f" | {c.note:>{width}s}" if c.note is not None else f" | {c.ours:>{wo}s} {c.paper:>{wp}s} {c.ratio:>{wr}s}"
+            for c in row))
+    return [*lines, *notes, ""]
+
+
+def _paper_cells(trajectory: str, controller: str) -> Iterable[float | None]:
+    paper = paper_rmse(trajectory, controller)
+    if not paper:
+        return (None,) * 4
+    return paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1]
+
+
+def _ours(scores: Scores) -> tuple[float, float, float, float]:
+    return scores.position[0], scores.velocity[0], scores.position[1], scores.velocity[1]
 
 
 def format_tables(runs: Sequence[RunSummary]) -> str:
     """One table per trajectory in the paper's layout and units, with the paper's value
     and the ratio (ours / paper) beside each cell."""
     lines: list[str] = []
-    trajectories = list(dict.fromkeys(r.trajectory for r in runs))
-    for trajectory in trajectories:
+    for trajectory in dict.fromkeys(r.trajectory for r in runs):
         unit = TABLE_UNITS.get(trajectory, 1.0)
         number = TABLE_NUMBERS.get(trajectory)
         rows = [r for r in runs if r.trajectory == trajectory]
-        head = f"Table {number}" if number else "Table"
         first = rows[0]
-        lines.append(
-            f"{head}: RMSE, {trajectory} trajectory, in {unit:g} rad and {unit:g} rad/s "
-            f"(engine {first.engine}, seed {first.seed}, {first.duration_s:g} s; "
-            "velocity low-passed, tau = 0.2 s)"
-        )
-        cells = ("J1 position", "J1 velocity", "J2 position", "J2 velocity")
-        lines.append(f"{'':12s}" + "".join(f" | {c:^27s}" for c in cells))
-        lines.append(f"{'Controller':12s}" + " | {:>9s}{:>10s}{:>8s}".format("ours", "paper", "ratio") * 4)
-        lines.append("-" * (12 + 30 * 4))
+        title = (f"{f'Table {number}' if number else 'Table'}: RMSE, {trajectory} trajectory, in {unit:g} rad and "
+                 f"{unit:g} rad/s (engine {first.engine}, seed {first.seed}, {first.duration_s:g} s; "
+                 "velocity low-passed, tau = 0.2 s)")
+        table = []
         for r in rows:
-            ours = (r.scores.position[0], r.scores.velocity[0], r.scores.position[1], r.scores.velocity[1])
-            paper = paper_rmse(trajectory, r.controller)
-            theirs: Iterable[float | None] = (
-                (paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1])
-                if paper else (None,) * 4
-            )
-            label = registry.label(r.controller)
-            text = f"{label:12s}"
             mark = "*" if r.marked else ""
-            for o, p in zip(ours, theirs, strict=True):
-                if r.status is not None and r.status.status == DIVERGED:
-                    text += f" | {r.status.describe():>{CELL}s}"
-                else:
-                    text += f" | {_cell(o, p, unit, mark)}"
-            lines.append(text)
-        for r in rows:
-            if r.marked and r.status is not None:
-                lines.append(f"* {registry.label(r.controller)}: {r.status.summary()} ({r.bag})")
-        lines.append("")
+            if r.status is not None and r.status.status == DIVERGED:
+                cells = [Cell(note=r.status.describe())] * 4
+            else:
+                cells = [_cell(o, p, unit, mark) for o, p in
+                         zip(_ours(r.scores), _paper_cells(trajectory, r.controller), strict=True)]
+            table.append((registry.label(r.controller), cells))
+        notes = [f"* {registry.label(r.controller)}: {r.status.summary()} ({r.bag})"
+                 for r in rows if r.marked and r.status is not None]
+        lines += render_table(title, table, notes)
     return "\n".join(lines)
+
+
+def format_seed_tables(runs: Sequence[RunSummary], level: float = 0.95) -> str:
+    """Tables 2 and 3 over several seeds: per cell the mean ± the half-width of its Student-t
+    interval at ``level`` (:func:`arm_controller.analysis.stats.mean_interval`) across the seeds,
+    beside the paper's value and the ratio mean / paper; one pair of tables for all seeds."""
+    lines: list[str] = []
+    seeds = list(dict.fromkeys(r.seed for r in runs))
+    for trajectory in dict.fromkeys(r.trajectory for r in runs):
+        unit = TABLE_UNITS.get(trajectory, 1.0)
+        number = TABLE_NUMBERS.get(trajectory)
+        rows = [r for r in runs if r.trajectory == trajectory]
+        first = rows[0]
+        title = (f"{f'Table {number}' if number else 'Table'}: RMSE, {trajectory} trajectory, in {unit:g} rad and "
+                 f"{unit:g} rad/s (engine {first.engine}, {len(seeds)} seeds {_seed_list(seeds)}, "
+                 f"{first.duration_s:g} s; mean ± half-width of the {100 * level:g} % t-interval over the seeds; "
+                 "velocity low-passed, tau = 0.2 s)")
+        table, notes = [], []
+        for controller in dict.fromkeys(r.controller for r in rows):
+            mine = [r for r in rows if r.controller == controller]
+            label = registry.label(controller)
+            mark = "*" if len(mine) < len(seeds) else ""
+            if mark:
+                notes.append(f"* {label}: {len(mine)} of {len(seeds)} seeds (the other runs failed)")
+            cells = []
+            for i, paper in enumerate(_paper_cells(trajectory, controller)):
+                iv = mean_interval([_ours(r.scores)[i] for r in mine], level)
+                cells.append(_cell(iv.mean, paper, unit, mark, iv.high - iv.mean))
+            table.append((label, cells))
+        lines += render_table(title, table, notes)
+    return "\n".join(lines)
+
+
+def _seed_list(seeds: Sequence[int]) -> str:
+    """``0-19`` for a range, else ``0,3,7``."""
+    if len(seeds) > 2 and list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}-{seeds[-1]}"
+    return ",".join(str(s) for s in seeds)

@@ -25,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.analysis.report import RunSummary, format_tables
+from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
 from arm_controller.cli.common import require_stdout
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
@@ -74,6 +74,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="several seeds, a range 0-19 or a comma list 0,3,7 (instead of --seed); "
                              "graph and composed bags go to <output-dir>/seed-<N>/")
     parser.add_argument("--format", default="table", help="table or json (default table)")
+    parser.add_argument("--per-seed", action="store_true",
+                        help="with --seeds: one pair of tables per seed (default: one pair over all seeds, each "
+                             "cell the mean +- the half-width of its 95 %% t-interval)")
     parser.add_argument("--config-dir", type=Path, default=None,
                         help="parameter files (default: the package's config/)")
     parser.add_argument("--output-dir", type=Path, default=None,
@@ -190,6 +193,8 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     seeds = None if args.seeds is None else parse_seeds(args.seeds)
     if seeds is not None and args.seed is not None:
         raise ConfigError("--seeds", "given with --seed; use one of them")
+    if args.per_seed and seeds is None:
+        raise ConfigError("--per-seed", "given without --seeds; one seed always prints one pair of tables")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)
@@ -219,13 +224,17 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     return specs
 
 
-def _print(summaries: Sequence[RunSummary], form: str) -> None:
-    """The JSON contract, or Tables 2 and 3 (one pair per seed)."""
+def _print(summaries: Sequence[RunSummary], form: str, per_seed: bool = False) -> None:
+    """The JSON contract (every run), or Tables 2 and 3: one pair over the seeds (mean and
+    interval per cell), or one pair per seed with ``per_seed`` or a single seed."""
     if form == "json":
         print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
         return
     seeds = list(dict.fromkeys(s.seed for s in summaries))
-    text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
+    if len(seeds) > 1 and not per_seed:
+        text = [format_seed_tables(summaries)]
+    else:
+        text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
     if text:
         print("\n".join(text))
 
@@ -254,7 +263,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
             for message in failures:
                 print(f"arm-experiment: run failed: {message}", file=sys.stderr)
-            _print(batch_runs, args.format)
+            _print(batch_runs, args.format, args.per_seed)
             return EXIT_RUN_FAILED if failures else 0
         engine = ENGINES[args.engine]
         if args.engine in ("graph", "composed"):
@@ -300,7 +309,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             finally:
                 if show:
                     progress.close()
-        _print(summaries, args.format)
+        _print(summaries, args.format, args.per_seed)
         return EXIT_RUN_FAILED if failed else 0
 
     return guard("arm-experiment", experiment)

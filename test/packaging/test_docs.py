@@ -19,7 +19,7 @@ TOP = ("arm_controller", "arm_sim", "test", "docs", "config", "bench", "examples
        "resource")
 SUBPACKAGES = tuple(p.name for p in (ROOT / "arm_controller").iterdir() if (p / "__init__.py").is_file())
 # Not preceded by a path character (``src/arm_controller/...``, ``~/.cache/arm_controller``, ``$base/lib/...``).
-_PATH = re.compile(r"(?<![\w/.<>~$-])((?:%s)/[\w./*\-]*)" % "|".join((*TOP, *SUBPACKAGES)))
+_PATH = re.compile(r"(?<![\w/.<>~$-])((?:" + "|".join((*TOP, *SUBPACKAGES)) + r")/[\w./*\-]*)")
 TOP_FILES = ("setup.py", "setup.cfg", "package.xml", "Makefile", "requirements.txt", "rosdep.yaml", "conftest.py")
 
 

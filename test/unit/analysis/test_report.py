@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import math
 
+import pytest
+
 from arm_controller.analysis.metrics import Scores
 from arm_controller.analysis.paper import paper_rmse
-from arm_controller.analysis.report import RunSummary, format_tables
+from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
+from arm_controller.analysis.stats import mean_interval
 from arm_controller.controllers import registry
 from arm_controller.result import COMPLETE, DIVERGED, INTERRUPTED, RunStatus
 
@@ -84,3 +87,40 @@ def test_json_contract() -> None:
     assert "status" not in summary().as_json() and "bag" not in summary().as_json()
     status = RunStatus(INTERRUPTED, math.nan, 0, 3)
     assert summary(status=status).as_json()["status_time_s"] is None
+
+
+def _columns(line: str) -> list[int]:
+    return [i for i, ch in enumerate(line) if ch == "|"]
+
+
+def test_a_long_label_or_note_widens_its_column_and_keeps_the_table_aligned(monkeypatch: pytest.MonkeyPatch) -> None:
+    long = "Super-twisting SMC (plugin)"
+    monkeypatch.setattr(registry, "label", lambda name: long if name == "pid" else name.upper())
+    diverged = summary("nftsmc", status=RunStatus(DIVERGED, 0.00141421, 100_000, 14), bag="b",
+                       scores=Scores((1.0, 1.0), (1.0, 1.0)))
+    lines = format_tables([summary("pid"), summary("nftsmc_arbnn"), diverged]).splitlines()
+    table = [line for line in lines[1:] if "|" in line]
+    assert len(table) == 5 and any(line.startswith(long + " | ") for line in table)
+    assert all(_columns(line) == _columns(table[0]) for line in table), "\n".join(table)
+    rule = next(line for line in lines if line.startswith("---"))
+    assert len(rule) == len(table[1])
+
+
+def test_several_seeds_give_one_pair_of_tables_with_mean_and_interval() -> None:
+    values = [1.0e-4, 1.2e-4, 1.1e-4, 1.3e-4]
+    runs = [RunSummary(c, t, "batch", seed, 10.0, 100_000, Scores((v, v), (v, v)), 0.1)
+            for seed, v in enumerate(values) for t in ("periodic", "aperiodic") for c in ("pid", "nftsmc_arbnn")]
+    text = format_seed_tables(runs)
+    heads = [line for line in text.splitlines() if line.startswith("Table")]
+    assert [h.split(":")[0] for h in heads] == ["Table 2", "Table 3"]  # one pair, not one per seed
+    assert "4 seeds 0-3" in heads[0] and "95 % t-interval" in heads[0]
+    iv = mean_interval(values)
+    (row,) = [line for line in text.splitlines() if line.startswith(registry.label("pid"))][:1]
+    ours, pm, spread, paper, ratio = row.split(" | ")[1].split()
+    assert (ours, pm, spread) == (f"{iv.mean / 1e-4:.3f}", "±", f"{(iv.high - iv.mean) / 1e-4:.3f}")
+    assert paper == "282.000" and ratio == f"{iv.mean / 282e-4:.2f}"
+    table = [line for line in text.splitlines()[:7] if "|" in line]
+    assert all(_columns(line) == _columns(table[0]) for line in table)
+    # A seed whose run failed is said, not hidden.
+    text = format_seed_tables(runs[1:])
+    assert "* PID: 3 of 4 seeds (the other runs failed)" in text

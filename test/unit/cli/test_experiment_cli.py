@@ -106,6 +106,23 @@ def test_table_output():
     assert float(cells[0][1]) == pytest.approx(282.0)
 
 
+def test_several_seeds_print_one_pair_of_tables_and_per_seed_one_pair_each():
+    common = ("--duration", "0.05", "--no-progress", "--controllers", "pid,nftsmc", "--seeds", "0-2")
+    summary = cli(*common)
+    assert summary.returncode == 0, summary.stderr
+    out = summary.stdout
+    assert out.count("Table 2") == out.count("Table 3") == 1 and "3 seeds 0-2" in out
+    ours, pm, spread, _paper, _ratio = next(line for line in out.splitlines()
+                                            if line.startswith("PID")).split("|")[1].split()
+    runs = json.loads(cli(*common, "--format", "json").stdout)["runs"]  # the JSON lists every run, as before
+    assert len(runs) == 12
+    values = [r["rmse"]["position"][0] / 1e-4 for r in runs if (r["controller"], r["trajectory"]) ==
+              ("pid", "periodic")]
+    assert pm == "±" and float(ours) == pytest.approx(np.mean(values), abs=6e-4) and float(spread) > 0
+    each = cli(*common, "--per-seed").stdout
+    assert each.count("Table 2") == 3 and "seed 2," in each
+
+
 BAD_INPUTS = [
     (["--controllers", "lqr"], ["--controllers", "'lqr'", "pid", "nftsmc_arbnn"]),
     (["--trajectories", "circle"], ["--trajectories", "'circle'", "periodic", "aperiodic"]),
@@ -123,6 +140,7 @@ BAD_INPUTS = [
     (["--engine", "graph", "--namespace", "/arm/1st"], ["--namespace", "'/arm/1st'", "/cell1/arm"]),
     (["--engine", "graph", "--namespace", "arm//x"], ["--namespace", "'arm//x'"]),
     (["--namespace", "/arm"], ["--namespace", "inprocess engine", "graph or composed"]),
+    (["--per-seed"], ["--per-seed", "without --seeds"]),
 ]
 
 

@@ -261,7 +261,7 @@ def test_cli_batch_equals_inprocess_over_seeds() -> None:
 def test_cli_seeds_tables_and_bad_input(tmp_path: Path) -> None:
     proc = _cli("--engine", "batch", "--duration", "0.05", "--seeds", "0,7", "--controllers", "pid")
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.count("Table 2") == 2 and "seed 7" in proc.stdout
+    assert proc.stdout.count("Table 2") == 1 and "2 seeds 0,7" in proc.stdout  # one pair over the seeds
     proc = _cli("--engine", "batch", "--seed", "1", "--seeds", "0-3")
     assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [
         "arm-experiment: parameter '--seeds': given with --seed; use one of them"]

@@ -14,7 +14,9 @@ state the sliding mode is meant to hold), from the true plant's inverse dynamics
     Delta + N = M0^-1 (M0 qd'' + C0 qd' + G0 - U*),   U* = M qd'' + C qd' + G + f + Up,
 
 and adds the worst case of what the inverse dynamics leave out: half the backlash band
-and the disturbance bound, through |M0^-1| row sums. ``arm-gains`` prints them.
+and the disturbance bound, through |M0^-1| row sums. ``arm-gains`` prints them as a
+table with units (``--format json``: the numbers alone, ``{trajectory: {eta, rho,
+varphi: [j1, j2]}}`` in rad/s^2).
 """
 
 from __future__ import annotations
@@ -25,11 +27,36 @@ import sys
 
 from arm_controller.cli.common import guard, require_stdout
 from arm_controller.controllers.config import NFTSMCTDEConfig
-from arm_controller.controllers.gains import PROG, parse_trajectories, stability_bounds
+from arm_controller.controllers.gains import PROG, Pair, parse_trajectories, stability_bounds
 from arm_controller.wire import EXIT_BAD_INPUT
 from arm_sim import params
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig
+
+# bound -> (the condition, the parameter of the sliding-mode laws that takes it); all in rad/s^2.
+BOUNDS = {
+    "eta": ("|Delta + N|, Eq. 32", "lumped_bound"),
+    "rho": ("|eps|, Eq. 44", "tde_error_bound"),
+    "varphi": ("|Delta N|, Eq. 44", "nn_error_bound"),
+}
+UNIT = "rad/s^2"
+
+
+def format_table(bounds: dict[str, dict[str, Pair]], delay: int, dt: float) -> str:
+    """The bounds as a table: one row per bound, one column per trajectory and joint."""
+    header = ["bound", "condition", "parameter", "unit",
+              *(f"{name} J{j + 1}" for name in bounds for j in (0, 1))]
+    rows = [[key, condition, parameter, UNIT, *(f"{b[key][j]:.4g}" for b in bounds.values() for j in (0, 1))]
+            for key, (condition, parameter) in BOUNDS.items()]
+    widths = [max(len(r[i]) for r in (header, *rows)) for i in range(len(header))]
+
+    def line(cells: list[str]) -> str:
+        pairs = enumerate(zip(cells, widths, strict=True))
+        return "  ".join(c.ljust(w) if i < 4 else c.rjust(w) for i, (c, w) in pairs)  # text left, numbers right
+
+    title = (f"Switching-gain bounds from the paper's stability conditions, along each reference with perfect "
+             f"tracking (TDE delay L = {delay} sample(s) = {delay * dt * 1e3:g} ms); a gain must exceed its bound")
+    return "\n".join([title, line(header), "  ".join("-" * w for w in widths), *(line(r) for r in rows)])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -41,6 +68,8 @@ def _main(argv: list[str] | None) -> int:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--delay", type=int, default=1, help="TDE delay L in samples (1-1000, default 1)")
+    parser.add_argument("--format", default="table", choices=("table", "json"),
+                        help="table (default: with units) or json (the numbers, in rad/s^2)")
     args = parser.parse_args(argv)
     try:
         require_stdout()
@@ -50,8 +79,9 @@ def _main(argv: list[str] | None) -> int:
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    out = {name: stability_bounds(PlantConfig(), name, args.delay) for name in names}
-    print(json.dumps(out, indent=2))
+    plant = PlantConfig()
+    out = {name: stability_bounds(plant, name, args.delay) for name in names}
+    print(json.dumps(out, indent=2) if args.format == "json" else format_table(out, args.delay, plant.dt))
     return 0
 
 

@@ -59,10 +59,23 @@ def test_parse_trajectories() -> None:
 
 
 def test_arm_gains_prints_json(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["--trajectories", "aperiodic"]) == 0
+    assert main(["--trajectories", "aperiodic", "--format", "json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert list(out) == ["aperiodic"] and set(out["aperiodic"]) == {"eta", "rho", "varphi"}
     assert out["aperiodic"]["eta"][1] == pytest.approx(29.768, abs=1e-3)
+
+
+def test_arm_gains_prints_a_table_with_units_by_default(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["--delay", "2"]) == 0
+    title, header, rule, *rows = capsys.readouterr().out.splitlines()
+    assert "L = 2 sample(s) = 0.2 ms" in title
+    assert header.split() == ["bound", "condition", "parameter", "unit", "periodic", "J1", "periodic", "J2",
+                              "aperiodic", "J1", "aperiodic", "J2"]
+    assert [r.split()[0] for r in rows] == ["eta", "rho", "varphi"]
+    assert all("rad/s^2" in r for r in rows) and "lumped_bound" in rows[0] and "tde_error_bound" in rows[1]
+    expected = stability_bounds(PlantConfig(), "aperiodic", 2)["rho"][1]
+    assert float(rows[1].split()[-1]) == pytest.approx(expected, rel=1e-3)
+    assert all(len(r) <= len(rule) for r in (header, *rows))
 
 
 @pytest.mark.parametrize(("argv", "fragment"), [

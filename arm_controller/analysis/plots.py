@@ -69,6 +69,21 @@ def colour(controller: str) -> str:
     return _FALLBACK[sum(map(ord, controller)) % len(_FALLBACK)]
 
 
+# With the colour, a line style and a marker per law, in the same order: curves that lie
+# within a line's width of each other (the sliding-mode laws in an enlargement) stay apart.
+LINE_STYLES = (("-", None), ("-.", "v"), ("--", "s"), (":", "o"), ("-", "^"), ("-.", "D"), ("--", "x"),
+               (":", "P"), ("-", "*"), ("-.", "h"))
+MARKERS_PER_PANEL = 9  # markers along a curve in each panel, shifted per curve so they never coincide
+
+
+def line_style(controller: str) -> dict[str, Any]:
+    """The controller's line style and marker (matplotlib keywords), by its place among the installed laws."""
+    installed = registry.controller_types()
+    i = installed.index(controller) if controller in installed else sum(map(ord, controller))
+    ls, marker = LINE_STYLES[i % len(LINE_STYLES)]
+    return {"ls": ls, "marker": marker, "ms": 5, "mfc": "none"} if marker else {"ls": ls}
+
+
 def _order(run: Run) -> tuple[int, str]:
     c = run.controller
     return (registry.rank(c), run.label)
@@ -165,7 +180,26 @@ def _window(time: np.ndarray[Any, Any], centre: float, half: float) -> tuple[flo
     return centre - half, centre + half
 
 
+def zoom_title(window: tuple[float, float], paper_centre: float, end: float) -> str:
+    """Panel (b)'s title; it says so when the run ends before the paper's instant and the
+    enlargement moved to the run's middle."""
+    centre = 0.5 * (window[0] + window[1])
+    title = f"(b) partial enlargement near t = {centre:.2f} s"
+    if abs(centre - paper_centre) > 1e-9:
+        title += f" (the run ends at {end:g} s, before the paper's t = {paper_centre:g} s: moved to its middle)"
+    return title
+
+
 Curve = tuple[np.ndarray[Any, Any], np.ndarray[Any, Any], dict[str, Any], bool]
+
+
+def _spread_markers(style: dict[str, Any], samples: int, index: int, count: int) -> dict[str, Any]:
+    """``style`` with its markers every samples/MARKERS_PER_PANEL samples, the i-th of ``count``
+    curves shifted by i/count of that spacing (markers of overlapping curves never coincide)."""
+    if style.get("marker") is None:
+        return style
+    every = max(1, samples // MARKERS_PER_PANEL)
+    return {**style, "markevery": (int(every * index / count), every)}
 
 
 def _enlargement(ax: Axes, full: Axes, curves: Sequence[Curve], window: tuple[float, float]) -> None:
@@ -173,11 +207,11 @@ def _enlargement(ax: Axes, full: Axes, curves: Sequence[Curve], window: tuple[fl
     curves with ``fits``; the window is marked on ``full``."""
     lo, hi = np.inf, -np.inf
     clipped = []
-    for t, y, style, fits in curves:
+    for i, (t, y, style, fits) in enumerate(curves):
         mask = (t >= window[0]) & (t <= window[1])
         if not mask.any():
             continue
-        ax.plot(t[mask], y[mask], **style)
+        ax.plot(t[mask], y[mask], **_spread_markers(style, int(mask.sum()), i, len(curves)))
         span = _limits(y[mask])
         if span is None:
             continue
@@ -201,16 +235,31 @@ def _enlargement(ax: Axes, full: Axes, curves: Sequence[Curve], window: tuple[fl
 def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, out: Path, *,
                   pdf: bool = False) -> list[Path]:
     """Position or (low-passed) velocity tracking of one joint: (a) the run, (b) the
-    partial enlargement near the paper's instant."""
+    partial enlargement near the paper's instant; the legend beside the axes.
+
+    The measured velocity is drawn low-passed (tau = 0.2 s, :func:`~arm_controller.analysis.metrics.lowpass`,
+    as the velocity RMSE takes it), so the velocity figures draw the reference both ways:
+    qd' itself (what the RMSE compares with, dashed) and qd' through the same filter (what
+    a perfect tracker's low-passed velocity is, solid grey); a law that lags only by the
+    filter lies on the second.
+    """
     if not runs:
         return []
-    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(9, 7.5), layout="constrained", height_ratios=(1.0, 0.9))
+    fig, (ax, zoom) = plt.subplots(2, 1, figsize=(11, 7.5), layout="constrained", height_ratios=(1.0, 0.9))
     ref_name = "reference_position" if kind == "position" else "reference_velocity"
     first = runs[0].result
-    curves: list[Curve] = [
-        (first.time, finite(first[ref_name][:, joint]),
-         {"color": REFERENCE_COLOUR, "ls": "--", "lw": 1.4, "label": "reference", "zorder": 5}, True)
-    ]
+    reference = finite(first[ref_name][:, joint])
+    raw = {"color": REFERENCE_COLOUR, "ls": "--", "lw": 1.2, "zorder": 5}
+    if kind == "position":
+        curves: list[Curve] = [(first.time, reference, {**raw, "label": "reference $q_d$"}, True)]
+    else:
+        curves = [(first.time, reference, {**raw, "label": "reference $\\dot q_d$\n(the RMSE compares with it)"}, True)]
+        if first.dt > 0:
+            with np.errstate(all="ignore"):
+                filtered = finite(lowpass(first[ref_name], first.dt)[:, joint])
+            label = "reference $\\dot q_d$ low-passed\nlike the measured velocity\n(a perfect tracker's curve)"
+            style = {"color": "0.55", "lw": 2.4, "alpha": 0.8, "zorder": 1, "label": label}
+            curves.append((first.time, filtered, style, True))
     others = any(r.controller != "pid" for r in runs)
     for run in runs:
         r = run.result
@@ -219,11 +268,11 @@ def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, o
         else:
             with np.errstate(all="ignore"):
                 y = finite(lowpass(r["velocity"], r.dt)[:, joint]) if r.dt > 0 else finite(r["velocity"][:, joint])
-        style = {"color": colour(run.controller), "lw": 1.1, "label": run.label}
+        style = {"color": colour(run.controller), "lw": 1.1, "label": run.label, **line_style(run.controller)}
         # The enlargement fits the controllers near the reference; PID (errors 100x larger) may leave it.
         curves.append((r.time, y, style, not (others and run.controller == "pid")))
-    for t, y, style, _ in curves:
-        ax.plot(t, y, **style)
+    for i, (t, y, style, _) in enumerate(curves):
+        ax.plot(t, y, **_spread_markers(style, len(t), i, len(curves)))
     unit = "rad" if kind == "position" else "rad/s"
     what = f"position q{joint + 1}" if kind == "position" else "velocity, low-passed (tau = 0.2 s)"
     for a in (ax, zoom):
@@ -231,12 +280,12 @@ def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, o
         a.set_ylabel(f"joint {joint + 1} {what} [{unit}]")
     ax.set_xlim(float(first.time[0]), float(first.time[-1]))
     ax.grid(alpha=0.3)
-    ax.legend(loc="upper right", fontsize=8, ncols=min(5, len(curves)))
     window = _window(first.time, ZOOM_CENTRE[joint], ZOOM_HALF_WIDTH[kind])
     _enlargement(zoom, ax, curves, window)
+    # Outside the axes: over the curves, a legend hides what the figure is for.
+    fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     ax.set_title("(a)", loc="left", fontsize=10)
-    zoom.set_title(f"(b) partial enlargement near t = {0.5 * (window[0] + window[1]):.2f} s",
-                   loc="left", fontsize=10)
+    zoom.set_title(zoom_title(window, ZOOM_CENTRE[joint], float(first.time[-1])), loc="left", fontsize=10)
     fig.suptitle(f"{_fig_label(kind, trajectory, joint)}{kind} tracking of joint {joint + 1}, "
                  f"{_title(trajectory)} trajectory")
     return _save(fig, out, _stem(kind, trajectory, joint), pdf)

@@ -4,12 +4,15 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import Any
 
 import matplotlib.image
+import numpy as np
 import pytest
 from bag_helpers import write_result_bag
 
 from arm_controller.analysis import plots
+from arm_controller.analysis.metrics import lowpass
 from arm_controller.bags.runinfo import load_run
 from arm_controller.cli import plot as plot_cli
 from arm_controller.controllers import registry
@@ -88,3 +91,43 @@ def test_weights_figure_picks_runs_by_what_they_recorded(run_dir: Path, tmp_path
     runs = plots.label_runs([(other, renamed), (pid, run_dir / "pid-periodic")])
     assert [p.name for p in plots.plot_weights(runs, tmp_path)] == ["fig17-nn-weights.png"]
     assert plots.plot_weights(plots.label_runs([(pid, run_dir / "pid-periodic")]), tmp_path) == []
+
+
+def _figure_of(monkeypatch: pytest.MonkeyPatch) -> list[Any]:
+    """The figures plots would save, kept open for inspection."""
+    figures: list[Any] = []
+    monkeypatch.setattr(plots, "_save", lambda fig, out, stem, pdf: figures.append(fig) or [])
+    return figures
+
+
+def test_velocity_figure_draws_the_reference_through_the_measured_velocitys_filter(
+        run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _figure_of(monkeypatch)
+    bags = [run_dir / f"{c}-periodic" for c in ("pid", "nftsmc_arbnn")]
+    runs = plots.label_runs([(load_run(b)[0], b) for b in bags])
+    plots.plot_tracking("velocity", "periodic", runs, 0, tmp_path)
+    (fig,) = figures
+    full = fig.axes[0]
+    lines = {line.get_label(): line for line in full.get_lines()}
+    raw = next(v for k, v in lines.items() if k.startswith("reference") and "low-passed" not in k)
+    filtered = next(v for k, v in lines.items() if "low-passed" in k)
+    r = runs[0].result
+    np.testing.assert_array_equal(raw.get_ydata(), r["reference_velocity"][:, 0])
+    np.testing.assert_array_equal(filtered.get_ydata(), lowpass(r["reference_velocity"], r.dt)[:, 0])
+    # The laws are told apart by style as well as colour, and the legend is outside the axes.
+    laws = [lines[run.label] for run in runs]
+    assert len({(line.get_linestyle(), line.get_marker()) for line in laws}) == len(laws)
+    assert full.get_legend() is None and len(fig.legends) == 1
+    fig.canvas.draw()  # the constrained layout places the legend when drawn, as when saved
+    legend = fig.legends[0].get_window_extent(fig.canvas.get_renderer())
+    assert legend.x0 >= full.get_window_extent().x1  # beside (a), not over its curves
+
+
+def test_a_short_run_says_its_enlargement_moved(run_dir: Path, tmp_path: Path,
+                                                monkeypatch: pytest.MonkeyPatch) -> None:
+    figures = _figure_of(monkeypatch)
+    bag = run_dir / "nftsmc_arbnn-periodic"
+    plots.plot_tracking("position", "periodic", plots.label_runs([(load_run(bag)[0], bag)]), 0, tmp_path)
+    title = figures[0].axes[1].get_title(loc="left")
+    assert "near t = 0.05 s" in title and "before the paper's t = 6.59 s" in title
+    assert plots.zoom_title((6.588, 6.592), 6.59, 10.0) == "(b) partial enlargement near t = 6.59 s"

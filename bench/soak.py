@@ -42,7 +42,8 @@ from arm_controller.engines.graph import MAX_LEAD_STEPS, NODE_MODULES, write_par
 from arm_controller.engines.inprocess import start_on_reference
 from arm_controller.engines.isolation import DomainLease
 from arm_controller.engines.processes import ManagedProcess
-from arm_controller.nodes.recorder_node import LOCKSTEP_TOPICS, stamp_of
+from arm_controller.nodes.recorder_node import stamp_of
+from arm_controller.wire import LOCKSTEP_TOPICS
 from arm_controller.paths import config_dir
 from arm_sim.params import to_parameters
 

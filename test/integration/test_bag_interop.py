@@ -11,7 +11,8 @@ recorded; then
 - Foxglove's ``mcap`` + ``mcap-ros2-support`` decode every message, and
   ``rosbags-convert`` writes an sqlite3 bag that holds the same messages;
 - the Foxglove layout ``docs/foxglove/arm_controller.json`` refers only to topics and
-  fields the bag has, and each ``terms[k]`` it plots is the term its label names.
+  fields the bag has, and each law term it plots is selected by the name its label gives
+  (through the layout's user script, which pairs ``term_names`` with ``terms``).
 """
 
 from __future__ import annotations
@@ -39,6 +40,8 @@ from arm_controller.paths import config_dir
 
 LAYOUT = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "arm_controller.json"
 _PATH = re.compile(r"^(?P<topic>/[\w/]+)\.(?P<field>\w+)(?:\[(?P<index>\d+)\])?$")
+# A term by name, from the layout's user script: /studio_script/controller_terms.terms[:]{name=='u_nn'}.j1
+_TERM = re.compile(r"^(?P<topic>/studio_script/\w+)\.terms\[:\]\{name=='(?P<name>\w+)'\}\.j(?P<joint>[12])$")
 
 
 @pytest.fixture(scope="module")
@@ -163,10 +166,26 @@ def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
         for _s, channel, _m, decoded in reader.iter_decoded_messages():
             first.setdefault(channel.topic, decoded)
     paths = _layout_paths()
+    (script,) = json.loads(LAYOUT.read_text())["userNodes"].values()
+    source = script["sourceCode"]
+    (inputs,) = re.findall(r'export const inputs = \["(/\w+)"\]', source)
+    (output,) = re.findall(r'export const output = "(/studio_script/\w+)"', source)
+    (fields,) = re.findall(r"const \{ ([\w, ]+) \} = event\.message", source)
+    assert inputs in first and all(hasattr(first[inputs], f) for f in fields.split(", ")), fields
+    state = first[inputs]
+    # What the script computes: each name paired with its joints' values (term-major terms).
+    named = {n: state.terms[i * len(state.joint_names):(i + 1) * len(state.joint_names)]
+             for i, n in enumerate(state.term_names)}
     wanted = {"position", "reference_position", "effort", "nn_weight_norm"}
     assert wanted <= {_PATH.match(v)["field"] for v, _ in paths if _PATH.match(v)}  # type: ignore[index]
     plotted_terms = set()
     for value, label in paths:
+        if term := _TERM.match(value):
+            assert term["topic"] == output, value
+            assert term["name"] in named, f"{value}: the law records no term {term['name']!r}"
+            assert label == f"{term['name']} j{term['joint']}", (value, label)
+            plotted_terms.add(term["name"])
+            continue
         match = _PATH.match(value)
         assert match, f"{value}: not a topic.field[index] path"
         topic, name, index = match["topic"], match["field"], match["index"]
@@ -177,9 +196,6 @@ def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
             assert isinstance(field, float), value
             continue
         assert int(index) < len(field), f"{value}: {name} has {len(field)} values"
-        if name == "terms":  # term-major: terms[i * n_joints + j] is term_names[i] of joint j
-            term = first[topic].term_names[int(index) // 2]
-            assert label == f"{term} j{int(index) % 2 + 1}", (value, label, term)
-            plotted_terms.add(term)
+        assert name != "terms", f"{value}: a term by its index, not by its name"
     # The sliding surface and the effort's parts.
     assert {"sliding_surface", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms

@@ -11,8 +11,11 @@ when written with a trailing slash (``docs/foxglove/``).
 
 from __future__ import annotations
 
+import json
 import re
 from pathlib import Path
+
+from arm_controller.controllers.base import PAPER_TERMS
 
 ROOT = Path(__file__).resolve().parents[2]
 TOP = ("arm_controller", "arm_sim", "test", "docs", "config", "bench", "examples", "launch", "arm_msgs", "scripts",
@@ -76,3 +79,17 @@ def test_the_docs_name_the_test_files_they_cite() -> None:
     """At least the test files: a renamed test leaves a stale reference behind (issue 20)."""
     cited = [p for doc in documents() for p in named_paths(doc.read_text()) if p.startswith("test/")]
     assert len(cited) >= 5 and not missing(cited)
+
+
+def test_the_foxglove_layout_selects_the_laws_terms_by_name() -> None:
+    """A plugin's terms are its own (``u_sta``): an index would plot them under a paper term's label."""
+    layout = json.loads((ROOT / "docs" / "foxglove" / "arm_controller.json").read_text())
+    values = [(p["value"], p["label"]) for c in layout["configById"].values() for p in c["paths"]]
+    assert not [v for v, _ in values if ".terms[" in v and "{name==" not in v], "a term selected by index"
+    by_name = [(re.fullmatch(r"/studio_script/controller_terms\.terms\[:\]\{name=='(\w+)'\}\.j([12])", v), label)
+               for v, label in values if "{name==" in v]
+    assert by_name and all(m is not None and label == f"{m[1]} j{m[2]}" and m[1] in PAPER_TERMS
+                           for m, label in by_name)
+    (script,) = layout["userNodes"].values()
+    assert 'export const output = "/studio_script/controller_terms"' in script["sourceCode"]
+    assert "term_names.map" in script["sourceCode"]

@@ -8,8 +8,9 @@ on this project's machine (README, "Bounds"), for the costliest controller
 - in-process engine: peak resident memory grows by 505 B per step (the engine's flat row
   of 30 doubles, the arrays made from it, the metrics' filter), over about 65 MB fixed;
 - graph and composed engines: reading the bag back (``bag.read_run``) and scoring it
-  grows the tool's memory by 1,690 B per step; the bag takes 880 B per step on disk
-  (pid: 1,420 and 780).
+  grows the tool's memory by 1,690 B per step (pid: 1,420); the bag, zstd chunks, takes
+  431 B per step on disk (the aperiodic run; periodic 412, pid 204: ``arm-experiment
+  --engine composed --duration 10`` and the size of each bag directory).
 
 Each estimate is taken with :data:`MARGIN` before it is compared with MemAvailable
 (``/proc/meminfo``) or the free space of the output directory's disk
@@ -30,7 +31,7 @@ INPROCESS_BYTES_PER_STEP = 505
 INPROCESS_FIXED_BYTES = 65_000_000
 READBACK_BYTES_PER_STEP = 1_690
 READBACK_FIXED_BYTES = 75_000_000
-BAG_BYTES_PER_STEP = 880
+BAG_BYTES_PER_STEP = 431
 BAG_FIXED_BYTES = 1_000_000  # metadata, parameter files and logs of one run
 MARGIN = 1.25
 RECORDING_ENGINES = ("graph", "composed")

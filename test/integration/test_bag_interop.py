@@ -34,6 +34,7 @@ from rosbags.highlevel import AnyReader
 
 from arm_controller import wire
 from arm_controller.bags.write import RunBagWriter, ros_distro, run_typestore
+from arm_controller.engines import budget
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
 from arm_controller.paths import config_dir
@@ -51,6 +52,14 @@ def bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     controller = load_controller(config_dir(), "nftsmc_arbnn", {"trajectory": "periodic"})
     _, path = run_graph(plant, controller, tmp_path_factory.mktemp("interop"))
     return path
+
+
+def test_the_disk_budget_covers_a_recorded_bag_and_is_not_stale(bag: Path) -> None:
+    """budget.BAG_BYTES_PER_STEP against the bytes per step of a real bag (zstd chunks)."""
+    steps = 3000  # 0.3 s of dt = 1e-4 s
+    per_step = sum(p.stat().st_size for p in bag.iterdir()) / steps  # metadata and summary included: 417
+    # Within the estimate with its margin, and not an estimate from before zstd (880).
+    assert budget.BAG_BYTES_PER_STEP / 1.5 < per_step < budget.BAG_BYTES_PER_STEP * budget.MARGIN, per_step
 
 
 def _mcap(bag: Path) -> Path:

@@ -397,7 +397,7 @@ def test_too_long_for_memory_is_refused_with_the_estimate(monkeypatch, tmp_path)
 def test_too_long_for_the_disk_is_refused_and_creates_nothing(monkeypatch, tmp_path):
     out = tmp_path / "out" / "deeper"
     argv = ["--engine", "graph", "--controllers", "pid,nftsmc", "--duration", "10", "--output-dir", str(out)]
-    need = budget.disk_estimate([100_000] * 4)  # 4 bags of 10 s, about 440 MB
+    need = budget.disk_estimate([100_000] * 4)  # 4 bags of 10 s, about 220 MB
     assert need > 4 * 100_000 * budget.BAG_BYTES_PER_STEP
     monkeypatch.setattr(budget, "disk_free", lambda path: need - 1)
     with pytest.raises(ConfigError) as info:

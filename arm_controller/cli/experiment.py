@@ -76,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--format", default="table", help="table or json (default table)")
     parser.add_argument("--per-seed", action="store_true",
                         help="with --seeds: one pair of tables per seed (default: one pair over all seeds, each "
-                             "cell the mean +- the half-width of its 95 %% t-interval)")
+                             "cell the mean +- the half-width of its t-interval at 0.95)")
     parser.add_argument("--config-dir", type=Path, default=None,
                         help="parameter files (default: the package's config/)")
     parser.add_argument("--output-dir", type=Path, default=None,
@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument("--live", action="store_true",
                         help="graph and composed engines: serve each run to Foxglove over WebSocket "
-                             "(one more node, `live`; see README, Foxglove)")
+                             "(one more node, `live`; see docs/foxglove.md)")
     parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
                         help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
     parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,
@@ -240,7 +240,7 @@ def _print(summaries: Sequence[RunSummary], form: str, per_seed: bool = False) -
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Plan, run and print the experiment; see the README for the exit statuses.
+    """Plan, run and print the experiment; see docs/integrity.md for the exit statuses.
 
     SIGINT, SIGTERM and SIGHUP stop the current run (a graph within 2 s, its bag closed
     and marked interrupted) and end the tool with one line and 130, 143 or 129; no free

@@ -95,11 +95,17 @@ def _series(runs: Runs, variants: Sequence[tuple[str, str]], controller: str, tr
 
 def _sweep(ax: Any, runs: Runs, xs: Sequence[float], variants: Sequence[tuple[str, str]], *,
            controllers: Sequence[str], trajectory: str) -> None:
+    drawn = False
     for ctrl in controllers:
         for joint, style in ((0, "-o"), (1, "--s")):
             m, lo, hi = _series(runs, variants, ctrl, trajectory, joint)
             ax.plot(xs, m, style, color=colour(ctrl), ms=4, label=f"{law_label(ctrl)} J{joint + 1}")
             ax.fill_between(xs, lo, hi, color=colour(ctrl), alpha=0.15, lw=0)
+            drawn = drawn or bool(np.any(np.isfinite(m) & (m > 0)))
+    if not drawn:  # every run of the panel failed: nothing to scale
+        ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes, ha="center")
+        ax.set_xlim(min(xs), max(xs))  # no data limits: the caller's log x-scale needs these
+        return
     ax.set_yscale("log")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)

@@ -142,3 +142,19 @@ def test_batch_and_inprocess_studies_give_the_same_numbers() -> None:
         assert b.extra == i.extra, b.task
         assert (b.result is None) == (i.result is None)
     assert any(r.result is not None for r in batch) and any("nn_weight_norm_max" in r.extra for r in batch)
+
+
+def test_figures_of_a_study_without_the_paper_laws_warn_of_nothing(tmp_path: Path) -> None:
+    """--controllers pid,nftsmc (no Proposed, no NFTSMC+TDE in the Monte Carlo group): no legend warnings."""
+    import warnings
+
+    from arm_controller.study.figures import ablation_figure, montecarlo_figure
+
+    rows = [_result(c, "periodic", seed, 1e-3 * (seed + 1)) for seed in range(3) for c in ("pid", "nftsmc")]
+    rows += [TaskResult(Task("ablation", "nn_off", "nftsmc_arbnn", "periodic", seed), (1e-4, 1e-4), (1.0, 1.0), {},
+                        0.0, 1) for seed in range(3)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert montecarlo_figure(Runs(rows), "periodic", tmp_path).is_file()
+        assert ablation_figure(Runs(rows), "periodic", tmp_path).is_file()
+        assert ablation_figure(Runs(rows[:6]), "periodic", tmp_path).is_file()  # no law of the ablations at all

@@ -102,8 +102,8 @@ def _sweep(ax: Any, runs: Runs, xs: Sequence[float], variants: Sequence[tuple[st
             ax.plot(xs, m, style, color=colour(ctrl), ms=4, label=f"{law_label(ctrl)} J{joint + 1}")
             ax.fill_between(xs, lo, hi, color=colour(ctrl), alpha=0.15, lw=0)
             drawn = drawn or bool(np.any(np.isfinite(m) & (m > 0)))
-    if not drawn:  # every run of the panel failed: nothing to scale
-        ax.text(0.5, 0.5, "no successful runs", transform=ax.transAxes, ha="center")
+    if not drawn:  # no run of the panel succeeded (or none was run): nothing to scale
+        ax.text(0.5, 0.5, "no runs", transform=ax.transAxes, ha="center")
         ax.set_xlim(min(xs), max(xs))  # no data limits: the caller's log x-scale needs these
         return
     ax.set_yscale("log")
@@ -157,10 +157,11 @@ def ablation_figure(runs: Runs, trajectory: str, out: Path) -> Path:
     axes[3].set_title("(d) payload scale", fontsize=10, loc="left")
     for ax in axes[1:]:
         ax.set_ylabel(f"position RMSE [{unit:g} rad]")
+    for i, (_, variant, ctrl) in enumerate(bars):
+        if runs.interval((*variant, ctrl), trajectory, "position", 0) is None:  # not run (--controllers) or failed
+            axes[0].text(i, 0.02, "no runs", transform=axes[0].get_xaxis_transform(), ha="center", fontsize=8)
     if axes[0].get_legend_handles_labels()[0]:
         axes[0].legend(fontsize=8)
-    else:
-        axes[0].text(0.5, 0.5, "Proposed and NFTSMC+TDE not run", transform=axes[0].transAxes, ha="center")
     fig.suptitle(f"ablations, {trajectory} trajectory: mean position RMSE and 95 % t-interval over the seeds")
     return _save(fig, out / f"study-ablations-{trajectory}.png")
 

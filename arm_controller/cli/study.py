@@ -185,7 +185,6 @@ def _main(argv: Sequence[str] | None) -> int:
         check_output(settings.out)
         check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
         tasks = plan(settings)
-        settings = new_output(args, settings)
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
@@ -207,6 +206,11 @@ def _main(argv: Sequence[str] | None) -> int:
     checks = graph_spot_check(settings) if settings.graph_cells else []
     wall = time.perf_counter() - started
 
+    try:  # the default directory is made only now: a refused or interrupted study leaves none
+        settings = new_output(args, settings)
+    except ConfigError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         written = write_report(settings, results, checks, command=command, wall_s=wall, jobs=jobs,
                                provenance=provenance())

@@ -34,6 +34,8 @@ class RunSummary:
     wall_s: float
     bag: str | None = None
     status: RunStatus | None = None  # set for runs taken with --partial
+    label: str = ""  # the law's label in tables ("" the installed law's: a run of this invocation)
+    law: str = ""  # "<distribution> <version>" of the law that produced the run, when known
 
     @property
     def marked(self) -> bool:
@@ -60,6 +62,8 @@ class RunSummary:
         }
         if self.bag is not None:
             out["bag"] = self.bag
+        if self.law:
+            out["law"] = self.law
         if self.status is not None:
             out["status"] = self.status.status
             out["status_time_s"] = self.status.time_s if math.isfinite(self.status.time_s) else None
@@ -149,8 +153,8 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
             else:
                 cells = [_cell(o, p, unit, mark) for o, p in
                          zip(_ours(r.scores), _paper_cells(trajectory, r.controller), strict=True)]
-            table.append((registry.label(r.controller), cells))
-        notes = [f"* {registry.label(r.controller)}: {r.status.summary()} ({r.bag})"
+            table.append((r.label or registry.label(r.controller), cells))
+        notes = [f"* {r.label or registry.label(r.controller)}: {r.status.summary()} ({r.bag})"
                  for r in rows if r.marked and r.status is not None]
         lines += render_table(title, table, notes)
     return "\n".join(lines)
@@ -174,7 +178,7 @@ def format_seed_tables(runs: Sequence[RunSummary], level: float = 0.95) -> str:
         table, notes = [], []
         for controller in dict.fromkeys(r.controller for r in rows):
             mine = [r for r in rows if r.controller == controller]
-            label = registry.label(controller)
+            label = mine[0].label or registry.label(controller)
             mark = "*" if len(mine) < len(seeds) else ""
             if mark:
                 notes.append(f"* {label}: {len(mine)} of {len(seeds)} seeds (the other runs failed)")

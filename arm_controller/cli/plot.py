@@ -5,10 +5,13 @@ Figures (PNG, and PDF with ``--pdf``), numbered as in the paper where it has the
 - ``fig08-reference-<trajectory>``: the reference qd, qd' per joint (Fig. 8), from the
   reference recorded in the bags;
 - ``fig09``/``fig10`` (periodic), ``fig13``/``fig14`` (aperiodic) ``-position-joint<j>``:
-  position tracking per joint, with a zoomed inset near t = 6.59 s (joint 1) and
-  4.92 s (joint 2), the paper's partial enlargements;
+  position tracking per joint, with an enlargement near t = 6.59 s (joint 1) and
+  4.92 s (joint 2), the paper's partial enlargements (a run that ends before them gets
+  its middle, and the enlargement's title says so);
 - ``fig11``/``fig12``, ``fig15``/``fig16`` ``-velocity-joint<j>``: velocity tracking, the
-  velocity low-passed as for the metric (1/(0.2 s + 1)), same insets;
+  velocity low-passed as for the metric (1/(0.2 s + 1)), same enlargements; the reference
+  is drawn raw (what the velocity RMSE compares with) and through the same filter (where
+  a law that lags only by the filter lies);
 - ``error-<trajectory>``, ``effort-<trajectory>``: tracking error and commanded torque
   (every sample and a 10 ms moving average) per controller and joint;
 - ``fig17-nn-weights``: ||W_hat|| over time of every run whose law records adaptive
@@ -16,9 +19,10 @@ Figures (PNG, and PDF with ``--pdf``), numbered as in the paper where it has the
   linear and logarithmic.
 
 Other trajectories (e.g. pick_and_place) get the same figures without a number.
-Every controller has one colour in every figure (:func:`colour`: assigned from
-:data:`PALETTE` in the order of the installed laws). Matplotlib runs with
-the Agg backend (no display needed).
+Every controller has one colour, line style and marker in every figure (:func:`colour`,
+:func:`line_style`: assigned in the order of the installed laws), so curves that lie
+within a line's width of each other stay apart; the legend is beside the axes, never over
+the curves. Matplotlib runs with the Agg backend (no display needed).
 
 Only complete runs are drawn unless ``--partial`` (then a run that did not complete is
 labelled with its status, e.g. ``Proposed (diverged at t = 0.0014 s)``). Any bag of two

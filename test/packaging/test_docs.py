@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import re
 import shlex
 from collections.abc import Iterator
@@ -19,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from arm_controller.cli import reference
+from arm_controller.controllers.base import PAPER_TERMS
 
 REPO = Path(__file__).resolve().parents[2]
 PAGES = sorted([REPO / "README.md", *(REPO / "docs").glob("*.md"), *(REPO / "examples").glob("*/README.md")])
@@ -128,3 +130,27 @@ def test_cli_page_lists_exactly_each_tools_options() -> None:
                   for s in re.findall(r"(--?[\w-]+)", row.split(" ")[0])}
         assert listed == wanted, (f"docs/cli.md, {tool}: missing {sorted(wanted - listed)}, not an option "
                                   f"{sorted(listed - wanted)}; run python -m arm_controller.cli.reference --write")
+
+
+def test_a_path_within_arm_controller_names_a_file_too() -> None:
+    """``engines/batch.py`` in a page stands for ``arm_controller/engines/batch.py``."""
+    rooms = tuple(f"{p.name}/" for p in (REPO / "arm_controller").iterdir() if (p / "__init__.py").is_file())
+    missing = sorted({f"{page.relative_to(REPO)}: {token}" for page in PAGES
+                      for token in re.findall(r"`([^`\s]+\.py)`", page.read_text())
+                      if token.startswith(rooms) and not PLACEHOLDER.search(token)
+                      and not (REPO / "arm_controller" / token).exists()})
+    assert not missing, missing
+
+
+def test_the_foxglove_layout_selects_the_laws_terms_by_name() -> None:
+    """A plugin's terms are its own (``u_sta``): an index would plot them under a paper term's label."""
+    layout = json.loads((REPO / "docs" / "foxglove" / "arm_controller.json").read_text())
+    values = [(p["value"], p["label"]) for c in layout["configById"].values() for p in c["paths"]]
+    assert not [v for v, _ in values if ".terms[" in v and "{name==" not in v], "a term selected by index"
+    by_name = [(re.fullmatch(r"/studio_script/controller_terms\.terms\[:\]\{name=='(\w+)'\}\.j([12])", v), label)
+               for v, label in values if "{name==" in v]
+    assert by_name and all(m is not None and label == f"{m[1]} j{m[2]}" and m[1] in PAPER_TERMS
+                           for m, label in by_name)
+    (script,) = layout["userNodes"].values()
+    assert 'export const output = "/studio_script/controller_terms"' in script["sourceCode"]
+    assert "term_names.map" in script["sourceCode"]

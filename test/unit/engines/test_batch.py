@@ -189,10 +189,18 @@ class _NoKernelConfig(PIDConfig):
 @pytest.fixture
 def plugins(monkeypatch: pytest.MonkeyPatch) -> None:
     """Two plugins: one reusing the compiled PID (kernel="pid"), one with no kernel."""
-    installed = dict(registry._plugins())
-    installed["my_pid"] = ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel="pid")
-    installed["no_kernel"] = ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)
-    monkeypatch.setattr(registry, "_plugins", lambda: installed)
+    class Loaded:  # an entry point that loads the plugin given
+        def __init__(self, plugin: ControllerPlugin) -> None:
+            self.plugin, self.value = plugin, f"test:{plugin.name}"
+
+        def load(self) -> ControllerPlugin:
+            return self.plugin
+
+    installed = dict(registry._registrations())
+    for plugin in (ControllerPlugin("my_pid", _MyPIDConfig, PIDController, PAPER_TERMS, kernel="pid"),
+                   ControllerPlugin("no_kernel", _NoKernelConfig, PIDController, PAPER_TERMS)):
+        installed[plugin.name] = (registry.Registration(plugin.name, "test", "0", Loaded(plugin)),)  # type: ignore[arg-type]
+    monkeypatch.setattr(registry, "_registrations", lambda: installed)
 
 
 @pytest.mark.usefixtures("plugins")
@@ -264,7 +272,7 @@ def test_cli_batch_equals_inprocess_over_seeds() -> None:
 def test_cli_seeds_tables_and_bad_input(tmp_path: Path) -> None:
     proc = _cli("--engine", "batch", "--duration", "0.05", "--seeds", "0,7", "--controllers", "pid")
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.count("Table 2") == 2 and "seed 7" in proc.stdout
+    assert proc.stdout.count("Table 2") == 1 and "2 seeds 0,7" in proc.stdout  # one pair over the seeds
     proc = _cli("--engine", "batch", "--seed", "1", "--seeds", "0-3")
     assert proc.returncode == 2 and proc.stderr.strip().splitlines() == [
         "arm-experiment: parameter '--seeds': given with --seed; use one of them"]

@@ -9,8 +9,8 @@ step and run). The disturbance of each (bound, seed) is drawn once per chunk by
 reference of each trajectory is sampled once by the registered reference itself.
 
 Results equal the in-process engine's bit for bit: every sample and the NN weight norm,
-hence every RMSE and every study metric (``test/test_batch.py``). A run whose plant state becomes non-finite fails
-with the in-process engine's message.
+hence every RMSE and every study metric (``test/unit/engines/test_batch.py``). A run whose
+plant state becomes non-finite fails with the in-process engine's message.
 
 A law takes part when its plugin carries a kernel (``ControllerPlugin.kernel``) that
 numba compiles; :func:`unsupported` says why another does not (the callers run it in

@@ -61,6 +61,20 @@ def test_bad_settings_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         study_cli.settings_from(study_cli.build_parser().parse_args(["--graph-cells", "5"]))
 
 
+def test_default_output_is_a_new_run_directory_never_docs(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Run from the clone without --out, arm-study must not overwrite the committed docs/."""
+    monkeypatch.chdir(tmp_path)
+    parser = study_cli.build_parser()
+    args = parser.parse_args(["--quick"])
+    first = study_cli.new_output(args, study_cli.settings_from(args)).out
+    second = study_cli.new_output(args, study_cli.settings_from(args)).out
+    assert first.parent == second.parent == Path("runs") and first != second
+    assert first.name.startswith("study-") and first.is_dir() and second.is_dir()
+    assert not (tmp_path / "docs").exists()
+    explicit = parser.parse_args(["--out", "docs"])
+    assert study_cli.new_output(explicit, study_cli.settings_from(explicit)).out == Path("docs")
+
+
 def test_t_quantiles_and_intervals() -> None:
     for df, expected in ((1, 12.706), (4, 2.776), (19, 2.093), (60, 2.000)):
         assert t_quantile(0.975, df) == pytest.approx(expected, abs=1e-3)
@@ -84,6 +98,9 @@ def test_verdicts() -> None:
     assert claim_verdict(Runs(rows), claim)[0] == "**holds**"
     flipped = [_result(r.task.controller, "periodic", r.task.seed, 20 - r.position[0]) for r in rows]
     assert claim_verdict(Runs(flipped), claim)[0] == "**does not hold**"
+    # A law left out (--controllers pid,nftsmc) is named, never read as "reversed within the noise".
+    some = [r for r in rows if r.task.controller in ("pid", "nftsmc")]
+    assert claim_verdict(Runs(some), claim)[0] == "**not tested**: NFTSMC+TDE, Proposed not run"
 
 
 def test_pick_and_place_reference() -> None:
@@ -125,3 +142,19 @@ def test_batch_and_inprocess_studies_give_the_same_numbers() -> None:
         assert b.extra == i.extra, b.task
         assert (b.result is None) == (i.result is None)
     assert any(r.result is not None for r in batch) and any("nn_weight_norm_max" in r.extra for r in batch)
+
+
+def test_figures_of_a_study_without_the_paper_laws_warn_of_nothing(tmp_path: Path) -> None:
+    """--controllers pid,nftsmc (no Proposed, no NFTSMC+TDE in the Monte Carlo group): no legend warnings."""
+    import warnings
+
+    from arm_controller.study.figures import ablation_figure, montecarlo_figure
+
+    rows = [_result(c, "periodic", seed, 1e-3 * (seed + 1)) for seed in range(3) for c in ("pid", "nftsmc")]
+    rows += [TaskResult(Task("ablation", "nn_off", "nftsmc_arbnn", "periodic", seed), (1e-4, 1e-4), (1.0, 1.0), {},
+                        0.0, 1) for seed in range(3)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert montecarlo_figure(Runs(rows), "periodic", tmp_path).is_file()
+        assert ablation_figure(Runs(rows), "periodic", tmp_path).is_file()
+        assert ablation_figure(Runs(rows[:6]), "periodic", tmp_path).is_file()  # no law of the ablations at all

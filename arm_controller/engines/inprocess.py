@@ -162,16 +162,16 @@ def run_inprocess(
         ref, stamp = refs[k], k * dt_ns
         try:
             out = advance(stamp, x[:joints], ref)
-        except LawOutputProblem as problem:
-            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(problem))}") from None
+        except LawOutputProblem as refused:
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(refused))}") from None
         except Exception as exc:  # third-party code: one line naming the run, the traceback in a file
             where = log_traceback(exc, f"{ctype}-{controller_config.trajectory}-seed{plant_config.seed}", log_dir)
             raise RunFailed(f"{label}: {law_raised(ctype, stamp, exc)} (traceback in {where})") from None
         # applied: V that brought the arm here (JointState.effort)
         if not record_sample(table[k], x, ref, out, applied):
             found = ControlOutput(tuple(out[0].tolist()), 0.0, tuple(out[1].tolist()), tuple(out[2:].ravel().tolist()))
-            problem = output_problem(found, 2 * len(controller.term_names))
-            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(problem))}")
+            found_problem = output_problem(found, 2 * len(controller.term_names))
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(found_problem))}")
         try:
             step_plant(out[0])
         except SimulationDiverged:

@@ -231,7 +231,8 @@ class CompiledController(ControllerBase):
 
     def __init__(self, config: Any, kernel: LawKernel, term_names: tuple[str, ...]) -> None:
         self.controller_type = config.controller_type
-        self.term_names = term_names
+        if not type(self).term_names:  # a subclass may name its own terms (a wrapper of the step)
+            self.term_names = term_names
         self.kernel = kernel
         self.joints = len(config.joint_names)
         self.config = config

@@ -24,7 +24,13 @@ import numpy as np
 import numpy.typing as npt
 
 from arm_controller.controllers import Controller, make_controller
-from arm_controller.controllers.base import ControlOutput, law_failure, law_raised, output_problem
+from arm_controller.controllers.base import (
+    CompiledController,
+    ControlOutput,
+    law_failure,
+    law_raised,
+    output_problem,
+)
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
@@ -95,8 +101,9 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
     """``controller.advance`` (stamp, q, reference rows -> out rows), or the same through its ``step``
     (whose output is checked: :class:`LawOutputProblem`)."""
     advance: Callable[[int, FloatArray, FloatArray], FloatArray] | None = getattr(controller, "advance", None)
-    if advance is not None:
-        return advance
+    if advance is not None and getattr(type(controller), "step", None) is CompiledController.step:
+        return advance  # a subclass that overrides step is called through its step
+
     rows: list[FloatArray] = []
 
     def through_step(stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:

@@ -26,7 +26,9 @@ It writes ``<out>/results.md`` (generated; the command that made it at the top),
 smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
 graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
 cannot be written, a study too short to score or too big for the memory or disk at hand,
-all refused before any run; a closed stdout), 128 + N on signal N.
+all refused before any run; a closed stdout), 128 + N on signal N. A dask cluster lost
+mid-study (its scheduler gone, or no worker for ``--worker-timeout`` seconds) is one line
+and exit 1; the runs that finished are written, the report marked incomplete.
 """
 
 from __future__ import annotations
@@ -49,13 +51,13 @@ from arm_controller import paths
 from arm_controller.cli.common import guard, require_stdout
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
-from arm_controller.engines.pool import check_scheduler
+from arm_controller.engines.pool import WORKER_TIMEOUT_S, check_scheduler, check_worker_timeout
 from arm_controller.errors import describe_os_error
-from arm_controller.study.execute import execute, graph_spot_check
+from arm_controller.study.execute import StudyIncomplete, execute, graph_spot_check
 from arm_controller.study.plan import GRAPH_CELLS, Settings, check_budget, plan
 from arm_controller.study.report import render
 from arm_controller.study.results import GraphCheck, Runs, TaskResult, dump_results
-from arm_controller.wire import EXIT_BAD_INPUT, EXIT_CHECK_FAILED
+from arm_controller.wire import EXIT_BAD_INPUT, EXIT_CHECK_FAILED, EXIT_RUN_FAILED
 from arm_sim.params import ConfigError
 
 PROG = "arm-study"
@@ -95,6 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the in-process runs on the workers of an existing dask cluster "
                              "(e.g. tcp://host:8786) instead of --jobs local processes")
+    parser.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT_S, metavar="SECONDS",
+                        help="with --scheduler: give up when the cluster has had no worker this long "
+                             f"(default {WORKER_TIMEOUT_S:g})")
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 seeds, 0.2 s, 1 graph cell of 0.05 s")
     return parser
 
@@ -131,7 +136,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
     return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
-                    scheduler=scheduler)
+                    scheduler=scheduler, worker_timeout=check_worker_timeout(args.worker_timeout))
 
 
 def check_output(out: Path) -> None:
@@ -176,23 +181,30 @@ def _main(argv: Sequence[str] | None) -> int:
         where = f"on the {settings.engine} engine, " + (f"{jobs} thread(s)" if settings.engine == "batch" else
                                                         f"{jobs} process(es)")
     print(f"{PROG}: {len(tasks)} runs of {settings.duration:g} s {where}", file=sys.stderr)
+    incomplete = None
     try:
         results = execute(tasks, dataclasses.replace(settings, jobs=jobs), _progress,
-                          lambda line: print(f"{PROG}: {line}", file=sys.stderr))
+                          lambda line: print(f"{PROG}: {line}", file=sys.stderr, flush=True))
     except ConfigError as exc:  # an unreachable --scheduler
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    checks = graph_spot_check(settings) if settings.graph_cells else []
+    except StudyIncomplete as exc:  # the cluster was lost: what came back is written, marked so
+        results = exc.results
+        incomplete = f"{exc}; {len(results)} of {len(tasks)} runs finished"
+    checks = graph_spot_check(settings) if settings.graph_cells and incomplete is None else []
     wall = time.perf_counter() - started
 
     try:
         written = write_report(settings, results, checks, command=command, wall_s=wall, jobs=jobs,
-                               provenance=provenance())
+                               provenance=provenance(), incomplete=incomplete)
     except OSError as exc:
         print(f"{PROG}: {settings.out}: cannot write the results ({describe_os_error(exc)})", file=sys.stderr)
         return EXIT_BAD_INPUT
     for path in written:
         print(path)
+    if incomplete is not None:
+        print(f"{PROG}: {incomplete}, written to {settings.out} marked incomplete", file=sys.stderr)
+        return EXIT_RUN_FAILED
     failed = [c for c in checks if c.error or not c.identical]
     for c in failed:
         print(f"{PROG}: graph spot check {c.controller}/{c.trajectory}: "
@@ -201,27 +213,31 @@ def _main(argv: Sequence[str] | None) -> int:
 
 
 def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,
-                 wall_s: float, jobs: int, provenance: dict[str, str]) -> list[Path]:
-    """results.md, results.json and the figures under ``settings.out``; returns the files."""
+                 wall_s: float, jobs: int, provenance: dict[str, str], incomplete: str | None = None) -> list[Path]:
+    """results.md, results.json and the figures under ``settings.out``; returns the files.
+    ``incomplete``: why some planned runs are missing (the report says so at the top)."""
     from arm_controller.study.figures import write_figures  # matplotlib
 
     out = settings.out
     out.mkdir(parents=True, exist_ok=True)
-    # A smoke run leaves out the paper's figures (arm-plot makes them; they cost most of its time).
-    figures = write_figures(Runs(results), out / "figures", paper_figures=not settings.quick)
+    # A smoke run leaves out the paper's figures (arm-plot makes them; they cost most of its time);
+    # an incomplete study draws none (its panels would be partly empty; the numbers are in the files).
+    figures = [] if incomplete is not None else write_figures(Runs(results), out / "figures",
+                                                              paper_figures=not settings.quick)
     data = out / "results.json"
     payload: dict[str, Any] = {
         "command": command, "provenance": provenance, "settings": {
             "seeds": settings.seeds, "duration_s": settings.duration, "engine": settings.engine,
             "graph_cells": settings.graph_cells,
             "graph_duration_s": settings.graph_duration, "quick": settings.quick},
+        "incomplete": incomplete,
         "runs": json.loads(dump_results(results)),
         "graph_check": [c.__dict__ for c in checks],
     }
     data.write_text(json.dumps(payload, indent=1, default=str) + "\n")
     md = out / "results.md"
     md.write_text(render(settings, results, checks, command=command, wall_s=wall_s, jobs=jobs, provenance=provenance,
-                         figures=figures))
+                         figures=figures, incomplete=incomplete))
     return [md, data, *figures]
 
 

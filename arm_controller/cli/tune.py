@@ -14,7 +14,9 @@ Writes ``<out>/params/`` (a parameter directory for ``arm-experiment --config-di
 repeating the best trial), ``<out>/best.json``, and prints the outcome. Several
 invocations on one ``--storage`` share the study (other machines too: an RDB server or a
 journal file). ``--scheduler`` sends the runs to a dask cluster. Exit status: 0; 1 when
-no trial was complete within the bounds; 2 on bad input (one line); 128 + N on signal N.
+no trial was complete within the bounds, or when the dask cluster was lost (its scheduler
+gone, or no worker for ``--worker-timeout`` seconds; one line, every finished trial kept in
+the storage); 2 on bad input (one line); 128 + N on signal N.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from types import FrameType
 from optuna.trial import FrozenTrial
 
 from arm_controller.cli.common import guard, require_stdout
-from arm_controller.engines.pool import check_scheduler
+from arm_controller.engines.pool import WORKER_TIMEOUT_S, ClusterLost, check_scheduler, check_worker_timeout
 from arm_controller.paths import config_dir
 from arm_controller.signals import HANDLED_SIGNALS
 from arm_controller.tuning.objectives import (
@@ -100,6 +102,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--study-name", default=None, help="study in the storage (default <controller>-<objective>)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="evaluate on the workers of an existing dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT_S, metavar="SECONDS",
+                        help="with --scheduler: give up when the cluster has had no worker this long "
+                             f"(default {WORKER_TIMEOUT_S:g})")
     parser.add_argument("--engine", default="batch",
                         help=f"evaluation engine (default batch; all give the same numbers): {', '.join(ENGINES)}")
     parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
@@ -138,6 +143,7 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             duration=args.duration, run_seed=args.run_seed, seed=args.seed,
                             config=args.config_dir or config_dir(), out=out, storage=storage,
                             study_name=args.study_name or f"{controller}-{args.objective}", scheduler=scheduler,
+                            worker_timeout=check_worker_timeout(args.worker_timeout),
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
     settings.plant()  # validates the parameter files and --run-seed
@@ -201,10 +207,13 @@ def _main(argv: Sequence[str] | None) -> int:
               f"on {where}", file=sys.stderr, flush=True)
         noted = _note_signals()
         tune(settings, study, None if args.no_progress else _progress(time.perf_counter(), best_trial(study)),
-             lambda: noted[0] if noted else None)
+             lambda: noted[0] if noted else None, lambda line: print(f"{PROG}: {line}", file=sys.stderr, flush=True))
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ClusterLost as exc:  # the finished trials are in the storage; a later invocation resumes
+        print(f"{PROG}: {exc}; the finished trials are kept in the study (run again to resume)", file=sys.stderr)
+        return EXIT_RUN_FAILED
     best = best_trial(study)
     data = summary(settings, study, best)
     data["command"] = shlex.join([PROG, *arguments])

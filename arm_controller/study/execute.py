@@ -7,6 +7,9 @@ runs :func:`run_task`), or on a dask cluster (``--scheduler``: the configs are r
 :func:`run_resolved` runs there, in process); all give the same numbers.
 :func:`graph_spot_check` runs short cells through the ROS graph and compares them sample
 by sample with the in-process engine.
+
+A dask cluster lost mid-study (:class:`~arm_controller.engines.pool.ClusterLost`) raises
+:class:`StudyIncomplete`, which carries the runs that came back.
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from arm_controller.engines import budget
 from arm_controller.engines.batch import Job, Outcome, limited_threads, run_batch, unsupported
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
-from arm_controller.engines.pool import Executor
+from arm_controller.engines.pool import ClusterLost, Executor
 from arm_controller.result import RunResult
 from arm_controller.study.plan import GRAPH_CELLS, PICK, TRANSIENT_WINDOW, Settings, Task
 from arm_controller.study.results import GraphCheck, TaskResult
@@ -37,6 +40,15 @@ KEPT_CHUNK = 4
 
 # Relative cost of a run per law, to start the longest first.
 COST = {"nftsmc_arbnn": 4, "nftsmc_tde": 3, "nftsmc": 2, "pid": 1}
+class StudyIncomplete(Exception):
+    """The runs stopped before the plan was done (the dask cluster was lost): ``results``
+    holds those that finished, in task order; the message says why."""
+
+    def __init__(self, reason: str, results: list[TaskResult]) -> None:
+        super().__init__(reason)
+        self.results = results
+
+
 COMPARED_SIGNALS = ("position", "velocity", "effort", "reference_position", "sliding_surface", "u_tde", "u_nn")
 
 
@@ -146,7 +158,7 @@ def execute(tasks: Sequence[Task], settings: Settings,
     On the batch engine, the tasks of a law without a compiled kernel run in process
     (``say`` gets one line per such law)."""
     if settings.scheduler or settings.engine != "batch":
-        return _execute_inprocess(tasks, settings, progress)
+        return _execute_inprocess(tasks, settings, progress, say)
     jobs = _load(tasks, settings.duration, settings.config)
     reasons = {(t.controller, t.trajectory): unsupported(j.controller) for t, j in zip(tasks, jobs, strict=True)}
     for reason in dict.fromkeys(r for r in reasons.values() if r is not None):
@@ -182,23 +194,28 @@ def execute(tasks: Sequence[Task], settings: Settings,
 
 
 def _execute_inprocess(tasks: Sequence[Task], settings: Settings,
-                       progress: Callable[[int, int, float], None] | None = None) -> list[TaskResult]:
+                       progress: Callable[[int, int, float], None] | None = None,
+                       say: Callable[[str], None] | None = None) -> list[TaskResult]:
     """Run ``tasks`` on the in-process engine in ``settings.jobs`` processes, or on the dask
-    cluster at ``settings.scheduler`` (configs read here, runs there); results in task order."""
+    cluster at ``settings.scheduler`` (configs read here, runs there); results in task order.
+    StudyIncomplete when the cluster is lost."""
     # Longest first (the proposed controller costs most) keeps the workers busy to the end.
     order = sorted(range(len(tasks)), key=lambda i: -COST.get(tasks[i].controller, 1))
     results: dict[Task, TaskResult] = {}
     started = time.perf_counter()
-    with Executor(settings.jobs, settings.scheduler) as executor:
+    with Executor(settings.jobs, settings.scheduler, worker_timeout=settings.worker_timeout, say=say) as executor:
         if settings.scheduler:
             resolved = [resolve(tasks[i], settings.duration, settings.config) for i in order]
             done = executor.map_unordered(_run_resolved_packed, resolved)
         else:
             done = executor.map_unordered(_run_packed, [(tasks[i], settings.duration, settings.config) for i in order])
-        for n, (_, r) in enumerate(done, 1):
-            results[r.task] = r
-            if progress:
-                progress(n, len(tasks), time.perf_counter() - started)
+        try:
+            for n, (_, r) in enumerate(done, 1):
+                results[r.task] = r
+                if progress:
+                    progress(n, len(tasks), time.perf_counter() - started)
+        except ClusterLost as exc:
+            raise StudyIncomplete(str(exc), [results[t] for t in tasks if t in results]) from None
     return [results[t] for t in tasks]
 
 

@@ -72,6 +72,7 @@ class Settings:
     controllers: tuple[str, ...] = field(default_factory=registry.controller_types)  # of the mc and pick groups
     engine: str = "batch"  # or "inprocess" (worker processes)
     scheduler: str | None = None  # a dask scheduler's address: the runs go to its workers instead of `jobs`
+    worker_timeout: float = 60.0  # seconds the cluster may have no worker before the study gives up
 
     @property
     def seed_list(self) -> list[int]:

@@ -675,8 +675,9 @@ def section_summary(runs: Runs, verdicts: Sequence[tuple[Claim, str]], weights_v
 
 
 def render(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,
-           wall_s: float, jobs: int, provenance: dict[str, str], figures: Sequence[Path]) -> str:
-    """The whole results.md."""
+           wall_s: float, jobs: int, provenance: dict[str, str], figures: Sequence[Path],
+           incomplete: str | None = None) -> str:
+    """The whole results.md (``incomplete``: why planned runs are missing, said at the top)."""
     runs = Runs(results)
     commit = provenance.get("commit", "unknown")
     dirty = provenance.get("dirty", "")
@@ -694,6 +695,8 @@ def render(settings: Settings, results: Sequence[TaskResult], checks: Sequence[G
         "Every number below comes from runs this command made; the paper's values are quoted beside them.",
         "",
     ]
+    if incomplete is not None:
+        head += [f"**Incomplete: {incomplete}. The tables hold only the runs that finished; no figures were drawn.**", ""]
     if settings.quick:
         head += ["**Quick smoke run (`--quick`): too short and too few seeds for any conclusion.**", ""]
     claims, verdicts = section_claims(runs)

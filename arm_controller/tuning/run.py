@@ -39,7 +39,7 @@ from optuna.trial import FrozenTrial, TrialState
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import SlidingModeConfig
 from arm_controller.engines.experiment import load_controller, load_plant
-from arm_controller.engines.pool import Executor
+from arm_controller.engines.pool import WORKER_TIMEOUT_S, Executor
 from arm_controller.signals import Interrupted, signals_deferred
 from arm_controller.tuning.objectives import (
     PAPER_TRAJECTORIES,
@@ -79,6 +79,7 @@ class TuneSettings:
     storage: str = ""
     study_name: str = ""
     scheduler: str | None = None
+    worker_timeout: float = WORKER_TIMEOUT_S  # seconds the cluster may have no worker (--worker-timeout)
     extras: tuple[str, ...] = ()
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     engine: str = "batch"
@@ -205,11 +206,13 @@ def _tell(study: optuna.Study, settings: TuneSettings, trial: optuna.Trial, runs
 
 def tune(settings: TuneSettings, study: optuna.Study,
          progress: Callable[[FrozenTrial, int, int], None] | None = None,
-         signalled: Callable[[], int | None] | None = None) -> None:
+         signalled: Callable[[], int | None] | None = None, say: Callable[[str], None] | None = None) -> None:
     """Add trials to ``study`` until it holds ``settings.trials`` finished ones.
 
-    An interrupt (:class:`~arm_controller.signals.Interrupted`) or an error marks the
-    batch in flight failed, so no trial stays ``RUNNING``, and propagates. A signal
+    An interrupt (:class:`~arm_controller.signals.Interrupted`), a lost cluster
+    (:class:`~arm_controller.engines.pool.ClusterLost`) or an error propagates; the trials
+    of the batch in flight whose runs came back are told, the others failed, so no trial
+    stays ``RUNNING``. ``say`` gets the cluster's news (no workers, workers back). A signal
     whose Interrupted was swallowed where it landed (a weakref callback ignores what it
     raises) is raised again at the next finished run: ``signalled()`` names it."""
 
@@ -219,18 +222,18 @@ def tune(settings: TuneSettings, study: optuna.Study,
             raise Interrupted(signum)
 
     plant = settings.plant()
-    with Executor(settings.workers, settings.scheduler) as executor:
+    with Executor(settings.workers, settings.scheduler, worker_timeout=settings.worker_timeout, say=say) as executor:
         while True:
             want = min(settings.workers, settings.trials - len(finished(study)))
             if want <= 0:
                 return
             batch: list[optuna.Trial] = []
+            results: dict[int, Sequence[RunMetrics]] = {}
             try:
                 for _ in range(want):
                     with signals_deferred():  # a trial created in the storage is held before a signal lands
                         batch.append(study.ask())
                 jobs = [_job(settings, plant, t) for t in batch]
-                results = {}
                 for _, (number, runs) in executor.map_unordered(evaluate, jobs):
                     results[number] = runs
                     check()
@@ -240,9 +243,14 @@ def tune(settings: TuneSettings, study: optuna.Study,
                     if progress is not None:
                         progress(frozen, len(finished(study)), settings.trials)
             except BaseException:
+                # Trials whose runs came back are kept (a lost cluster, a signal); the others fail.
                 for t in batch:
                     with contextlib.suppress(Exception):  # the first error is the one to report
-                        study.tell(t, state=TrialState.FAIL, skip_if_finished=True)
+                        if t.number in results:
+                            with signals_deferred():
+                                _tell(study, settings, t, results[t.number])
+                        else:
+                            study.tell(t, state=TrialState.FAIL, skip_if_finished=True)
                 raise
 
 

@@ -7,7 +7,9 @@ equal the local run's exactly (every RMSE and metric, every trial's parameters a
 from __future__ import annotations
 
 import json
+import re
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -125,3 +127,132 @@ def test_a_signal_ends_the_driver_and_leaves_no_trial_running(tmp_path: Path, si
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     states = {t.state for t in optuna.load_study(study_name="nftsmc_tde-design", storage=url).trials}
     assert optuna.trial.TrialState.RUNNING not in states and states
+
+
+# ---------------------------------------------------------------- a cluster that goes away
+
+
+class Cluster:
+    """A dask scheduler and one worker (no nanny: a killed worker stays dead), started as
+    processes on 127.0.0.1; :meth:`close` kills both by PID."""
+
+    def __init__(self) -> None:
+        with socket.socket() as s:  # a free port (the scheduler binds it a moment later)
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        self.address = f"tcp://127.0.0.1:{port}"
+        quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "cwd": ROOT}
+        self.scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host",
+                                           "127.0.0.1", "--port", str(port), "--no-dashboard"], **quiet)
+        self.worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", self.address,
+                                        "--nthreads", "1", "--no-nanny", "--no-dashboard"], **quiet)
+        from distributed import Client
+
+        with Client(self.address, timeout=60, set_as_default=False) as client:
+            client.wait_for_workers(1, timeout=120)
+
+    def close(self) -> None:
+        for p in (self.worker, self.scheduler):
+            if p.poll() is None:
+                p.kill()
+            p.wait()
+
+
+@pytest.fixture
+def doomed_cluster() -> Iterator[Cluster]:
+    """A scheduler and worker of this test's own, for a test to kill (whatever is left dies after it)."""
+    c = Cluster()
+    try:
+        yield c
+    finally:
+        c.close()
+
+
+def _start(args: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", *args], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def _wait_for(proc: subprocess.Popen[str], pattern: str, timeout: float = 240) -> list[str]:
+    """stderr lines of ``proc`` up to and including the first that matches ``pattern``."""
+    assert proc.stderr is not None
+    lines: list[str] = []
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        line = proc.stderr.readline()
+        if not line:
+            break
+        lines.append(line)
+        if re.search(pattern, line):
+            return lines
+    raise AssertionError(f"no line matching {pattern!r}: {lines}")
+
+
+def _finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[str, str]:
+    try:
+        return proc.communicate(timeout=timeout)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_study_whose_scheduler_dies_writes_what_it_has(tmp_path: Path, doomed_cluster: Cluster) -> None:
+    out = tmp_path / "study"
+    study = _start(["arm_controller.cli.study", "--quick", "--scheduler", doomed_cluster.address, "--out", str(out)])
+    before = _wait_for(study, r"^arm-study: 5/\d+ runs")  # some runs are back
+    doomed_cluster.scheduler.kill()
+    stdout, stderr = _finish(study)
+    err = before + stderr.splitlines(keepends=True)
+    assert study.returncode == 1, err
+    assert "Traceback" not in "".join(err), err
+    last = err[-1].strip()
+    match = re.fullmatch(rf"arm-study: lost the dask scheduler at {doomed_cluster.address}; (\d+) of (\d+) runs "
+                         rf"finished, written to {re.escape(str(out))} marked incomplete", last)
+    assert match, last
+    data = json.loads((out / "results.json").read_text())
+    assert len(data["runs"]) == int(match.group(1)) >= 5 and int(match.group(2)) > len(data["runs"])
+    assert data["incomplete"].startswith(f"lost the dask scheduler at {doomed_cluster.address}")
+    assert all(r["error"] is None and r["steps"] > 0 for r in data["runs"])
+    assert "**Incomplete: lost the dask scheduler" in (out / "results.md").read_text()
+    assert str(out / "results.json") in stdout.splitlines()
+
+
+def test_study_whose_only_worker_dies_gives_up_after_the_timeout(tmp_path: Path, doomed_cluster: Cluster) -> None:
+    out = tmp_path / "study"
+    study = _start(["arm_controller.cli.study", "--quick", "--scheduler", doomed_cluster.address, "--out", str(out),
+                    "--worker-timeout", "3"])
+    before = _wait_for(study, r"^arm-study: 5/\d+ runs")
+    doomed_cluster.worker.kill()
+    lines = _wait_for(study, "has no workers", timeout=60)
+    assert lines[-1].strip() == (f"arm-study: the dask cluster at {doomed_cluster.address} has no workers; waiting "
+                                 "up to 3 s (--worker-timeout)"), before + lines
+    alone = time.monotonic()
+    _, stderr = _finish(study)
+    waited = time.monotonic() - alone
+    assert study.returncode == 1, stderr
+    assert re.fullmatch(rf"arm-study: the dask cluster at {doomed_cluster.address} has had no workers for 3 s "
+                        r"\(--worker-timeout\); \d+ of \d+ runs finished, written to .* marked incomplete",
+                        stderr.strip().splitlines()[-1]), stderr
+    assert waited < 60, waited  # bounded: the timeout, then the report
+    assert json.loads((out / "results.json").read_text())["incomplete"]
+
+
+def test_tune_whose_scheduler_dies_keeps_every_finished_trial(tmp_path: Path, doomed_cluster: Cluster) -> None:
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    driver = _start(["arm_controller.cli.tune", "--controller", "nftsmc_tde", "--trials", "40", "--workers", "2",
+                     "--duration", "0.5", "--storage", url, "--study-name", "s", "--out", str(tmp_path),
+                     "--scheduler", doomed_cluster.address])
+    _wait_for(driver, r"^arm-tune: trial \d+ .*; 2/40 ")  # a batch told
+    doomed_cluster.scheduler.kill()
+    _, stderr = _finish(driver)
+    assert driver.returncode == 1, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == (f"arm-tune: lost the dask scheduler at {doomed_cluster.address}; the "
+                                               "finished trials are kept in the study (run again to resume)")
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    trials = optuna.load_study(study_name="s", storage=url).trials
+    states = [t.state for t in trials]
+    assert optuna.trial.TrialState.RUNNING not in states
+    assert states.count(optuna.trial.TrialState.COMPLETE) >= 2
+    assert all(t.user_attrs.get("runs") for t in trials if t.state == optuna.trial.TrialState.COMPLETE)

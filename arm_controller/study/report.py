@@ -696,7 +696,8 @@ def render(settings: Settings, results: Sequence[TaskResult], checks: Sequence[G
         "",
     ]
     if incomplete is not None:
-        head += [f"**Incomplete: {incomplete}. The tables hold only the runs that finished; no figures were drawn.**", ""]
+        head += [f"**Incomplete: {incomplete}. The tables hold only the runs that finished; no figures were "
+                 "drawn.**", ""]
     if settings.quick:
         head += ["**Quick smoke run (`--quick`): too short and too few seeds for any conclusion.**", ""]
     claims, verdicts = section_claims(runs)

@@ -36,6 +36,9 @@
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-mcap-ros2-support-pip</test_depend>
   <test_depend>python3-websockets-pip</test_depend>
+  <!-- psycopg: the tests' PostgreSQL client; also what arm-tune loads for a postgresql:// storage (through
+       SQLAlchemy, so no import of the installed code names it) -->
+  <test_depend>python3-psycopg-pip</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -46,6 +46,13 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-psycopg-pip:
+  debian:
+    pip:
+      packages: [psycopg]
+  ubuntu:
+    pip:
+      packages: [psycopg]
 python3-foxglove-sdk-pip:
   debian:
     pip:

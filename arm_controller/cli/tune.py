@@ -59,6 +59,7 @@ from arm_controller.tuning.run import (
     write_params,
     write_summary,
 )
+from arm_controller.tuning.shared import GRACE_BEATS, HEARTBEAT_S
 from arm_controller.tuning.space import EXTRAS, check_controller, parse_ranges
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
 from arm_sim.params import ConfigError
@@ -74,7 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--controller", default="nftsmc_arbnn",
                         help="the sliding-mode law to tune (default nftsmc_arbnn)")
     parser.add_argument("--objective", default="design", help="design or calibration (default design)")
-    parser.add_argument("--trials", type=int, default=40, help="finished trials the study should hold (default 40)")
+    parser.add_argument("--trials", type=int, default=40, help="complete trials the study should hold (default 40)")
     parser.add_argument("--workers", type=int, default=None,
                         help="trials evaluated at once: local processes, or tasks in flight on --scheduler "
                              "(default: the CPU count)")
@@ -105,6 +106,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT_S, metavar="SECONDS",
                         help="with --scheduler: give up when the cluster has had no worker this long "
                              f"(default {WORKER_TIMEOUT_S:g})")
+    parser.add_argument("--heartbeat", type=float, default=HEARTBEAT_S, metavar="SECONDS",
+                        help="how often this driver stamps its running trials; a running trial not stamped for "
+                             f"{GRACE_BEATS} of its driver's intervals is failed as the trial of a dead driver "
+                             f"(default {HEARTBEAT_S:g})")
     parser.add_argument("--engine", default="batch",
                         help=f"evaluation engine (default batch; all give the same numbers): {', '.join(ENGINES)}")
     parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
@@ -144,6 +149,7 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             config=args.config_dir or config_dir(), out=out, storage=storage,
                             study_name=args.study_name or f"{controller}-{args.objective}", scheduler=scheduler,
                             worker_timeout=check_worker_timeout(args.worker_timeout),
+                            heartbeat=check_positive(args.heartbeat, "--heartbeat", "a number of seconds > 0"),
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
     settings.plant()  # validates the parameter files and --run-seed
@@ -164,7 +170,7 @@ def _progress(started: float, before: FrozenTrial | None) -> Callable[[FrozenTri
         else:
             value = f"{trial.value:.4g} (out of bounds)"
         so_far = f", best {best[0]:.4g}" if best else ""
-        print(f"{PROG}: trial {trial.number} {value}; {done}/{total} finished{so_far} "
+        print(f"{PROG}: trial {trial.number} {value}; {done}/{total} complete{so_far} "
               f"[{(time.perf_counter() - started) / 60:.1f} min]", file=sys.stderr, flush=True)
 
     return show

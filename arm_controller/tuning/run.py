@@ -3,13 +3,16 @@
 One invocation is one *driver*: it asks the study for a batch of ``workers`` trials,
 evaluates them at once (local processes, or the workers of a dask cluster; see
 :class:`~arm_controller.engines.pool.Executor`), tells the study their values in ask
-order, and repeats until the study holds ``trials`` finished trials. The sampler
-(``TPESampler(seed)``) lives in the driver and each batch is asked only after the
-last one was told, so a driver alone gives the same trials for the same seed,
-``--workers`` and ``--duration``, whether the runs went to local processes or to a
-cluster. Several drivers (on one machine or many) may share one study through its
-storage (SQLite on a shared disk is not for that: use an RDB server or a journal file);
-each adds its trials, and the order they interleave in decides what TPE samples next.
+order, and repeats until the study holds ``trials`` complete trials. The sampler (TPE,
+its stream for trial n seeded by ``(seed, n)``: :mod:`arm_controller.tuning.shared`)
+lives in the driver and each batch is asked only after the last one was told, so a
+driver alone on a new study gives the same trials for the same seed, ``--workers`` and
+``--duration``, whether the runs went to local processes or to a cluster. Several
+drivers (on one machine or many) may share one study through its storage (SQLite on a
+shared disk is not for that: use an RDB server or a journal file); each adds its
+trials, and the order they interleave in decides what TPE samples next. No parameter
+set is evaluated twice, and the running trials of a driver that died are failed by the
+next driver that looks (its heartbeat stopped).
 
 A resumed study (same storage and name) goes on to ``trials``; its recorded settings
 (controller, objective, duration, seed, space, engine) must match the invocation.
@@ -18,6 +21,7 @@ A resumed study (same storage and name) goes on to ``trials``; its recorded sett
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import json
 import math
 import os
@@ -32,6 +36,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 import optuna
+from optuna.exceptions import UpdateFinishedTrialError
 from optuna.storages import BaseStorage, JournalStorage, RDBStorage
 from optuna.storages.journal import JournalFileBackend
 from optuna.trial import FrozenTrial, TrialState
@@ -49,17 +54,19 @@ from arm_controller.tuning.objectives import (
     RunMetrics,
     evaluate,
 )
+from arm_controller.tuning.shared import HEARTBEAT_S, Heartbeat, TrialSeededSampler, duplicate_of, fail_stale
 from arm_controller.tuning.space import Dimension, overrides_from, space_for, suggest
 from arm_sim import params
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig
 
-__all__ = ["FINISHED", "TuneSettings", "best_trial", "feasible", "open_storage", "open_study", "render",
+__all__ = ["FINISHED", "TuneSettings", "best_trial", "complete", "feasible", "open_storage", "open_study", "render",
            "reproduce_command", "summary", "tune", "write_params", "write_summary"]
 
 FINISHED = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
 WORKER = f"{socket.gethostname()}:{os.getpid()}"
 RDB_SCHEMES = ("sqlite", "postgresql", "mysql")
+MAX_DUPLICATES = 50  # parameter sets in a row already in the study before the driver gives up
 T = TypeVar("T")
 
 
@@ -80,6 +87,7 @@ class TuneSettings:
     study_name: str = ""
     scheduler: str | None = None
     worker_timeout: float = WORKER_TIMEOUT_S  # seconds the cluster may have no worker (--worker-timeout)
+    heartbeat: float = HEARTBEAT_S  # seconds between the stamps of this driver's running trials (--heartbeat)
     extras: tuple[str, ...] = ()
     ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     engine: str = "batch"
@@ -115,6 +123,14 @@ def _retried(make: Callable[[], T], attempts: int = 5) -> T:
     return make()
 
 
+def _with_driver(url: str) -> str:
+    """``url`` with the PostgreSQL driver this package installs (psycopg 3) when it names none:
+    SQLAlchemy's default for ``postgresql://`` is psycopg2, which it does not install."""
+    if url.startswith("postgresql://") and importlib.util.find_spec("psycopg2") is None:
+        return "postgresql+psycopg://" + url.removeprefix("postgresql://")
+    return url
+
+
 def open_storage(url: str) -> BaseStorage:
     """The storage at ``url``: ``sqlite:///PATH``, ``postgresql://...``, ``mysql://...``
     (optuna's RDB storage) or ``journal:PATH`` (a journal file, safe for many processes
@@ -133,7 +149,8 @@ def open_storage(url: str) -> BaseStorage:
         kwargs = {"connect_args": {"timeout": 60}} if scheme == "sqlite" else {}
         if url.startswith("sqlite:///") and len(url) > len("sqlite:///"):
             Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
-        return _retried(lambda: RDBStorage(url, engine_kwargs=kwargs))
+        engine_url = _with_driver(url)
+        return _retried(lambda: RDBStorage(engine_url, engine_kwargs=kwargs))
     except ConfigError:
         raise
     except Exception as exc:  # sqlalchemy and the drivers raise their own kinds
@@ -145,7 +162,7 @@ def open_study(settings: TuneSettings) -> optuna.Study:
     """The study named ``settings.study_name`` in its storage, created or resumed."""
     storage = open_storage(settings.storage)
     # Constraints are set on each trial (Trial.set_constraint); TPE takes them into account.
-    sampler = optuna.samplers.TPESampler(seed=settings.seed)
+    sampler = TrialSeededSampler(settings.seed)
     try:
         study = _retried(lambda: optuna.create_study(storage=storage, sampler=sampler, study_name=settings.study_name,
                                                      direction="minimize", load_if_exists=True))
@@ -193,7 +210,6 @@ def _job(settings: TuneSettings, plant: PlantConfig, trial: optuna.Trial) -> Job
 
 
 def _tell(study: optuna.Study, settings: TuneSettings, trial: optuna.Trial, runs: Sequence[RunMetrics]) -> FrozenTrial:
-    trial.set_user_attr("worker", WORKER)
     trial.set_user_attr("runs", [r.as_dict() for r in runs])
     errors = [r.error for r in runs if r.error]
     if errors:
@@ -204,52 +220,105 @@ def _tell(study: optuna.Study, settings: TuneSettings, trial: optuna.Trial, runs
     return study.tell(trial, settings.objective.value(settings.controller, runs))
 
 
+def complete(study: optuna.Study) -> int:
+    """How many complete trials ``study`` holds: what ``--trials`` counts."""
+    return len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+
+
+def _ask(study: optuna.Study, settings: TuneSettings, plant: PlantConfig, heart: Heartbeat,
+         batch: list[optuna.Trial]) -> Job:
+    """A new trial, appended to ``batch`` (so that it is failed if what follows fails), its
+    parameters drawn and checked against the study's: a set the study holds already is
+    failed as a duplicate (``duplicate_of``) and another drawn."""
+    for _ in range(MAX_DUPLICATES):
+        with signals_deferred():  # a trial created in the storage is held before a signal lands
+            trial = study.ask()
+            batch.append(trial)
+            trial.set_user_attr("worker", WORKER)
+            heart.add(trial)
+        job = _job(settings, plant, trial)
+        twin = duplicate_of(study, trial)
+        if twin is None:
+            return job
+        with signals_deferred():
+            heart.drop(trial)
+            batch.remove(trial)
+            trial.set_user_attr("duplicate_of", twin)
+            study.tell(trial, state=TrialState.FAIL)
+    raise ConfigError("--range", f"{MAX_DUPLICATES} parameter sets in a row were already in study "
+                                 f"{settings.study_name}: the search space is exhausted")
+
+
 def tune(settings: TuneSettings, study: optuna.Study,
          progress: Callable[[FrozenTrial, int, int], None] | None = None,
          signalled: Callable[[], int | None] | None = None, say: Callable[[str], None] | None = None) -> None:
-    """Add trials to ``study`` until it holds ``settings.trials`` finished ones.
+    """Add trials to ``study`` until it holds ``settings.trials`` complete ones (failed trials
+    do not count; after ``settings.trials`` failures in a row the driver stops, saying so).
 
-    An interrupt (:class:`~arm_controller.signals.Interrupted`), a lost cluster
+    Before each batch, running trials of dead drivers are failed (:func:`fail_stale`); each
+    trial's parameters differ from every set the study holds (:func:`duplicate_of`). An
+    interrupt (:class:`~arm_controller.signals.Interrupted`), a lost cluster
     (:class:`~arm_controller.engines.pool.ClusterLost`) or an error propagates; the trials
     of the batch in flight whose runs came back are told, the others failed, so no trial
-    stays ``RUNNING``. ``say`` gets the cluster's news (no workers, workers back). A signal
-    whose Interrupted was swallowed where it landed (a weakref callback ignores what it
-    raises) is raised again at the next finished run: ``signalled()`` names it."""
+    stays ``RUNNING``. A signal whose Interrupted was swallowed where it landed (a weakref
+    callback ignores what it raises) is raised again at the next finished run:
+    ``signalled()`` names it. ``say`` gets the news: the cluster's (no workers, workers
+    back), stale trials failed, a stop after failures."""
 
     def check() -> None:
         signum = signalled() if signalled is not None else None
         if signum is not None:
             raise Interrupted(signum)
 
+    def tell(trial: optuna.Trial, runs: Sequence[RunMetrics]) -> FrozenTrial | None:
+        heart.drop(trial)
+        try:
+            with signals_deferred():  # told whole, or not at all (then failed below)
+                return _tell(study, settings, trial, runs)
+        except UpdateFinishedTrialError:  # another driver took this driver for dead
+            if say is not None:
+                say(f"trial {trial.number} was failed by another driver (no heartbeat seen); its runs are dropped")
+            return None
+
     plant = settings.plant()
-    with Executor(settings.workers, settings.scheduler, worker_timeout=settings.worker_timeout, say=say) as executor:
+    failures = 0  # trials of this driver failed in a row
+    with Executor(settings.workers, settings.scheduler, worker_timeout=settings.worker_timeout, say=say) as executor, \
+            Heartbeat(settings.heartbeat) as heart:
         while True:
-            want = min(settings.workers, settings.trials - len(finished(study)))
+            for stale in fail_stale(study, settings.heartbeat, heart.numbers):
+                if say is not None:
+                    say(f"trial {stale.number} of driver {stale.user_attrs.get('worker', '?')} failed: its driver "
+                        f"stopped beating (dead)")
+            want = min(settings.workers, settings.trials - complete(study))
             if want <= 0:
+                return
+            if failures >= settings.trials:
+                if say is not None:
+                    say(f"the last {failures} trials failed; stopping (see the trials' error, or change --range)")
                 return
             batch: list[optuna.Trial] = []
             results: dict[int, Sequence[RunMetrics]] = {}
             try:
-                for _ in range(want):
-                    with signals_deferred():  # a trial created in the storage is held before a signal lands
-                        batch.append(study.ask())
-                jobs = [_job(settings, plant, t) for t in batch]
+                jobs = [_ask(study, settings, plant, heart, batch) for _ in range(want)]
                 for _, (number, runs) in executor.map_unordered(evaluate, jobs):
                     results[number] = runs
                     check()
-                for t in batch:
-                    with signals_deferred():  # told whole, or not at all (then failed below)
-                        frozen = _tell(study, settings, t, results[t.number])
+                told = [tell(t, results[t.number]) for t in list(batch)]
+                batch.clear()
+                for frozen in told:
+                    if frozen is None:
+                        continue
+                    failures = 0 if frozen.state == TrialState.COMPLETE else failures + 1
                     if progress is not None:
-                        progress(frozen, len(finished(study)), settings.trials)
+                        progress(frozen, complete(study), settings.trials)
             except BaseException:
                 # Trials whose runs came back are kept (a lost cluster, a signal); the others fail.
                 for t in batch:
                     with contextlib.suppress(Exception):  # the first error is the one to report
                         if t.number in results:
-                            with signals_deferred():
-                                _tell(study, settings, t, results[t.number])
+                            tell(t, results[t.number])
                         else:
+                            heart.drop(t)
                             study.tell(t, state=TrialState.FAIL, skip_if_finished=True)
                 raise
 

@@ -47,6 +47,7 @@ IMPORT_KEYS = {
     "numba": "python3-numba-pip",
     "optuna": "python3-optuna-pip",
     "distributed": "python3-distributed-pip",
+    "psycopg": "python3-psycopg-pip",
     "foxglove": "python3-foxglove-sdk-pip",
     "websockets": "python3-websockets-pip",
 }

@@ -52,6 +52,7 @@ from arm_controller.tuning.run import (
     check_seed,
     feasible,
     open_study,
+    redact,
     render,
     reproduce_command,
     summary,
@@ -208,7 +209,7 @@ def _main(argv: Sequence[str] | None) -> int:
         settings = settings_from(args)
         study = open_study(settings)
         where = f"the dask cluster at {settings.scheduler}" if settings.scheduler else f"{settings.workers} process(es)"
-        print(f"{PROG}: study {settings.study_name} in {settings.storage}: {settings.controller}, "
+        print(f"{PROG}: study {settings.study_name} in {redact(settings.storage)}: {settings.controller}, "
               f"{settings.objective.name}, up to {settings.trials} trials of 2 runs x {settings.duration:g} s "
               f"on {where}", file=sys.stderr, flush=True)
         noted = _note_signals()
@@ -222,7 +223,7 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_RUN_FAILED
     best = best_trial(study)
     data = summary(settings, study, best)
-    data["command"] = shlex.join([PROG, *arguments])
+    data["command"] = redact(shlex.join([PROG, *arguments]))
     settings.out.mkdir(parents=True, exist_ok=True)
     if best is not None:
         params_dir = write_params(settings, best, settings.out / "params")

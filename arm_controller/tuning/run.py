@@ -60,8 +60,22 @@ from arm_sim import params
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig
 
-__all__ = ["FINISHED", "TuneSettings", "best_trial", "complete", "feasible", "open_storage", "open_study", "render",
-           "reproduce_command", "summary", "tune", "write_params", "write_summary"]
+__all__ = [
+    "FINISHED",
+    "TuneSettings",
+    "best_trial",
+    "complete",
+    "feasible",
+    "open_storage",
+    "open_study",
+    "redact",
+    "render",
+    "reproduce_command",
+    "summary",
+    "tune",
+    "write_params",
+    "write_summary",
+]
 
 FINISHED = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
 WORKER = f"{socket.gethostname()}:{os.getpid()}"
@@ -123,6 +137,25 @@ def _retried(make: Callable[[], T], attempts: int = 5) -> T:
     return make()
 
 
+# user:password@ in a URL (a valid one percent-encodes ':', '/', '@' in the password), and a
+# password given as a query parameter (libpq's ?password=...).
+_USERINFO = re.compile(r"(\b[A-Za-z][A-Za-z0-9+.-]*://[^\s:/@?#]*):([^\s/@?#]*)@")
+_QUERY_PASSWORD = re.compile(r"([?&](?:password|passwd|pwd)=)([^&\s#]*)", re.IGNORECASE)
+
+
+def redact(text: str) -> str:
+    """``text`` with the password of every URL in it replaced by ``***`` (for messages and files)."""
+    return _QUERY_PASSWORD.sub(r"\1***", _USERINFO.sub(r"\1:***@", text))
+
+
+def _scrub(reason: str, url: str) -> str:
+    """A driver's error ``reason`` about ``url`` with the URL's passwords, wherever they appear, masked."""
+    secrets = [m.group(2) for m in _USERINFO.finditer(url)] + [m.group(2) for m in _QUERY_PASSWORD.finditer(url)]
+    for secret in (s for s in secrets if s):
+        reason = reason.replace(secret, "***")
+    return redact(reason)
+
+
 def _with_driver(url: str) -> str:
     """``url`` with the PostgreSQL driver this package installs (psycopg 3) when it names none:
     SQLAlchemy's default for ``postgresql://`` is psycopg2, which it does not install."""
@@ -143,8 +176,8 @@ def open_storage(url: str) -> BaseStorage:
             return JournalStorage(JournalFileBackend(path))
         scheme = url.partition(":")[0].partition("+")[0]
         if scheme not in RDB_SCHEMES or "://" not in url:
-            raise ConfigError("--storage", f"got {url!r}; expected sqlite:///PATH, postgresql://..., mysql://... "
-                                           "or journal:PATH")
+            raise ConfigError("--storage", f"got {redact(url)!r}; expected sqlite:///PATH, postgresql://..., "
+                                           "mysql://... or journal:PATH")
         # SQLite: wait for a lock held by another process instead of failing at once.
         kwargs = {"connect_args": {"timeout": 60}} if scheme == "sqlite" else {}
         if url.startswith("sqlite:///") and len(url) > len("sqlite:///"):
@@ -154,8 +187,8 @@ def open_storage(url: str) -> BaseStorage:
     except ConfigError:
         raise
     except Exception as exc:  # sqlalchemy and the drivers raise their own kinds
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError("--storage", f"cannot open {url} ({reason})") from None
+        reason = _scrub(str(exc).splitlines()[0], url) if str(exc) else type(exc).__name__
+        raise ConfigError("--storage", f"cannot open {redact(url)} ({reason})") from None
 
 
 def open_study(settings: TuneSettings) -> optuna.Study:
@@ -167,17 +200,17 @@ def open_study(settings: TuneSettings) -> optuna.Study:
         study = _retried(lambda: optuna.create_study(storage=storage, sampler=sampler, study_name=settings.study_name,
                                                      direction="minimize", load_if_exists=True))
     except Exception as exc:  # the storage's driver errors
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError("--storage", f"cannot open study {settings.study_name} in {settings.storage} ({reason})"
-                          ) from None
+        reason = _scrub(str(exc).splitlines()[0], settings.storage) if str(exc) else type(exc).__name__
+        raise ConfigError("--storage", f"cannot open study {settings.study_name} in {redact(settings.storage)} "
+                                       f"({reason})") from None
     wanted = settings.recorded()
     had = study.user_attrs.get("settings")
     if had is None:
         study.set_user_attr("settings", wanted)
     elif had != wanted:
         differ = sorted(k for k in {*had, *wanted} if had.get(k) != wanted.get(k))
-        raise ConfigError("--study-name", f"study {settings.study_name} in {settings.storage} was made with other "
-                                          f"settings ({', '.join(differ)}); give a new --study-name or --out")
+        raise ConfigError("--study-name", f"study {settings.study_name} in {redact(settings.storage)} was made with "
+                                          f"other settings ({', '.join(differ)}); give a new --study-name or --out")
     return study
 
 
@@ -390,7 +423,7 @@ def summary(settings: TuneSettings, study: optuna.Study, best: FrozenTrial | Non
     """The study's outcome, JSON-ready: counts, the best trial's parameters and numbers."""
     trials = finished(study)
     out: dict[str, Any] = {
-        "study": settings.study_name, "storage": settings.storage, "settings": settings.recorded(),
+        "study": settings.study_name, "storage": redact(settings.storage), "settings": settings.recorded(),
         "trials": {"finished": len(trials),
                    "complete": sum(t.state == TrialState.COMPLETE for t in trials),
                    "failed": sum(t.state == TrialState.FAIL for t in trials),

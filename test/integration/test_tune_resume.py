@@ -5,7 +5,7 @@ socket in a temporary directory; skipped, with the reason, where its binaries ar
 A driver is SIGKILLed mid-trial while another works on the same study; the survivor must
 fail the dead driver's running trial (its heartbeat stopped), never evaluate a parameter
 set twice, and count only complete trials; a third driver then resumes the study the same
-way.
+way. The server's password reaches no output and no file.
 """
 
 from __future__ import annotations
@@ -177,7 +177,8 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
         _wait_running(storage, doomed.pid)
         doomed.send_signal(signal.SIGKILL)
         doomed.wait(timeout=30)
-        _, err = _finish(survivor)
+        outputs = [*_finish(survivor)]
+        err = outputs[1]
     finally:
         for proc in (doomed, survivor):
             _finish(proc, timeout=5)
@@ -191,9 +192,16 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
                      err), err
     # The study resumes to a larger total: only complete trials count, nothing repeats.
     again = _driver(url, tmp_path / "c", 10)
-    _, err = _finish(again)
-    assert again.returncode == 0, err
+    outputs += _finish(again)
+    assert again.returncode == 0, outputs[-1]
     _check(url, 10)
+    # No password in any output or file (before: on stderr, and in best.json's storage and command).
+    texts = [*outputs, *(p.read_text(errors="replace") for p in tmp_path.rglob("*") if p.is_file()
+                         and "study" not in p.name)]
+    assert not any(PASSWORD in text for text in texts)
+    if kind == "postgresql":
+        data = json.loads((tmp_path / "c" / "best.json").read_text())
+        assert data["storage"].startswith("postgresql://arm:***@/") and "arm:***@" in data["command"]
 
 
 def test_a_resumed_study_draws_new_parameters(tmp_path: Path) -> None:

@@ -200,3 +200,28 @@ def test_batch_and_inprocess_evaluations_agree(controller: str) -> None:
     control = load_controller(config_dir(), controller, {"trajectory": "periodic", "delta": [0.3, 0.2]})
     batch, local = (metrics_of(ENGINES[name](plant, control)) for name in ("batch", "inprocess"))
     assert batch == local and math.isfinite(batch.position[0])
+
+
+def test_redact_masks_every_password() -> None:
+    from arm_controller.tuning.run import redact
+
+    assert redact("postgresql://user:secret@127.0.0.1:1/db") == "postgresql://user:***@127.0.0.1:1/db"
+    assert redact("x --storage mysql+pymysql://u:p%40ss@h/d y") == "x --storage mysql+pymysql://u:***@h/d y"
+    assert redact("postgresql://u@/db?host=/tmp/s&password=secret") == "postgresql://u@/db?host=/tmp/s&password=***"
+    assert redact("sqlite:///a/b.db journal:/x.log") == "sqlite:///a/b.db journal:/x.log"
+
+
+def test_a_password_in_the_storage_url_is_never_shown(tmp_path: Path) -> None:
+    """Before: the password was on stderr and in best.json's storage and command."""
+    out = tmp_path / "run"
+    for url in ("postgresql://user:secret@127.0.0.1:1/db", "postgresql://user@127.0.0.1:1/db?password=secret"):
+        done = subprocess.run([sys.executable, "-m", "arm_controller.cli.tune", "--trials", "1", "--duration", "0.05",
+                               "--storage", url, "--out", str(out)], check=False, cwd=ROOT, capture_output=True,
+                              text=True, timeout=180)
+        assert done.returncode == 2
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1, lines
+        assert lines[0].startswith("arm-tune: parameter '--storage': cannot open postgresql://user"), lines
+        assert "***" in lines[0]
+        files = [p.read_text(errors="replace") for p in tmp_path.rglob("*") if p.is_file()]
+        assert not any("secret" in text for text in (done.stdout, done.stderr, *files))

@@ -30,6 +30,7 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numba-pip</exec_depend>
   <exec_depend>python3-optuna-pip</exec_depend>
+  <exec_depend>python3-sqlalchemy-pip</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <!-- Pinocchio reads the URDFs (arm_sim.chain) and is the tests' independent dynamics. -->

@@ -46,6 +46,13 @@ python3-distributed-pip:
   ubuntu:
     pip:
       packages: [distributed]
+python3-sqlalchemy-pip:
+  debian:
+    pip:
+      packages: [sqlalchemy]
+  ubuntu:
+    pip:
+      packages: [sqlalchemy]
 python3-psycopg-pip:
   debian:
     pip:

@@ -46,6 +46,7 @@ IMPORT_KEYS = {
     "mcap_ros2": "python3-mcap-ros2-support-pip",
     "numba": "python3-numba-pip",
     "optuna": "python3-optuna-pip",
+    "sqlalchemy": "python3-sqlalchemy-pip",
     "distributed": "python3-distributed-pip",
     "psycopg": "python3-psycopg-pip",
     "foxglove": "python3-foxglove-sdk-pip",

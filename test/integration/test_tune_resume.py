@@ -172,7 +172,8 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
     from arm_controller.tuning.run import open_storage
 
     storage = open_storage(url)  # here first: opening one takes seconds on a loaded machine
-    doomed, survivor = _driver(url, tmp_path / "a", 8), _driver(url, tmp_path / "b", 8)
+    # Enough trials that the survivor works on well past the grace period (6 x 0.5 s) after the kill.
+    doomed, survivor = _driver(url, tmp_path / "a", 16), _driver(url, tmp_path / "b", 16)
     try:
         _wait_running(storage, doomed.pid)
         doomed.send_signal(signal.SIGKILL)
@@ -183,7 +184,7 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
         for proc in (doomed, survivor):
             _finish(proc, timeout=5)
     assert survivor.returncode == 0, err
-    trials = _check(url, 8)
+    trials = _check(url, 16)
     mine = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(f":{doomed.pid}")]
     assert any(t.state == optuna.trial.TrialState.COMPLETE for t in mine)
     stale = [t for t in mine if t.state == optuna.trial.TrialState.FAIL and not t.user_attrs.get("runs")]
@@ -191,10 +192,10 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
     assert re.search(rf"arm-tune: trial {stale[0].number} of driver \S+:{doomed.pid} failed: its driver stopped",
                      err), err
     # The study resumes to a larger total: only complete trials count, nothing repeats.
-    again = _driver(url, tmp_path / "c", 10)
+    again = _driver(url, tmp_path / "c", 18)
     outputs += _finish(again)
     assert again.returncode == 0, outputs[-1]
-    _check(url, 10)
+    _check(url, 18)
     # No password in any output or file (before: on stderr, and in best.json's storage and command).
     texts = [*outputs, *(p.read_text(errors="replace") for p in tmp_path.rglob("*") if p.is_file()
                          and "study" not in p.name)]

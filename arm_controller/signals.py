@@ -68,8 +68,17 @@ def signals_deferred(signals: tuple[signal.Signals, ...] = HANDLED_SIGNALS) -> I
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    # Blocking the signals in this thread is not enough: the kernel then hands a signal sent
+    # to the process to another thread (a pool's, a heartbeat's), and Python runs the handler
+    # here anyway, inside the block. So the handlers only note the signal meanwhile.
+    arrived: list[int] = []
+    handlers = {sig: signal.signal(sig, lambda signum, frame: arrived.append(signum)) for sig in signals}
     previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)  # a blocked signal runs the noting handler here
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+        for signum in dict.fromkeys(arrived):
+            signal.raise_signal(signum)  # delivered now, to the handlers of the block's caller

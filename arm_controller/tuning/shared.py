@@ -20,6 +20,7 @@
 from __future__ import annotations
 
 import contextlib
+import signal
 import threading
 import time
 from collections.abc import Sequence
@@ -31,6 +32,8 @@ import optuna
 from optuna.distributions import BaseDistribution
 from optuna.samplers import BaseSampler, TPESampler
 from optuna.trial import FrozenTrial, TrialState
+
+from arm_controller.signals import HANDLED_SIGNALS
 
 __all__ = ["GRACE_BEATS", "HEARTBEAT_S", "Heartbeat", "TrialSeededSampler", "duplicate_of", "fail_stale",
            "trial_seed"]
@@ -158,6 +161,7 @@ class Heartbeat:
             self._trials.pop(trial.number, None)
 
     def _run(self) -> None:
+        signal.pthread_sigmask(signal.SIG_BLOCK, HANDLED_SIGNALS)  # the tool's signals are the main thread's
         while not self._stop.wait(self.interval):
             with self._lock:
                 trials = list(self._trials.values())

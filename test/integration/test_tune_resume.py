@@ -151,14 +151,15 @@ def _wait_running(storage: BaseStorage, pid: int, timeout: float = 240) -> None:
     raise AssertionError(f"driver {pid} never ran a second trial")
 
 
-def _check(url: str, complete_at_least: int) -> list[optuna.trial.FrozenTrial]:
-    """The study's trials, checked: none running, no parameter set held twice, enough complete."""
+def _check(url: str, complete_at_least: int, running_allowed: bool = False) -> list[optuna.trial.FrozenTrial]:
+    """The study's trials, checked: none running (one, when ``running_allowed``), no parameter set
+    held twice, enough complete."""
     from arm_controller.tuning.run import open_storage
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     trials = optuna.load_study(study_name="shared", storage=open_storage(url)).trials
     states = [t.state for t in trials]
-    assert optuna.trial.TrialState.RUNNING not in states, [(t.number, t.state) for t in trials]
+    assert states.count(optuna.trial.TrialState.RUNNING) <= running_allowed, [(t.number, t.state) for t in trials]
     held = [tuple(sorted(t.params.items())) for t in trials if holds_parameters(t)]
     assert len(held) == len(set(held)), "a parameter set evaluated twice"
     assert states.count(optuna.trial.TrialState.COMPLETE) >= complete_at_least
@@ -172,30 +173,36 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
     from arm_controller.tuning.run import open_storage
 
     storage = open_storage(url)  # here first: opening one takes seconds on a loaded machine
-    # Enough trials that the survivor works on well past the grace period (6 x 0.5 s) after the kill.
     doomed, survivor = _driver(url, tmp_path / "a", 16), _driver(url, tmp_path / "b", 16)
     try:
         _wait_running(storage, doomed.pid)
         doomed.send_signal(signal.SIGKILL)
+        killed = time.monotonic()
         doomed.wait(timeout=30)
         outputs = [*_finish(survivor)]
-        err = outputs[1]
+        survived = time.monotonic() - killed
     finally:
         for proc in (doomed, survivor):
             _finish(proc, timeout=5)
-    assert survivor.returncode == 0, err
-    trials = _check(url, 16)
+    assert survivor.returncode == 0, outputs[1]
+    # The survivor finished: no parameter set twice, 16 complete; the dead driver's running trial
+    # is failed once it has missed 6 beats of 0.5 s, by the survivor if it was still at work then.
+    grace = 6 * 0.5
+    trials = _check(url, 16, running_allowed=survived < grace + 1.0)
     mine = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(f":{doomed.pid}")]
     assert any(t.state == optuna.trial.TrialState.COMPLETE for t in mine)
-    stale = [t for t in mine if t.state == optuna.trial.TrialState.FAIL and not t.user_attrs.get("runs")]
-    assert stale, [(t.number, t.state) for t in mine]  # the trial it was running, failed by the survivor
-    assert re.search(rf"arm-tune: trial {stale[0].number} of driver \S+:{doomed.pid} failed: its driver stopped",
-                     err), err
-    # The study resumes to a larger total: only complete trials count, nothing repeats.
+    # The study resumes to a larger total: the stale trial is failed, only complete trials count,
+    # nothing repeats.
+    time.sleep(max(0.0, grace + 0.5 - (time.monotonic() - killed)))
     again = _driver(url, tmp_path / "c", 18)
     outputs += _finish(again)
     assert again.returncode == 0, outputs[-1]
-    _check(url, 18)
+    trials = _check(url, 18)
+    stale = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(f":{doomed.pid}")
+             and t.state == optuna.trial.TrialState.FAIL and not t.user_attrs.get("runs")]
+    assert len(stale) == 1, [(t.number, t.state) for t in trials]  # the trial it was running
+    assert re.search(rf"arm-tune: trial {stale[0].number} of driver \S+:{doomed.pid} failed: its driver stopped",
+                     outputs[1] + outputs[-1]), outputs
     # No password in any output or file (before: on stderr, and in best.json's storage and command).
     texts = [*outputs, *(p.read_text(errors="replace") for p in tmp_path.rglob("*") if p.is_file()
                          and "study" not in p.name)]

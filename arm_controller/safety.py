@@ -32,6 +32,7 @@ REASONS = {
     "stale": "answers a state older than command_max_age",
     "future": "answers a state that was never published",
     "unstamped": "an unstamped Float64MultiArray cannot answer a lockstep step",
+    "non_monotonic": "trajectory point times that are negative or not strictly increasing",
 }
 
 

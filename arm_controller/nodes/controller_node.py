@@ -19,6 +19,12 @@ between stamps longer than ``max_sample_gap`` resets the differentiator and the 
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
 A non-finite command is never sent.
+
+``reference topic`` takes the reference from a planner instead of the built-in
+``trajectory``: ``trajectory_msgs/JointTrajectory`` on ``joint_trajectory``, the topic
+interface of ros2_control's joint_trajectory_controller, followed as that controller
+follows it (:mod:`arm_controller.joint_trajectory`; the first measured position is held
+until a message comes). A malformed message is refused with one log line and counted.
 """
 
 from __future__ import annotations
@@ -32,17 +38,19 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from arm_controller import wire
 from arm_controller.controllers import Controller, registry
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.joint_trajectory import TrajectoryError, TrajectoryFollower, parse_trajectory
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
 from arm_controller.trajectories import Reference, make_reference
 from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
-from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS
+from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
@@ -92,11 +100,17 @@ class ControllerNodeConfig:
                        "first sample (first_sample: drivers stamping in system time)",
                        choices=("stamp", "first_sample")),
     )
+    reference: str = field(
+        default="trajectory",
+        metadata=param("Where the reference comes from: trajectory (the built-in one the 'trajectory' "
+                       "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
+                       "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
+    )
 
 
 # Fixed once the node runs: the codecs, publishers and QoS are built from them.
 LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
-NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time"})
+NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time", "reference"})
 REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
 
 
@@ -123,6 +137,9 @@ class ControllerNode(Node):
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
         ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
         self.node_config = ros_params.read(self, ControllerNodeConfig)
+        # reference: topic: the planner's trajectories, sampled at the stamps (None: the built-in one).
+        self.planned = (TrajectoryFollower(len(self.get_parameter("joint_names").value))
+                        if self.node_config.reference == "topic" else None)
         self._configure(ros_params.read(self, self.config_class))
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
@@ -157,8 +174,14 @@ class ControllerNode(Node):
         self.state_pub = self.create_publisher(ControllerState, wire.relative(wire.CONTROLLER_STATE), LOCKSTEP_QOS)
         self.create_subscription(JointState, wire.relative(wire.JOINT_STATES), self._on_state,
                                  SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)
+        self.trajectory_refusals = Refusals()
+        if ncfg.reference == "topic":
+            self.create_subscription(JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory,
+                                     TRAJECTORY_QOS)
         self.get_logger().info(
-            f"controller '{ctype}' ready on trajectory '{self.config.trajectory}'"
+            f"controller '{ctype}' ready on "
+            + ("the trajectories on joint_trajectory" if self.planned is not None
+               else f"trajectory '{self.config.trajectory}'")
             + (f" ({ncfg.qos_profile} QoS, commands as {ncfg.command_interface})" if realtime or self._arrays else "")
         )
 
@@ -237,6 +260,24 @@ class ControllerNode(Node):
         n = self.refusals.add(reason)
         self._log(reason, f"refused state #{n} ({reason}): {message}")
 
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """Take a planner's trajectory, or refuse it (one log line, counted): never follow a malformed one."""
+        assert self.planned is not None
+        points = msg.points
+        try:
+            trajectory = parse_trajectory(
+                self.config.joint_names, msg.joint_names,
+                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in points],
+                [p.positions for p in points], [p.velocities for p in points], [p.accelerations for p in points])
+        except TrajectoryError as exc:
+            n = self.trajectory_refusals.add(exc.reason)
+            self.get_logger().warning(f"refused trajectory #{n} ({exc.reason}): {exc}")
+            return
+        self.planned.receive(trajectory)
+        self.get_logger().info(f"trajectory #{self.planned.received} accepted: {len(points)} point(s) over "
+                               f"{trajectory.times_ns[-1] * 1e-9:g} s")
+
     def _on_state(self, data: bytes) -> None:
         try:
             msg = self._commands.decode(data)
@@ -274,9 +315,12 @@ class ControllerNode(Node):
                              f"{self.node_config.max_sample_gap:g} s): differentiator and TDE history reset "
                              f"({self.gaps} so far)")
             self._reset_estimators()
-        if self._origin is None:
-            self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
-        ref = self.reference.sample((stamp - self._origin) * 1e-9)
+        if self.planned is not None:
+            ref = self.planned.sample(stamp, q)  # the planner's: in the stamps' own time
+        else:
+            if self._origin is None:
+                self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
+            ref = self.reference.sample((stamp - self._origin) * 1e-9)
         out = self.law.step(stamp, q, ref)
         self._last_stamp = stamp
 
@@ -329,6 +373,10 @@ class ControllerNode(Node):
             extra += f", {self.gaps} gap reset(s)"
         if self.unsent:
             extra += f", {self.unsent} non-finite command(s) not sent"
+        if self.planned is not None:
+            extra += f"; {self.planned.received} trajectory(ies) followed, {self.trajectory_refusals.total} refused"
+            if self.trajectory_refusals.total:
+                extra += f" ({self.trajectory_refusals.summary()})"
         self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}{extra}")
 
 

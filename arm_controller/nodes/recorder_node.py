@@ -23,6 +23,10 @@ runs on the steady clock, so ``use_sim_time`` never holds the recorder at step 0
 ``/diagnostics`` (diagnostic_msgs/DiagnosticArray: the plant's faults and status) is
 recorded too, but it is not a lockstep topic: it counts for no completion, it is not
 de-duplicated by stamp (two statuses may share one), and a run without faults has none.
+``/joint_trajectory`` (trajectory_msgs/JointTrajectory, the reference of a controller
+with ``reference: topic``) is recorded the same way, each message at its header stamp
+(at the newest step's time when stamped 0, "start now"); a run with the built-in
+reference has none.
 
 Killed (SIGKILL, power loss of the process), the recorder leaves an MCAP file without
 summary and no metadata.yaml: every chunk written so far (rosbags closes one per MiB of
@@ -284,6 +288,9 @@ class RecorderNode(Node):
             return
         if topic in wire.EVENT_TOPICS:
             self._note_abort(data)
+        elif topic in wire.REFERENCE_TOPICS:
+            # A planner's trajectory stamped 0 ("start now") is logged at the newest step's time.
+            stamp = stamp or max(self.last_stamp.values(), default=0)
         else:
             last = self.last_stamp.get(topic)
             if last == stamp:

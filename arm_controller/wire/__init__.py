@@ -40,8 +40,11 @@ __all__ = [
     "GLOBAL_TOPICS",
     "JOINT_STATES",
     "JOINT_STATE_TYPE",
+    "JOINT_TRAJECTORY",
+    "JOINT_TRAJECTORY_TYPE",
     "LOCKSTEP_TOPICS",
     "RECORDER_PROGRESS",
+    "REFERENCE_TOPICS",
     "RUN_TOPICS",
     "TOPIC_TYPES",
     "UINT64_TYPE",
@@ -61,6 +64,7 @@ CLOCK = "/clock"  # plant -> everyone (simulated time)
 DIAGNOSTICS = "/diagnostics"  # plant -> recorder
 RECORDER_PROGRESS = "/recorder_progress"  # recorder -> plant (flow control)
 EFFORT_COMMANDS = "/effort_controller/commands"  # controller -> plant (ros2_control's array form)
+JOINT_TRAJECTORY = "/joint_trajectory"  # a planner -> controller (reference: topic), recorder
 
 # Message types.
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -69,6 +73,7 @@ CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 UINT64_TYPE = "std_msgs/msg/UInt64"
 FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
+JOINT_TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
 
 TOPIC_TYPES = {
     JOINT_STATES: JOINT_STATE_TYPE,
@@ -78,11 +83,16 @@ TOPIC_TYPES = {
     DIAGNOSTICS: DIAGNOSTIC_ARRAY_TYPE,
     RECORDER_PROGRESS: UINT64_TYPE,
     EFFORT_COMMANDS: FLOAT64_MULTI_ARRAY_TYPE,
+    JOINT_TRAJECTORY: JOINT_TRAJECTORY_TYPE,
 }
 # What a run records: topic -> message type.
-RUN_TOPICS = {t: TOPIC_TYPES[t] for t in (JOINT_STATES, COMMANDS, CONTROLLER_STATE, CLOCK, DIAGNOSTICS)}
+RUN_TOPICS = {t: TOPIC_TYPES[t] for t in (JOINT_STATES, COMMANDS, CONTROLLER_STATE, CLOCK, DIAGNOSTICS,
+                                          JOINT_TRAJECTORY)}
 LOCKSTEP_TOPICS = (JOINT_STATES, COMMANDS, CONTROLLER_STATE)  # one message per step each
 EVENT_TOPICS = (DIAGNOSTICS,)  # recorded as they come: no stamp de-duplication, no completion count
+# The reference messages of a run driven by a planner (reference: topic): recorded as they
+# come, like the event topics; a run with the built-in reference has none.
+REFERENCE_TOPICS = (JOINT_TRAJECTORY,)
 
 
 GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)  # absolute in every namespace (one clock, one diagnostics bus per domain)

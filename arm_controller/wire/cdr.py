@@ -403,7 +403,7 @@ class JointStateCodec:
 
 # -- codecs added for the hardware-facing topics ------------------------------------------------
 #
-# ``std_msgs/Float64MultiArray`` (ros2_control's JointGroupEffortController commands) is on
+# ``std_msgs/Float64MultiArray`` (ros2_control's forward_command_controller with interface_name: effort) is on
 # the command hot path of the free-running plant: a precompiled layout for the shape every
 # controller sends (no layout dimensions, data_offset 0, one value per joint), and a general
 # decoder for any valid CDR of the type. ``diagnostic_msgs/DiagnosticArray`` is rare (faults

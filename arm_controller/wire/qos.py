@@ -12,6 +12,7 @@ __all__ = [
     "PROGRESS_QOS",
     "RELIABLE_SENSOR_QOS",
     "SENSOR_QOS",
+    "TRAJECTORY_QOS",
 ]
 
 # Lockstep traffic: reliable, and deep enough that a slower recorder never loses a sample.
@@ -30,3 +31,6 @@ COMMAND_PUBLISH_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1,
 DIAGNOSTICS_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=100, reliability=QoSReliabilityPolicy.RELIABLE)
 # The recorder's flow control (/recorder_progress), as it publishes it.
 PROGRESS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+# A planner's trajectories (joint_trajectory), as joint_trajectory_controller takes them:
+# reliable, volatile (the system default), a few deep.
+TRAJECTORY_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.RELIABLE)

@@ -83,7 +83,8 @@ def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None
         summary = reader.get_summary()
         assert summary is not None
         channels = {c.topic: c for c in summary.channels.values()}
-        assert set(channels) == set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS}  # no fault: no /diagnostics
+        # no fault: no /diagnostics; the built-in reference: no /joint_trajectory
+        assert set(channels) == set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS, *wire.REFERENCE_TOPICS}
         for topic, channel in channels.items():
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
             assert channel.metadata["topic_type_hash"] == _installed_hash(wire.RUN_TOPICS[topic]), topic

@@ -37,6 +37,7 @@ IMPORT_KEYS = {
     "rosgraph_msgs": "rosgraph_msgs",
     "sensor_msgs": "sensor_msgs",
     "std_msgs": "std_msgs",
+    "trajectory_msgs": "trajectory_msgs",
     "matplotlib": "python3-matplotlib",
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",

@@ -20,7 +20,7 @@ def test_wire_imports_no_rclpy() -> None:
 
 
 def test_topics_and_types() -> None:
-    assert set(wire.RUN_TOPICS) == {*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS, wire.CLOCK}
+    assert set(wire.RUN_TOPICS) == {*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS, *wire.REFERENCE_TOPICS, wire.CLOCK}
     assert all(wire.TOPIC_TYPES[t] == m for t, m in wire.RUN_TOPICS.items())
     assert wire.relative(wire.EFFORT_COMMANDS) == "effort_controller/commands"
 

@@ -18,7 +18,17 @@ torque sent; ``tde_delay_time`` defines the TDE delay in time instead of samples
 between stamps longer than ``max_sample_gap`` resets the differentiator and the TDE
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
-A non-finite command is never sent.
+A non-finite command is never sent. What happens between the decoded state and the
+command (checks, reference, law, limits, counters) is :class:`~arm_controller.control_loop.ControlLoop`'s,
+ROS-free; this node is the adapter: parameters -> configs, messages -> loop -> messages.
+
+A managed (lifecycle) node, as ros2_control's controllers are: ``configure`` reads and
+validates the parameters and builds the law, publishers and subscriptions; ``activate``
+resets the law's history, integrals and weights and starts the commands;
+``deactivate`` stops them (the plant's watchdog takes over as on a lost controller);
+``cleanup`` drops the law and the topics; ``shutdown`` ends the node. ``autostart``
+(default true: ``ros2 run`` and the lockstep runs) configures and activates at start-up;
+false leaves it unconfigured for ``change_state`` (``ros2 lifecycle set``).
 
 ``reference topic`` takes the reference from a planner instead of the built-in
 ``trajectory``: ``trajectory_msgs/JointTrajectory`` on ``joint_trajectory``, the topic
@@ -29,93 +39,44 @@ until a message comes). A malformed message is refused with one log line and cou
 
 from __future__ import annotations
 
-import math
 import sys
-from dataclasses import dataclass, field
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from arm_controller import wire
-from arm_controller.controllers import Controller, registry
+from arm_controller.control_loop import (
+    LAW_READ_ONLY,
+    NODE_PARAMETERS,
+    NODE_READ_ONLY,
+    RESEND,
+    ControllerNodeConfig,
+    ControlLoop,
+)
+from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
-from arm_controller.joint_trajectory import TrajectoryError, TrajectoryFollower, parse_trajectory
+from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
-from arm_controller.trajectories import Reference, make_reference
 from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
 from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
-from arm_sim.params import ConfigError, param
+from arm_sim.params import ConfigError
+
+__all__ = ["NODE_PARAMETERS", "ControllerNode", "ControllerNodeConfig", "main"]
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 
 
-@dataclass(frozen=True)
-class ControllerNodeConfig:
-    """How the node talks to the arm (the law is the controller_type's config)."""
-
-    command_interface: str = field(
-        default="joint_state",
-        metadata=param("Command topic: joint_state (sensor_msgs/JointState on /robot_joint_commands, stamped "
-                       "with the state answered; needed for lockstep) or effort_controller "
-                       "(std_msgs/Float64MultiArray on /effort_controller/commands, ros2_control)",
-                       choices=("joint_state", "effort_controller")),
-    )
-    command_joints: tuple[str, ...] = field(
-        default=("joint1", "joint2"),
-        metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
-                       "a permutation of joint_names", length=2),
-    )
-    qos_profile: str = field(
-        default="lockstep",
-        metadata=param("lockstep: reliable, 1000 deep on every topic; realtime: /joint_states best effort, "
-                       "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
-                       choices=("lockstep", "realtime")),
-    )
-    effort_limit: tuple[float, float] = field(
-        default=(0.0, 0.0),
-        metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
-                       "(0: no limit)", minimum=0.0, length=2),
-    )
-    tde_delay_time: float = field(
-        default=0.0,
-        metadata=param("TDE delay L as a time [s]: the estimate uses the newest sample at or before t - L "
-                       "(0: tde_delay samples, the lockstep default)", minimum=0.0, maximum=1.0),
-    )
-    max_sample_gap: float = field(
-        default=0.05,
-        metadata=param("A gap between state stamps longer than this [s] resets the differentiator and the "
-                       "TDE history instead of using stale samples (0: never)", minimum=0.0),
-    )
-    reference_time: str = field(
-        default="stamp",
-        metadata=param("Reference sampled at the stamp (stamp: sim time from 0) or at the time since the "
-                       "first sample (first_sample: drivers stamping in system time)",
-                       choices=("stamp", "first_sample")),
-    )
-    reference: str = field(
-        default="trajectory",
-        metadata=param("Where the reference comes from: trajectory (the built-in one the 'trajectory' "
-                       "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
-                       "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
-    )
-
-
-# Fixed once the node runs: the codecs, publishers and QoS are built from them.
-LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
-NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time", "reference"})
-REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
-
-
-class ControllerNode(Node):
-    """A control law from the registry as a node: /joint_states in, commands and /controller_state out."""
+class ControllerNode(LifecycleNode):
+    """A control law from the registry as a lifecycle node: /joint_states in, commands and /controller_state out."""
 
     def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
         super().__init__("controller", **node_options)
@@ -126,7 +87,9 @@ class ControllerNode(Node):
         )
         ctype = self.get_parameter("controller_type").value
         plugin = registry.get(ctype)
-        self.config_class = plugin.config_class
+        self.config_class: type[ControllerConfig] = plugin.config_class
+        self._type = ctype
+        self._terms = plugin.term_names
         defaults: dict[str, Any] = {}
         if preload:
             path = registry.parameter_file(config_dir(), ctype)
@@ -136,33 +99,45 @@ class ControllerNode(Node):
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
         ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
-        self.node_config = ros_params.read(self, ControllerNodeConfig)
-        # reference: topic: the planner's trajectories, sampled at the stamps (None: the built-in one).
-        self.planned = (TrajectoryFollower(len(self.get_parameter("joint_names").value))
-                        if self.node_config.reference == "topic" else None)
-        self._configure(ros_params.read(self, self.config_class))
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
-
         self.done = False
         self.exit_code = 0
-        self.refusals = Refusals()
-        self.answered = 0
-        self.gaps = 0  # estimator resets after a gap in the stamps
-        self.unsent = 0  # non-finite commands not sent
-        self.limiter = EffortLimiter(self.node_config.effort_limit)
-        self._log = RateLimitedLog(self.get_logger().warning, 1.0)
-        self._last_stamp: int | None = None
-        self._origin: int | None = None
+        self.active = False
+        self.loop: ControlLoop | None = None
+        self._topics: list[Any] = []
         self._last_command = b""
-        self._type = ctype
-        self._commands = JointStateCodec(self.config.joint_names)
-        self._terms = plugin.term_names
-        self._states = ControllerStateCodec(ctype, self.config.joint_names, plugin.term_names)
-        ncfg = self.node_config
-        realtime = ncfg.qos_profile == "realtime"
+        self._autostarting = bool(self.get_parameter("autostart").value)
+        if self._autostarting:
+            self._configure_error: ConfigError | None = None
+            if self.trigger_configure() != SUCCESS:
+                raise self._configure_error or ConfigError("controller", "configure failed")
+            self.trigger_activate()
+            self._autostarting = False
+        else:
+            self.get_logger().info(f"controller '{ctype}' unconfigured: waiting for the configure transition")
+
+    # -- lifecycle ------------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and validate the parameters, build the law, the publishers and the subscriptions."""
+        try:
+            node_config = ros_params.read(self, ControllerNodeConfig)
+            config = ros_params.read(self, self.config_class)
+            log = self.get_logger()
+            self.loop = ControlLoop(config, node_config, log.warning, log.info)
+        except ConfigError as exc:
+            if self._autostarting:
+                self._configure_error = exc  # raised by the constructor: one line, exit status 2
+            else:
+                self.get_logger().error(f"configure failed: {exc}")
+            return FAILURE
+        names = config.joint_names
+        realtime = node_config.qos_profile == "realtime"
+        self._commands = JointStateCodec(names)
+        self._states = ControllerStateCodec(self._type, names, self._terms)
         # Raw CDR both ways (arm_controller.wire.cdr): no message-object conversion per step.
-        if ncfg.command_interface == "joint_state":
+        if node_config.command_interface == "joint_state":
             self.command_pub = self.create_publisher(
                 JointState, wire.relative(wire.COMMANDS), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
             self._arrays: Float64MultiArrayCodec | None = None
@@ -170,214 +145,140 @@ class ControllerNode(Node):
             self.command_pub = self.create_publisher(
                 Float64MultiArray, wire.relative(wire.EFFORT_COMMANDS),
                 COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
-            self._arrays = Float64MultiArrayCodec(len(self.config.joint_names))
+            self._arrays = Float64MultiArrayCodec(len(names))
+        self._array_order = [list(names).index(j) for j in node_config.command_joints]
         self.state_pub = self.create_publisher(ControllerState, wire.relative(wire.CONTROLLER_STATE), LOCKSTEP_QOS)
-        self.create_subscription(JointState, wire.relative(wire.JOINT_STATES), self._on_state,
-                                 SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)
-        self.trajectory_refusals = Refusals()
-        if ncfg.reference == "topic":
-            self.create_subscription(JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory,
-                                     TRAJECTORY_QOS)
+        self._topics = [self.command_pub, self.state_pub, self.create_subscription(
+            JointState, wire.relative(wire.JOINT_STATES), self._on_state,
+            SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)]
+        if node_config.reference == "topic":
+            self._topics.append(self.create_subscription(
+                JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory, TRAJECTORY_QOS))
         self.get_logger().info(
-            f"controller '{ctype}' ready on "
-            + ("the trajectories on joint_trajectory" if self.planned is not None
-               else f"trajectory '{self.config.trajectory}'")
-            + (f" ({ncfg.qos_profile} QoS, commands as {ncfg.command_interface})" if realtime or self._arrays else "")
+            f"controller '{self._type}' configured on "
+            + ("the trajectories on joint_trajectory" if node_config.reference == "topic"
+               else f"trajectory '{config.trajectory}'")
+            + (f" ({node_config.qos_profile} QoS, commands as {node_config.command_interface})"
+               if realtime or self._arrays else "")
         )
+        return SUCCESS
 
-    def _configure(self, config: ControllerConfig) -> None:
-        ncfg = self.node_config
-        if sorted(ncfg.command_joints) != sorted(config.joint_names):
-            raise ConfigError("command_joints", f"got {list(ncfg.command_joints)}; expected a permutation of "
-                                                f"joint_names {list(config.joint_names)}")
-        self.config = config
-        self.law: Controller = registry.make_controller(config)
-        self.reference: Reference = make_reference(config.trajectory)
-        self._index: list[int] | None = None
-        self._array_order = [list(config.joint_names).index(j) for j in ncfg.command_joints]
-        self._gap_ns = round(ncfg.max_sample_gap * 1e9)
-        if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
-            self.get_logger().warning(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Reset the law's history, integrals and weights; answer states from now on."""
+        assert self.loop is not None
+        self.loop.reset()
+        self._last_command = b""
+        self.active = True
+        self.get_logger().info(f"controller '{self._type}' active")
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding (the plant's watchdog takes over, as on a lost controller)."""
+        self.active = False
+        self.get_logger().info(f"controller '{self._type}' inactive: no commands")
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the law, the publishers and the subscriptions (back to unconfigured)."""
+        self._drop()
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding and end the node."""
+        self.active = False
+        self.done = True
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: stop commanding, drop the topics, back to unconfigured."""
+        self.get_logger().error(f"error in a transition from '{state.label}': back to unconfigured")
+        self._drop()
+        return SUCCESS
+
+    def _drop(self) -> None:
+        self.active = False
+        if self.loop is not None:
+            self.get_logger().info(self.loop.summary())
+        for entity in self._topics:
+            if hasattr(entity, "publish"):
+                self.destroy_publisher(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._topics = []
+        self.loop = None
+
+    # -- parameters at run time ------------------------------------------------------------------
 
     def _reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
-        """Apply an accepted change of the law's parameters (post-set) to the part it concerns.
-
-        A new ``trajectory`` replaces the reference. Other fields go to the law's
-        ``reconfigure`` hook, which takes new gains, model or surface in place (integral,
-        NN weights and TDE history stay); a law that cannot (a change of structure, such
-        as the TDE delay or the NN's centres) is rebuilt from the new config, its state
-        starting afresh, and the log says so. The node's own history (last stamp,
-        reference origin, counters) stays.
-        """
-        names = ", ".join(sorted(changed))
-        law_fields = changed - REFERENCE_FIELDS
-        if law_fields and not self.law.reconfigure(config, law_fields):
-            self._configure(config)
-            self.get_logger().warning(f"{names} changed: the law is rebuilt with the new configuration (its "
-                                      "integral, NN weights and TDE history start afresh)")
-            return
-        self.config = config
-        if changed & REFERENCE_FIELDS:
-            self.reference = make_reference(config.trajectory)
-        what = f"reference '{config.trajectory}'; " if changed & REFERENCE_FIELDS else ""
-        self.get_logger().info(f"{names} changed: {what}the law keeps its state")
+        """An accepted change of the law's parameters (post-set): to the loop, if configured."""
+        if self.loop is not None:
+            self.loop.reconfigure(config, changed)
 
     def _reconfigure_node(self, node_config: ControllerNodeConfig, changed: frozenset[str]) -> None:
-        """Apply an accepted change of the node's own parameters (post-set) to the part it concerns.
+        """An accepted change of the node's own parameters (post-set): to the loop, if configured."""
+        if self.loop is not None:
+            self.loop.reconfigure_node(node_config, changed)
 
-        ``effort_limit`` replaces the limiter (the clamp count goes on); ``max_sample_gap``
-        sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while a delay time
-        is in use (the TDE's sample age), go to the law's ``use_delay_time`` hook: the TDE
-        history starts afresh, the integral and the NN weights stay. The law is never rebuilt.
-        """
-        self.node_config = node_config
-        names = ", ".join(sorted(changed))
-        if "effort_limit" in changed:
-            clamped = self.limiter.clamped
-            self.limiter = EffortLimiter(node_config.effort_limit)
-            self.limiter.clamped = clamped
-        self._gap_ns = round(node_config.max_sample_gap * 1e9)
-        delay = node_config.tde_delay_time
-        if "tde_delay_time" in changed or ("max_sample_gap" in changed and delay):
-            if self.law.use_delay_time(delay, node_config.max_sample_gap if delay else 0.0):
-                self.get_logger().warning(f"{names} changed: the TDE delay is set anew (its history starts "
-                                          "afresh; the rest of the law's state stays)")
-                return
-            if delay:
-                self.get_logger().warning(f"tde_delay_time is ignored: '{self.config.controller_type}' has no TDE")
-        self.get_logger().info(f"{names} changed; the law keeps its state")
-
-    def _reset_estimators(self) -> None:
-        """Forget the sample history (the law's sample-gap hook); what it learnt stays."""
-        self.law.sample_gap()
-
-    @property
-    def refused(self) -> int:
-        """States refused so far (all reasons)."""
-        return self.refusals.total
-
-    def _refuse(self, reason: str, message: str) -> None:
-        n = self.refusals.add(reason)
-        self._log(reason, f"refused state #{n} ({reason}): {message}")
+    # -- messages ------------------------------------------------------------------------------
 
     def _on_trajectory(self, msg: JointTrajectory) -> None:
         """Take a planner's trajectory, or refuse it (one log line, counted): never follow a malformed one."""
-        assert self.planned is not None
+        loop = self.loop
+        if loop is None:
+            return
         points = msg.points
         try:
             trajectory = parse_trajectory(
-                self.config.joint_names, msg.joint_names,
+                loop.config.joint_names, msg.joint_names,
                 msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
                 [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in points],
                 [p.positions for p in points], [p.velocities for p in points], [p.accelerations for p in points])
         except TrajectoryError as exc:
-            n = self.trajectory_refusals.add(exc.reason)
-            self.get_logger().warning(f"refused trajectory #{n} ({exc.reason}): {exc}")
+            loop.refuse_trajectory(exc.reason, str(exc))
             return
-        self.planned.receive(trajectory)
-        self.get_logger().info(f"trajectory #{self.planned.received} accepted: {len(points)} point(s) over "
-                               f"{trajectory.times_ns[-1] * 1e-9:g} s")
+        loop.follow(trajectory)
 
     def _on_state(self, data: bytes) -> None:
+        loop = self.loop
+        if not self.active or loop is None:
+            return
         try:
             msg = self._commands.decode(data)
         except CdrError as exc:
-            self._refuse("undecodable", f"undecodable JointState: {exc}")
+            loop.refuse("undecodable", f"undecodable JointState: {exc}")
             return
-        stamp = msg["stamp"]
-        last = self._last_stamp
-        if last is not None and stamp <= last:
-            if stamp == last:
-                if self._last_command:
-                    self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
-            else:
-                self._refuse("out_of_order", f"stamp {stamp} ns is older than the last one ({last} ns)")
+        step = loop.answer(msg["stamp"], msg["name"], msg["position"])
+        if step is None:
+            return  # refused, or not sent (the loop then answers no re-send of it either)
+        if step is RESEND:
+            self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
             return
-        names = msg["name"]
-        if self._index is None:
-            self._index = joint_order(names, self.config.joint_names, exact=False) if names else [0, 1]
-            if self._index is None:
-                self._refuse("unknown_joint",
-                             f"joint names {list(names)} do not contain {list(self.config.joint_names)}")
-                return
-        position = msg["position"]
-        if len(position) < 2:
-            self._refuse("wrong_length", f"{len(position)} positions for 2 joints")
-            return
-        i, j = self._index
-        q = (position[i], position[j])
-        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
-            self._refuse("non_finite", f"non-finite position [{q[0]}, {q[1]}]")
-            return
-        if last is not None and self._gap_ns and stamp - last > self._gap_ns:
-            self.gaps += 1
-            self._log("gap", f"{(stamp - last) * 1e-6:.1f} ms since the previous state (max_sample_gap "
-                             f"{self.node_config.max_sample_gap:g} s): differentiator and TDE history reset "
-                             f"({self.gaps} so far)")
-            self._reset_estimators()
-        if self.planned is not None:
-            ref = self.planned.sample(stamp, q)  # the planner's: in the stamps' own time
-        else:
-            if self._origin is None:
-                self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
-            ref = self.reference.sample((stamp - self._origin) * 1e-9)
-        out = self.law.step(stamp, q, ref)
-        self._last_stamp = stamp
-
-        effort = out.effort
-        if not (math.isfinite(effort[0]) and math.isfinite(effort[1])):
-            self.unsent += 1
-            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
-                                f"({self.unsent} so far)")
-            self._last_command = b""
-            return
-        if self.limiter.active:
-            effort = self._clamp(effort, q, out.velocity)
+        assert not isinstance(step, str)
+        stamp, effort, q, ref = step.stamp, step.effort, step.position, step.reference
         if self._arrays is None:
             command = self._commands.encode(stamp, (), (), effort)
         else:
             command = self._arrays.encode([effort[k] for k in self._array_order])
         self.command_pub.publish(command)
         self._last_command = command
+        out = step.output
         v = out.velocity
-        weights = self.law.weights()
+        law = loop.law
         self.state_pub.publish(self._states.encode({
-            "stamp": stamp, "controller_type": self._type, "step": self.answered, "dt": out.dt,
-            "joint_names": self.config.joint_names, "position": q, "velocity": v,
+            "stamp": stamp, "controller_type": self._type, "step": step.step, "dt": out.dt,
+            "joint_names": loop.config.joint_names, "position": q, "velocity": v,
             "reference_position": ref.position, "reference_velocity": ref.velocity,
             "reference_acceleration": ref.acceleration,
-            "error": (q[0] - ref.position[0], q[1] - ref.position[1]),
-            "velocity_error": (v[0] - ref.velocity[0], v[1] - ref.velocity[1]),
+            "error": tuple([a - b for a, b in zip(q, ref.position, strict=True)]),
+            "velocity_error": tuple([a - b for a, b in zip(v, ref.velocity, strict=True)]),
             "effort": effort, "term_names": self._terms, "terms": out.terms,
-            "nn_weight_norm": self.law.weight_norm(), "nn_weights": weights,
+            "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
         }))
-        self.answered += 1
-
-    def _clamp(self, effort: tuple[float, float], q: tuple[float, float],
-               v: tuple[float, float]) -> tuple[float, float]:
-        limited, clamped = self.limiter(effort)
-        if not clamped:
-            return effort
-        self._log("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
-                             f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
-        sent = (limited[0], limited[1])
-        self.law.effort_limited(effort, sent, q, v)  # e.g. the TDE pairs the acceleration with what was sent
-        return sent
 
     def close(self) -> None:
         """Log what the node answered, refused, clamped and did not send."""
-        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
-        if self.limiter.clamped:
-            extra += f", {self.limiter.clamped} clamped"
-        if self.gaps:
-            extra += f", {self.gaps} gap reset(s)"
-        if self.unsent:
-            extra += f", {self.unsent} non-finite command(s) not sent"
-        if self.planned is not None:
-            extra += f"; {self.planned.received} trajectory(ies) followed, {self.trajectory_refusals.total} refused"
-            if self.trajectory_refusals.total:
-                extra += f" ({self.trajectory_refusals.summary()})"
-        self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}{extra}")
+        if self.loop is not None:
+            self.get_logger().info(self.loop.summary())
 
 
 def _main(default_type: str, preload: bool) -> None:

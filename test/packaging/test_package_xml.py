@@ -32,6 +32,7 @@ IMPORT_KEYS = {
     "diagnostic_msgs": "diagnostic_msgs",
     "launch": "launch",
     "launch_ros": "launch_ros",
+    "lifecycle_msgs": "lifecycle_msgs",
     "rcl_interfaces": "rcl_interfaces",
     "rclpy": "rclpy",
     "rosgraph_msgs": "rosgraph_msgs",

@@ -138,11 +138,11 @@ def controller(context: Context, ctype: str) -> ControllerNode:
 def test_controller_tde_delay_keeps_the_nn_weights(context: Context) -> None:
     node = controller(context, "nftsmc_arbnn")
     try:
-        law = node.law
+        law = node.loop.law
         network = law.network  # type: ignore[attr-defined]
         network.weights[0][0] = 0.5  # as if it had learnt something
         assert set_one(node, "tde_delay_time", 0.002).successful
-        assert node.law is law and law.network is network  # type: ignore[attr-defined]
+        assert node.loop.law is law and law.network is network  # type: ignore[attr-defined]
         assert network.weights[0][0] == 0.5
         assert set_one(node, "tde_delay_time", 0.002).successful  # its value already: nothing to do
     finally:
@@ -152,11 +152,11 @@ def test_controller_tde_delay_keeps_the_nn_weights(context: Context) -> None:
 def test_controller_refused_set_keeps_the_law_and_its_state(context: Context) -> None:
     node = controller(context, "pid")
     try:
-        law = node.law
+        law = node.loop.law
         law.integral = (0.5, -0.25)  # type: ignore[attr-defined]
         result = set_one(node, "kp", [-1.0, 1.0])
         assert not result.successful and "kp" in result.reason
-        assert node.law is law and law.integral == (0.5, -0.25)  # type: ignore[attr-defined]
+        assert node.loop.law is law and law.integral == (0.5, -0.25)  # type: ignore[attr-defined]
         assert list(node.get_parameter("kp").value) == [100.0, 100.0]
     finally:
         node.destroy_node()
@@ -165,12 +165,12 @@ def test_controller_refused_set_keeps_the_law_and_its_state(context: Context) ->
 def test_controller_use_sim_time_and_a_new_trajectory_keep_the_law(context: Context) -> None:
     node = controller(context, "nftsmc_arbnn")
     try:
-        law, reference = node.law, node.reference
+        law, reference = node.loop.law, node.loop.reference
         assert set_one(node, "use_sim_time", True).successful
-        assert node.law is law and node.reference is reference
+        assert node.loop.law is law and node.loop.reference is reference
         assert set_one(node, "trajectory", "aperiodic").successful
-        assert node.law is law and node.reference is not reference
-        assert node.config.trajectory == "aperiodic"
+        assert node.loop.law is law and node.loop.reference is not reference
+        assert node.loop.config.trajectory == "aperiodic"
     finally:
         node.destroy_node()
 
@@ -178,25 +178,25 @@ def test_controller_use_sim_time_and_a_new_trajectory_keep_the_law(context: Cont
 def test_controller_gain_change_keeps_the_law_a_structure_change_rebuilds_it(context: Context) -> None:
     node = controller(context, "nftsmc_tde")
     try:
-        law, limiter = node.law, node.limiter
+        law, limiter = node.loop.law, node.loop.limiter
         tde = law.tde  # type: ignore[attr-defined]
-        node._last_stamp = 123  # the node's history stays
+        node.loop.last_stamp = 123  # the node's history stays
         assert set_one(node, "alpha", 1.6).successful  # a gain: through the law's reconfigure hook
-        assert node.law is law and law.tde is tde  # type: ignore[attr-defined]
-        assert node.config.alpha == 1.6 and law.config.alpha == 1.6  # type: ignore[attr-defined]
+        assert node.loop.law is law and law.tde is tde  # type: ignore[attr-defined]
+        assert node.loop.config.alpha == 1.6 and law.config.alpha == 1.6  # type: ignore[attr-defined]
         assert set_one(node, "tde_delay", 2).successful  # the TDE's size: a new law
-        assert node.law is not law and node.law.tde.delay == 2  # type: ignore[attr-defined]
-        assert node.limiter is limiter and node._last_stamp == 123
-        law = node.law
+        assert node.loop.law is not law and node.loop.law.tde.delay == 2  # type: ignore[attr-defined]
+        assert node.loop.limiter is limiter and node.loop.last_stamp == 123
+        law = node.loop.law
         assert set_one(node, "effort_limit", [5.0, 5.0]).successful  # the limiter only
-        assert node.law is law and node.limiter.limits == (5.0, 5.0)
+        assert node.loop.law is law and node.loop.limiter.limits == (5.0, 5.0)
         assert set_one(node, "max_sample_gap", 0.1).successful  # the gap threshold only
-        assert node.law is law and node._gap_ns == 100_000_000
+        assert node.loop.law is law and node.loop._gap_ns == 100_000_000
         assert set_one(node, "tde_delay_time", 0.001).successful  # through the law's hook: the same law
-        assert node.law is law and law.tde.delay_ns == 1_000_000  # type: ignore[attr-defined]
+        assert node.loop.law is law and law.tde.delay_ns == 1_000_000  # type: ignore[attr-defined]
         assert law.tde.max_age_ns == 100_000_000  # type: ignore[attr-defined]
         assert set_one(node, "tde_delay_time", 0.0).successful  # back to tde_delay samples
-        assert node.law is law and law.tde.delay_ns == 0  # type: ignore[attr-defined]
+        assert node.loop.law is law and law.tde.delay_ns == 0  # type: ignore[attr-defined]
     finally:
         node.destroy_node()
 

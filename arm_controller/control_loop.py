@@ -1,0 +1,311 @@
+"""What the controller node does between a decoded state and the command it sends (no ROS).
+
+:class:`ControlLoop` holds one law and what surrounds it on a robot: the order of the
+stamps (a re-sent state is answered again, an older one refused), the joints matched by
+name, the input checks, the gap detector (a gap longer than ``max_sample_gap`` resets the
+differentiator and the TDE history), the reference (built-in, or a planner's
+trajectories, :mod:`arm_controller.joint_trajectory`), the effort limiter, the counters,
+and the reconfiguration of each part at run time. The node
+(:mod:`arm_controller.nodes.controller_node`) only turns parameters into the configs,
+messages into :meth:`ControlLoop.answer`'s arguments and its :class:`Step` into
+messages.
+
+:class:`ControllerNodeConfig` is the node's own parameters (the law's are its config
+class); :data:`NODE_PARAMETERS` names every parameter the node declares besides the
+law's, in one place.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, fields
+from typing import NamedTuple
+
+from arm_controller.controllers import Controller, registry
+from arm_controller.controllers.base import ControlOutput
+from arm_controller.controllers.config import ControllerConfig
+from arm_controller.joint_trajectory import PlannedTrajectory, TrajectoryFollower
+from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
+from arm_controller.trajectories import Reference, ReferenceSample, make_reference
+from arm_sim.params import ConfigError, param
+
+Log = Callable[[str], object]
+
+
+@dataclass(frozen=True)
+class ControllerNodeConfig:
+    """How the node talks to the arm (the law is the controller_type's config)."""
+
+    command_interface: str = field(
+        default="joint_state",
+        metadata=param("Command topic: joint_state (sensor_msgs/JointState on /robot_joint_commands, stamped "
+                       "with the state answered; needed for lockstep) or effort_controller "
+                       "(std_msgs/Float64MultiArray on /effort_controller/commands, ros2_control)",
+                       choices=("joint_state", "effort_controller")),
+    )
+    command_joints: tuple[str, ...] = field(
+        default=("joint1", "joint2"),
+        metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
+                       "a permutation of joint_names", length=2),
+    )
+    qos_profile: str = field(
+        default="lockstep",
+        metadata=param("lockstep: reliable, 1000 deep on every topic; realtime: /joint_states best effort, "
+                       "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
+                       choices=("lockstep", "realtime")),
+    )
+    effort_limit: tuple[float, float] = field(
+        default=(0.0, 0.0),
+        metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
+                       "(0: no limit)", minimum=0.0, length=2),
+    )
+    tde_delay_time: float = field(
+        default=0.0,
+        metadata=param("TDE delay L as a time [s]: the estimate uses the newest sample at or before t - L "
+                       "(0: tde_delay samples, the lockstep default)", minimum=0.0, maximum=1.0),
+    )
+    max_sample_gap: float = field(
+        default=0.05,
+        metadata=param("A gap between state stamps longer than this [s] resets the differentiator and the "
+                       "TDE history instead of using stale samples (0: never)", minimum=0.0),
+    )
+    reference_time: str = field(
+        default="stamp",
+        metadata=param("Reference sampled at the stamp (stamp: sim time from 0) or at the time since the "
+                       "first sample (first_sample: drivers stamping in system time)",
+                       choices=("stamp", "first_sample")),
+    )
+    reference: str = field(
+        default="trajectory",
+        metadata=param("Where the reference comes from: trajectory (the built-in one the 'trajectory' "
+                       "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
+                       "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
+    )
+    autostart: bool = field(
+        default=True,
+        metadata=param("Configure and activate at start-up (ros2 run, the lockstep runs); false: wait "
+                       "unconfigured for the lifecycle services (change_state), as a ros2_control controller"),
+    )
+
+
+# Every parameter the controller node declares besides the law's config fields
+# (controller_type and joint_names are ControllerConfig's): a law's config must not have a
+# field of these names.
+NODE_PARAMETERS = frozenset(f.name for f in fields(ControllerNodeConfig))
+# Fixed once the node runs (the codecs, publishers and QoS are built from them).
+LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
+NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time", "reference",
+                            "autostart"})
+REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
+
+
+class Step(NamedTuple):
+    """One answered state: what the node publishes."""
+
+    stamp: int
+    step: int  # how many states were answered before this one
+    position: tuple[float, ...]
+    reference: ReferenceSample
+    output: ControlOutput
+    effort: tuple[float, ...]  # as sent (after the effort limit)
+
+
+RESEND = "resend"  # ControlLoop.answer: the state was answered already; send the same command again
+
+
+class ControlLoop:
+    """One law answering states, with the checks, reference, limits and counters around it.
+
+    ``warn`` and ``info`` take one log line each; repeated warnings of one kind are
+    rate-limited (one a second, with the count held back).
+    """
+
+    def __init__(self, config: ControllerConfig, node_config: ControllerNodeConfig, warn: Log, info: Log) -> None:
+        if sorted(node_config.command_joints) != sorted(config.joint_names):
+            raise ConfigError("command_joints", f"got {list(node_config.command_joints)}; expected a permutation "
+                                                f"of joint_names {list(config.joint_names)}")
+        self.warn = warn
+        self.info = info
+        self._log = RateLimitedLog(warn, 1.0)
+        self.node_config = node_config
+        self.refusals = Refusals()
+        self.trajectory_refusals = Refusals()
+        self.answered = 0
+        self.followed = 0  # trajectories taken (reference: topic)
+        self.gaps = 0  # estimator resets after a gap in the stamps
+        self.unsent = 0  # non-finite commands not sent
+        self.limiter = EffortLimiter(node_config.effort_limit)
+        self.n = len(config.joint_names)
+        self.planned: TrajectoryFollower | None = None
+        self._build(config)
+        self.reset()
+
+    def _build(self, config: ControllerConfig) -> None:
+        ncfg = self.node_config
+        self.config = config
+        self.law: Controller = registry.make_controller(config)
+        self.reference: Reference = make_reference(config.trajectory)
+        self._gap_ns = round(ncfg.max_sample_gap * 1e9)
+        if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
+            self.warn(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+
+    def reset(self) -> None:
+        """Start afresh (lifecycle activate): the law's history, integrals and weights, the stamps, the
+        reference's origin and the planner's trajectories; the counters go on."""
+        self.law.reset()
+        self.last_stamp: int | None = None
+        self._origin: int | None = None
+        self._index: list[int] | None = None
+        self._sent = False  # whether the last state answered got a command
+        if self.node_config.reference == "topic":
+            self.planned = TrajectoryFollower(self.n)
+
+    # -- the hot path ---------------------------------------------------------------------
+
+    def refuse(self, reason: str, message: str) -> None:
+        """Count a refused state (a key of safety.REASONS) and log it (rate-limited)."""
+        n = self.refusals.add(reason)
+        self._log(reason, f"refused state #{n} ({reason}): {message}")
+
+    def answer(self, stamp: int, names: Sequence[str], position: Sequence[float]) -> Step | str | None:
+        """The command for the state measured at ``stamp``: a :class:`Step`, :data:`RESEND` for a
+        state answered already, or None (refused, or the law's command was not finite)."""
+        last = self.last_stamp
+        if last is not None and stamp <= last:
+            if stamp == last:
+                return RESEND if self._sent else None  # a re-sent state: answer it again
+            self.refuse("out_of_order", f"stamp {stamp} ns is older than the last one ({last} ns)")
+            return None
+        if self._index is None:
+            joints = self.config.joint_names
+            self._index = joint_order(names, joints, exact=False) if names else list(range(self.n))
+            if self._index is None:
+                self.refuse("unknown_joint", f"joint names {list(names)} do not contain {list(joints)}")
+                return None
+        if len(position) < self.n:
+            self.refuse("wrong_length", f"{len(position)} positions for {self.n} joints")
+            return None
+        q = tuple([position[i] for i in self._index])
+        if not all(math.isfinite(x) for x in q):
+            self.refuse("non_finite", f"non-finite position {list(q)}")
+            return None
+        if last is not None and self._gap_ns and stamp - last > self._gap_ns:
+            self.gaps += 1
+            self._log("gap", f"{(stamp - last) * 1e-6:.1f} ms since the previous state (max_sample_gap "
+                             f"{self.node_config.max_sample_gap:g} s): differentiator and TDE history reset "
+                             f"({self.gaps} so far)")
+            self.law.sample_gap()  # forget the sample history; what the law learnt stays
+        if self.planned is not None:
+            ref = self.planned.sample(stamp, q)  # the planner's: in the stamps' own time
+        else:
+            if self._origin is None:
+                self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
+            ref = self.reference.sample((stamp - self._origin) * 1e-9)
+        out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
+        self.last_stamp = stamp
+        effort: tuple[float, ...] = out.effort
+        if not all(math.isfinite(u) for u in effort):
+            self.unsent += 1
+            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
+                                f"({self.unsent} so far)")
+            self._sent = False
+            return None
+        if self.limiter.active:
+            effort = self._clamp(effort, q, out.velocity)
+        self._sent = True
+        index = self.answered
+        self.answered += 1
+        return Step(stamp, index, q, ref, out, tuple(effort))
+
+    def _clamp(self, effort: tuple[float, ...], q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, ...]:
+        limited, clamped = self.limiter(effort)
+        if not clamped:
+            return effort
+        self._log("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
+                             f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
+        self.law.effort_limited(effort, limited, q, v)  # type: ignore[arg-type]  # the TDE pairs it with what was sent
+        return limited
+
+    # -- a planner's trajectories -----------------------------------------------------------
+
+    def refuse_trajectory(self, reason: str, message: str) -> None:
+        """Count a refused JointTrajectory and log it (one line each: they are rare)."""
+        n = self.trajectory_refusals.add(reason)
+        self.warn(f"refused trajectory #{n} ({reason}): {message}")
+
+    def follow(self, trajectory: PlannedTrajectory) -> None:
+        """Take a checked trajectory (reference: topic)."""
+        if self.planned is None:
+            raise RuntimeError("ControlLoop.follow: the reference is not 'topic'")
+        self.planned.receive(trajectory)
+        self.followed += 1
+        self.info(f"trajectory #{self.followed} accepted: {len(trajectory.points)} point(s) over "
+                  f"{trajectory.times_ns[-1] * 1e-9:g} s")
+
+    # -- reconfiguration at run time ------------------------------------------------------------
+
+    def reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
+        """Apply an accepted change of the law's parameters to the part it concerns.
+
+        A new ``trajectory`` replaces the reference. Other fields go to the law's
+        ``reconfigure`` hook, which takes new gains, model or surface in place (integral,
+        NN weights and TDE history stay); a law that cannot (a change of structure, such
+        as the TDE delay or the NN's centres) is rebuilt from the new config, its state
+        starting afresh, and the log says so. The loop's own history (last stamp,
+        reference origin, counters) stays.
+        """
+        names = ", ".join(sorted(changed))
+        law_fields = changed - REFERENCE_FIELDS
+        if law_fields and not self.law.reconfigure(config, law_fields):
+            self._build(config)
+            self.warn(f"{names} changed: the law is rebuilt with the new configuration (its "
+                      "integral, NN weights and TDE history start afresh)")
+            return
+        self.config = config
+        if changed & REFERENCE_FIELDS:
+            self.reference = make_reference(config.trajectory)
+        what = f"reference '{config.trajectory}'; " if changed & REFERENCE_FIELDS else ""
+        self.info(f"{names} changed: {what}the law keeps its state")
+
+    def reconfigure_node(self, node_config: ControllerNodeConfig, changed: frozenset[str]) -> None:
+        """Apply an accepted change of the node's own parameters to the part it concerns.
+
+        ``effort_limit`` replaces the limiter (the clamp count goes on); ``max_sample_gap``
+        sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while a delay time
+        is in use (the TDE's sample age), go to the law's ``use_delay_time`` hook: the TDE
+        history starts afresh, the integral and the NN weights stay. The law is never rebuilt.
+        """
+        self.node_config = node_config
+        names = ", ".join(sorted(changed))
+        if "effort_limit" in changed:
+            clamped = self.limiter.clamped
+            self.limiter = EffortLimiter(node_config.effort_limit)
+            self.limiter.clamped = clamped
+        self._gap_ns = round(node_config.max_sample_gap * 1e9)
+        delay = node_config.tde_delay_time
+        if "tde_delay_time" in changed or ("max_sample_gap" in changed and delay):
+            if self.law.use_delay_time(delay, node_config.max_sample_gap if delay else 0.0):
+                self.warn(f"{names} changed: the TDE delay is set anew (its history starts "
+                          "afresh; the rest of the law's state stays)")
+                return
+            if delay:
+                self.warn(f"tde_delay_time is ignored: '{self.config.controller_type}' has no TDE")
+        self.info(f"{names} changed; the law keeps its state")
+
+    # -- the report -----------------------------------------------------------------------------
+
+    def summary(self) -> str:
+        """What the loop answered, refused, clamped and did not send, in one line."""
+        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
+        if self.limiter.clamped:
+            extra += f", {self.limiter.clamped} clamped"
+        if self.gaps:
+            extra += f", {self.gaps} gap reset(s)"
+        if self.unsent:
+            extra += f", {self.unsent} non-finite command(s) not sent"
+        if self.node_config.reference == "topic":
+            extra += f"; {self.followed} trajectory(ies) followed, {self.trajectory_refusals.total} refused"
+            if self.trajectory_refusals.total:
+                extra += f" ({self.trajectory_refusals.summary()})"
+        return f"answered {self.answered} state(s), refused {self.refusals.total}{extra}"

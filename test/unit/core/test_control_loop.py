@@ -1,0 +1,129 @@
+"""The controller node's work without ROS (arm_controller.control_loop): checks, reference, law, limits."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+
+from arm_controller.control_loop import NODE_PARAMETERS, RESEND, ControllerNodeConfig, ControlLoop, Step
+from arm_controller.controllers import registry
+from arm_controller.engines.experiment import load_controller
+from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.joint_trajectory import parse_trajectory
+from arm_controller.paths import config_dir
+from arm_sim.params import ConfigError
+from arm_sim.plant import PlantConfig
+
+DT = 100_000
+NAMES = ("joint1", "joint2")
+
+
+class Lines:
+    def __init__(self) -> None:
+        self.warnings: list[str] = []
+        self.infos: list[str] = []
+
+
+def make(ctype: str = "nftsmc_tde", **node: object) -> tuple[ControlLoop, Lines]:
+    lines = Lines()
+    loop = ControlLoop(load_controller(config_dir(), ctype, {}), ControllerNodeConfig(**node),  # type: ignore[arg-type]
+                       lines.warnings.append, lines.infos.append)
+    return loop, lines
+
+
+def test_node_parameters_are_the_node_config_and_the_type() -> None:
+    fields = {f.name for f in dataclasses.fields(ControllerNodeConfig)}
+    assert fields == NODE_PARAMETERS
+    assert {"reference", "autostart"} <= NODE_PARAMETERS
+    for ctype in registry.controller_types():  # no law's config field is one of the node's
+        assert not NODE_PARAMETERS & {f.name for f in dataclasses.fields(registry.config_class(ctype))}, ctype
+
+
+@pytest.mark.parametrize("ctype", ["pid", "nftsmc_arbnn"])
+def test_answers_are_the_in_process_engines(ctype: str) -> None:
+    # The loop stepped on the in-process engine's states gives its commands, bit for bit.
+    config = load_controller(config_dir(), ctype, {})
+    run = run_inprocess(dataclasses.replace(PlantConfig(), duration=0.01), config)
+    loop, _ = make(ctype)
+    for k in range(run.steps):
+        step = loop.answer(k * DT, NAMES, tuple(run.signals["position"][k]))
+        assert isinstance(step, Step)
+        assert step.effort == tuple(run.signals["effort"][k]), k
+        assert step.step == k
+    assert loop.answered == run.steps
+
+
+def test_a_re_sent_state_is_answered_again_an_older_one_refused() -> None:
+    loop, lines = make()
+    assert isinstance(loop.answer(0, NAMES, (0.0, 0.5)), Step)
+    assert isinstance(loop.answer(DT, NAMES, (0.0, 0.5)), Step)
+    assert loop.answer(DT, NAMES, (0.0, 0.5)) is RESEND
+    assert loop.answer(0, NAMES, (0.0, 0.5)) is None
+    assert loop.refusals.counts == {"out_of_order": 1} and "out_of_order" in lines.warnings[-1]
+
+
+@pytest.mark.parametrize(("names", "position", "reason"), [
+    (("a", "b"), (0.0, 0.0), "unknown_joint"),
+    (NAMES, (0.0,), "wrong_length"),
+    (NAMES, (math.nan, 0.0), "non_finite"),
+])
+def test_bad_states_are_refused_and_counted(names, position, reason) -> None:
+    loop, _ = make()
+    assert loop.answer(0, names, position) is None
+    assert loop.refusals.counts == {reason: 1}
+    assert f"refused 1 ({reason} 1)" in loop.summary()
+
+
+def test_joints_are_matched_by_name() -> None:
+    a, _ = make("pid")
+    b, _ = make("pid")
+    sa = a.answer(0, ("joint2", "joint1", "extra"), (0.5, 0.1, 9.0))
+    sb = b.answer(0, NAMES, (0.1, 0.5))
+    assert isinstance(sa, Step) and isinstance(sb, Step) and sa.effort == sb.effort and sa.position == (0.1, 0.5)
+
+
+def test_a_gap_resets_the_estimators_and_is_counted() -> None:
+    loop, _ = make(max_sample_gap=0.01)
+    loop.answer(0, NAMES, (0.0, 0.5))
+    step = loop.answer(round(0.02e9), NAMES, (0.0, 0.5))
+    assert isinstance(step, Step) and loop.gaps == 1 and "gap reset" in loop.summary()
+    assert step.output.dt == 0.0  # the differentiator starts over
+
+
+def test_the_effort_limit_clamps_and_counts() -> None:
+    loop, _ = make(effort_limit=(0.001, 0.001))
+    step = loop.answer(0, NAMES, (0.3, -0.2))
+    assert isinstance(step, Step) and max(abs(u) for u in step.effort) <= 0.001
+    assert loop.limiter.clamped == 1
+
+
+def test_reset_starts_afresh_but_keeps_the_counters() -> None:
+    loop, _ = make("pid")
+    first = loop.answer(0, NAMES, (0.1, 0.4))
+    loop.answer(DT, NAMES, (0.12, 0.4))
+    loop.reset()
+    again = loop.answer(0, NAMES, (0.1, 0.4))  # stamp 0 again: not refused after a reset
+    assert isinstance(first, Step) and isinstance(again, Step)
+    assert again.effort == first.effort and again.output.dt == 0.0
+    assert loop.answered == 3
+
+
+def test_a_planner_reference_is_followed_and_bad_ones_counted() -> None:
+    loop, lines = make("pid", reference="topic", max_sample_gap=0.0)
+    held = loop.answer(0, NAMES, (0.1, 0.2))
+    assert isinstance(held, Step) and held.reference.position == (0.1, 0.2)  # held until a trajectory
+    loop.follow(parse_trajectory(NAMES, NAMES, 0, (round(1e9),), [[1.1, 0.2]], [[]], [[]]))
+    loop.refuse_trajectory("unknown_joint", "joint_names ['x']")
+    step = loop.answer(round(0.5e9), NAMES, (0.1, 0.2))  # linear from (0.1, 0.2) at 0.5 s to (1.1, 0.2) at 1.5 s
+    assert isinstance(step, Step) and step.reference.position == (0.1, 0.2)
+    step = loop.answer(round(1.0e9), NAMES, (0.1, 0.2))
+    assert isinstance(step, Step) and step.reference.position == pytest.approx((0.6, 0.2))
+    assert "1 trajectory(ies) followed, 1 refused (unknown_joint 1)" in loop.summary()
+    assert lines.warnings == ["refused trajectory #1 (unknown_joint): joint_names ['x']"]
+
+
+def test_command_joints_must_be_the_joints() -> None:
+    with pytest.raises(ConfigError, match="command_joints"):
+        make(command_joints=("joint1", "elbow"))

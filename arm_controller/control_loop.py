@@ -18,6 +18,7 @@ law's, in one place.
 from __future__ import annotations
 
 import math
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from typing import NamedTuple
@@ -82,6 +83,18 @@ class ControllerNodeConfig:
                        "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
                        "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
     )
+    standby: str = field(
+        default="cold",
+        metadata=param("While inactive: cold (nothing; activate starts the law afresh) or hot (the law follows "
+                       "the states and the commands another controller sends, so that an activation takes over "
+                       "bumplessly: warm history, its first command continuous)", choices=("cold", "hot")),
+    )
+    bumpless_time: float = field(
+        default=0.05,
+        metadata=param("standby hot: time constant [s] of the offset that makes the first command after an "
+                       "activation equal the last one sent, decaying to the law's own", minimum=1e-4,
+                       maximum=10.0),
+    )
     autostart: bool = field(
         default=True,
         metadata=param("Configure and activate at start-up (ros2 run, the lockstep runs); false: wait "
@@ -96,7 +109,7 @@ NODE_PARAMETERS = frozenset(f.name for f in fields(ControllerNodeConfig))
 # Fixed once the node runs (the codecs, publishers and QoS are built from them).
 LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
 NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time", "reference",
-                            "autostart"})
+                            "autostart", "standby"})
 REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
 
 
@@ -125,6 +138,8 @@ class ControlLoop:
         if sorted(node_config.command_joints) != sorted(config.joint_names):
             raise ConfigError("command_joints", f"got {list(node_config.command_joints)}; expected a permutation "
                                                 f"of joint_names {list(config.joint_names)}")
+        if node_config.standby == "hot" and node_config.command_interface != "joint_state":
+            raise ConfigError("standby", "hot needs command_interface joint_state (the stamped commands it follows)")
         self.warn = warn
         self.info = info
         self._log = RateLimitedLog(warn, 1.0)
@@ -160,6 +175,64 @@ class ControlLoop:
         self._sent = False  # whether the last state answered got a command
         if self.node_config.reference == "topic":
             self.planned = TrajectoryFollower(self.n)
+        self.standby()
+        self._bump: tuple[int, tuple[float, ...]] | None = None  # (from stamp, offset) after a hot take-over
+
+    # -- hot standby: following another law's run -----------------------------------------------
+
+    def standby(self) -> None:
+        """Enter standby (lifecycle deactivate): the states and commands to follow start from here."""
+        self._shadow_states: deque[tuple[int, tuple[float, ...]]] = deque()  # states not yet paired
+        self._shadow_commands: dict[int, tuple[float, ...]] = {}  # the sent commands, by stamp
+        self._shadowed: tuple[int, tuple[float, ...], tuple[float, ...]] | None = None  # (stamp, own, sent)
+
+    def shadow_state(self, stamp: int, names: Sequence[str], position: Sequence[float]) -> None:
+        """standby hot: a state another law answers; stepped once its command is known."""
+        if self.last_stamp is not None and stamp <= self.last_stamp:
+            return
+        q = self._measure(names, position)
+        if q is not None and (not self._shadow_states or stamp > self._shadow_states[-1][0]):
+            self._shadow_states.append((stamp, q))
+            self._pair()
+
+    def shadow_command(self, stamp: int, effort: Sequence[float]) -> None:
+        """standby hot: the command another law sent for the state at ``stamp``."""
+        if len(effort) == self.n and (self.last_stamp is None or stamp > self.last_stamp):
+            self._shadow_commands[stamp] = tuple(effort)
+            self._pair()
+
+    def _pair(self) -> None:
+        """Step the law on every state whose command came, in order, as if its own command were sent:
+        its TDE is told the torque that was (the effort_limited hook), its NN adapts to the real error."""
+        states, commands = self._shadow_states, self._shadow_commands
+        while states and states[0][0] in commands:
+            stamp, q = states.popleft()
+            sent = commands.pop(stamp)
+            out = self._step(stamp, q)[1]
+            own = out.effort
+            if all(math.isfinite(u) for u in own):
+                self.law.effort_limited(own, sent, q, out.velocity)  # type: ignore[arg-type]
+                self._shadowed = (stamp, own, sent)
+        if len(commands) > 64:  # commands for states this loop never saw (lost): keep the newest
+            for stamp in sorted(commands)[:-64]:
+                del commands[stamp]
+
+    def take_over(self) -> list[tuple[int, tuple[float, ...]]]:
+        """Activation after hot standby: the offset that makes the first command continuous with the last
+        one sent; the states still unanswered (the node answers them now), oldest first."""
+        self._bump = None
+        if self._shadowed is not None:
+            stamp, own, sent = self._shadowed
+            self._bump = (stamp, tuple([a - b for a, b in zip(sent, own, strict=True)]))
+        self._tau_ns = self.node_config.bumpless_time * 1e9
+        waiting = list(self._shadow_states)
+        self.standby()
+        return waiting
+
+    @property
+    def shadowing(self) -> bool:
+        """Whether the law has followed another one's run (hot standby), so activation must not reset it."""
+        return self._shadowed is not None
 
     # -- the hot path ---------------------------------------------------------------------
 
@@ -177,6 +250,29 @@ class ControlLoop:
                 return RESEND if self._sent else None  # a re-sent state: answer it again
             self.refuse("out_of_order", f"stamp {stamp} ns is older than the last one ({last} ns)")
             return None
+        q = self._measure(names, position)
+        if q is None:
+            return None
+        ref, out = self._step(stamp, q)
+        effort: tuple[float, ...] = out.effort
+        if not all(math.isfinite(u) for u in effort):
+            self.unsent += 1
+            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
+                                f"({self.unsent} so far)")
+            self._sent = False
+            return None
+        if self._bump is not None:
+            own, effort = effort, self._bumpless(stamp, effort)
+            self.law.effort_limited(own, effort, q, out.velocity)  # type: ignore[arg-type]  # the TDE: what is sent
+        if self.limiter.active:
+            effort = self._clamp(effort, q, out.velocity)
+        self._sent = True
+        index = self.answered
+        self.answered += 1
+        return Step(stamp, index, q, ref, out, tuple(effort))
+
+    def _measure(self, names: Sequence[str], position: Sequence[float]) -> tuple[float, ...] | None:
+        """The positions in the law's joint order, or None (refused and counted)."""
         if self._index is None:
             joints = self.config.joint_names
             self._index = joint_order(names, joints, exact=False) if names else list(range(self.n))
@@ -190,6 +286,22 @@ class ControlLoop:
         if not all(math.isfinite(x) for x in q):
             self.refuse("non_finite", f"non-finite position {list(q)}")
             return None
+        return q
+
+    def _bumpless(self, stamp: int, effort: tuple[float, ...]) -> tuple[float, ...]:
+        """The law's command plus the take-over offset, decaying as exp(-(t - t_switch) / bumpless_time)."""
+        assert self._bump is not None
+        since, offset = self._bump
+        x = (stamp - since) / self._tau_ns
+        if x > 30.0:  # below 1e-13 of the offset: gone
+            self._bump = None
+            return effort
+        w = math.exp(-x)
+        return tuple([u + w * d for u, d in zip(effort, offset, strict=True)])
+
+    def _step(self, stamp: int, q: tuple[float, ...]) -> tuple[ReferenceSample, ControlOutput]:
+        """The reference and the law's output at ``stamp`` (after a gap, the estimators start over)."""
+        last = self.last_stamp
         if last is not None and self._gap_ns and stamp - last > self._gap_ns:
             self.gaps += 1
             self._log("gap", f"{(stamp - last) * 1e-6:.1f} ms since the previous state (max_sample_gap "
@@ -204,19 +316,7 @@ class ControlLoop:
             ref = self.reference.sample((stamp - self._origin) * 1e-9)
         out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
         self.last_stamp = stamp
-        effort: tuple[float, ...] = out.effort
-        if not all(math.isfinite(u) for u in effort):
-            self.unsent += 1
-            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
-                                f"({self.unsent} so far)")
-            self._sent = False
-            return None
-        if self.limiter.active:
-            effort = self._clamp(effort, q, out.velocity)
-        self._sent = True
-        index = self.answered
-        self.answered += 1
-        return Step(stamp, index, q, ref, out, tuple(effort))
+        return ref, out
 
     def _clamp(self, effort: tuple[float, ...], q: tuple[float, ...], v: tuple[float, ...]) -> tuple[float, ...]:
         limited, clamped = self.limiter(effort)

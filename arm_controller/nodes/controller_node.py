@@ -56,6 +56,7 @@ from arm_controller.control_loop import (
     RESEND,
     ControllerNodeConfig,
     ControlLoop,
+    Step,
 )
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
@@ -154,6 +155,10 @@ class ControllerNode(LifecycleNode):
         if node_config.reference == "topic":
             self._topics.append(self.create_subscription(
                 JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory, TRAJECTORY_QOS))
+        if node_config.standby == "hot":  # the commands another controller sends, followed while inactive
+            self._topics.append(self.create_subscription(
+                JointState, wire.relative(wire.COMMANDS), self._on_command,
+                SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True))
         self.get_logger().info(
             f"controller '{self._type}' configured on "
             + ("the trajectories on joint_trajectory" if node_config.reference == "topic"
@@ -164,18 +169,35 @@ class ControllerNode(LifecycleNode):
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Reset the law's history, integrals and weights; answer states from now on."""
-        assert self.loop is not None
-        self.loop.reset()
+        """Reset the law's history, integrals and weights; answer states from now on.
+
+        After a hot standby the law is not reset: it takes over from the run it followed,
+        answers the states still unanswered at once, and its commands start from the last
+        one sent (ControlLoop.take_over)."""
+        loop = self.loop
+        assert loop is not None
         self._last_command = b""
         self.active = True
-        self.get_logger().info(f"controller '{self._type}' active")
+        if loop.shadowing:
+            waiting = loop.take_over()
+            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly")
+            for stamp, q in waiting:
+                step = loop.answer(stamp, loop.config.joint_names, q)
+                if isinstance(step, Step):
+                    self._publish(step)
+        else:
+            loop.reset()
+            self.get_logger().info(f"controller '{self._type}' active")
         return SUCCESS
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop commanding (the plant's watchdog takes over, as on a lost controller)."""
         self.active = False
-        self.get_logger().info(f"controller '{self._type}' inactive: no commands")
+        if self.loop is not None:
+            self.loop.standby()
+        hot = self.loop is not None and self.loop.node_config.standby == "hot"
+        self.get_logger().info(f"controller '{self._type}' inactive: no commands"
+                               + (" (hot standby: following the run)" if hot else ""))
         return SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -238,9 +260,28 @@ class ControllerNode(LifecycleNode):
             return
         loop.follow(trajectory)
 
+    def _on_command(self, data: bytes) -> None:
+        """standby hot: the command another controller sent (ignored while this one commands)."""
+        loop = self.loop
+        if self.active or loop is None:
+            return
+        try:
+            msg = self._commands.decode(data)
+        except CdrError:
+            return  # the plant refuses and counts it
+        loop.shadow_command(msg["stamp"], msg["effort"])
+
     def _on_state(self, data: bytes) -> None:
         loop = self.loop
-        if not self.active or loop is None:
+        if loop is None:
+            return
+        if not self.active:
+            if loop.node_config.standby == "hot":
+                try:
+                    msg = self._commands.decode(data)
+                except CdrError:
+                    return
+                loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
             return
         try:
             msg = self._commands.decode(data)
@@ -254,6 +295,12 @@ class ControllerNode(LifecycleNode):
             self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
             return
         assert not isinstance(step, str)
+        self._publish(step)
+
+    def _publish(self, step: Step) -> None:
+        """The command and the /controller_state of one answered state."""
+        loop = self.loop
+        assert loop is not None
         stamp, effort, q, ref = step.stamp, step.effort, step.position, step.reference
         if self._arrays is None:
             command = self._commands.encode(stamp, (), (), effort)

@@ -127,3 +127,47 @@ def test_a_planner_reference_is_followed_and_bad_ones_counted() -> None:
 def test_command_joints_must_be_the_joints() -> None:
     with pytest.raises(ConfigError, match="command_joints"):
         make(command_joints=("joint1", "elbow"))
+
+
+def _switch_run(hot: bool, switch_step: int = 3000, steps: int = 3500) -> list[tuple[float, ...]]:
+    """PID commands the arm (in process), NFTSMC+TDE+ARBNN takes over at ``switch_step``: the efforts sent."""
+    from arm_controller.engines.inprocess import start_on_reference
+    from arm_sim.plant import ArmPlant
+
+    plant = ArmPlant(start_on_reference(PlantConfig(), "periodic"))
+    old, _ = make("pid")
+    new, _ = make("nftsmc_arbnn", standby="hot" if hot else "cold")
+    new.standby()
+    sent: list[tuple[float, ...]] = []
+    for k in range(steps):
+        stamp = k * DT
+        q = tuple(plant.state[:2])
+        if k < switch_step:
+            step = old.answer(stamp, NAMES, q)
+            assert isinstance(step, Step)
+            if hot:
+                new.shadow_state(stamp, NAMES, q)
+                new.shadow_command(stamp, step.effort)
+        else:
+            if k == switch_step:
+                if new.shadowing:
+                    assert new.take_over() == []  # every state had its command
+                else:
+                    new.reset()
+            step = new.answer(stamp, NAMES, q)
+            assert isinstance(step, Step)
+        sent.append(step.effort)
+        plant.step(step.effort)  # type: ignore[arg-type]
+    return sent
+
+
+def test_a_hot_take_over_is_bumpless_a_cold_one_is_not() -> None:
+    k = 3000
+    hot, cold = _switch_run(True, k), _switch_run(False, k)
+    assert hot[:k] == cold[:k]
+    # The commands' largest step-to-step change in the 10 ms before the switch.
+    before = max(abs(a - b) for u, w in zip(hot[k - 100:k - 1], hot[k - 99:k], strict=True) for a, b in zip(u, w))
+    jump_hot = max(abs(a - b) for a, b in zip(hot[k], hot[k - 1], strict=True))
+    jump_cold = max(abs(a - b) for a, b in zip(cold[k], cold[k - 1], strict=True))
+    assert jump_hot <= 2.0 * before + 1e-3, (jump_hot, before)
+    assert jump_cold > 20.0 * jump_hot, (jump_cold, jump_hot)

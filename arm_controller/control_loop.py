@@ -185,6 +185,7 @@ class ControlLoop:
         self._shadow_states: deque[tuple[int, tuple[float, ...]]] = deque()  # states not yet paired
         self._shadow_commands: dict[int, tuple[float, ...]] = {}  # the sent commands, by stamp
         self._shadowed: tuple[int, tuple[float, ...], tuple[float, ...]] | None = None  # (stamp, own, sent)
+        self._newest_command: int | None = None
 
     def shadow_state(self, stamp: int, names: Sequence[str], position: Sequence[float]) -> None:
         """standby hot: a state another law answers; stepped once its command is known."""
@@ -199,33 +200,51 @@ class ControlLoop:
         """standby hot: the command another law sent for the state at ``stamp``."""
         if len(effort) == self.n and (self.last_stamp is None or stamp > self.last_stamp):
             self._shadow_commands[stamp] = tuple(effort)
+            if self._newest_command is None or stamp > self._newest_command:
+                self._newest_command = stamp
             self._pair()
 
     def _pair(self) -> None:
         """Step the law on every state whose command came, in order, as if its own command were sent:
-        its TDE is told the torque that was (the effort_limited hook), its NN adapts to the real error."""
+        its TDE is told the torque that was (the effort_limited hook), its NN adapts to the real error.
+
+        A state whose command will not come (a newer command came first: lost) is skipped; a
+        command for a state this loop never saw is dropped."""
         states, commands = self._shadow_states, self._shadow_commands
-        while states and states[0][0] in commands:
-            stamp, q = states.popleft()
-            sent = commands.pop(stamp)
+        while states:
+            stamp, q = states[0]
+            sent = commands.pop(stamp, None)
+            if sent is None:
+                if self._newest_command is None or self._newest_command < stamp:
+                    break  # its command may still come
+                states.popleft()  # lost
+                continue
+            states.popleft()
             out = self._step(stamp, q)[1]
             own = out.effort
             if all(math.isfinite(u) for u in own):
                 self.law.effort_limited(own, sent, q, out.velocity)  # type: ignore[arg-type]
                 self._shadowed = (stamp, own, sent)
-        if len(commands) > 64:  # commands for states this loop never saw (lost): keep the newest
-            for stamp in sorted(commands)[:-64]:
-                del commands[stamp]
+        # A command older than the oldest waiting state (or than the last state stepped) has no
+        # state to come: states arrive in stamp order. A newer one may be ahead of its state.
+        oldest = states[0][0] if states else (self.last_stamp if self.last_stamp is not None else -1) + 1
+        if commands and min(commands) < oldest:
+            for old in [t for t in commands if t < oldest]:
+                del commands[old]
+        while len(states) > 10_000:  # a standby far behind: keep the newest
+            states.popleft()
 
     def take_over(self) -> list[tuple[int, tuple[float, ...]]]:
         """Activation after hot standby: the offset that makes the first command continuous with the last
-        one sent; the states still unanswered (the node answers them now), oldest first."""
+        one sent; the state still unanswered, if any (the newest, newer than every command seen: the node
+        answers it now; older ones unpaired are left out, their commands were sent)."""
         self._bump = None
         if self._shadowed is not None:
             stamp, own, sent = self._shadowed
             self._bump = (stamp, tuple([a - b for a, b in zip(sent, own, strict=True)]))
         self._tau_ns = self.node_config.bumpless_time * 1e9
-        waiting = list(self._shadow_states)
+        newest = self._newest_command
+        waiting = [s for s in list(self._shadow_states)[-1:] if newest is None or s[0] > newest]
         self.standby()
         return waiting
 

@@ -46,6 +46,7 @@ from arm_controller.engines.experiment import (
 from arm_controller.engines.inprocess import RunFailed
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
+from arm_controller.switching import parse_switch, read_switch_run
 from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
@@ -85,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--namespace", default="", metavar="NS",
                         help="graph and composed engines: run every node under the ROS namespace NS (e.g. /arm); "
                              "the bags record the namespaced topics, /clock and /diagnostics stay absolute")
+    parser.add_argument("--switch", default=None, metavar="LAW:TIME,...",
+                        help="graph engine: one run per trajectory in which the law in command switches while the "
+                             "arm moves, e.g. pid:0,nftsmc_arbnn:3.0 (each law from its sim time on; bumpless "
+                             "take-over, docs/hardware.md); prints the torque jump at each switch")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument("--live", action="store_true",
                         help="graph and composed engines: serve each run to Foxglove over WebSocket "
@@ -176,6 +181,12 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
     installed = registry.controller_types()
+    if args.switch is not None:
+        if args.controllers is not None:
+            raise ConfigError("--controllers", "given with --switch, which names the laws")
+        if args.engine != "graph" or args.live or args.namespace:
+            raise ConfigError("--switch", "runs on the graph engine only, without --live or --namespace")
+        args.controllers = ",".join(dict.fromkeys(s.law for s in parse_switch(args.switch, installed)))
     controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
                          "--controllers")
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
@@ -230,6 +241,46 @@ def _print(summaries: Sequence[RunSummary], form: str) -> None:
         print("\n".join(text))
 
 
+def _switching(args: argparse.Namespace, specs: Sequence[RunSpec]) -> int:
+    """``--switch``: one graph run per (seed, trajectory) with the laws switching; the jumps and RMSE."""
+    from arm_controller.engines.graph import run_switching
+
+    switches = parse_switch(args.switch, registry.controller_types())
+    groups: dict[tuple[int, str], list[RunSpec]] = {}
+    for spec in specs:
+        groups.setdefault((spec.plant.seed, spec.controller.trajectory), []).append(spec)
+    out: list[dict[str, Any]] = []
+    failed = 0
+    for (seed, trajectory), group in groups.items():
+        where = group[0].output_dir
+        assert where is not None
+        try:
+            bag = run_switching(group[0].plant, [g.controller for g in group], switches, where)
+        except RunFailed as exc:
+            failed += 1
+            print(f"arm-experiment: run failed: {exc}", file=sys.stderr)
+            continue
+        run = read_switch_run(bag)
+        out.append({
+            "trajectory": trajectory, "seed": seed, "engine": "graph", "steps": len(run.laws), "bag": str(bag),
+            "schedule": [{"controller": s.law, "from_s": s.time_s} for s in switches],
+            "rmse": {"position": list(run.position_rmse)},
+            "switches": [{"step": r.step, "time_s": r.time_s, "from": r.before, "to": r.after,
+                          "torque_jump": list(r.jump), "largest_step_before": r.typical} for r in run.reports()],
+        })
+    if args.format == "json":
+        print(json.dumps({"switch_runs": out}, indent=2))
+    for run_json in out if args.format == "table" else ():
+        rmse = ", ".join(f"{x:.4g}" for x in run_json["rmse"]["position"])
+        print(f"{args.switch} on {run_json['trajectory']} (seed {run_json['seed']}, {run_json['steps']} steps): "
+              f"position RMSE [{rmse}] rad; bag {run_json['bag']}")
+        for r in run_json["switches"]:
+            jump = ", ".join(f"{x:.4g}" for x in r["torque_jump"])
+            print(f"  step {r['step']} (t = {r['time_s']:.4f} s) {r['from']} -> {r['to']}: torque jump [{jump}] N m "
+                  f"(largest one-step change in the 100 steps before: {r['largest_step_before']:.4g} N m)")
+    return EXIT_RUN_FAILED if failed else 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Plan, run and print the experiment; see the README for the exit statuses.
 
@@ -250,6 +301,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except ConfigError as exc:
             print(f"arm-experiment: {exc}", file=sys.stderr)
             return EXIT_BAD_INPUT
+        if args.switch is not None:
+            return _switching(args, specs)
         if args.engine == BATCH:
             batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
             for message in failures:

@@ -51,6 +51,7 @@ from arm_controller.engines.isolation import DomainLease, dds_sockets, describe_
 from arm_controller.engines.processes import ManagedProcess, stop_all
 from arm_controller.result import RunResult
 from arm_controller.signals import Interrupted
+from arm_controller.switching import Switch, node_name
 from arm_controller.wire import CLOCK, EXIT_MEANINGS, check_namespace
 from arm_sim.params import to_parameters
 from arm_sim.plant import PlantConfig
@@ -60,6 +61,7 @@ NODE_MODULES = {
     "controller": "arm_controller.nodes.controller_node",
     "recorder": "arm_controller.nodes.recorder_node",
     "live": "arm_controller.nodes.live_node",  # only with run_graph(live=...): the Foxglove live view
+    "switcher": "arm_controller.nodes.switcher_node",  # only in run_switching: the laws' lifecycle
 }
 # The names of the graph's nodes (the plant refuses others): the live view has two, `live`
 # and `live_taps` (arm_controller.nodes.live_node.TAPS_NODE, the subscriptions it polls).
@@ -225,6 +227,72 @@ def run_graph(
     return result, bag
 
 
+def run_switching(
+    plant: PlantConfig,
+    controllers: Sequence[ControllerConfig],
+    switches: Sequence[Switch],
+    output_dir: Path,
+    progress: Callable[[int, int], None] | None = None,
+    clock_period_steps: int = 10,
+) -> Path:
+    """One run through the graph whose law in command switches as ``switches`` say; the bag.
+
+    Every law of ``controllers`` (one config per law of the schedule, all on one
+    trajectory) runs as a controller node of its own (``controller_<law>``,
+    ``autostart: false``, ``standby: hot``) beside the plant, the recorder and the
+    switcher (arm_controller.nodes.switcher_node). The bag's ``/controller_state`` says
+    which law commanded each step (``controller_type``). Raises :class:`RunFailed`
+    (not good), :class:`RunInterrupted` (a signal).
+    """
+    trajectory = controllers[0].trajectory
+    by_law = {c.controller_type: c for c in controllers}
+    laws = list(dict.fromkeys(s.law for s in switches))
+    label = "switch-" + "-".join(s.law for s in switches)
+    name = f"{label}-{trajectory}"
+    bag = output_dir / name
+    if bag.exists():
+        raise RunFailed(f"{name}: {bag} exists already; choose another --output-dir")
+    plant = start_on_reference(plant, trajectory)
+    steps = plant.steps
+    controller_nodes = [node_name(law) for law in laws]
+    schedule = ",".join(f"{s.law}:{s.time_s!r}" for s in switches)
+    node_params: dict[str, dict[str, Any]] = {
+        "plant": {
+            **to_parameters(plant), "expected_subscribers": 2 + len(laws), "clock_period_steps": clock_period_steps,
+            # No graph_nodes: the lockstep plant's exclusivity check takes a second publisher of
+            # commands for a foreign graph, and here one controller per law has one. The leased
+            # domain keeps other graphs out; the recorder still marks cross-talk (stamps).
+            "max_lead_steps": MAX_LEAD_STEPS,
+        },
+        **{node_name(law): {**to_parameters(by_law[law]), "autostart": False, "standby": "hot"} for law in laws},
+        "recorder": {
+            "output": str(bag), "expected_steps": steps, "controller_type": label, "trajectory": trajectory,
+            "seed": plant.seed, "duration": plant.duration,
+            "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
+        },
+        "switcher": {"schedule": schedule},
+    }
+    paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
+    logs = output_dir / "logs"
+    log = {n: logs / f"{name}-{n}.log" for n in node_params}
+    for path in (*paths.values(), *log.values()):
+        if path.exists():
+            raise RunFailed(f"{name}: {path} exists already (another run's file); choose another --output-dir")
+    budget = 60.0 + steps / 200.0
+    with DomainLease() as leased:
+        files = {node: write_parameter_file(paths[node], node, values, exclusive=True)
+                 for node, values in node_params.items()}
+        logs.mkdir(parents=True, exist_ok=True)
+        run = _GraphRun(name, bag, leased, log, budget, progress, steps, plant.dt)
+        run.switching(files, controller_nodes)
+    if progress is not None:
+        progress(steps, steps)
+    status = read_status(bag)
+    if status is not None and not status.complete:
+        raise RunFailed(f"{name}: the bag's run status is {status.summary()}{run.foreign_note()}")
+    return bag
+
+
 class _GraphRun:
     """The processes of one run on one leased domain; all of them ended however the run ends."""
 
@@ -276,6 +344,35 @@ class _GraphRun:
             if code != 0:
                 meaning = EXIT_MEANINGS.get(code, "see log")
                 raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
+            try:
+                recorder_code = recorder.wait(timeout=30.0)
+            except subprocess.TimeoutExpired:
+                raise self.failed(
+                    f"the recorder did not receive all {self.steps} steps: {_tail(self.log['recorder'], 2)}"
+                ) from None
+            if recorder_code != 0:
+                raise self.failed(f"recorder exited with status {recorder_code}: {_tail(self.log['recorder'], 2)}")
+        except Interrupted as exc:
+            raise self.interrupted(exc) from None
+        finally:
+            self.stop_rest()
+
+    def switching(self, files: Mapping[str, Path], controllers: Sequence[str]) -> None:
+        """Recorder, one controller per law, the switcher and the plant (run_switching)."""
+        try:
+            recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}, self.ros_args))
+            others = {"recorder": recorder}
+            for node in controllers:
+                others[node] = self.start(node, _node_command("controller", files[node], {},
+                                                              [*self.ros_args, "-r", f"__node:={node}"]))
+            others["switcher"] = self.start("switcher", _node_command("switcher", files["switcher"], {},
+                                                                      self.ros_args))
+            plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args),
+                               stderr=subprocess.PIPE)
+            code = self.follow_plant(plant, others)
+            if code != 0:
+                raise self.failed(f"plant exited with status {code} ({EXIT_MEANINGS.get(code, 'see log')}): "
+                                  f"{_tail(self.log['plant'], 2)}")
             try:
                 recorder_code = recorder.wait(timeout=30.0)
             except subprocess.TimeoutExpired:

@@ -40,9 +40,12 @@ until a message comes). A malformed message is refused with one log line and cou
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
@@ -74,6 +77,8 @@ from arm_sim.params import ConfigError
 __all__ = ["NODE_PARAMETERS", "ControllerNode", "ControllerNodeConfig", "main"]
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+# Lockstep take-over after a hot standby: the run waits for the new law once nothing came for this long [wall s].
+TAKE_OVER_QUIET = 0.01
 
 
 class ControllerNode(LifecycleNode):
@@ -105,6 +110,8 @@ class ControllerNode(LifecycleNode):
         self.done = False
         self.exit_code = 0
         self.active = False
+        self._taking_over = False  # activated after a hot standby, following on until the run waits
+        self._heard = 0.0
         self.loop: ControlLoop | None = None
         self._topics: list[Any] = []
         self._last_command = b""
@@ -178,21 +185,43 @@ class ControllerNode(LifecycleNode):
         assert loop is not None
         self._last_command = b""
         self.active = True
-        if loop.shadowing:
-            waiting = loop.take_over()
+        if loop.shadowing and loop.node_config.qos_profile == "lockstep":
+            # It may still be behind the run: it follows on until the run waits for it (nothing came
+            # for TAKE_OVER_QUIET), then answers the state the previous law left unanswered.
+            self._taking_over = True
+            self._heard = time.monotonic()
+            self._take_over_timer = self.create_timer(TAKE_OVER_QUIET / 2, self._take_over,
+                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly once the run waits")
+        elif loop.shadowing:
+            self._answer_waiting()
             self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly")
-            for stamp, q in waiting:
-                step = loop.answer(stamp, loop.config.joint_names, q)
-                if isinstance(step, Step):
-                    self._publish(step)
         else:
             loop.reset()
-            self.get_logger().info(f"controller '{self._type}' active")
+            self.get_logger().info(f"controller '{self._type}' ready: active, commanding")
         return SUCCESS
+
+    def _take_over(self) -> None:
+        if not self._taking_over or time.monotonic() - self._heard < TAKE_OVER_QUIET:
+            return
+        self._taking_over = False
+        self.destroy_timer(self._take_over_timer)
+        self._answer_waiting()
+
+    def _answer_waiting(self) -> None:
+        loop = self.loop
+        assert loop is not None
+        for stamp, q in loop.take_over():
+            step = loop.answer(stamp, loop.config.joint_names, q)
+            if isinstance(step, Step):
+                self._publish(step)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop commanding (the plant's watchdog takes over, as on a lost controller)."""
         self.active = False
+        if self._taking_over:
+            self._taking_over = False
+            self.destroy_timer(self._take_over_timer)
         if self.loop is not None:
             self.loop.standby()
         hot = self.loop is not None and self.loop.node_config.standby == "hot"
@@ -263,24 +292,26 @@ class ControllerNode(LifecycleNode):
     def _on_command(self, data: bytes) -> None:
         """standby hot: the command another controller sent (ignored while this one commands)."""
         loop = self.loop
-        if self.active or loop is None:
+        if (self.active and not self._taking_over) or loop is None:
             return
         try:
             msg = self._commands.decode(data)
         except CdrError:
             return  # the plant refuses and counts it
+        self._heard = time.monotonic()
         loop.shadow_command(msg["stamp"], msg["effort"])
 
     def _on_state(self, data: bytes) -> None:
         loop = self.loop
         if loop is None:
             return
-        if not self.active:
+        if not self.active or self._taking_over:
             if loop.node_config.standby == "hot":
                 try:
                     msg = self._commands.decode(data)
                 except CdrError:
                     return
+                self._heard = time.monotonic()
                 loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
             return
         try:

@@ -166,8 +166,10 @@ def test_a_hot_take_over_is_bumpless_a_cold_one_is_not() -> None:
     hot, cold = _switch_run(True, k), _switch_run(False, k)
     assert hot[:k] == cold[:k]
     # The commands' largest step-to-step change in the 10 ms before the switch.
-    before = max(abs(a - b) for u, w in zip(hot[k - 100:k - 1], hot[k - 99:k], strict=True) for a, b in zip(u, w))
+    pairs = zip(hot[k - 100:k - 1], hot[k - 99:k], strict=True)
+    before = max(abs(a - b) for u, w in pairs for a, b in zip(u, w, strict=True))
     jump_hot = max(abs(a - b) for a, b in zip(hot[k], hot[k - 1], strict=True))
     jump_cold = max(abs(a - b) for a, b in zip(cold[k], cold[k - 1], strict=True))
-    assert jump_hot <= 2.0 * before + 1e-3, (jump_hot, before)
-    assert jump_cold > 20.0 * jump_hot, (jump_cold, jump_hot)
+    # Measured: 0.008 N m hot (about twice the largest one-step change before), 2.8 N m cold.
+    assert jump_hot <= 5.0 * before, (jump_hot, before)
+    assert jump_cold > 100.0 * jump_hot, (jump_cold, jump_hot)

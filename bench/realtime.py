@@ -1,0 +1,228 @@
+#!/usr/bin/env python3
+"""Real-time limits: the realtime plant at 1, 2, 5 and 10 kHz of wall-clock rate against one controller node.
+
+For each rate and law: the plant (``mode: realtime``, ``publish_rate`` = the rate,
+stamps in system time, states reliable so that none is lost on the way) and the
+controller (``qos_profile: realtime``, ``reference_time: first_sample``,
+``tde_delay_time`` = one sample period) as two processes on a leased domain, plus a
+probe node in this process that takes every command and ``/controller_state`` (raw,
+kept for after the run) and the plant's final status on ``/diagnostics``. Reported:
+
+* latency from the state's stamp (system time, when the plant sampled it) to the
+  command's receipt by the probe: median, 99th, 99.9th percentile, max [ms];
+* late: commands that came more than one sample period after their state's stamp, and
+  never: states published (the plant's ``samples_published``) that no command answered,
+  as shares of the states published;
+* the plant's watchdog trips;
+* position RMSE per joint from ``/controller_state`` (q - qd over the run), beside the
+  lockstep run of the same law (in process: bitwise the graph's) at 10 kHz.
+
+The probe adds two messages per sample to this process's load; on the 2-core machine
+this is part of what is measured (a real arm's driver and the controller would share
+the machine the same way).
+
+    python bench/realtime.py [--rates 1000,2000,5000,10000] [--controllers pid,...] [--duration 20] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import struct
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+if __package__ in (None, ""):  # run as a script: make `arm_controller` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import numpy as np
+
+from arm_controller.controllers.registry import controller_types
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import NODE_MODULES, write_parameter_file
+from arm_controller.engines.inprocess import run_inprocess, start_on_reference
+from arm_controller.engines.isolation import DomainLease, apply_to_current_process, restore_env
+from arm_controller.engines.processes import ManagedProcess
+from arm_controller.paths import config_dir
+from arm_controller.wire.cdr import CONTROLLER_STATE, decode, decode_diagnostic_array
+from arm_sim.params import to_parameters
+
+_STAMP = struct.Struct("<iI")
+_DONE = re.compile(r"run complete: .*?(\d+) watchdog trip\(s\)")
+
+
+@dataclass
+class Row:
+    controller: str
+    rate_hz: float
+    duration_s: float
+    published: int
+    answered: int
+    latency_ms: dict[str, float]  # median, p99, p99.9, max
+    state_lag_ms: float  # median of state stamp -> the probe's receipt of the state (the plant's own lag)
+    controller_ms: dict[str, float]  # the probe's receipt of a state -> of its command: median, p99
+    late_share: float
+    never_share: float
+    watchdog_trips: int
+    rmse: list[float]
+    lockstep_rmse: list[float]
+
+
+def _stamp(data: bytes) -> int:
+    sec, nsec = _STAMP.unpack_from(data, 4)
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+    from sensor_msgs.msg import JointState
+
+    from arm_controller.wire.qos import DIAGNOSTICS_QOS, LOCKSTEP_QOS
+    from arm_msgs.msg import ControllerState
+
+    plant = start_on_reference(load_plant(config_dir(), {"duration": duration}), "periodic")
+    controller = load_controller(config_dir(), law, {"trajectory": "periodic"})
+    period_ns = round(1e9 / rate)
+    work.mkdir(parents=True, exist_ok=True)
+    files = {
+        "plant": write_parameter_file(work / "plant.yaml", "plant", {
+            **to_parameters(plant), "mode": "realtime", "publish_rate": rate, "stamp_clock": "system",
+            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05}),
+        "controller": write_parameter_file(work / "controller.yaml", "controller", {
+            **to_parameters(controller), "qos_profile": "realtime", "reference_time": "first_sample",
+            "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05}),
+    }
+    commands: list[tuple[int, bytes]] = []
+    arrivals: list[tuple[int, bytes]] = []  # states as the probe received them
+    states: list[bytes] = []
+    final: dict[str, str] = {}
+    with DomainLease() as lease:
+        context = Context()
+        previous = apply_to_current_process(lease)
+        try:
+            rclpy.init(context=context, domain_id=lease.domain_id)
+        finally:
+            restore_env(previous)
+        executor = SingleThreadedExecutor(context=context)
+        node = rclpy.create_node("bench_probe", context=context, start_parameter_services=False)
+        executor.add_node(node)
+        fast = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.BEST_EFFORT)
+        node.create_subscription(JointState, "robot_joint_commands",
+                                 lambda d: commands.append((time.time_ns(), d)), fast, raw=True)
+        node.create_subscription(ControllerState, "controller_state", states.append, LOCKSTEP_QOS, raw=True)
+        node.create_subscription(JointState, "joint_states", lambda d: arrivals.append((time.time_ns(), d)), fast,
+                                 raw=True)
+
+        def on_diagnostics(data: bytes) -> None:
+            for status in decode_diagnostic_array(data)["status"]:
+                if status[2] == "run complete":
+                    final.update(dict(status[4]))
+
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTICS_QOS, raw=True)
+        env = lease.env()
+        procs = {}
+        try:
+            for name in ("controller", "plant"):
+                log = work / f"{name}.log"
+                procs[name] = ManagedProcess([sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file",
+                                              str(files[name])], env=env, stdout=log, stderr=log)
+            deadline = time.monotonic() + duration + 90.0
+            while procs["plant"].running() and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            end = time.monotonic() + 1.0
+            while time.monotonic() < end and not final:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            for proc in procs.values():
+                proc.stop()
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+            context.try_shutdown()
+    plant_log = (work / "plant.log").read_text(errors="replace")
+    trips = _DONE.search(plant_log)
+    published = int(final.get("samples_published", "0"))
+    stamps = np.array([_stamp(d) for _, d in commands], dtype=np.int64)
+    received = np.array([t for t, _ in commands], dtype=np.int64)
+    answered = len(set(stamps.tolist()))
+    latency = (received - stamps) * 1e-6 if len(stamps) else np.array([math.nan])
+    late = int(np.sum(latency > period_ns * 1e-6))
+    state_lag = np.array([(t - _stamp(d)) * 1e-6 for t, d in arrivals]) if arrivals else np.array([math.nan])
+    # The controller's own share: command receipt - the probe's receipt of the same state.
+    seen = {_stamp(d): t for t, d in arrivals}
+    own = np.array([(t - seen[s]) * 1e-6 for t, s in zip(received.tolist(), stamps.tolist(), strict=True)
+                    if s in seen]) if len(stamps) else np.array([])
+    own = own if own.size else np.array([math.nan])
+    msgs = [decode(CONTROLLER_STATE, d) for d in states]
+    error = np.array([m["error"] for m in msgs]) if msgs else np.full((1, 2), math.nan)
+    lockstep = run_inprocess(plant, controller)
+    lock_error = lockstep.signals["position"] - lockstep.signals["reference_position"]
+    return Row(
+        controller=law, rate_hz=rate, duration_s=duration, published=published, answered=answered,
+        latency_ms={"median": float(np.median(latency)), "p99": float(np.percentile(latency, 99)),
+                    "p99.9": float(np.percentile(latency, 99.9)), "max": float(np.max(latency))},
+        state_lag_ms=float(np.median(state_lag)),
+        controller_ms={"median": float(np.median(own)), "p99": float(np.percentile(own, 99))},
+        late_share=late / published if published else math.nan,
+        never_share=max(0, published - answered) / published if published else math.nan,
+        watchdog_trips=int(trips.group(1)) if trips else -1,
+        rmse=[float(x) for x in np.sqrt(np.mean(error ** 2, axis=0))],
+        lockstep_rmse=[float(x) for x in np.sqrt(np.mean(lock_error ** 2, axis=0))],
+    )
+
+
+def _table(rows: list[Row]) -> str:
+    lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] "
+             "| controller median, p99 [ms] | late | never | trips | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    for r in rows:
+        lat = r.latency_ms
+        lines.append(
+            f"| {r.controller} | {r.rate_hz:g} | {lat['median']:.3f} | {lat['p99']:.3f} | {lat['p99.9']:.3f} "
+            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {r.controller_ms['median']:.3f}, "
+            f"{r.controller_ms['p99']:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
+            f"| {r.watchdog_trips} "
+            f"| {r.rmse[0]:.3g}, {r.rmse[1]:.3g} | {r.lockstep_rmse[0]:.3g}, {r.lockstep_rmse[1]:.3g} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--rates", default="1000,2000,5000,10000", help="wall-clock rates [Hz], comma list")
+    parser.add_argument("--controllers", default=",".join(controller_types()[:4]), help="laws, comma list")
+    parser.add_argument("--duration", type=float, default=20.0, help="wall seconds per run (default 20)")
+    parser.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    args = parser.parse_args(argv)
+    rates = [float(x) for x in args.rates.split(",")]
+    laws = [x.strip() for x in args.controllers.split(",")]
+    unknown = [x for x in laws if x not in controller_types()]
+    if unknown or not all(r > 0 for r in rates) or not args.duration > 0:
+        print(f"realtime.py: bad --controllers {unknown} / --rates / --duration", file=sys.stderr)
+        return 2
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="realtime-bench-") as tmp:
+        for law in laws:
+            for rate in rates:
+                row = run_one(law, rate, args.duration, Path(tmp) / f"{law}-{rate:g}")
+                rows.append(row)
+                if not args.json:
+                    print(f"{law} at {rate:g} Hz: median {row.latency_ms['median']:.3f} ms, late "
+                          f"{100 * row.late_share:.2f} %, never {100 * row.never_share:.2f} %, state lag "
+                          f"{row.state_lag_ms:.3f} ms", file=sys.stderr)
+    if args.json:
+        print(json.dumps({"duration_s": args.duration, "rows": [asdict(r) for r in rows]}, indent=2))
+    else:
+        print(_table(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -17,9 +17,10 @@ kept for after the run) and the plant's final status on ``/diagnostics``. Report
 * position RMSE per joint from ``/controller_state`` (q - qd over the run), beside the
   lockstep run of the same law (in process: bitwise the graph's) at 10 kHz.
 
-The probe adds two messages per sample to this process's load; on the 2-core machine
-this is part of what is measured (a real arm's driver and the controller would share
-the machine the same way).
+The probe takes three messages per sample in this process: its own queueing is part of
+every latency it measures (an upper bound of the controller's), and on a loaded machine
+it dominates; "state lag" (stamp -> the probe's receipt of the state) shows how much of
+a latency is the plant's and the probe's, not the controller's.
 
     python bench/realtime.py [--rates 1000,2000,5000,10000] [--controllers pid,...] [--duration 20] [--json]
 """
@@ -65,10 +66,10 @@ class Row:
     answered: int
     latency_ms: dict[str, float]  # median, p99, p99.9, max
     state_lag_ms: float  # median of state stamp -> the probe's receipt of the state (the plant's own lag)
-    controller_ms: dict[str, float]  # the probe's receipt of a state -> of its command: median, p99
     late_share: float
     never_share: float
     watchdog_trips: int
+    plant_exit: int | None  # 0: run complete; 4: the state diverged
     rmse: list[float]
     lockstep_rmse: list[float]
 
@@ -149,18 +150,15 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
             context.try_shutdown()
     plant_log = (work / "plant.log").read_text(errors="replace")
     trips = _DONE.search(plant_log)
-    published = int(final.get("samples_published", "0"))
+    # The plant's count; when it ended without its final status (diverged), the states the probe saw.
+    published = int(final.get("samples_published", "0")) or len({_stamp(d) for _, d in arrivals})
+    exit_code = procs["plant"].returncode
     stamps = np.array([_stamp(d) for _, d in commands], dtype=np.int64)
     received = np.array([t for t, _ in commands], dtype=np.int64)
     answered = len(set(stamps.tolist()))
     latency = (received - stamps) * 1e-6 if len(stamps) else np.array([math.nan])
     late = int(np.sum(latency > period_ns * 1e-6))
     state_lag = np.array([(t - _stamp(d)) * 1e-6 for t, d in arrivals]) if arrivals else np.array([math.nan])
-    # The controller's own share: command receipt - the probe's receipt of the same state.
-    seen = {_stamp(d): t for t, d in arrivals}
-    own = np.array([(t - seen[s]) * 1e-6 for t, s in zip(received.tolist(), stamps.tolist(), strict=True)
-                    if s in seen]) if len(stamps) else np.array([])
-    own = own if own.size else np.array([math.nan])
     msgs = [decode(CONTROLLER_STATE, d) for d in states]
     error = np.array([m["error"] for m in msgs]) if msgs else np.full((1, 2), math.nan)
     lockstep = run_inprocess(plant, controller)
@@ -170,10 +168,10 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
         latency_ms={"median": float(np.median(latency)), "p99": float(np.percentile(latency, 99)),
                     "p99.9": float(np.percentile(latency, 99.9)), "max": float(np.max(latency))},
         state_lag_ms=float(np.median(state_lag)),
-        controller_ms={"median": float(np.median(own)), "p99": float(np.percentile(own, 99))},
         late_share=late / published if published else math.nan,
         never_share=max(0, published - answered) / published if published else math.nan,
         watchdog_trips=int(trips.group(1)) if trips else -1,
+        plant_exit=exit_code,
         rmse=[float(x) for x in np.sqrt(np.mean(error ** 2, axis=0))],
         lockstep_rmse=[float(x) for x in np.sqrt(np.mean(lock_error ** 2, axis=0))],
     )
@@ -181,15 +179,14 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
 
 def _table(rows: list[Row]) -> str:
     lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] "
-             "| controller median, p99 [ms] | late | never | trips | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",
+             "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     for r in rows:
         lat = r.latency_ms
         lines.append(
             f"| {r.controller} | {r.rate_hz:g} | {lat['median']:.3f} | {lat['p99']:.3f} | {lat['p99.9']:.3f} "
-            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {r.controller_ms['median']:.3f}, "
-            f"{r.controller_ms['p99']:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
-            f"| {r.watchdog_trips} "
+            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
+            f"| {r.watchdog_trips} | {r.plant_exit} "
             f"| {r.rmse[0]:.3g}, {r.rmse[1]:.3g} | {r.lockstep_rmse[0]:.3g}, {r.lockstep_rmse[1]:.3g} |")
     return "\n".join(lines)
 

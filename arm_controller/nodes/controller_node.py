@@ -35,6 +35,11 @@ false leaves it unconfigured for ``change_state`` (``ros2 lifecycle set``).
 interface of ros2_control's joint_trajectory_controller, followed as that controller
 follows it (:mod:`arm_controller.joint_trajectory`; the first measured position is held
 until a message comes). A malformed message is refused with one log line and counted.
+
+``standby hot``: while inactive, the law follows the run another controller commands (it
+also takes ``robot_joint_commands``), so that an activation takes over bumplessly
+(:meth:`~arm_controller.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
+laws while the arm moves").
 """
 
 from __future__ import annotations

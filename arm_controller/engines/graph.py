@@ -65,7 +65,7 @@ NODE_MODULES = {
 }
 # The names of the graph's nodes (the plant refuses others): the live view has two, `live`
 # and `live_taps` (arm_controller.nodes.live_node.TAPS_NODE, the subscriptions it polls).
-GRAPH_NODES = (*NODE_MODULES, "live_taps")
+GRAPH_NODES = (*(n for n in NODE_MODULES if n != "switcher"), "live_taps")  # the switcher: run_switching only
 LIVE_NODES = ("live", "live_taps")
 _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # Flow control: the plant stays at most this many steps ahead of the recorder, well

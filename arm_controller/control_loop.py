@@ -10,9 +10,8 @@ and the reconfiguration of each part at run time. The node
 messages into :meth:`ControlLoop.answer`'s arguments and its :class:`Step` into
 messages.
 
-:class:`ControllerNodeConfig` is the node's own parameters (the law's are its config
-class); :data:`NODE_PARAMETERS` names every parameter the node declares besides the
-law's, in one place.
+:class:`~arm_controller.nodes.controller_config.ControllerNodeConfig` (ROS-free) is the
+node's own parameters, the law's are its config class.
 """
 
 from __future__ import annotations
@@ -20,92 +19,21 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, fields
 from typing import NamedTuple
 
+from arm_controller import wire
 from arm_controller.controllers import Controller, registry
-from arm_controller.controllers.base import ControlOutput
+from arm_controller.controllers.base import ControlOutput, law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.joint_trajectory import PlannedTrajectory, TrajectoryFollower
+from arm_controller.nodes.controller_config import ControllerNodeConfig
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
 from arm_controller.trajectories import Reference, ReferenceSample, make_reference
-from arm_sim.params import ConfigError, param
+from arm_sim.params import ConfigError
 
 Log = Callable[[str], object]
 
 
-@dataclass(frozen=True)
-class ControllerNodeConfig:
-    """How the node talks to the arm (the law is the controller_type's config)."""
-
-    command_interface: str = field(
-        default="joint_state",
-        metadata=param("Command topic: joint_state (sensor_msgs/JointState on /robot_joint_commands, stamped "
-                       "with the state answered; needed for lockstep) or effort_controller "
-                       "(std_msgs/Float64MultiArray on /effort_controller/commands, ros2_control)",
-                       choices=("joint_state", "effort_controller")),
-    )
-    command_joints: tuple[str, ...] = field(
-        default=("joint1", "joint2"),
-        metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
-                       "a permutation of joint_names", length=2),
-    )
-    qos_profile: str = field(
-        default="lockstep",
-        metadata=param("lockstep: reliable, 1000 deep on every topic; realtime: /joint_states best effort, "
-                       "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
-                       choices=("lockstep", "realtime")),
-    )
-    effort_limit: tuple[float, float] = field(
-        default=(0.0, 0.0),
-        metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
-                       "(0: no limit)", minimum=0.0, length=2),
-    )
-    tde_delay_time: float = field(
-        default=0.0,
-        metadata=param("TDE delay L as a time [s]: the estimate uses the newest sample at or before t - L "
-                       "(0: tde_delay samples, the lockstep default)", minimum=0.0, maximum=1.0),
-    )
-    max_sample_gap: float = field(
-        default=0.05,
-        metadata=param("A gap between state stamps longer than this [s] resets the differentiator and the "
-                       "TDE history instead of using stale samples (0: never)", minimum=0.0),
-    )
-    reference_time: str = field(
-        default="stamp",
-        metadata=param("Reference sampled at the stamp (stamp: sim time from 0) or at the time since the "
-                       "first sample (first_sample: drivers stamping in system time)",
-                       choices=("stamp", "first_sample")),
-    )
-    reference: str = field(
-        default="trajectory",
-        metadata=param("Where the reference comes from: trajectory (the built-in one the 'trajectory' "
-                       "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
-                       "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
-    )
-    standby: str = field(
-        default="cold",
-        metadata=param("While inactive: cold (nothing; activate starts the law afresh) or hot (the law follows "
-                       "the states and the commands another controller sends, so that an activation takes over "
-                       "bumplessly: warm history, its first command continuous)", choices=("cold", "hot")),
-    )
-    bumpless_time: float = field(
-        default=0.05,
-        metadata=param("standby hot: time constant [s] of the offset that makes the first command after an "
-                       "activation equal the last one sent, decaying to the law's own", minimum=1e-4,
-                       maximum=10.0),
-    )
-    autostart: bool = field(
-        default=True,
-        metadata=param("Configure and activate at start-up (ros2 run, the lockstep runs); false: wait "
-                       "unconfigured for the lifecycle services (change_state), as a ros2_control controller"),
-    )
-
-
-# Every parameter the controller node declares besides the law's config fields
-# (controller_type and joint_names are ControllerConfig's): a law's config must not have a
-# field of these names.
-NODE_PARAMETERS = frozenset(f.name for f in fields(ControllerNodeConfig))
 # Fixed once the node runs (the codecs, publishers and QoS are built from them).
 LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
 NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time", "reference",
@@ -122,6 +50,11 @@ class Step(NamedTuple):
     reference: ReferenceSample
     output: ControlOutput
     effort: tuple[float, ...]  # as sent (after the effort limit)
+
+
+class LawFailed(Exception):
+    """The law raised (the exception is the cause) or returned what ``output_problem`` refuses:
+    nothing is sent, the node ends (exit 7, arm_controller.wire.EXIT_LAW_FAILED)."""
 
 
 RESEND = "resend"  # ControlLoop.answer: the state was answered already; send the same command again
@@ -149,7 +82,6 @@ class ControlLoop:
         self.answered = 0
         self.followed = 0  # trajectories taken (reference: topic)
         self.gaps = 0  # estimator resets after a gap in the stamps
-        self.unsent = 0  # non-finite commands not sent
         self.limiter = EffortLimiter(node_config.effort_limit)
         self.n = len(config.joint_names)
         self.planned: TrajectoryFollower | None = None
@@ -160,6 +92,7 @@ class ControlLoop:
         ncfg = self.node_config
         self.config = config
         self.law: Controller = registry.make_controller(config)
+        self._term_count = 2 * len(self.law.term_names)
         self.reference: Reference = make_reference(config.trajectory)
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
         if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
@@ -262,7 +195,8 @@ class ControlLoop:
 
     def answer(self, stamp: int, names: Sequence[str], position: Sequence[float]) -> Step | str | None:
         """The command for the state measured at ``stamp``: a :class:`Step`, :data:`RESEND` for a
-        state answered already, or None (refused, or the law's command was not finite)."""
+        state answered already, or None (refused). :class:`LawFailed` when the law raised or returned
+        what ``output_problem`` refuses."""
         last = self.last_stamp
         if last is not None and stamp <= last:
             if stamp == last:
@@ -274,12 +208,6 @@ class ControlLoop:
             return None
         ref, out = self._step(stamp, q)
         effort: tuple[float, ...] = out.effort
-        if not all(math.isfinite(u) for u in effort):
-            self.unsent += 1
-            self._log("unsent", f"the law gave a non-finite command {list(effort)} at stamp {stamp} ns: not sent "
-                                f"({self.unsent} so far)")
-            self._sent = False
-            return None
         if self._bump is not None:
             own, effort = effort, self._bumpless(stamp, effort)
             self.law.effort_limited(own, effort, q, out.velocity)  # type: ignore[arg-type]  # the TDE: what is sent
@@ -333,7 +261,13 @@ class ControlLoop:
             if self._origin is None:
                 self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
             ref = self.reference.sample((stamp - self._origin) * 1e-9)
-        out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
+        try:
+            out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
+        except Exception as exc:  # third-party code: the node logs the traceback and ends in one line
+            raise LawFailed(f"{law_raised(self.config.controller_type, stamp, exc)} {wire.TRACEBACK_HERE}") from exc
+        problem = output_problem(out, self._term_count)
+        if problem is not None:
+            raise LawFailed(law_failure(self.config.controller_type, stamp, problem))
         self.last_stamp = stamp
         return ref, out
 
@@ -421,8 +355,6 @@ class ControlLoop:
             extra += f", {self.limiter.clamped} clamped"
         if self.gaps:
             extra += f", {self.gaps} gap reset(s)"
-        if self.unsent:
-            extra += f", {self.unsent} non-finite command(s) not sent"
         if self.node_config.reference == "topic":
             extra += f"; {self.followed} trajectory(ies) followed, {self.trajectory_refusals.total} refused"
             if self.trajectory_refusals.total:

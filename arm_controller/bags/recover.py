@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import struct
@@ -9,20 +10,26 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from rosbags.rosbag2 import StoragePlugin
+import yaml
+from rosbags.rosbag2 import ReaderError, StoragePlugin
 from rosbags.rosbag2.metadata import parse_qos
 
 from arm_controller import wire
-from arm_controller.bags.read import BagError
+from arm_controller.bags.read import BagError, read_metadata
 from arm_controller.bags.runstatus import read_status
 from arm_controller.bags.write import CrcWriter
 from arm_controller.result import INTERRUPTED, RunStatus
+from arm_sim import safe_yaml
 
 PROG = "arm-bag-recover"
 
 
 class RecoveryError(BagError):
     """Nothing could be recovered (one line naming the file); a :class:`BagError`, the bags' one error type."""
+
+
+class LiveBagError(BagError):
+    """The bag is still being recorded: nothing to recover yet (one line; exit status 2)."""
 
 
 class OutputError(RecoveryError):
@@ -68,13 +75,74 @@ def _typestore() -> object:
     return run_typestore()
 
 
+def live_writer(path: Path) -> str | None:
+    """Who is still writing the file ``path`` (``process 1234``), None when nobody is.
+
+    A bag written here holds an exclusive ``flock`` while it is open
+    (:class:`arm_controller.bags.write.CrcMcapWriter`), which the kernel drops when the
+    recorder ends, however it ends; its holder is in ``/proc/locks``. A file opened for
+    writing by another program (without the lock) is found among ``/proc/*/fd``."""
+    try:
+        with path.open("rb") as stream:
+            try:
+                fcntl.flock(stream.fileno(), fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return _lock_holder(path) or "another process"
+            except OSError:
+                pass  # no flock here: /proc alone
+    except OSError:
+        return None  # the reader says what is wrong with it
+    return _writer_in_proc(path)
+
+
+def _lock_holder(path: Path) -> str | None:
+    """``process N`` holding a lock on ``path``'s inode, from ``/proc/locks``."""
+    info = path.stat()
+    inode = f"{os.major(info.st_dev):02x}:{os.minor(info.st_dev):02x}:{info.st_ino}"
+    try:
+        lines = Path("/proc/locks").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        fields = line.split()
+        if len(fields) >= 6 and fields[1] == "FLOCK" and fields[5] == inode and fields[4].isdigit():
+            return f"process {fields[4]}"
+    return None
+
+
+def _writer_in_proc(path: Path) -> str | None:
+    """``process N`` with ``path`` open for writing, from ``/proc/*/fd`` (the processes this user may see)."""
+    target = str(path.resolve())
+    for fd_dir in Path("/proc").glob("[0-9]*/fd"):
+        pid = fd_dir.parent.name
+        if pid == str(os.getpid()):
+            continue
+        try:
+            for fd in fd_dir.iterdir():
+                if str(fd.readlink()) != target:
+                    continue
+                flags = (fd_dir.parent / "fdinfo" / fd.name).read_text().split("flags:")[1].split()[0]
+                if int(flags, 8) & (os.O_WRONLY | os.O_RDWR):
+                    return f"process {pid}"
+        except (OSError, IndexError, ValueError):
+            continue  # gone, or not ours to look at
+    return None
+
+
 def recover(source: str | Path, output: str | Path | None = None) -> Recovery:
-    """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``."""
+    """Rewrite every message of every complete chunk of ``source`` into the new bag ``output``.
+
+    LiveBagError when ``source`` is still being written (:func:`live_writer`)."""
     source = Path(source)
     if not source.exists():
         raise RecoveryError(f"{source}: no such bag")
     mcap = _mcap_file(source)
+    writer = live_writer(mcap)
+    if writer is not None:
+        raise LiveBagError(f"{mcap}: still being recorded ({writer} has it open for writing); stop the recorder "
+                           "first (it closes the bag itself), or recover a copy of the bag as it is now")
     bag_dir = source if source.is_dir() else source.parent
+    read_metadata(bag_dir, lenient=True)  # a refused metadata.yaml (aliases, duplicate keys): BagError, first
     output = Path(output) if output is not None else bag_dir.with_name(bag_dir.name + "-recovered")
     if output.exists() or output.is_symlink():
         raise OutputError(f"{output}: exists already")
@@ -166,8 +234,7 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
             channel = channels[msg.channel_id]
             schema = schemas.get(channel.schema_id)
             msgtype = schema.name if schema is not None else channel.topic
-            qos_text = channel.metadata.get("offered_qos_profiles", "")
-            profiles = parse_qos(qos_text) if qos_text else []
+            profiles = _qos(channel, result.source)
             conn = writer.add_connection(channel.topic, msgtype, typestore=store,  # type: ignore[arg-type]
                                          serialization_format=channel.message_encoding,
                                          offered_qos_profiles=profiles)
@@ -180,6 +247,17 @@ def _write(writer: CrcWriter, store: object, schemas: dict[int, Any], channels: 
             if not result.controller:
                 result.controller = _controller_type(msg.data)
     messages.clear()
+
+
+def _qos(channel: Any, source: Path) -> list[Any]:
+    """The channel's offered QoS profiles, its YAML read by :func:`arm_sim.safe_yaml.load`."""
+    text = channel.metadata.get("offered_qos_profiles", "")
+    try:
+        return parse_qos(safe_yaml.load(text) or []) if text else []
+    except safe_yaml.RefusedYamlError as exc:
+        raise BagError(f"{source}: channel {channel.topic}: offered_qos_profiles refused: {exc}") from None
+    except (yaml.YAMLError, ReaderError, TypeError, KeyError, ValueError) as exc:
+        raise BagError(f"{source}: channel {channel.topic}: unreadable offered_qos_profiles ({exc})") from None
 
 
 def _controller_type(data: bytes) -> str:

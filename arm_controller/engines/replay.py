@@ -12,11 +12,13 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 
 from arm_controller import wire
-from arm_controller.bags.read import BagError, run_topic_names
+from arm_controller.bags.read import BagError, check_yaml, run_topic_names
 from arm_controller.bags.runinfo import RunInfo, is_bag, load_run, match_trajectory
 from arm_controller.bags.write import RunBagWriter
 from arm_controller.controllers import registry
+from arm_controller.controllers.base import law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines.inprocess import RunFailed, log_traceback
 from arm_controller.errors import describe_os_error
 from arm_controller.paths import config_dir
 from arm_controller.safety import joint_order
@@ -57,6 +59,7 @@ def read_recorded(bag: Path) -> Recorded:
     ref_q: list[tuple[float, ...]] = []
     controller = ""
     qos: list[Any] = []
+    check_yaml(bag)  # refused (aliases, duplicate keys) before rosbags parses it
     try:
         with AnyReader([bag]) as reader:
             topics = run_topic_names((c.topic for c in reader.connections), bag)  # any one namespace
@@ -202,8 +205,11 @@ def replay(bag: Path, controller_type: str, output: Path | None = None, config_f
             if info.status is not None:
                 n = len(efforts)
                 planned = n if info.status.complete else info.status.planned_steps
+                distribution, version = registry.provenance(controller_type)
                 writer.set_status(info.status.with_(controller=controller_type, trajectory=trajectory,
-                                                    recorded_steps=n, planned_steps=planned))
+                                                    recorded_steps=n, planned_steps=planned,
+                                                    law_distribution=distribution, law_version=version,
+                                                    law_label=registry.label(controller_type)))
     except BaseException:
         shutil.rmtree(output, ignore_errors=True)  # it did not exist: leave nothing half-written
         raise
@@ -215,6 +221,8 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
     """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
     controller_type = config.controller_type
     law = registry.make_controller(config)
+    term_count = 2 * len(law.term_names)
+    output = writer.path
     reference = make_reference(config.trajectory)
     names = tuple(config.joint_names)
     index: list[int] | None = None
@@ -243,7 +251,14 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
             skipped += 1
             continue
         ref = reference.sample(stamp * 1e-9)
-        out = law.step(stamp, q, ref)
+        try:
+            out = law.step(stamp, q, ref)
+        except Exception as exc:  # third-party code: one line, the traceback in a file
+            where = log_traceback(exc, f"{controller_type}-replay", output.parent)
+            raise RunFailed(f"{bag}: {law_raised(controller_type, stamp, exc)} (traceback in {where})") from None
+        problem = output_problem(out, term_count)
+        if problem is not None:
+            raise RunFailed(f"{bag}: {law_failure(controller_type, stamp, problem)}")
         last = stamp
         writer.write_command(stamp, names, out.effort)
         writer.write_controller_state(

@@ -40,12 +40,19 @@ until a message comes). A malformed message is refused with one log line and cou
 also takes ``robot_joint_commands``), so that an activation takes over bumplessly
 (:meth:`~arm_controller.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
 laws while the arm moves").
+
+A command the law got wrong is never sent: a step that raises, or returns what
+:func:`arm_controller.controllers.base.output_problem` refuses (a non-finite or
+wrong-length effort, ...), ends the node at once with the traceback (if any) in its log,
+the line ``controller: law failed: <the message the in-process engine gives>`` and
+exit status 7 (:data:`arm_controller.wire.EXIT_LAW_FAILED`).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+import traceback
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -57,19 +64,12 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from arm_controller import wire
-from arm_controller.control_loop import (
-    LAW_READ_ONLY,
-    NODE_PARAMETERS,
-    NODE_READ_ONLY,
-    RESEND,
-    ControllerNodeConfig,
-    ControlLoop,
-    Step,
-)
+from arm_controller.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, RESEND, ControlLoop, LawFailed, Step
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.controller_config import ControllerNodeConfig
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
@@ -79,7 +79,7 @@ from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
 
-__all__ = ["NODE_PARAMETERS", "ControllerNode", "ControllerNodeConfig", "main"]
+__all__ = ["ControllerNode", "ControllerNodeConfig", "main"]
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
 # Lockstep take-over after a hot standby: the run waits for the new law once nothing came for this long [wall s].
@@ -199,7 +199,10 @@ class ControllerNode(LifecycleNode):
                                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly once the run waits")
         elif loop.shadowing:
-            self._answer_waiting()
+            try:
+                self._answer_waiting()
+            except LawFailed as exc:
+                self._law_failed(exc)
             self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly")
         else:
             loop.reset()
@@ -211,7 +214,10 @@ class ControllerNode(LifecycleNode):
             return
         self._taking_over = False
         self.destroy_timer(self._take_over_timer)
-        self._answer_waiting()
+        try:
+            self._answer_waiting()
+        except LawFailed as exc:
+            self._law_failed(exc)
 
     def _answer_waiting(self) -> None:
         loop = self.loop
@@ -304,11 +310,14 @@ class ControllerNode(LifecycleNode):
         except CdrError:
             return  # the plant refuses and counts it
         self._heard = time.monotonic()
-        loop.shadow_command(msg["stamp"], msg["effort"])
+        try:
+            loop.shadow_command(msg["stamp"], msg["effort"])
+        except LawFailed as exc:
+            self._law_failed(exc)
 
     def _on_state(self, data: bytes) -> None:
         loop = self.loop
-        if loop is None:
+        if loop is None or self.done:  # done: the law failed, the node is ending
             return
         if not self.active or self._taking_over:
             if loop.node_config.standby == "hot":
@@ -317,14 +326,21 @@ class ControllerNode(LifecycleNode):
                 except CdrError:
                     return
                 self._heard = time.monotonic()
-                loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
+                try:
+                    loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
+                except LawFailed as exc:
+                    self._law_failed(exc)
             return
         try:
             msg = self._commands.decode(data)
         except CdrError as exc:
             loop.refuse("undecodable", f"undecodable JointState: {exc}")
             return
-        step = loop.answer(msg["stamp"], msg["name"], msg["position"])
+        try:
+            step = loop.answer(msg["stamp"], msg["name"], msg["position"])
+        except LawFailed as exc:
+            self._law_failed(exc)
+            return
         if step is None:
             return  # refused, or not sent (the loop then answers no re-send of it either)
         if step is RESEND:
@@ -357,6 +373,16 @@ class ControllerNode(LifecycleNode):
             "effort": effort, "term_names": self._terms, "terms": out.terms,
             "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
         }))
+
+    def _law_failed(self, exc: LawFailed) -> None:
+        """End the node: nothing more is sent, the last line says why (read by the graph engine)."""
+        if exc.__cause__ is not None:
+            traceback.print_exception(exc.__cause__)
+        self._last_command = b""
+        self.active = False
+        self.done = True
+        self.exit_code = wire.EXIT_LAW_FAILED
+        print(f"{wire.LAW_FAILED}{exc}", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         """Log what the node answered, refused, clamped and did not send."""

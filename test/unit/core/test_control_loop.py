@@ -7,7 +7,8 @@ import math
 
 import pytest
 
-from arm_controller.control_loop import NODE_PARAMETERS, RESEND, ControllerNodeConfig, ControlLoop, Step
+from arm_controller.control_loop import RESEND, ControlLoop, Step
+from arm_controller.nodes.controller_config import ControllerNodeConfig, node_parameters
 from arm_controller.controllers import registry
 from arm_controller.engines.experiment import load_controller
 from arm_controller.engines.inprocess import run_inprocess
@@ -33,12 +34,11 @@ def make(ctype: str = "nftsmc_tde", **node: object) -> tuple[ControlLoop, Lines]
     return loop, lines
 
 
-def test_node_parameters_are_the_node_config_and_the_type() -> None:
+def test_the_node_parameters_include_the_lifecycle_and_reference_ones() -> None:
     fields = {f.name for f in dataclasses.fields(ControllerNodeConfig)}
-    assert fields == NODE_PARAMETERS
-    assert {"reference", "autostart"} <= NODE_PARAMETERS
+    assert {"reference", "standby", "bumpless_time", "autostart"} <= fields <= set(node_parameters())
     for ctype in registry.controller_types():  # no law's config field is one of the node's
-        assert not NODE_PARAMETERS & {f.name for f in dataclasses.fields(registry.config_class(ctype))}, ctype
+        assert not fields & {f.name for f in dataclasses.fields(registry.config_class(ctype))}, ctype
 
 
 @pytest.mark.parametrize("ctype", ["pid", "nftsmc_arbnn"])

@@ -32,6 +32,8 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numba-pip</exec_depend>
   <exec_depend>python3-optuna-pip</exec_depend>
+  <!-- optuna's own storage layer: arm-tune reads a storage URL with it (masked, checked). -->
+  <exec_depend>python3-sqlalchemy</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <!-- Pinocchio reads the URDFs (arm_sim.chain) and is the tests' independent dynamics. -->

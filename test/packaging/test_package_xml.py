@@ -52,6 +52,7 @@ IMPORT_KEYS = {
     "foxglove": "python3-foxglove-sdk-pip",
     "websockets": "python3-websockets-pip",
     "pinocchio": "pinocchio",
+    "sqlalchemy": "python3-sqlalchemy",
 }
 # NAME_TYPE = "pkg/msg/Type" (wire): a message package the recorder imports by name at run time.
 MSG_TYPE = re.compile(r"([a-z][a-z0-9_]*)/msg/[A-Z][A-Za-z0-9]*")

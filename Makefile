@@ -1,6 +1,6 @@
 # Two commands do everything from a fresh clone:
 #   make run   - set up, then the paper's experiment (tables at the end)
-#   make test  - set up, then the test suite
+#   make test  - set up (and Debian's PostgreSQL server, as root), then the test suite
 # Set-up is idempotent and takes well under a second when already done.
 
 PYTHON ?= python3
@@ -36,6 +36,7 @@ run: setup
 	$(VENV)/bin/arm-experiment $(RUN_ARGS)
 
 test: setup
+	@scripts/install_postgresql.sh
 	$(PY) -m pytest -q test
 
 bench: setup

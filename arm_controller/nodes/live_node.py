@@ -21,13 +21,19 @@ unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` fr
 run's typestore, the RIHS01 type hash in the channel metadata), with the header stamp
 (sim time) as log time. Nothing is forwarded while no client is connected.
 
-SIGINT and SIGTERM stop the server and end the node with status 0, like every node
-(:func:`arm_controller.nodes.runtime.run_node`). A port that cannot be bound is one
-line, exit status 2.
+Each client has a bounded queue (``backlog`` messages, foxglove-sdk's
+``message_backlog_size``): a client that reads slower than the node forwards loses the
+oldest messages, and one that stops reading altogether is dropped when its control queue
+fills. SIGINT and SIGTERM stop the server and end the node with status 0 within a second
+whatever its clients do, like every node (:func:`arm_controller.nodes.runtime.run_node`):
+foxglove-sdk's ``stop()`` waits for every client's socket to drain, for ever for a client
+that does not read, so it is given :data:`STOP_WAIT` s and then left to the process's
+exit, which closes those sockets. A port that cannot be bound is one line, exit status 2.
 """
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import threading
@@ -72,8 +78,12 @@ class LiveConfig:
         choices=("recorder", "direct")))
     topics: tuple[str, ...] = field(
         default=DEFAULT_TOPICS, metadata=param("Topics to forward (known: " + ", ".join(LIVE_TOPICS) + ")"))
+    backlog: int = field(default=256, metadata=param(
+        "Messages queued per WebSocket client; a slow client loses the oldest, one that stops reading is "
+        "dropped", minimum=16, maximum=1_000_000))
 
 
+STOP_WAIT = 0.5  # wall s: longest wait for foxglove-sdk's server to stop (a client that does not read)
 TAPS_NODE = "live_taps"  # the unspun node holding the lockstep subscriptions (a node of the graph)
 
 
@@ -106,7 +116,7 @@ class LiveNode(Node):
         self.server: WebSocketServer | None = None
         try:
             self.server = foxglove.start_server(name="arm_controller", host=self.config.host, port=self.config.port,
-                                                context=self.foxglove)
+                                                context=self.foxglove, message_backlog_size=self.config.backlog)
         except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
             raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
         direct = self.config.source == "direct"
@@ -165,12 +175,44 @@ class LiveNode(Node):
             self._poller.join(timeout=1.0)
             if self.taps is not None:
                 self.taps.destroy_node()
-            server.stop()
+            drained = stop_server(server)
             counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
             usage = resource.getrusage(resource.RUSAGE_SELF)
             cpu = usage.ru_utime + usage.ru_stime
             self.get_logger().info(f"live view stopped; forwarded {counts}; CPU {cpu:.2f} s "
-                                   f"in {time.monotonic() - self.started:.1f} s")
+                                   f"in {time.monotonic() - self.started:.1f} s"
+                                   + ("" if drained else f"; a client that did not read was dropped after "
+                                                         f"{STOP_WAIT:g} s"))
+
+
+def stop_server(server: WebSocketServer, wait: float = STOP_WAIT) -> bool:
+    """Stop ``server`` within ``wait`` s; False when a client's socket would not drain in that time.
+
+    ``stop()`` releases the GIL while it waits for the clients, so a daemon thread runs it
+    and the process can end meanwhile: its exit closes the sockets of the clients left.
+    """
+    stopper = threading.Thread(target=server.stop, name="live-stop", daemon=True)
+    stopper.start()
+    stopper.join(wait)
+    if stopper.is_alive():
+        _ABANDONED.set()
+    return not stopper.is_alive()
+
+
+_ABANDONED = threading.Event()  # a server's stop() was left running: see exit_now
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code``; at once when a server's stop was abandoned.
+
+    The interpreter's finalisation then waits about a second for foxglove-sdk's runtime
+    (measured: 0.95 s after the last atexit handler); everything of ours is closed by then.
+    """
+    if _ABANDONED.is_set():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 def _never(_data: bytes) -> None:
@@ -181,7 +223,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """``live`` executable: serve the graph to Foxglove until signalled (exits with its status)."""
     code = run_node(LiveNode, args)
     if args is None:
-        sys.exit(code)
+        exit_now(code)
     return code
 
 

@@ -12,8 +12,12 @@ for. foxglove-sdk's server (0.25 and later, 0.30.3 here) negotiates the subproto
 from __future__ import annotations
 
 import asyncio
+import base64
 import json
+import os
 import re
+import signal
+import socket
 import struct
 import threading
 import time
@@ -22,16 +26,21 @@ from typing import Any
 
 import pytest
 import websockets
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from graph_helpers import Graph, probe
 from websockets.typing import Subprotocol
 
 from arm_controller import wire
 from arm_controller.bags.write import run_typestore
 from arm_controller.cli import experiment
+from arm_controller.cli.experiment import MAX_LIVE_RATE
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
+from arm_controller.engines.isolation import DomainLease
 from arm_controller.nodes.live_node import DEFAULT_TOPICS
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, JOINT_STATE, decode
+from arm_controller.wire.qos import DIAGNOSTICS_QOS
 
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
 TOPICS = [wire.JOINT_STATES, *DEFAULT_TOPICS]  # the defaults and the opt-in /joint_states
@@ -139,3 +148,88 @@ def test_bad_live_options_are_one_line_and_exit_2(argv: list[str], message: str,
     assert experiment.main([*argv, "--duration", "0.01", "--controllers", "pid", "--trajectories", "periodic"]) == 2
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+# -- a client that subscribes and never reads ----------------------------------------------
+
+def _ws_frame(sock: socket.socket) -> tuple[int, bytes]:
+    """One unmasked server frame from a raw socket: (opcode, payload)."""
+    def exactly(n: int) -> bytes:
+        data = b""
+        while len(data) < n:
+            chunk = sock.recv(n - len(data))
+            if not chunk:
+                raise ConnectionError("the server closed the connection")
+            data += chunk
+        return data
+    first, second = exactly(2)
+    size = second & 0x7F
+    if size == 126:
+        size = int.from_bytes(exactly(2), "big")
+    elif size == 127:
+        size = int.from_bytes(exactly(8), "big")
+    return first & 0x0F, exactly(size)
+
+
+def _ws_send_text(sock: socket.socket, text: str) -> None:
+    """A masked client text frame (RFC 6455 5.3: a client masks every frame)."""
+    data = text.encode()
+    mask = os.urandom(4)
+    head = bytes([0x81]) + (bytes([0x80 | len(data)]) if len(data) < 126
+                            else bytes([0x80 | 126]) + len(data).to_bytes(2, "big"))
+    sock.sendall(head + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(data)))
+
+
+def _stalled_client(port: int) -> socket.socket:
+    """Upgrade by hand, subscribe to every advertised channel, then read nothing more."""
+    sock = socket.socket()
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4096)  # before connect: a small window
+    sock.settimeout(10)
+    sock.connect(("127.0.0.1", port))
+    key = base64.b64encode(os.urandom(16)).decode()
+    sock.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                  f"Sec-WebSocket-Key: {key}\r\nSec-WebSocket-Version: 13\r\n"
+                  "Sec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode())
+    head = b""
+    while b"\r\n\r\n" not in head:
+        head += sock.recv(1)
+    assert head.startswith(b"HTTP/1.1 101"), head
+    channels: list[dict[str, Any]] = []
+    while not channels:
+        opcode, payload = _ws_frame(sock)
+        if opcode == 1 and json.loads(payload)["op"] == "advertise":
+            channels = json.loads(payload)["channels"]
+    _ws_send_text(sock, json.dumps({"op": "subscribe",
+                                    "subscriptions": [{"id": c["id"], "channelId": c["id"]} for c in channels]}))
+    return sock
+
+
+def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(tmp_path: Path) -> None:
+    """A big /diagnostics stream (forwarded whole) to a client that never reads: the node
+    keeps forwarding (the client's bounded queue drops) and SIGINT ends it within 1 s."""
+    message = DiagnosticArray(status=[DiagnosticStatus(name="load", message="x" * 60_000)])
+    client: socket.socket | None = None
+    with DomainLease() as lease, probe(lease) as source, Graph(tmp_path, lease) as graph:
+        publisher = source.create_publisher(DiagnosticArray, wire.DIAGNOSTICS, DIAGNOSTICS_QOS)
+        try:
+            live = graph.start("live", {"port": 0, "rate": MAX_LIVE_RATE, "backlog": 16})
+            port = int(graph.wait_log("live", r"live view on ws://127\.0\.0\.1:(\d+)").group(1))
+            client = _stalled_client(port)
+            until = time.monotonic() + 3.0  # ~12 MB/s offered: far more than the stalled socket holds
+            while time.monotonic() < until:
+                publisher.publish(message)
+                time.sleep(0.005)
+            assert live.running(), graph.log("live")
+            live.popen.send_signal(signal.SIGINT)
+            signalled = time.monotonic()
+            code = graph.wait_exit("live", timeout=10)
+            stop_s = time.monotonic() - signalled
+        finally:
+            if client is not None:
+                client.close()
+    log = graph.log("live")
+    assert code == 0, log
+    assert "live view stopped; forwarded /controller_state 0, /diagnostics " in log, log
+    forwarded = int(re.search(r"/diagnostics (\d+)", log.split("live view stopped", 1)[1]).group(1))
+    assert forwarded > 100, log  # it kept forwarding while the client read nothing
+    assert stop_s < 1.0, f"the live node took {stop_s:.2f} s to end after SIGINT:\n{log}"

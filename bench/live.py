@@ -119,7 +119,7 @@ class CpuSampler:
                     if pid not in self.names:
                         cmd = Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")
                         module = next((c.decode() for c in cmd if c.startswith(b"arm_controller.nodes.")), "")
-                        self.names[pid] = module.rsplit(".", 1)[-1].removesuffix("_node")
+                        self.names[pid] = module.rsplit(".", 1)[-1].removesuffix("_node").removesuffix("_session")
                     cpu = (int(stat[11]) + int(stat[12])) / _TICK  # fields 14, 15: utime, stime
                     self.series.setdefault(pid, []).append((time.time(), cpu))
                 except (OSError, IndexError, ValueError):

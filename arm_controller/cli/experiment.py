@@ -15,6 +15,7 @@ parameter and what is allowed.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -44,6 +45,7 @@ from arm_controller.engines.experiment import (
     run_batch,
 )
 from arm_controller.engines.inprocess import RunFailed
+from arm_controller.engines.live import LiveView, LiveViewError
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.trajectories import TRAJECTORIES
@@ -55,6 +57,7 @@ from arm_sim.params import ConfigError
 DEFAULT_LIVE_PORT = 8765
 DEFAULT_LIVE_RATE = 100.0
 MAX_LIVE_RATE = 10_000.0
+LIVE_HOST = "127.0.0.1"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,7 +123,7 @@ def live_parameters(args: argparse.Namespace) -> dict[str, Any] | None:
         raise ConfigError("--live-port", f"got {args.live_port}; expected an integer in [0, 65535]")
     if not 0 < args.live_rate <= MAX_LIVE_RATE:
         raise ConfigError("--live-rate", f"got {args.live_rate!r}; expected a float in (0, {MAX_LIVE_RATE:g}]")
-    return {"port": args.live_port, "rate": float(args.live_rate)}
+    return {"host": LIVE_HOST, "port": args.live_port, "rate": float(args.live_rate)}
 
 
 def _output_error(path: Path, exc: OSError, given: bool) -> ConfigError:
@@ -243,30 +246,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     from arm_controller.engines.isolation import NoFreeDomainError
     from arm_controller.signals import Interrupted
 
-    def experiment() -> int:
-        args = build_parser().parse_args(argv)
-        try:
-            specs = plan(args)
-        except ConfigError as exc:
-            print(f"arm-experiment: {exc}", file=sys.stderr)
-            return EXIT_BAD_INPUT
-        if args.engine == BATCH:
-            batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
-            for message in failures:
-                print(f"arm-experiment: run failed: {message}", file=sys.stderr)
-            _print(batch_runs, args.format)
-            return EXIT_RUN_FAILED if failures else 0
+    def run_all(specs: list[RunSpec], args: argparse.Namespace) -> int:
         engine = ENGINES[args.engine]
-        if args.engine in ("graph", "composed"):
-            bags = specs[0].output_dir
-            assert bags is not None
-            print(f"arm-experiment: bags go to {bags if specs[-1].output_dir == bags else bags.parent}",
-                  file=sys.stderr)
-        if specs[0].live is not None:
-            port = specs[0].live["port"]
-            where = f"ws://127.0.0.1:{port}" if port else "a free port (named in logs/<run>-live.log)"
-            print(f"arm-experiment: live view on {where} for each run "
-                  "(Foxglove: Open connection; layout docs/foxglove/arm_controller.json)", file=sys.stderr)
         summaries: list[RunSummary] = []
         finished: list[str] = []
         failed = 0
@@ -302,6 +283,44 @@ def main(argv: Sequence[str] | None = None) -> int:
                     progress.close()
         _print(summaries, args.format)
         return EXIT_RUN_FAILED if failed else 0
+
+    def experiment() -> int:
+        args = build_parser().parse_args(argv)
+        try:
+            specs = plan(args)
+        except ConfigError as exc:
+            print(f"arm-experiment: {exc}", file=sys.stderr)
+            return EXIT_BAD_INPUT
+        if args.engine == BATCH:
+            batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
+            for message in failures:
+                print(f"arm-experiment: run failed: {message}", file=sys.stderr)
+            _print(batch_runs, args.format)
+            return EXIT_RUN_FAILED if failures else 0
+        if args.engine in ("graph", "composed"):
+            bags = specs[0].output_dir
+            assert bags is not None
+            print(f"arm-experiment: bags go to {bags if specs[-1].output_dir == bags else bags.parent}",
+                  file=sys.stderr)
+        with contextlib.ExitStack() as stack:
+            live = specs[0].live
+            if isinstance(live, dict):  # one live session for every run: a client connects once
+                first = specs[0].output_dir
+                assert first is not None
+                top = first if specs[-1].output_dir == first else first.parent
+                view = stack.enter_context(LiveView(live, top / "logs" / "live.log"))
+                try:
+                    port = view.start()
+                except ConfigError as exc:
+                    print(f"arm-experiment: {exc}", file=sys.stderr)
+                    return EXIT_BAD_INPUT
+                except LiveViewError as exc:
+                    print(f"arm-experiment: {exc}", file=sys.stderr)
+                    return EXIT_RUN_FAILED
+                specs = [dataclasses.replace(spec, live=view) for spec in specs]
+                print(f"arm-experiment: live view on ws://{LIVE_HOST}:{port} for all {len(specs)} run(s) "
+                      "(Foxglove: Open connection; layout docs/foxglove/arm_controller.json)", file=sys.stderr)
+            return run_all(specs, args)
 
     return guard("arm-experiment", experiment)
 

@@ -18,6 +18,7 @@ from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines import budget
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
+from arm_controller.engines.live import LiveView
 from arm_controller.progress import Progress
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
@@ -34,7 +35,9 @@ class RunSpec:
     config_dir: Path
     output_dir: Path | None = None
     namespace: str = ""  # graph engines: every node under this ROS namespace ("" none)
-    live: dict[str, Any] | None = None  # the live node's parameters (--live), else no live view
+    # The live view (--live): the live node's parameters (a view for the run alone), or the
+    # invocation's started LiveView (arm_controller.engines.live), else none.
+    live: dict[str, Any] | LiveView | None = None
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]

@@ -30,6 +30,7 @@ Layout of an experiment directory (``runs/<date-time>/`` by default)::
 
 from __future__ import annotations
 
+import contextlib
 import re
 import signal
 import subprocess
@@ -48,11 +49,12 @@ from arm_controller.bags.runstatus import read_status
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines.inprocess import RunFailed, start_on_reference
 from arm_controller.engines.isolation import DomainLease, dds_sockets, describe_participants
+from arm_controller.engines.live import LiveView, LiveViewError
 from arm_controller.engines.processes import ManagedProcess, stop_all
 from arm_controller.result import RunResult
 from arm_controller.signals import Interrupted
 from arm_controller.wire import CLOCK, EXIT_MEANINGS, check_namespace
-from arm_sim.params import to_parameters
+from arm_sim.params import ConfigError, to_parameters
 from arm_sim.plant import PlantConfig
 
 NODE_MODULES = {
@@ -133,7 +135,7 @@ def run_graph(
     remaps: Mapping[str, str] | None = None,
     lease: DomainLease | None = None,
     peers: Sequence[str] = (),
-    live: Mapping[str, Any] | None = None,
+    live: Mapping[str, Any] | LiveView | None = None,
 ) -> tuple[RunResult, Path]:
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
@@ -146,8 +148,8 @@ def run_graph(
     graph's ``/clock`` goes into its namespace (one domain holds one /clock).
     ``live`` (the live
     node's parameters, e.g. ``{"port": 8765, "rate": 100.0}``) starts the Foxglove live
-    view (arm_controller.nodes.live_node) as one more process; it dying early fails the
-    run. Raises
+    view (arm_controller.engines.live) for this run; a started :class:`LiveView` (one
+    invocation's, serving every run) joins it instead. It dying early fails the run. Raises
     :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
     :class:`~arm_controller.engines.isolation.NoFreeDomainError`.
     """
@@ -178,13 +180,15 @@ def run_graph(
             "expected_clock": -(-steps // clock_period_steps) if clock_period_steps > 0 else 0,
         },
     }
-    if live is not None:
-        node_params["live"] = dict(live)
+    live_params = live.params if isinstance(live, LiveView) else live
+    if live_params is not None:
+        node_params["live"] = dict(live_params)
         # The recorder, which receives every message anyway, republishes them decimated for it.
-        node_params["recorder"]["live_rate"] = float(live.get("rate", 100.0))
+        node_params["recorder"]["live_rate"] = float(live_params.get("rate", 100.0))
     paths = {node: output_dir / "params" / f"{name}-{node}.yaml" for node in node_params}
     logs = output_dir / "logs"
-    nodes = (("composed",) if composed else ("plant", "controller", "recorder")) + (("live",) if live else ())
+    own_live = live is not None and not isinstance(live, LiveView)  # a live session of this run's own
+    nodes = (("composed",) if composed else ("plant", "controller", "recorder")) + (("live",) if own_live else ())
     log = {n: logs / f"{name}-{n}.log" for n in nodes}
     for path in (*paths.values(), *log.values()):
         if path.exists():
@@ -203,7 +207,7 @@ def run_graph(
                             "choose another --output-dir") from None
         logs.mkdir(parents=True, exist_ok=True)
         run = _GraphRun(name, bag, leased, log, budget, progress, steps, plant.dt,
-                        ros_arguments(namespaces[0], remaps))
+                        ros_arguments(namespaces[0], remaps), live)
         if composed:
             run.composed(files)
         else:
@@ -230,7 +234,7 @@ class _GraphRun:
 
     def __init__(self, name: str, bag: Path, lease: DomainLease, log: Mapping[str, Path], budget: float,
                  progress: Callable[[int, int], None] | None, steps: int, dt: float,
-                 ros_args: Sequence[str] = ()) -> None:
+                 ros_args: Sequence[str] = (), live: Mapping[str, Any] | LiveView | None = None) -> None:
         self.name = name
         self.bag = bag
         self.domain_id = lease.domain_id
@@ -246,6 +250,9 @@ class _GraphRun:
         self.procs: dict[str, ManagedProcess] = {}
         self.reader: threading.Thread | None = None
         self._own_pids: set[int] = set()
+        self.live = live  # the invocation's live view, or the parameters of one for this run alone
+        self.joined: LiveView | None = None
+        self.own_live: LiveView | None = None
 
     # -- starting and ending ------------------------------------------------------------
 
@@ -259,10 +266,21 @@ class _GraphRun:
         return proc
 
     def start_live(self, files: Mapping[str, Path]) -> dict[str, ManagedProcess]:
-        """The live view's process when the run has one (``{"live": process}``), else nothing."""
+        """Join the live view to this run (``{"live": its process}``, watched), else nothing."""
         if "live" not in files:
             return {}
-        return {"live": self.start("live", _node_command("live", files["live"], {}, self.ros_args))}
+        view = self.live
+        try:
+            if not isinstance(view, LiveView):
+                view = self.own_live = LiveView(view or {}, self.log["live"])
+                view.start()
+            self._own_pids.add(view.pid)
+            view.join(self.name, self.domain_id, self.lock_fd, files["live"], self.ros_args)
+        except (LiveViewError, ConfigError) as exc:
+            raise self.failed(str(exc)) from None
+        self.joined = view
+        assert view.process is not None
+        return {"live": view.process}
 
     def processes(self, files: Mapping[str, Path]) -> None:
         """Recorder, controller and plant as three processes (and the live view when asked)."""
@@ -309,6 +327,12 @@ class _GraphRun:
 
     def stop_rest(self) -> None:
         """End what still runs (the controller after a good run; everything after a failure), at once."""
+        joined, self.joined = self.joined, None
+        if joined is not None:
+            with contextlib.suppress(LiveViewError):  # one that cannot leave is ended below or by the invocation
+                joined.leave()
+        if self.own_live is not None:
+            self.own_live.close()
         running = [p for p in self.procs.values() if p.running()]
         if running:
             stop_all(running, signal.SIGINT, timeout=5.0, kill_timeout=1.0)

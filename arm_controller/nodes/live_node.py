@@ -1,9 +1,13 @@
 """``live``: a running graph served to Foxglove through foxglove-sdk's WebSocket server.
 
-Off by default: started by ``arm-experiment --live`` (one more process of the graph) or
-by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection",
-``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
-``docs/foxglove/``.
+Off by default: started by ``arm-experiment --live`` or by hand (``ros2 run
+arm_controller live``); then open Foxglove, "Open connection", ``ws://HOST:PORT``
+(default ``ws://127.0.0.1:8765``) and the layout in ``docs/foxglove/``. By hand the node
+serves its own :class:`LiveServer`; ``arm-experiment --live`` runs one live session for
+the whole invocation (:mod:`arm_controller.nodes.live_session`): one server, which a
+client connects to once, and one ``live`` node per run on that run's domain. Each run
+is announced as it starts (a status message and a ``foxglove.Log`` on ``/runs``) and
+clients are told to reset (a new session id), since sim time starts again from 0.
 
 The lockstep topics are decimated to ``rate`` messages per wall-clock second each. With
 ``source: recorder`` (the default, what ``arm-experiment --live`` runs) the recorder,
@@ -43,7 +47,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import foxglove
-from foxglove.websocket import WebSocketServer
+from foxglove.channels import LogChannel
+from foxglove.messages import Log, LogLevel
+from foxglove.websocket import StatusLevel, WebSocketServer
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
@@ -55,10 +61,8 @@ from arm_controller.nodes.runtime import run_node
 from arm_controller.wire.qos import SENSOR_QOS
 from arm_sim.params import ConfigError, param
 
-# /controller_state has what the layout plots but the applied torque; /joint_states (also the
-# plant's lockstep output) doubles the cost of a watched live view (CPU +24 % instead of +5.5 %
-# per lockstep step, bench/live.py), so it is forwarded only when asked for.
-DEFAULT_TOPICS = (wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
+# What the layout (docs/foxglove/) plots: /joint_states carries the applied torque (its effort).
+DEFAULT_TOPICS = (wire.JOINT_STATES, wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
 LIVE_TOPICS = {t: wire.RUN_TOPICS[t] for t in (*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS)}
 
 
@@ -84,28 +88,27 @@ class LiveConfig:
 
 
 STOP_WAIT = 0.5  # wall s: longest wait for foxglove-sdk's server to stop (a client that does not read)
+RUNS_CHANNEL = "/runs"  # Foxglove-only channel (foxglove.Log): one message as each run starts
 TAPS_NODE = "live_taps"  # the unspun node holding the lockstep subscriptions (a node of the graph)
 
 
-class LiveNode(Node):
-    """``live``: forwards the run's topics, decimated, to Foxglove clients over WebSocket."""
+class LiveServer:
+    """foxglove-sdk's WebSocket server and one channel per topic of ``config``; one per process.
 
-    def __init__(self, **node_options: Any) -> None:
-        super().__init__("live", **node_options)
-        ros_params.declare(self, LiveConfig)
-        self.config = ros_params.read(self, LiveConfig)
-        ros_params.refuse_changes(self, "live view parameters are fixed once it runs")
-        unknown = [t for t in self.config.topics if t not in LIVE_TOPICS]
+    A node forwards into it (:meth:`forward`); the live session of an invocation
+    (:mod:`arm_controller.nodes.live_session`) keeps one for all its runs and announces
+    each (:meth:`announce`).
+    """
+
+    def __init__(self, config: LiveConfig) -> None:
+        unknown = [t for t in config.topics if t not in LIVE_TOPICS]
         if unknown:
             raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(LIVE_TOPICS)}")
-        self.done = False
-        self.exit_code = 0
-        self.started = time.monotonic()
-        self.forwarded = dict.fromkeys(self.config.topics, 0)
+        self.config = config
         self.foxglove = foxglove.Context()
         store = run_typestore()
         self.channels: dict[str, foxglove.Channel] = {}
-        for topic in self.config.topics:
+        for topic in config.topics:
             msgtype = LIVE_TOPICS[topic]
             msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
             self.channels[topic] = foxglove.Channel(
@@ -113,18 +116,67 @@ class LiveNode(Node):
                 schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=msgdef.encode()),
                 metadata={"topic_type_hash": store.hash_rihs01(msgtype)},
             )
-        self.server: WebSocketServer | None = None
+        self.runs = LogChannel(RUNS_CHANNEL, context=self.foxglove)
+        self.announced = 0
         try:
-            self.server = foxglove.start_server(name="arm_controller", host=self.config.host, port=self.config.port,
-                                                context=self.foxglove, message_backlog_size=self.config.backlog)
+            self.server: WebSocketServer | None = foxglove.start_server(
+                name="arm_controller", host=config.host, port=config.port, context=self.foxglove,
+                message_backlog_size=config.backlog)
         except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
-            raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
+            raise ConfigError("port", f"cannot serve on {config.host}:{config.port}: {exc}") from None
+        self.port = self.server.port
+
+    def forward(self, topic: str, data: bytes) -> bool:
+        """Log one CDR message on its channel, stamped with its header stamp; False when nobody listens."""
+        channel = self.channels[topic]
+        if channel.has_sinks() and len(data) >= 12:
+            channel.log(data, log_time=stamp_of(data))
+            return True
+        return False
+
+    def announce(self, run: str) -> None:
+        """A new run starts (its sim time from 0 again): clients reset their state and are told its name."""
+        if self.server is None:
+            return
+        if self.announced:
+            self.server.clear_session()  # the Foxglove app drops the last run's data
+        self.announced += 1
+        text = f"run {self.announced}: {run}"
+        self.server.publish_status(text, StatusLevel.Info, id="run")
+        self.runs.log(Log(message=text, level=LogLevel.Info, name="arm_controller"), log_time=0)
+
+    def stop(self) -> bool:
+        """Stop the server (once) within :data:`STOP_WAIT` s; False when a client would not let it."""
+        server, self.server = self.server, None
+        return stop_server(server) if server is not None else True
+
+
+class LiveNode(Node):
+    """``live``: forwards the run's topics, decimated, to Foxglove clients over WebSocket.
+
+    With ``server`` (the live session's) it forwards into that one and leaves it running
+    on close; else it serves on its own ``host:port`` and stops the server on close.
+    """
+
+    def __init__(self, server: LiveServer | None = None, **node_options: Any) -> None:
+        super().__init__("live", **node_options)
+        ros_params.declare(self, LiveConfig)
+        self.config = ros_params.read(self, LiveConfig)
+        ros_params.refuse_changes(self, "live view parameters are fixed once it runs")
+        self.done = False
+        self.exit_code = 0
+        self.started = time.monotonic()
+        self.forwarded = dict.fromkeys(self.config.topics, 0)
+        self.owns_server = server is None
+        self.server = LiveServer(self.config) if server is None else server
         direct = self.config.source == "direct"
         # Never added to an executor: its samples wait, one deep, for _poll to take them.
         self.taps = Node(TAPS_NODE, context=self.context, start_parameter_services=False,
                          enable_rosout=False) if direct else None
         self.polled: list[tuple[str, Subscription[Any]]] = []
         for topic in self.config.topics:
+            if topic not in self.server.channels:
+                continue  # the session's server forwards what it was started with
             cls = _import_type(LIVE_TOPICS[topic])
             if not direct and topic not in wire.EVENT_TOPICS:  # the recorder's copies, already decimated
                 self.create_subscription(cls, wire.live_topic(topic), self._forwarder(topic), SENSOR_QOS, raw=True)
@@ -139,9 +191,11 @@ class LiveNode(Node):
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll_loop, name="live-poll", daemon=True)
         self._poller.start()
-        self.get_logger().info(
-            f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
-            f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
+        self._closed = False
+        if self.owns_server:
+            self.get_logger().info(
+                f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
+                f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
 
     def _forwarder(self, topic: str) -> Any:
         def forward(data: bytes) -> None:
@@ -149,9 +203,7 @@ class LiveNode(Node):
         return forward
 
     def _forward(self, topic: str, data: bytes) -> None:
-        channel = self.channels[topic]
-        if channel.has_sinks() and len(data) >= 12:
-            channel.log(data, log_time=stamp_of(data))
+        if self.server.forward(topic, data):
             self.forwarded[topic] += 1
 
     def _poll_loop(self) -> None:
@@ -168,21 +220,23 @@ class LiveNode(Node):
             self._stop.wait(next_at - time.monotonic())
 
     def close(self) -> None:
-        """Stop the WebSocket server (once) and log what was forwarded."""
-        server, self.server = self.server, None
-        if server is not None:
-            self._stop.set()
-            self._poller.join(timeout=1.0)
-            if self.taps is not None:
-                self.taps.destroy_node()
-            drained = stop_server(server)
-            counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
-            usage = resource.getrusage(resource.RUSAGE_SELF)
-            cpu = usage.ru_utime + usage.ru_stime
-            self.get_logger().info(f"live view stopped; forwarded {counts}; CPU {cpu:.2f} s "
-                                   f"in {time.monotonic() - self.started:.1f} s"
-                                   + ("" if drained else f"; a client that did not read was dropped after "
-                                                         f"{STOP_WAIT:g} s"))
+        """Stop forwarding (once), stop the server if it is this node's own, and log what was forwarded."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._poller.join(timeout=1.0)
+        if self.taps is not None:
+            self.taps.destroy_node()
+        drained = self.server.stop() if self.owns_server else True
+        counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = usage.ru_utime + usage.ru_stime
+        what = "live view stopped" if self.owns_server else "live view left the run"
+        self.get_logger().info(f"{what}; forwarded {counts}; CPU {cpu:.2f} s "
+                               f"in {time.monotonic() - self.started:.1f} s"
+                               + ("" if drained else f"; a client that did not read was dropped after "
+                                                     f"{STOP_WAIT:g} s"))
 
 
 def stop_server(server: WebSocketServer, wait: float = STOP_WAIT) -> bool:

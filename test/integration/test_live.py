@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import base64
+import itertools
 import json
 import os
 import re
@@ -37,104 +38,132 @@ from arm_controller.cli.experiment import MAX_LIVE_RATE
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
 from arm_controller.engines.isolation import DomainLease
-from arm_controller.nodes.live_node import DEFAULT_TOPICS
+from arm_controller.nodes.live_node import DEFAULT_TOPICS, RUNS_CHANNEL
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, JOINT_STATE, decode
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
 
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
-TOPICS = [wire.JOINT_STATES, *DEFAULT_TOPICS]  # the defaults and the opt-in /joint_states
-LISTEN_S = 2.0  # wall s the client counts messages
+TOPICS = list(DEFAULT_TOPICS)  # /joint_states (the applied torque), /controller_state, /diagnostics
+RUNS = ("pid-periodic", "pid-aperiodic")
 _PORT = re.compile(r"live view on ws://127\.0\.0\.1:(\d+)")
 SUBPROTOCOLS = [Subprotocol("foxglove.sdk.v1"), Subprotocol("foxglove.websocket.v1")]
 _MESSAGE_DATA = struct.Struct("<BIQ")  # opcode 0x01, subscription id, log time (ns), then the payload
 
 
-async def _watch(port: int) -> tuple[dict[str, Any], list[dict[str, Any]], dict[int, list[tuple[int, bytes]]]]:
-    """serverInfo, the advertised channels, and the messages per channel id over LISTEN_S s."""
-    async with websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None) as ws:
+class Watched:
+    """What one client connection saw, in order: ("status", text), ("data", channel id, log time, payload)."""
+
+    def __init__(self) -> None:
+        self.infos: list[dict[str, Any]] = []
+        self.channels: list[dict[str, Any]] = []
+        self.events: list[tuple[Any, ...]] = []
+        self.connections = 0
+
+
+async def _watch(log: Path, done: threading.Event, seen: Watched) -> None:
+    """Wait for the port in ``log``, connect once, subscribe to every channel, record until ``done``."""
+    while not (match := _PORT.search(log.read_text(errors="replace")) if log.exists() else None):
+        if done.is_set():
+            return
+        await asyncio.sleep(0.05)
+    async with websockets.connect(f"ws://127.0.0.1:{match.group(1)}", subprotocols=SUBPROTOCOLS,
+                                  max_size=None) as ws:
+        seen.connections += 1
         assert ws.subprotocol == "foxglove.sdk.v1"
-        info: dict[str, Any] = {}
-        channels: list[dict[str, Any]] = []
-        while not info or len(channels) < len(TOPICS):
-            frame = json.loads(await asyncio.wait_for(ws.recv(), timeout=10))
-            if frame["op"] == "serverInfo":
-                info = frame
-            elif frame["op"] == "advertise":
-                channels += frame["channels"]
-        await ws.send(json.dumps({"op": "subscribe",
-                                  "subscriptions": [{"id": c["id"] + 100, "channelId": c["id"]} for c in channels]}))
-        got: dict[int, list[tuple[int, bytes]]] = {}
-        deadline = time.monotonic() + LISTEN_S
-        while (left := deadline - time.monotonic()) > 0:
+        subscribed = False
+        while not done.is_set():
             try:
-                frame = await asyncio.wait_for(ws.recv(), timeout=left)
+                frame = await asyncio.wait_for(ws.recv(), timeout=0.2)
             except TimeoutError:
-                break
-            if isinstance(frame, bytes) and frame[0] == 0x01:
-                _, sub, log_time = _MESSAGE_DATA.unpack_from(frame)
-                got.setdefault(sub - 100, []).append((log_time, frame[_MESSAGE_DATA.size:]))
-        return info, channels, got
+                continue
+            except websockets.ConnectionClosed:
+                break  # the invocation ended: its server stopped
+            if isinstance(frame, bytes):
+                if frame[0] == 0x01:
+                    _, sub, log_time = _MESSAGE_DATA.unpack_from(frame)
+                    seen.events.append(("data", sub - 100, log_time, frame[_MESSAGE_DATA.size:]))
+                continue
+            message = json.loads(frame)
+            if message["op"] == "serverInfo":
+                seen.infos.append(message)
+            elif message["op"] == "status":
+                seen.events.append(("status", message["message"]))
+            elif message["op"] == "advertise":
+                seen.channels += message["channels"]
+                if not subscribed and {c["topic"] for c in seen.channels} >= {*TOPICS, RUNS_CHANNEL}:
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": [
+                        {"id": c["id"] + 100, "channelId": c["id"]} for c in seen.channels]}))
+                    subscribed = True
 
 
-def _port(log: Path, runner: threading.Thread, timeout: float = 60.0) -> int:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline and runner.is_alive():
-        match = _PORT.search(log.read_text(errors="replace")) if log.exists() else None
-        if match:
-            return int(match.group(1))
-        time.sleep(0.05)
-    raise AssertionError(f"no live view port in {log}:\n{log.read_text() if log.exists() else '(no log)'}")
+def test_one_live_view_serves_every_run_of_an_invocation(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """arm-experiment --live with two runs: one server, one client connection for both; each run
+    announced; /joint_states forwarded by default; each run's messages decimated."""
+    out = tmp_path / "runs"
+    done = threading.Event()
+    seen = Watched()
+    client = threading.Thread(target=lambda: asyncio.run(_watch(out / "logs" / "live.log", done, seen)), daemon=True)
+    client.start()
+    try:
+        code = experiment.main(["--engine", "graph", "--controllers", "pid", "--trajectories", "periodic,aperiodic",
+                                "--duration", "0.5", "--live", "--live-port", "0", "--live-rate", str(RATE),
+                                "--output-dir", str(out), "--no-progress", "--format", "json"])
+    finally:
+        done.set()
+        client.join(timeout=10)
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "arm-experiment: live view on ws://127.0.0.1:" in err and "for all 2 run(s)" in err, err
+    assert seen.connections == 1
+    statuses = [e[1] for e in seen.events if e[0] == "status"]
+    assert statuses == [f"run {i}: {name}" for i, name in enumerate(RUNS, 1)], statuses
+    assert len(seen.infos) == 2 and seen.infos[0]["sessionId"] != seen.infos[1]["sessionId"]  # reset per run
+    assert seen.infos[0]["name"] == "arm_controller"
 
-
-def test_live_view_serves_a_running_graph_over_websocket(tmp_path: Path) -> None:
-    plant = load_plant(config_dir(), {"duration": 3.0})
-    controller = load_controller(config_dir(), "nftsmc_arbnn", {"trajectory": "periodic"})
-    outcome: dict[str, Any] = {}
-
-    def run() -> None:
-        try:
-            outcome["run"] = run_graph(plant, controller, tmp_path, live={"port": 0, "rate": RATE, "topics": TOPICS})
-        except BaseException as exc:  # handed to the test thread
-            outcome["error"] = exc
-
-    runner = threading.Thread(target=run, daemon=True)
-    runner.start()
-    port = _port(tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log", runner)
-    info, channels, got = asyncio.run(_watch(port))
-    runner.join(timeout=240)
-    assert not runner.is_alive(), "the graph run did not end"
-    assert "error" not in outcome, outcome.get("error")
-    result, _bag = outcome["run"]
-    assert result.steps == plant.steps  # the run itself is whole: the live view took nothing from it
-
-    assert info["name"] == "arm_controller"
-    by_topic = {c["topic"]: c for c in channels}
-    assert set(by_topic) == set(TOPICS)
+    by_topic = {c["topic"]: c for c in seen.channels}
+    assert set(by_topic) == {*TOPICS, RUNS_CHANNEL}
     store = run_typestore()
-    for topic, channel in by_topic.items():
-        msgtype = wire.RUN_TOPICS[topic]
+    for topic in TOPICS:
+        channel, msgtype = by_topic[topic], wire.RUN_TOPICS[topic]
         assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == ("cdr", msgtype, "ros2msg")
         assert channel["schema"] == store.generate_msgdef(msgtype, ros_version=2)[0]
 
-    for topic, schema, names in ((wire.JOINT_STATES, JOINT_STATE, "name"),
-                                 (wire.CONTROLLER_STATE, CONTROLLER_STATE, "joint_names")):
-        messages = got.get(by_topic[topic]["id"], [])
-        assert messages, f"no {topic} message reached the client"
-        # Decimated: at most one per 1/RATE s of wall time (the live node polls at RATE).
-        assert len(messages) <= RATE * LISTEN_S + 2, (topic, len(messages))
-        stamps = []
-        for log_time, payload in messages:
-            msg = decode(schema, payload)
-            assert msg["stamp"] == log_time  # log time = the header stamp (sim time)
-            assert tuple(msg[names]) == ("joint1", "joint2")
-            stamps.append(log_time)
-        assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
-        if len(stamps) > 2:  # lockstep at >> RATE steps/s: on average the forwarded stamps skip many steps
-            steps_spanned = (stamps[-1] - stamps[0]) / round(plant.dt * 1e9)
-            assert steps_spanned > 5 * (len(stamps) - 1), (steps_spanned, len(stamps))
-    live_log = (tmp_path / "logs" / "nftsmc_arbnn-periodic-live.log").read_text()
-    assert "live view stopped; forwarded" in live_log and "Traceback" not in live_log
+    # The events of each run: those after its announcement.
+    marks = [i for i, e in enumerate(seen.events) if e[0] == "status"] + [len(seen.events)]
+    dt_ns = round(load_plant(config_dir(), {}).dt * 1e9)
+    for run, (first, last) in zip(RUNS, itertools.pairwise(marks), strict=False):
+        data = [e for e in seen.events[first:last] if e[0] == "data"]
+        for topic, schema, names in ((wire.JOINT_STATES, JOINT_STATE, "name"),
+                                     (wire.CONTROLLER_STATE, CONTROLLER_STATE, "joint_names")):
+            messages = [(t, payload) for _, sub, t, payload in data if sub == by_topic[topic]["id"]]
+            assert messages, f"{run}: no {topic} message reached the client"
+            stamps = []
+            for log_time, payload in messages:
+                msg = decode(schema, payload)
+                assert msg["stamp"] == log_time  # log time = the header stamp (sim time)
+                assert tuple(msg[names]) == ("joint1", "joint2")
+                stamps.append(log_time)
+            assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps), (run, topic)
+            if len(stamps) > 2:  # lockstep at >> RATE steps/s: on average the forwarded stamps skip many steps
+                assert (stamps[-1] - stamps[0]) / dt_ns > 5 * (len(stamps) - 1), (run, topic, len(stamps))
+        runs_log = [e for e in data if e[1] == by_topic[RUNS_CHANNEL]["id"]]
+        assert len(runs_log) == 1 and run.encode() in runs_log[0][3], (run, runs_log)
+    live_log = (out / "logs" / "live.log").read_text()
+    assert live_log.count("live view left the run; forwarded") == 2, live_log
+    assert "live view stopped after 2 run(s)" in live_log and "Traceback" not in live_log, live_log
+    for run in RUNS:  # the run's own nodes and the live node's effective parameters, as for any node
+        assert (out / "params" / f"{run}-live.yaml").exists()
+
+
+def test_run_graph_alone_serves_its_run(tmp_path: Path) -> None:
+    """run_graph(live={...}) without an invocation's view: a live session for that run alone."""
+    plant = load_plant(config_dir(), {"duration": 1.0})
+    controller = load_controller(config_dir(), "pid", {"trajectory": "periodic"})
+    result, _bag = run_graph(plant, controller, tmp_path, live={"port": 0, "rate": RATE})
+    assert result.steps == plant.steps
+    live_log = (tmp_path / "logs" / "pid-periodic-live.log").read_text()
+    assert _PORT.search(live_log) and "live view stopped after 1 run(s)" in live_log, live_log
 
 
 @pytest.mark.parametrize(("argv", "message"), [
@@ -229,7 +258,7 @@ def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(
                 client.close()
     log = graph.log("live")
     assert code == 0, log
-    assert "live view stopped; forwarded /controller_state 0, /diagnostics " in log, log
+    assert "live view stopped; forwarded /joint_states 0, /controller_state 0, /diagnostics " in log, log
     forwarded = int(re.search(r"/diagnostics (\d+)", log.split("live view stopped", 1)[1]).group(1))
     assert forwarded > 100, log  # it kept forwarding while the client read nothing
     assert stop_s < 1.0, f"the live node took {stop_s:.2f} s to end after SIGINT:\n{log}"

@@ -45,7 +45,7 @@ from arm_controller.engines.experiment import (
     run_batch,
 )
 from arm_controller.engines.inprocess import RunFailed
-from arm_controller.engines.live import LiveView, LiveViewError
+from arm_controller.engines.live import LiveView, LiveViewError, check_port
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
 from arm_controller.trajectories import TRAJECTORIES
@@ -123,6 +123,7 @@ def live_parameters(args: argparse.Namespace) -> dict[str, Any] | None:
         raise ConfigError("--live-port", f"got {args.live_port}; expected an integer in [0, 65535]")
     if not 0 < args.live_rate <= MAX_LIVE_RATE:
         raise ConfigError("--live-rate", f"got {args.live_rate!r}; expected a float in (0, {MAX_LIVE_RATE:g}]")
+    check_port(LIVE_HOST, args.live_port)  # before anything is created; the live session binds it for real
     return {"host": LIVE_HOST, "port": args.live_port, "rate": float(args.live_rate)}
 
 

@@ -19,6 +19,7 @@ leased as long as any process of the run is on it, as for the run's own nodes
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import select
 import socket
@@ -64,6 +65,25 @@ def receive(sock: socket.socket, timeout: float | None) -> tuple[dict[str, Any] 
             socket.close(fd)
         return None, []
     return json.loads(data), list(fds)
+
+
+def check_port(host: str, port: int, key: str = "--live-port") -> None:
+    """ConfigError when ``host:port`` cannot be bound now (port 0, any free port, always can).
+
+    A quick check before anything is created; the session binds the port for real.
+    """
+    if port == 0:
+        return
+    probe = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM)
+    try:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as the server does: TIME_WAIT is no obstacle
+        probe.bind((host, port))
+    except OSError as exc:
+        why = "in use" if exc.errno == errno.EADDRINUSE else (exc.strerror or str(exc))
+        raise ConfigError(key, f"cannot serve the live view on {host}:{port}: {why}; "
+                               "choose another port (0: any free port)") from None
+    finally:
+        probe.close()
 
 
 class LiveView:

@@ -38,10 +38,12 @@ from arm_controller.cli.experiment import MAX_LIVE_RATE
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
 from arm_controller.engines.isolation import DomainLease
+from arm_controller.engines.live import LiveView
 from arm_controller.nodes.live_node import DEFAULT_TOPICS, RUNS_CHANNEL
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, JOINT_STATE, decode
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
+from arm_sim.params import ConfigError
 
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
 TOPICS = list(DEFAULT_TOPICS)  # /joint_states (the applied torque), /controller_state, /diagnostics
@@ -262,3 +264,37 @@ def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(
     forwarded = int(re.search(r"/diagnostics (\d+)", log.split("live view stopped", 1)[1]).group(1))
     assert forwarded > 100, log  # it kept forwarding while the client read nothing
     assert stop_s < 1.0, f"the live node took {stop_s:.2f} s to end after SIGINT:\n{log}"
+
+
+def test_a_live_port_in_use_is_one_line_and_exit_2_before_anything_starts(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    port = taken.getsockname()[1]
+    out = tmp_path / "runs"
+    try:
+        code = experiment.main(["--controllers", "pid", "--trajectories", "periodic", "--duration", "0.3", "--live",
+                                "--live-port", str(port), "--output-dir", str(out), "--no-progress"])
+    finally:
+        taken.close()
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.strip() == (f"arm-experiment: parameter '--live-port': cannot serve the live view on 127.0.0.1:{port}: "
+                           "in use; choose another port (0: any free port)"), err
+    assert not out.exists()  # no run directory, no bag: nothing started
+
+
+def test_the_live_session_refuses_a_port_taken_after_the_check(tmp_path: Path) -> None:
+    """The race the check cannot close: the session itself says the port is taken (ConfigError, exit 2)."""
+    taken = socket.socket()
+    taken.bind(("127.0.0.1", 0))
+    taken.listen()
+    port = taken.getsockname()[1]
+    try:
+        with LiveView({"port": port}, tmp_path / "live.log") as view, pytest.raises(ConfigError) as caught:
+            view.start()
+        assert not view.running()
+    finally:
+        taken.close()
+    assert caught.value.key == "--live-port" and f"cannot serve on 127.0.0.1:{port}" in str(caught.value)

@@ -105,6 +105,7 @@ class ControllerNode(Node):
 
     def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
         super().__init__("controller", **node_options)
+        ros_params.attach(self, node_options)
         self.declare_parameter(
             "controller_type", default_type,
             ParameterDescriptor(description="Control law: an installed plugin, one of "

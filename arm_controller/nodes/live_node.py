@@ -160,6 +160,7 @@ class LiveNode(Node):
 
     def __init__(self, server: LiveServer | None = None, **node_options: Any) -> None:
         super().__init__("live", **node_options)
+        ros_params.attach(self, node_options)
         ros_params.declare(self, LiveConfig)
         self.config = ros_params.read(self, LiveConfig)
         ros_params.refuse_changes(self, "live view parameters are fixed once it runs")

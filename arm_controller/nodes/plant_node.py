@@ -25,8 +25,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
-from rclpy.node import Node
-
+from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant.common import NODE_NAME, PlantNodeBase
 from arm_controller.nodes.plant.config import LOCKSTEP, REALTIME, PlantNodeConfig
 from arm_controller.nodes.plant.lockstep import LockstepPlantNode
@@ -44,15 +43,11 @@ def plant_mode(**node_options: Any) -> str:
     """The ``mode`` the plant's overrides ask for (``-p``, ``--params-file``, ``parameter_overrides``).
 
     rcl gives a node's overrides only to a node of that name and namespace, so a short-lived
-    node (no parameter services, no rosout) reads them; ConfigError for a mode that is not one.
+    probe node reads them (:func:`~arm_controller.nodes.ros_params.overrides`); ConfigError
+    for a mode that is not one.
     """
-    options = {**node_options, "start_parameter_services": False, "enable_rosout": False}
-    probe = Node(NODE_NAME, **options)
-    try:
-        given = probe._parameter_overrides.get("mode")  # rclpy keeps the overrides here
-    finally:
-        probe.destroy_node()
-    return str(_MODE.check(_MODE.default if given is None else given.value, f"node '{NODE_NAME}'"))
+    given = ros_params.overrides(NODE_NAME, node_options).get("mode", _MODE.default)
+    return str(_MODE.check(given, f"node '{NODE_NAME}'"))
 
 
 def make_plant(**node_options: Any) -> PlantNodeBase:

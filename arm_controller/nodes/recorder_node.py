@@ -168,6 +168,7 @@ class RecorderNode(Node):
 
     def __init__(self, **node_options: Any) -> None:
         super().__init__("recorder", **node_options)
+        ros_params.attach(self, node_options)
         ros_params.declare(self, RecorderConfig)
         self.config = ros_params.read(self, RecorderConfig)
         # The bag's path, topics and plan are fixed once it is open.

@@ -14,15 +14,32 @@ parser reads ``1e6`` as a double but ``2`` as an integer and ``"2.5"``/``1_000.0
 strings). ``refuse_undeclared(node)``, called by ``read`` (nodes declare everything before they
 read) and again by the spin loop, refuses an override the node did not declare (a typo
 would otherwise run the default).
+
+What a node was given is read through rclpy's public API only: :func:`overrides` builds a
+short-lived probe node of the same name and options with
+``automatically_declare_parameters_from_overrides`` and lists its parameters. A node
+records its own with :func:`attach` right after rclpy's constructor (a node that does
+not is probed with its name, namespace and context alone).
+
+rcl's precedence (docs/ros-parameters.md): ``-p name:=value`` is a rule for every node
+(``/**``), and rcl applies a node's sections in the order their node names first appear
+in the arguments, so after ``--params-file model.yaml`` (a ``/**`` file) a later
+``--params-file plant.yaml`` (a ``plant:`` section) beats ``-p duration:=2.0``.
+:func:`check_command_line` compares each ``-p`` of the command line with the value the
+node ended up with and refuses one that did not take, naming the fix
+(``-p plant:duration:=2.0``, a rule for that node alone, always wins).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping
+import weakref
+from collections.abc import Callable, Collection, Mapping, Sequence
 from typing import Any, TypeVar
 
+import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 
@@ -65,13 +82,54 @@ def _as_float(value: Any) -> float | None:
     return params.as_float(value) if isinstance(value, str) else None
 
 
-def _coerce_override(node: Node, p: params.Parameter) -> None:
-    """Turn an override of a float parameter given as an int or a float's text into a double."""
-    overrides: dict[str, RosParameter[Any]] = node._parameter_overrides  # rclpy keeps the overrides here
-    given = overrides.get(p.name)
-    if given is None or p.kind is not float:
-        return
-    value = given.value
+# Node options that decide what a node is given (rclpy.node.Node's keyword arguments).
+_GIVING_OPTIONS = ("context", "cli_args", "namespace", "use_global_arguments", "parameter_overrides")
+_GIVEN: weakref.WeakKeyDictionary[Node, dict[str, Any]] = weakref.WeakKeyDictionary()
+# The command line a context was initialised with (record_command_line), for check_command_line.
+_COMMAND_LINES: weakref.WeakKeyDictionary[Context, tuple[str, ...]] = weakref.WeakKeyDictionary()
+
+
+def overrides(name: str, node_options: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The parameter overrides a node ``name`` built with ``node_options`` is given, ``{name: value}``.
+
+    rcl's (``--params-file``, ``-p`` of the context's and the node's arguments) and the
+    constructor's ``parameter_overrides``, as rclpy merges them, read through public API:
+    a probe node (no services, no rosout) that declares every override, then is destroyed.
+    """
+    options = {k: v for k, v in (node_options or {}).items() if k in _GIVING_OPTIONS}
+    probe = Node(name, **options, start_parameter_services=False, enable_rosout=False,
+                 automatically_declare_parameters_from_overrides=True)
+    try:
+        given = {n: p.value for n, p in probe.get_parameters_by_prefix("").items()}
+    finally:
+        probe.destroy_node()
+    # rclpy declares its own (use_sim_time, ...) on every node, given or not: left out.
+    return {n: v for n, v in given.items() if n not in BUILTIN_PARAMETERS}
+
+
+def attach(node: Node, node_options: Mapping[str, Any]) -> None:
+    """Record what ``node`` (just built with ``node_options``) was given; call before :func:`declare`."""
+    options = {**node_options, "namespace": node.get_namespace(), "context": node.context}
+    _GIVEN[node] = overrides(node.get_name(), options)
+
+
+def given(node: Node) -> dict[str, Any]:
+    """The overrides ``node`` was given (:func:`attach`).
+
+    A node never attached is probed with its name, namespace and context alone: right for
+    one built without ``parameter_overrides`` or ``cli_args`` (what ``run_node`` builds).
+    """
+    found = _GIVEN.get(node)
+    if found is None:
+        attach(node, {})
+        found = _GIVEN[node]
+    return found
+
+
+def _coerce_override(value: Any, p: params.Parameter) -> Any:
+    """An override of a float parameter given as an int or a float's text, as a double (else None)."""
+    if p.kind is not float:
+        return None
     coerced: Any = None
     if p.is_array and (isinstance(value, list | tuple) or type(value).__name__ == "array"):
         items = [_as_float(v) for v in value]
@@ -79,20 +137,17 @@ def _coerce_override(node: Node, p: params.Parameter) -> None:
             coerced = items
     elif not p.is_array and not isinstance(value, float):
         coerced = _as_float(value)
-    if coerced is not None:
-        overrides[p.name] = RosParameter(p.name, value=coerced)
+    return coerced
 
 
 def refuse_undeclared(node: Node) -> None:
     """ConfigError naming the first override ``node`` did not declare, and the closest valid name."""
-    overrides: dict[str, RosParameter[Any]] = node._parameter_overrides
-    declared = {name for name in node._parameters}
     unknown = sorted(
-        name for name in overrides
-        if name not in declared and name not in BUILTIN_PARAMETERS and not name.startswith(BUILTIN_PREFIXES)
+        name for name in given(node)
+        if not node.has_parameter(name) and name not in BUILTIN_PARAMETERS and not name.startswith(BUILTIN_PREFIXES)
     )
     if unknown:
-        known = sorted(declared - BUILTIN_PARAMETERS)
+        known = sorted(set(node.get_parameters_by_prefix("")) - BUILTIN_PARAMETERS)
         raise params.ConfigError(
             unknown[0], params.unknown_message(unknown[0], known, f"not a parameter of node '{node.get_name()}'"),
             f"node '{node.get_name()}'",
@@ -103,12 +158,16 @@ def declare(node: Node, cls: type[Any], defaults: Mapping[str, Any] | None = Non
             read_only: frozenset[str] = frozenset()) -> None:
     """Declare every parameter of config class ``cls`` on ``node``."""
     defaults = defaults or {}
+    overridden = given(node)
     for p in params.schema(cls):
         if node.has_parameter(p.name):
             continue
-        _coerce_override(node, p)
-        default = defaults.get(p.name, p.default)
-        node.declare_parameter(p.name, _ros_value(default), _descriptor(p, p.name in read_only))
+        descriptor = _descriptor(p, p.name in read_only)
+        coerced = _coerce_override(overridden[p.name], p) if p.name in overridden else None
+        if coerced is not None:  # declared with the double it spells, the override itself ignored
+            node.declare_parameter(p.name, coerced, descriptor, ignore_override=True)
+        else:
+            node.declare_parameter(p.name, _ros_value(defaults.get(p.name, p.default)), descriptor)
 
 
 def values(node: Node, cls: type[Any]) -> dict[str, Any]:
@@ -121,9 +180,11 @@ def read(node: Node, cls: type[T]) -> T:
 
     A node declares all its parameters before it reads any, so an override still
     undeclared here is a mistake: refused (:func:`refuse_undeclared`) before the node
-    does anything with its configuration.
+    does anything with its configuration; so is a ``-p`` of the command line its context
+    was initialised with (:func:`record_command_line`) that did not take.
     """
     refuse_undeclared(node)
+    check_command_line(node, _COMMAND_LINES.get(node.context, ()), {p.name for p in params.schema(cls)})
     return params.parse(cls, values(node, cls), f"node '{node.get_name()}'")
 
 
@@ -181,3 +242,76 @@ def refuse_changes(node: Node, why: str) -> None:
         return SetParametersResult(successful=False, reason=f"{why} ({names})")
 
     node.add_on_set_parameters_callback(on_set)
+
+
+def _ros_rules(args: Sequence[str]) -> list[str]:
+    """The ``-p``/``--param`` rules of the ``--ros-args`` parts of ``args``, in order."""
+    rules: list[str] = []
+    inside = False
+    words = iter(args)
+    for word in words:
+        if word == "--ros-args":
+            inside = True
+        elif word == "--":
+            inside = False
+        elif inside and word in ("-p", "--param"):
+            rule = next(words, None)
+            if rule is not None:
+                rules.append(rule)
+    return rules
+
+
+def _same(wanted: Any, actual: Any) -> bool:
+    """Whether the value rcl parsed from a rule's text (``wanted``, as YAML) is ``actual``."""
+    if isinstance(actual, bool) or isinstance(wanted, bool):
+        return bool(wanted == actual)
+    if isinstance(actual, float):
+        number = _as_float(wanted)
+        return number is not None and bool(number == actual or (math.isnan(number) and math.isnan(actual)))
+    if isinstance(actual, list | tuple) or type(actual).__name__ == "array":
+        return isinstance(wanted, list) and len(wanted) == len(actual) and all(
+            _same(w, a) for w, a in zip(wanted, actual, strict=True))
+    return bool(wanted == actual) or str(wanted) == str(actual)
+
+
+def record_command_line(context: Context, args: Sequence[str]) -> None:
+    """Remember the arguments ``context`` was initialised with (``rclpy.init(args=...)``): :func:`read` checks them."""
+    _COMMAND_LINES[context] = tuple(args)
+
+
+def check_command_line(node: Node, args: Sequence[str], names: Collection[str] | None = None) -> None:
+    """ConfigError for a ``-p`` of ``args`` (the process's command line) that ``node`` did not take.
+
+    Only the parameters ``names`` (default: every one the rules name) are looked at.
+
+    A rule ``name:=value`` is for every node, ``<node>:name:=value`` for that node alone
+    (which wins over the other). rcl lets a ``--params-file`` section for the node beat a
+    rule for every node once a ``/**`` section came before it; the error says so and names
+    the rule that takes.
+    """
+    wanted: dict[str, tuple[str, str]] = {}  # name -> (rule, value text); the node's own rules last
+    for rule in _ros_rules(args):
+        target, sep, text = rule.partition(":=")
+        if not sep:
+            continue
+        prefix, colon, name = target.rpartition(":")
+        if colon and prefix != node.get_name():
+            continue
+        if colon or name not in wanted or ":" not in wanted[name][0].partition(":=")[0]:
+            wanted[name] = (rule, text)
+    for name, (rule, text) in wanted.items():
+        if names is not None and name not in names:
+            continue
+        if not node.has_parameter(name):
+            continue  # refused as undeclared, or a parameter another node of the process declares
+        try:
+            value = yaml.safe_load(text)
+        except yaml.YAMLError:
+            value = text
+        actual = _python_value(node.get_parameter(name).value)
+        if not _same(value, actual):
+            raise params.ConfigError(
+                name, f"-p {rule} did not take: the node has {actual!r}, from a --params-file section for "
+                      f"'{node.get_name()}', which rcl applies after the rules for every node (/**) once a /** "
+                      f"file came first; give -p {node.get_name()}:{name}:={text} instead "
+                      "(docs/ros-parameters.md)", f"node '{node.get_name()}'")

@@ -37,6 +37,7 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
+from rclpy.utilities import get_default_context
 
 from arm_controller.engines.processes import PARENT_PID_ENV
 from arm_controller.nodes import ros_params
@@ -192,6 +193,7 @@ def init_rclpy(args: Sequence[str] | None) -> bool:
         if failure is not None:
             print(f"{prog_name()}: {init_error(failure)}", file=sys.stderr)
             return False
+        ros_params.record_command_line(get_default_context(), sys.argv if args is None else args)
         held.seek(0)
         text = held.read()
         if text:

@@ -111,6 +111,10 @@ ACCEPTED_NODE_CASES = {
         ["--params-file", "{dir}/p.yaml"],
         {"p.yaml": "plant:\n  ros__parameters:\n    dt: 2e-4\n    duration: 3\n    disturbance_bound: [0, 0]\n"},
         "dt = 0.0002 s, 15000 steps (3 s)"),
+    # A rule for the plant alone wins over its file's section (issue 16 item 15: -p duration:=2.0 would not).
+    "-p plant:duration:=2.0 after model.yaml, plant.yaml": (
+        ["--params-file", str(config_dir() / "model.yaml"), "--params-file", str(config_dir() / "plant.yaml"),
+         "-p", "plant:duration:=2.0"], {}, "dt = 0.0001 s, 20000 steps (2 s)"),
 }
 
 
@@ -206,6 +210,21 @@ def test_node_takes_builtin_parameters_and_every_float_spelling(node_runs, case)
     expected = ACCEPTED_NODE_CASES[case][2]
     assert "plant ready" in text and expected in text, text
     assert "Traceback" not in text and "expecting type" not in text, text
+
+
+def test_a_p_rule_that_a_params_file_section_beats_is_one_line_naming_the_fix(tmp_path: Path) -> None:
+    """The README's hand-start line plus -p duration:=2.0: rcl gives the plant its file's 10.0."""
+    args = ["--ros-args", "--params-file", str(config_dir() / "model.yaml"), "--params-file",
+            str(config_dir() / "plant.yaml"), "-p", "duration:=2.0"]
+    with DomainLease() as lease:
+        proc = subprocess.run([PY, "-m", PLANT, *args], env=lease.env(), cwd=tmp_path, capture_output=True,
+                              text=True, timeout=WAIT, check=False)
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    lines = [x for x in (proc.stdout + proc.stderr).splitlines() if x.strip()]
+    assert len(lines) == 1 and "Traceback" not in lines[0], lines
+    assert lines[0].startswith("plant_node.py: node 'plant': parameter 'duration': -p duration:=2.0 did not take: "
+                               "the node has 10.0"), lines[0]
+    assert "give -p plant:duration:=2.0 instead" in lines[0], lines[0]
 
 
 # --- number spellings --------------------------------------------------------------------

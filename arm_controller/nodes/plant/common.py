@@ -74,6 +74,7 @@ class PlantNodeBase(Node):
         """``node_options`` go to rclpy's Node (context, parameter_overrides, ...)."""
         super().__init__(NODE_NAME, **node_options)
         try:
+            ros_params.attach(self, node_options)
             self._set_up()
         except BaseException:  # a refused parameter: leave no half-built node in the context
             self.destroy_node()
@@ -81,7 +82,7 @@ class PlantNodeBase(Node):
 
     def _set_up(self) -> None:
         source = f"node '{self.get_name()}'"
-        foreign = other_mode_message(self.MODE, self._parameter_overrides)
+        foreign = other_mode_message(self.MODE, ros_params.given(self))
         if foreign is not None:
             raise ConfigError(*foreign, source)
         mode_class = MODE_CONFIGS[self.MODE]

@@ -7,6 +7,7 @@ and post-set callbacks as the ``set_parameters`` service.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,7 +44,10 @@ class Sample:
 
 def make_node(context: Context, overrides: dict[str, Any] | None = None) -> Node:
     given = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
-    return Node("sample", context=context, parameter_overrides=given, start_parameter_services=False)
+    options: dict[str, Any] = {"context": context, "parameter_overrides": given}
+    node = Node("sample", **options, start_parameter_services=False)
+    ros_params.attach(node, options)
+    return node
 
 
 def set_one(node: Node, name: str, value: Any) -> Any:
@@ -253,3 +257,77 @@ def test_the_shared_model_file_reaches_the_plant_and_is_refused_by_the_recorder(
             assert "not a parameter of node 'recorder'" in str(info.value)
         finally:
             ctx.try_shutdown()
+
+
+# --- what a node was given, and -p rules that did not take (rcl's precedence) -------------
+
+@pytest.fixture
+def init_with(tmp_path: Path) -> Iterator[Callable[[list[str]], Context]]:
+    """rclpy contexts initialised with the given command line, on a leased domain; shut down after."""
+    contexts: list[Context] = []
+    with DomainLease() as lease:
+        def make(args: list[str]) -> Context:
+            ctx = Context()
+            previous = apply_to_current_process(lease)
+            try:
+                rclpy.init(context=ctx, args=args, domain_id=lease.domain_id)
+            finally:
+                restore_env(previous)
+            ros_params.record_command_line(ctx, args)
+            contexts.append(ctx)
+            return ctx
+        try:
+            yield make
+        finally:
+            for ctx in contexts:
+                ctx.try_shutdown()
+
+
+def test_overrides_come_from_rcl_and_the_constructor_through_public_api(init_with, tmp_path: Path) -> None:
+    (tmp_path / "s.yaml").write_text("sample:\n  ros__parameters:\n    pair: [1.0, 4.0]\nother:\n"
+                                     "  ros__parameters:\n    gain: 9.0\n")
+    ctx = init_with(["x", "--ros-args", "-p", "gain:=3.0", "--params-file", str(tmp_path / "s.yaml")])
+    given = ros_params.overrides("sample", {"context": ctx, "parameter_overrides": [Parameter("count", value=2)]})
+    assert given == {"gain": 3.0, "pair": [1.0, 4.0], "count": 2}  # not 'other''s section, no rclpy builtins
+    node = Node("sample", context=ctx, start_parameter_services=False)
+    try:  # a node never attached is probed with its name, namespace and context
+        assert ros_params.given(node) == {"gain": 3.0, "pair": [1.0, 4.0]}
+    finally:
+        node.destroy_node()
+
+
+def _sample_node(ctx: Context) -> Node:
+    options = {"context": ctx}
+    node = Node("sample", **options, start_parameter_services=False)
+    ros_params.attach(node, options)
+    ros_params.declare(node, Sample)
+    return node
+
+
+def test_a_p_rule_beaten_by_the_nodes_file_section_is_refused_naming_the_rule_that_takes(
+        init_with, tmp_path: Path) -> None:
+    (tmp_path / "all.yaml").write_text("/**:\n  ros__parameters:\n    count: 2\n")
+    (tmp_path / "sample.yaml").write_text("sample:\n  ros__parameters:\n    gain: 5.0\n")
+    files = ["--params-file", str(tmp_path / "all.yaml"), "--params-file", str(tmp_path / "sample.yaml")]
+    node = _sample_node(init_with(["x", "--ros-args", *files, "-p", "gain:=2.0"]))
+    try:
+        assert node.get_parameter("gain").value == 5.0  # rcl: the node's section came after the /** one
+        with pytest.raises(ConfigError) as caught:
+            ros_params.read(node, Sample)
+    finally:
+        node.destroy_node()
+    text = str(caught.value)
+    assert text.startswith("node 'sample': parameter 'gain': -p gain:=2.0 did not take: the node has 5.0"), text
+    assert "give -p sample:gain:=2.0 instead" in text, text
+    for rule, gain in (("sample:gain:=2.0", 2.0), ("gain:=5", 5.0)):  # the fix; a rule that agrees
+        node = _sample_node(init_with(["x", "--ros-args", *files, "-p", rule]))
+        try:
+            assert ros_params.read(node, Sample).gain == gain
+        finally:
+            node.destroy_node()
+    node = _sample_node(init_with(["x", "--ros-args", "--params-file", str(tmp_path / "sample.yaml"),
+                                   "-p", "gain:=2.0"]))
+    try:  # without a /** file first, the rule for every node comes last and takes
+        assert ros_params.read(node, Sample).gain == 2.0
+    finally:
+        node.destroy_node()

@@ -90,8 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                              "the bags record the namespaced topics, /clock and /diagnostics stay absolute")
     parser.add_argument("--no-progress", action="store_true", help="no progress display")
     parser.add_argument("--live", action="store_true",
-                        help="graph and composed engines: serve each run to Foxglove over WebSocket "
-                             "(one more node, `live`; see README, Foxglove)")
+                        help="graph and composed engines: serve the runs to Foxglove over WebSocket, one server "
+                             "for all of them (a `live` node per run; see README, Foxglove)")
     parser.add_argument("--live-port", type=int, default=DEFAULT_LIVE_PORT,
                         help=f"with --live: the WebSocket port (default {DEFAULT_LIVE_PORT}; 0: any free port)")
     parser.add_argument("--live-rate", type=float, default=DEFAULT_LIVE_RATE,

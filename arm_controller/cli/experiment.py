@@ -26,8 +26,8 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.analysis.report import RunSummary, format_tables
-from arm_controller.cli.common import require_stdout
+from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
+from arm_controller.cli.common import LawListingParser, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
@@ -62,11 +62,11 @@ LIVE_HOST = "127.0.0.1"
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
-    parser = argparse.ArgumentParser(prog="arm-experiment", description=__doc__.split("\n")[0])
+    parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
-                        help="comma list of installed control laws (default: all of them)")
+                        help="comma list of installed control laws (default: all of them that load)")
     parser.add_argument("--trajectories", default="periodic,aperiodic", help="comma list (default: both)")
     parser.add_argument("--duration", type=float, default=None,
                         help="seconds of simulated time (default: plant.yaml's duration, 10); "
@@ -77,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="several seeds, a range 0-19 or a comma list 0,3,7 (instead of --seed); "
                              "graph and composed bags go to <output-dir>/seed-<N>/")
     parser.add_argument("--format", default="table", help="table or json (default table)")
+    parser.add_argument("--per-seed", action="store_true",
+                        help="with --seeds: one pair of tables per seed (default: one pair over all seeds, each "
+                             "cell the mean +- the half-width of its t-interval at 0.95)")
     parser.add_argument("--config-dir", type=Path, default=None,
                         help="parameter files (default: the package's config/)")
     parser.add_argument("--output-dir", type=Path, default=None,
@@ -108,6 +111,21 @@ def _names(text: str, allowed: Sequence[str], option: str) -> list[str]:
             raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
     if not names:
         raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(allowed)}")
+    return names
+
+
+def controller_names(text: str | None, option: str = "--controllers") -> list[str]:
+    """The laws of a ``--controllers`` comma list, each resolved (a broken or ambiguous one is a
+    one-line PluginError naming its distribution); None: every installed law that loads."""
+    if text is None:
+        return list(registry.controller_types())
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise ConfigError(option, f"got an empty list; expected a comma list of {', '.join(registry.listing())}")
+    for name in names:
+        registry.get(name, option)
+        if names.count(name) > 1:
+            raise ConfigError(option, f"got {name!r} twice; each run is named <controller>-<trajectory>, once")
     return names
 
 
@@ -179,9 +197,7 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINE_NAMES)}")
     if args.format not in ("table", "json"):
         raise ConfigError("--format", f"got {args.format!r}; expected table or json")
-    installed = registry.controller_types()
-    controllers = _names(args.controllers if args.controllers is not None else ",".join(installed), installed,
-                         "--controllers")
+    controllers = controller_names(args.controllers)
     trajectories = _names(args.trajectories, tuple(TRAJECTORIES), "--trajectories")
     live = live_parameters(args)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
@@ -194,6 +210,8 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     seeds = None if args.seeds is None else parse_seeds(args.seeds)
     if seeds is not None and args.seed is not None:
         raise ConfigError("--seeds", "given with --seed; use one of them")
+    if args.per_seed and seeds is None:
+        raise ConfigError("--per-seed", "given without --seeds; one seed always prints one pair of tables")
     directory = args.config_dir or config_dir()
     plant_set, controller_set = resolve_overrides(parse_overrides(args.set), controllers)
     check_files(directory, controllers)
@@ -223,13 +241,17 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
     return specs
 
 
-def _print(summaries: Sequence[RunSummary], form: str) -> None:
-    """The JSON contract, or Tables 2 and 3 (one pair per seed)."""
+def _print(summaries: Sequence[RunSummary], form: str, per_seed: bool = False) -> None:
+    """The JSON contract (every run), or Tables 2 and 3: one pair over the seeds (mean and
+    interval per cell), or one pair per seed with ``per_seed`` or a single seed."""
     if form == "json":
         print(json.dumps({"runs": [s.as_json() for s in summaries]}, indent=2))
         return
     seeds = list(dict.fromkeys(s.seed for s in summaries))
-    text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
+    if len(seeds) > 1 and not per_seed:
+        text = [format_seed_tables(summaries)]
+    else:
+        text = [format_tables([s for s in summaries if s.seed == seed]) for seed in seeds]
     if text:
         print("\n".join(text))
 
@@ -282,12 +304,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             finally:
                 if show:
                     progress.close()
-        _print(summaries, args.format)
+        _print(summaries, args.format, args.per_seed)
         return EXIT_RUN_FAILED if failed else 0
 
     def experiment() -> int:
         args = build_parser().parse_args(argv)
         try:
+            skipped_note("arm-experiment", args.controllers)
             specs = plan(args)
         except ConfigError as exc:
             print(f"arm-experiment: {exc}", file=sys.stderr)
@@ -296,7 +319,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
             for message in failures:
                 print(f"arm-experiment: run failed: {message}", file=sys.stderr)
-            _print(batch_runs, args.format)
+            _print(batch_runs, args.format, args.per_seed)
             return EXIT_RUN_FAILED if failures else 0
         if args.engine in ("graph", "composed"):
             bags = specs[0].output_dir

@@ -22,9 +22,14 @@ their outcome :mod:`arm_controller.study.results`, the report text
 :mod:`arm_controller.study.report` and its figures :mod:`arm_controller.study.figures`.
 
 It writes ``<out>/results.md`` (generated; the command that made it at the top),
-``<out>/results.json`` (every run's numbers) and ``<out>/figures/``. ``--quick`` is a
-smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when the
-graph spot check failed or disagreed, 2 on bad input or a bad environment (an --out that
+``<out>/results.json`` (every run's numbers) and ``<out>/figures/``; without ``--out``,
+``<out>`` is a new ``runs/study-<date-time>/`` (made exclusively, as ``arm-experiment``'s
+run directories), so a run from the clone never overwrites the committed ``docs/``
+(regenerating them is an explicit ``--out docs``). ``--quick`` is a
+smoke run for CI (2 seeds, 0.2 s, one graph cell of 0.05 s). Exit status: 0, 1 when a run
+failed (one line each: a law that raised, its traceback in ``<out>/logs/``, or a state
+that diverged; the other runs are in the report) or the graph spot check failed or
+disagreed, 2 on bad input or a bad environment (an --out that
 cannot be written, a study too short to score or too big for the memory or disk at hand,
 all refused before any run; a closed stdout), 128 + N on signal N.
 """
@@ -42,11 +47,12 @@ import sys
 import tempfile
 import time
 from collections.abc import Sequence
+from datetime import datetime
 from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.cli.common import guard, require_stdout
+from arm_controller.cli.common import LawListingParser, guard, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.pool import check_scheduler
@@ -60,6 +66,7 @@ from arm_sim.params import ConfigError
 
 PROG = "arm-study"
 ENGINES = ("batch", "inprocess")
+RUNS = Path("runs")  # without --out: a new runs/study-<date-time>/ (new_output)
 
 
 def provenance() -> dict[str, str]:
@@ -80,10 +87,12 @@ def provenance() -> dict[str, str]:
 
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-study``."""
-    parser = argparse.ArgumentParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
+    parser = LawListingParser(prog=PROG, description=(__doc__ or "").split("\n")[0].split(": ", 1)[-1])
     parser.add_argument("--seeds", type=int, default=None, help="noise seeds 0..N-1 (default 20; >= 2)")
     parser.add_argument("--duration", type=float, default=None, help="seconds per run (default 10)")
-    parser.add_argument("--out", type=Path, default=Path("docs"), help="output directory (default docs)")
+    parser.add_argument("--out", type=Path, default=None,
+                        help="output directory (default: a new runs/study-<date-time>/; --out docs regenerates "
+                             "the committed docs/results.md)")
     parser.add_argument("--engine", default="batch", help="batch (default) or inprocess (worker processes)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="threads of the batch engine, or worker processes (default: the CPU count)")
@@ -91,7 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--graph-duration", type=float, default=None, help="seconds per graph cell (default 0.5)")
     parser.add_argument("--controllers", default=None,
                         help="comma list of installed control laws compared in the Monte Carlo and pick-and-place "
-                             "groups (default: all installed)")
+                             "groups (default: all of them that load)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="run the in-process runs on the workers of an existing dask cluster "
                              "(e.g. tcp://host:8786) instead of --jobs local processes")
@@ -119,7 +128,7 @@ def settings_from(args: argparse.Namespace) -> Settings:
         raise ConfigError("--jobs", f"got {jobs}; expected an integer >= 1")
     if args.engine not in ENGINES:
         raise ConfigError("--engine", f"got {args.engine!r}; expected one of {', '.join(ENGINES)}")
-    installed = registry.controller_types()
+    installed = registry.controller_types()  # those that load; skipped_note names the others
     controllers = installed
     if args.controllers is not None:
         controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -127,11 +136,25 @@ def settings_from(args: argparse.Namespace) -> Settings:
             registry.get(c, "--controllers")
         if not controllers or len(set(controllers)) != len(controllers):
             raise ConfigError("--controllers", f"got {args.controllers!r}; expected a comma list of distinct "
-                                               f"names among {', '.join(installed)}")
+                                               f"names among {', '.join(registry.listing())}")
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
-    return Settings(seeds=seeds, duration=duration, out=args.out, jobs=jobs, graph_cells=cells,
+    out = args.out if args.out is not None else RUNS
+    return Settings(seeds=seeds, duration=duration, out=out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
                     scheduler=scheduler)
+
+
+def new_output(args: argparse.Namespace, settings: Settings) -> Settings:
+    """``settings`` with the directory the results go to: ``--out`` (created if missing), else
+    a new ``runs/study-<date-time>`` made exclusively (``-2``, ``-3``... when taken)."""
+    if args.out is not None:
+        return settings
+    try:
+        out = paths.new_run_dir(RUNS, "study-" + datetime.now().strftime("%Y%m%d-%H%M%S"))
+    except OSError as exc:
+        raise ConfigError("--out", f"{RUNS}: cannot make the results' directory there "
+                                   f"({describe_os_error(exc)})") from None
+    return dataclasses.replace(settings, out=out)
 
 
 def check_output(out: Path) -> None:
@@ -160,6 +183,7 @@ def _main(argv: Sequence[str] | None) -> int:
     args = build_parser().parse_args(arguments)
     try:
         require_stdout()
+        skipped_note(PROG, args.controllers)
         settings = settings_from(args)
         check_output(settings.out)
         check_budget(settings, budget.memory_available(), budget.disk_free(Path(tempfile.gettempdir())))
@@ -185,6 +209,11 @@ def _main(argv: Sequence[str] | None) -> int:
     checks = graph_spot_check(settings) if settings.graph_cells else []
     wall = time.perf_counter() - started
 
+    try:  # the default directory is made only now: a refused or interrupted study leaves none
+        settings = new_output(args, settings)
+    except ConfigError as exc:
+        print(f"{PROG}: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     try:
         written = write_report(settings, results, checks, command=command, wall_s=wall, jobs=jobs,
                                provenance=provenance())
@@ -193,11 +222,15 @@ def _main(argv: Sequence[str] | None) -> int:
         return EXIT_BAD_INPUT
     for path in written:
         print(path)
+    # A run that failed (a law that raised, a state that diverged): one line each; the others are in the report.
+    lost = [r for r in results if r.error is not None]
+    for r in lost:
+        print(f"{PROG}: run failed ({r.task.group}/{r.task.variant}): {r.error}", file=sys.stderr)
     failed = [c for c in checks if c.error or not c.identical]
     for c in failed:
         print(f"{PROG}: graph spot check {c.controller}/{c.trajectory}: "
               f"{c.error or 'graph and in-process samples differ'}", file=sys.stderr)
-    return EXIT_CHECK_FAILED if failed else 0
+    return EXIT_CHECK_FAILED if failed or lost else 0
 
 
 def write_report(settings: Settings, results: Sequence[TaskResult], checks: Sequence[GraphCheck], *, command: str,

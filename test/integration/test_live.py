@@ -238,7 +238,7 @@ def _stalled_client(port: int) -> socket.socket:
 def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(tmp_path: Path) -> None:
     """A big /diagnostics stream (forwarded whole) to a client that never reads: the node
     keeps forwarding (the client's bounded queue drops) and SIGINT ends it within 1 s."""
-    message = DiagnosticArray(status=[DiagnosticStatus(name="load", message="x" * 60_000)])
+    message = DiagnosticArray(status=[DiagnosticStatus(name="load", message="x" * 300_000)])
     client: socket.socket | None = None
     with DomainLease() as lease, probe(lease) as source, Graph(tmp_path, lease) as graph:
         publisher = source.create_publisher(DiagnosticArray, wire.DIAGNOSTICS, DIAGNOSTICS_QOS)
@@ -246,7 +246,7 @@ def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(
             live = graph.start("live", {"port": 0, "rate": MAX_LIVE_RATE, "backlog": 16})
             port = int(graph.wait_log("live", r"live view on ws://127\.0\.0\.1:(\d+)").group(1))
             client = _stalled_client(port)
-            until = time.monotonic() + 3.0  # ~12 MB/s offered: far more than the stalled socket holds
+            until = time.monotonic() + 3.0  # tens of MB offered: far more than the stalled socket holds
             while time.monotonic() < until:
                 publisher.publish(message)
                 time.sleep(0.005)
@@ -262,7 +262,8 @@ def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(
     assert code == 0, log
     assert "live view stopped; forwarded /joint_states 0, /controller_state 0, /diagnostics " in log, log
     forwarded = int(re.search(r"/diagnostics (\d+)", log.split("live view stopped", 1)[1]).group(1))
-    assert forwarded > 100, log  # it kept forwarding while the client read nothing
+    assert forwarded > 20, log  # it kept forwarding while the client read nothing (> 6 MB)
+    assert "a client that did not read was dropped after 0.5 s" in log, log  # the stall happened, and was cut
     assert stop_s < 1.0, f"the live node took {stop_s:.2f} s to end after SIGINT:\n{log}"
 
 

@@ -19,6 +19,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>trajectory_msgs</exec_depend>
+  <exec_depend>lifecycle_msgs</exec_depend>
   <exec_depend>arm_msgs</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
@@ -30,6 +32,8 @@
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-numba-pip</exec_depend>
   <exec_depend>python3-optuna-pip</exec_depend>
+  <!-- optuna's own storage layer: arm-tune reads a storage URL with it (masked, checked). -->
+  <exec_depend>python3-sqlalchemy</exec_depend>
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
   <!-- Pinocchio reads the URDFs (arm_sim.chain) and is the tests' independent dynamics. -->

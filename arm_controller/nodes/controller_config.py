@@ -62,6 +62,29 @@ class ControllerNodeConfig:
                        "first sample (first_sample: drivers stamping in system time)",
                        choices=("stamp", "first_sample")),
     )
+    reference: str = field(
+        default="trajectory",
+        metadata=param("Where the reference comes from: trajectory (the built-in one the 'trajectory' "
+                       "parameter names) or topic (trajectory_msgs/JointTrajectory on joint_trajectory, as "
+                       "ros2_control's joint_trajectory_controller takes it)", choices=("trajectory", "topic")),
+    )
+    standby: str = field(
+        default="cold",
+        metadata=param("While inactive: cold (nothing; activate starts the law afresh) or hot (the law follows "
+                       "the states and the commands another controller sends, so that an activation takes over "
+                       "bumplessly: warm history, its first command continuous)", choices=("cold", "hot")),
+    )
+    bumpless_time: float = field(
+        default=0.05,
+        metadata=param("standby hot: time constant [s] of the offset that makes the first command after an "
+                       "activation equal the last one sent, decaying to the law's own", minimum=1e-4,
+                       maximum=10.0),
+    )
+    autostart: bool = field(
+        default=True,
+        metadata=param("Configure and activate at start-up (ros2 run, the lockstep runs); false: wait "
+                       "unconfigured for the lifecycle services (change_state), as a ros2_control controller"),
+    )
 
 
 

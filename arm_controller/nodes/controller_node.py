@@ -18,6 +18,28 @@ torque sent; ``tde_delay_time`` defines the TDE delay in time instead of samples
 between stamps longer than ``max_sample_gap`` resets the differentiator and the TDE
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
+A non-finite command is never sent. What happens between the decoded state and the
+command (checks, reference, law, limits, counters) is :class:`~arm_controller.control_loop.ControlLoop`'s,
+ROS-free; this node is the adapter: parameters -> configs, messages -> loop -> messages.
+
+A managed (lifecycle) node, as ros2_control's controllers are: ``configure`` reads and
+validates the parameters and builds the law, publishers and subscriptions; ``activate``
+resets the law's history, integrals and weights and starts the commands;
+``deactivate`` stops them (the plant's watchdog takes over as on a lost controller);
+``cleanup`` drops the law and the topics; ``shutdown`` ends the node. ``autostart``
+(default true: ``ros2 run`` and the lockstep runs) configures and activates at start-up;
+false leaves it unconfigured for ``change_state`` (``ros2 lifecycle set``).
+
+``reference topic`` takes the reference from a planner instead of the built-in
+``trajectory``: ``trajectory_msgs/JointTrajectory`` on ``joint_trajectory``, the topic
+interface of ros2_control's joint_trajectory_controller, followed as that controller
+follows it (:mod:`arm_controller.joint_trajectory`; the first measured position is held
+until a message comes). A malformed message is refused with one log line and counted.
+
+``standby hot``: while inactive, the law follows the run another controller commands (it
+also takes ``robot_joint_commands``), so that an activation takes over bumplessly
+(:meth:`~arm_controller.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
+laws while the arm moves").
 
 A command the law got wrong is never sent: a step that raises, or returns what
 :func:`arm_controller.controllers.base.output_problem` refuses (a non-finite or
@@ -28,41 +50,44 @@ exit status 7 (:data:`arm_controller.wire.EXIT_LAW_FAILED`).
 
 from __future__ import annotations
 
-import math
 import sys
+import time
 import traceback
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
-from rclpy.node import Node
+from rclpy.clock import Clock
+from rclpy.clock_type import ClockType
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from arm_controller import wire
-from arm_controller.controllers import Controller, registry
-from arm_controller.controllers.base import law_failure, law_raised, output_problem
+from arm_controller.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, RESEND, ControlLoop, LawFailed, Step
+from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.controller_config import ControllerNodeConfig
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
-from arm_controller.trajectories import Reference, make_reference
 from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
-from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS
+from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
 
-# Fixed once the node runs: the codecs, publishers and QoS are built from them.
-LAW_READ_ONLY = frozenset({"controller_type", "joint_names"})
-NODE_READ_ONLY = frozenset({"command_interface", "command_joints", "qos_profile", "reference_time"})
-REFERENCE_FIELDS = frozenset({"trajectory"})  # a change of these replaces the reference, not the law
+__all__ = ["ControllerNode", "ControllerNodeConfig", "main"]
+
+SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
+# Lockstep take-over after a hot standby: the run waits for the new law once nothing came for this long [wall s].
+TAKE_OVER_QUIET = 0.01
 
 
-class ControllerNode(Node):
-    """A control law from the registry as a node: /joint_states in, commands and /controller_state out."""
+class ControllerNode(LifecycleNode):
+    """A control law from the registry as a lifecycle node: /joint_states in, commands and /controller_state out."""
 
     def __init__(self, default_type: str = "nftsmc_arbnn", preload: bool = False, **node_options: Any) -> None:
         super().__init__("controller", **node_options)
@@ -74,7 +99,9 @@ class ControllerNode(Node):
         )
         ctype = self.get_parameter("controller_type").value
         plugin = registry.get(ctype)
-        self.config_class = plugin.config_class
+        self.config_class: type[ControllerConfig] = plugin.config_class
+        self._type = ctype
+        self._terms = plugin.term_names
         defaults: dict[str, Any] = {}
         if preload:
             path = registry.parameter_file(config_dir(), ctype)
@@ -84,30 +111,47 @@ class ControllerNode(Node):
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
         ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
-        self.node_config = ros_params.read(self, ControllerNodeConfig)
-        self._configure(ros_params.read(self, self.config_class))
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
-
         self.done = False
         self.exit_code = 0
-        self.refusals = Refusals()
-        self.answered = 0
-        self.gaps = 0  # estimator resets after a gap in the stamps
-        self.limiter = EffortLimiter(self.node_config.effort_limit)
-        self._log = RateLimitedLog(self.get_logger().warning, 1.0)
-        self._last_stamp: int | None = None
-        self._origin: int | None = None
+        self.active = False
+        self._taking_over = False  # activated after a hot standby, following on until the run waits
+        self._heard = 0.0
+        self.loop: ControlLoop | None = None
+        self._topics: list[Any] = []
         self._last_command = b""
-        self._type = ctype
-        self._commands = JointStateCodec(self.config.joint_names)
-        self._terms = plugin.term_names
-        self._term_count = 2 * len(plugin.term_names)
-        self._states = ControllerStateCodec(ctype, self.config.joint_names, plugin.term_names)
-        ncfg = self.node_config
-        realtime = ncfg.qos_profile == "realtime"
+        self._autostarting = bool(self.get_parameter("autostart").value)
+        if self._autostarting:
+            self._configure_error: ConfigError | None = None
+            if self.trigger_configure() != SUCCESS:
+                raise self._configure_error or ConfigError("controller", "configure failed")
+            self.trigger_activate()
+            self._autostarting = False
+        else:
+            self.get_logger().info(f"controller '{ctype}' unconfigured: waiting for the configure transition")
+
+    # -- lifecycle ------------------------------------------------------------------------------
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Read and validate the parameters, build the law, the publishers and the subscriptions."""
+        try:
+            node_config = ros_params.read(self, ControllerNodeConfig)
+            config = ros_params.read(self, self.config_class)
+            log = self.get_logger()
+            self.loop = ControlLoop(config, node_config, log.warning, log.info)
+        except ConfigError as exc:
+            if self._autostarting:
+                self._configure_error = exc  # raised by the constructor: one line, exit status 2
+            else:
+                self.get_logger().error(f"configure failed: {exc}")
+            return FAILURE
+        names = config.joint_names
+        realtime = node_config.qos_profile == "realtime"
+        self._commands = JointStateCodec(names)
+        self._states = ControllerStateCodec(self._type, names, self._terms)
         # Raw CDR both ways (arm_controller.wire.cdr): no message-object conversion per step.
-        if ncfg.command_interface == "joint_state":
+        if node_config.command_interface == "joint_state":
             self.command_pub = self.create_publisher(
                 JointState, wire.relative(wire.COMMANDS), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
             self._arrays: Float64MultiArrayCodec | None = None
@@ -115,193 +159,236 @@ class ControllerNode(Node):
             self.command_pub = self.create_publisher(
                 Float64MultiArray, wire.relative(wire.EFFORT_COMMANDS),
                 COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
-            self._arrays = Float64MultiArrayCodec(len(self.config.joint_names))
+            self._arrays = Float64MultiArrayCodec(len(names))
+        self._array_order = [list(names).index(j) for j in node_config.command_joints]
         self.state_pub = self.create_publisher(ControllerState, wire.relative(wire.CONTROLLER_STATE), LOCKSTEP_QOS)
-        self.create_subscription(JointState, wire.relative(wire.JOINT_STATES), self._on_state,
-                                 SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)
+        self._topics = [self.command_pub, self.state_pub, self.create_subscription(
+            JointState, wire.relative(wire.JOINT_STATES), self._on_state,
+            SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)]
+        if node_config.reference == "topic":
+            self._topics.append(self.create_subscription(
+                JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory, TRAJECTORY_QOS))
+        if node_config.standby == "hot":  # the commands another controller sends, followed while inactive
+            self._topics.append(self.create_subscription(
+                JointState, wire.relative(wire.COMMANDS), self._on_command,
+                SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True))
         self.get_logger().info(
-            f"controller '{ctype}' ready on trajectory '{self.config.trajectory}'"
-            + (f" ({ncfg.qos_profile} QoS, commands as {ncfg.command_interface})" if realtime or self._arrays else "")
+            f"controller '{self._type}' configured on "
+            + ("the trajectories on joint_trajectory" if node_config.reference == "topic"
+               else f"trajectory '{config.trajectory}'")
+            + (f" ({node_config.qos_profile} QoS, commands as {node_config.command_interface})"
+               if realtime or self._arrays else "")
         )
+        return SUCCESS
 
-    def _configure(self, config: ControllerConfig) -> None:
-        ncfg = self.node_config
-        if sorted(ncfg.command_joints) != sorted(config.joint_names):
-            raise ConfigError("command_joints", f"got {list(ncfg.command_joints)}; expected a permutation of "
-                                                f"joint_names {list(config.joint_names)}")
-        self.config = config
-        self.law: Controller = registry.make_controller(config)
-        self.reference: Reference = make_reference(config.trajectory)
-        self._index: list[int] | None = None
-        self._array_order = [list(config.joint_names).index(j) for j in ncfg.command_joints]
-        self._gap_ns = round(ncfg.max_sample_gap * 1e9)
-        if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
-            self.get_logger().warning(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Reset the law's history, integrals and weights; answer states from now on.
+
+        After a hot standby the law is not reset: it takes over from the run it followed,
+        answers the states still unanswered at once, and its commands start from the last
+        one sent (ControlLoop.take_over)."""
+        loop = self.loop
+        assert loop is not None
+        self._last_command = b""
+        self.active = True
+        if loop.shadowing and loop.node_config.qos_profile == "lockstep":
+            # It may still be behind the run: it follows on until the run waits for it (nothing came
+            # for TAKE_OVER_QUIET), then answers the state the previous law left unanswered.
+            self._taking_over = True
+            self._heard = time.monotonic()
+            self._take_over_timer = self.create_timer(TAKE_OVER_QUIET / 2, self._take_over,
+                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly once the run waits")
+        elif loop.shadowing:
+            try:
+                self._answer_waiting()
+            except LawFailed as exc:
+                self._law_failed(exc)
+            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly")
+        else:
+            loop.reset()
+            self.get_logger().info(f"controller '{self._type}' ready: active, commanding")
+        return SUCCESS
+
+    def _take_over(self) -> None:
+        if not self._taking_over or time.monotonic() - self._heard < TAKE_OVER_QUIET:
+            return
+        self._taking_over = False
+        self.destroy_timer(self._take_over_timer)
+        try:
+            self._answer_waiting()
+        except LawFailed as exc:
+            self._law_failed(exc)
+
+    def _answer_waiting(self) -> None:
+        loop = self.loop
+        assert loop is not None
+        for stamp, q in loop.take_over():
+            step = loop.answer(stamp, loop.config.joint_names, q)
+            if isinstance(step, Step):
+                self._publish(step)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding (the plant's watchdog takes over, as on a lost controller)."""
+        self.active = False
+        if self._taking_over:
+            self._taking_over = False
+            self.destroy_timer(self._take_over_timer)
+        if self.loop is not None:
+            self.loop.standby()
+        hot = self.loop is not None and self.loop.node_config.standby == "hot"
+        self.get_logger().info(f"controller '{self._type}' inactive: no commands"
+                               + (" (hot standby: following the run)" if hot else ""))
+        return SUCCESS
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the law, the publishers and the subscriptions (back to unconfigured)."""
+        self._drop()
+        return SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop commanding and end the node."""
+        self.active = False
+        self.done = True
+        return SUCCESS
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: stop commanding, drop the topics, back to unconfigured."""
+        self.get_logger().error(f"error in a transition from '{state.label}': back to unconfigured")
+        self._drop()
+        return SUCCESS
+
+    def _drop(self) -> None:
+        self.active = False
+        if self.loop is not None:
+            self.get_logger().info(self.loop.summary())
+        for entity in self._topics:
+            if hasattr(entity, "publish"):
+                self.destroy_publisher(entity)
+            else:
+                self.destroy_subscription(entity)
+        self._topics = []
+        self.loop = None
+
+    # -- parameters at run time ------------------------------------------------------------------
 
     def _reconfigure(self, config: ControllerConfig, changed: frozenset[str]) -> None:
-        """Apply an accepted change of the law's parameters (post-set) to the part it concerns.
-
-        A new ``trajectory`` replaces the reference. Other fields go to the law's
-        ``reconfigure`` hook, which takes new gains, model or surface in place (integral,
-        NN weights and TDE history stay); a law that cannot (a change of structure, such
-        as the TDE delay or the NN's centres) is rebuilt from the new config, its state
-        starting afresh, and the log says so. The node's own history (last stamp,
-        reference origin, counters) stays.
-        """
-        names = ", ".join(sorted(changed))
-        law_fields = changed - REFERENCE_FIELDS
-        if law_fields and not self.law.reconfigure(config, law_fields):
-            self._configure(config)
-            self.get_logger().warning(f"{names} changed: the law is rebuilt with the new configuration (its "
-                                      "integral, NN weights and TDE history start afresh)")
-            return
-        self.config = config
-        if changed & REFERENCE_FIELDS:
-            self.reference = make_reference(config.trajectory)
-        what = f"reference '{config.trajectory}'; " if changed & REFERENCE_FIELDS else ""
-        self.get_logger().info(f"{names} changed: {what}the law keeps its state")
+        """An accepted change of the law's parameters (post-set): to the loop, if configured."""
+        if self.loop is not None:
+            self.loop.reconfigure(config, changed)
 
     def _reconfigure_node(self, node_config: ControllerNodeConfig, changed: frozenset[str]) -> None:
-        """Apply an accepted change of the node's own parameters (post-set) to the part it concerns.
+        """An accepted change of the node's own parameters (post-set): to the loop, if configured."""
+        if self.loop is not None:
+            self.loop.reconfigure_node(node_config, changed)
 
-        ``effort_limit`` replaces the limiter (the clamp count goes on); ``max_sample_gap``
-        sets the gap threshold; ``tde_delay_time``, or ``max_sample_gap`` while a delay time
-        is in use (the TDE's sample age), go to the law's ``use_delay_time`` hook: the TDE
-        history starts afresh, the integral and the NN weights stay. The law is never rebuilt.
-        """
-        self.node_config = node_config
-        names = ", ".join(sorted(changed))
-        if "effort_limit" in changed:
-            clamped = self.limiter.clamped
-            self.limiter = EffortLimiter(node_config.effort_limit)
-            self.limiter.clamped = clamped
-        self._gap_ns = round(node_config.max_sample_gap * 1e9)
-        delay = node_config.tde_delay_time
-        if "tde_delay_time" in changed or ("max_sample_gap" in changed and delay):
-            if self.law.use_delay_time(delay, node_config.max_sample_gap if delay else 0.0):
-                self.get_logger().warning(f"{names} changed: the TDE delay is set anew (its history starts "
-                                          "afresh; the rest of the law's state stays)")
-                return
-            if delay:
-                self.get_logger().warning(f"tde_delay_time is ignored: '{self.config.controller_type}' has no TDE")
-        self.get_logger().info(f"{names} changed; the law keeps its state")
+    # -- messages ------------------------------------------------------------------------------
 
-    def _reset_estimators(self) -> None:
-        """Forget the sample history (the law's sample-gap hook); what it learnt stays."""
-        self.law.sample_gap()
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        """Take a planner's trajectory, or refuse it (one log line, counted): never follow a malformed one."""
+        loop = self.loop
+        if loop is None:
+            return
+        points = msg.points
+        try:
+            trajectory = parse_trajectory(
+                loop.config.joint_names, msg.joint_names,
+                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
+                [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in points],
+                [p.positions for p in points], [p.velocities for p in points], [p.accelerations for p in points])
+        except TrajectoryError as exc:
+            loop.refuse_trajectory(exc.reason, str(exc))
+            return
+        loop.follow(trajectory)
 
-    @property
-    def refused(self) -> int:
-        """States refused so far (all reasons)."""
-        return self.refusals.total
-
-    def _refuse(self, reason: str, message: str) -> None:
-        n = self.refusals.add(reason)
-        self._log(reason, f"refused state #{n} ({reason}): {message}")
+    def _on_command(self, data: bytes) -> None:
+        """standby hot: the command another controller sent (ignored while this one commands)."""
+        loop = self.loop
+        if (self.active and not self._taking_over) or loop is None:
+            return
+        try:
+            msg = self._commands.decode(data)
+        except CdrError:
+            return  # the plant refuses and counts it
+        self._heard = time.monotonic()
+        try:
+            loop.shadow_command(msg["stamp"], msg["effort"])
+        except LawFailed as exc:
+            self._law_failed(exc)
 
     def _on_state(self, data: bytes) -> None:
-        if self.done:  # the law failed: the node is ending
+        loop = self.loop
+        if loop is None or self.done:  # done: the law failed, the node is ending
+            return
+        if not self.active or self._taking_over:
+            if loop.node_config.standby == "hot":
+                try:
+                    msg = self._commands.decode(data)
+                except CdrError:
+                    return
+                self._heard = time.monotonic()
+                try:
+                    loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
+                except LawFailed as exc:
+                    self._law_failed(exc)
             return
         try:
             msg = self._commands.decode(data)
         except CdrError as exc:
-            self._refuse("undecodable", f"undecodable JointState: {exc}")
+            loop.refuse("undecodable", f"undecodable JointState: {exc}")
             return
-        stamp = msg["stamp"]
-        last = self._last_stamp
-        if last is not None and stamp <= last:
-            if stamp == last:
-                if self._last_command:
-                    self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
-            else:
-                self._refuse("out_of_order", f"stamp {stamp} ns is older than the last one ({last} ns)")
-            return
-        names = msg["name"]
-        if self._index is None:
-            self._index = joint_order(names, self.config.joint_names, exact=False) if names else [0, 1]
-            if self._index is None:
-                self._refuse("unknown_joint",
-                             f"joint names {list(names)} do not contain {list(self.config.joint_names)}")
-                return
-        position = msg["position"]
-        if len(position) < 2:
-            self._refuse("wrong_length", f"{len(position)} positions for 2 joints")
-            return
-        i, j = self._index
-        q = (position[i], position[j])
-        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
-            self._refuse("non_finite", f"non-finite position [{q[0]}, {q[1]}]")
-            return
-        if last is not None and self._gap_ns and stamp - last > self._gap_ns:
-            self.gaps += 1
-            self._log("gap", f"{(stamp - last) * 1e-6:.1f} ms since the previous state (max_sample_gap "
-                             f"{self.node_config.max_sample_gap:g} s): differentiator and TDE history reset "
-                             f"({self.gaps} so far)")
-            self._reset_estimators()
-        if self._origin is None:
-            self._origin = stamp if self.node_config.reference_time == "first_sample" else 0
-        ref = self.reference.sample((stamp - self._origin) * 1e-9)
         try:
-            out = self.law.step(stamp, q, ref)
-        except Exception as exc:  # third-party code: its traceback in the log, the run ended in one line
-            traceback.print_exc()
-            self._law_failed(f"{law_raised(self._type, stamp, exc)} {wire.TRACEBACK_HERE}")
+            step = loop.answer(msg["stamp"], msg["name"], msg["position"])
+        except LawFailed as exc:
+            self._law_failed(exc)
             return
-        problem = output_problem(out, self._term_count)
-        if problem is not None:
-            self._law_failed(law_failure(self._type, stamp, problem))
+        if step is None:
+            return  # refused, or not sent (the loop then answers no re-send of it either)
+        if step is RESEND:
+            self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
             return
-        self._last_stamp = stamp
+        assert not isinstance(step, str)
+        self._publish(step)
 
-        effort = out.effort
-        if self.limiter.active:
-            effort = self._clamp(effort, q, out.velocity)
+    def _publish(self, step: Step) -> None:
+        """The command and the /controller_state of one answered state."""
+        loop = self.loop
+        assert loop is not None
+        stamp, effort, q, ref = step.stamp, step.effort, step.position, step.reference
         if self._arrays is None:
             command = self._commands.encode(stamp, (), (), effort)
         else:
             command = self._arrays.encode([effort[k] for k in self._array_order])
         self.command_pub.publish(command)
         self._last_command = command
+        out = step.output
         v = out.velocity
-        weights = self.law.weights()
+        law = loop.law
         self.state_pub.publish(self._states.encode({
-            "stamp": stamp, "controller_type": self._type, "step": self.answered, "dt": out.dt,
-            "joint_names": self.config.joint_names, "position": q, "velocity": v,
+            "stamp": stamp, "controller_type": self._type, "step": step.step, "dt": out.dt,
+            "joint_names": loop.config.joint_names, "position": q, "velocity": v,
             "reference_position": ref.position, "reference_velocity": ref.velocity,
             "reference_acceleration": ref.acceleration,
-            "error": (q[0] - ref.position[0], q[1] - ref.position[1]),
-            "velocity_error": (v[0] - ref.velocity[0], v[1] - ref.velocity[1]),
+            "error": tuple([a - b for a, b in zip(q, ref.position, strict=True)]),
+            "velocity_error": tuple([a - b for a, b in zip(v, ref.velocity, strict=True)]),
             "effort": effort, "term_names": self._terms, "terms": out.terms,
-            "nn_weight_norm": self.law.weight_norm(), "nn_weights": weights,
+            "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
         }))
-        self.answered += 1
 
-    def _law_failed(self, message: str) -> None:
+    def _law_failed(self, exc: LawFailed) -> None:
         """End the node: nothing more is sent, the last line says why (read by the graph engine)."""
+        if exc.__cause__ is not None:
+            traceback.print_exception(exc.__cause__)
         self._last_command = b""
+        self.active = False
         self.done = True
         self.exit_code = wire.EXIT_LAW_FAILED
-        print(f"{wire.LAW_FAILED}{message}", file=sys.stderr, flush=True)
-
-    def _clamp(self, effort: tuple[float, float], q: tuple[float, float],
-               v: tuple[float, float]) -> tuple[float, float]:
-        limited, clamped = self.limiter(effort)
-        if not clamped:
-            return effort
-        self._log("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
-                             f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
-        sent = (limited[0], limited[1])
-        self.law.effort_limited(effort, sent, q, v)  # e.g. the TDE pairs the acceleration with what was sent
-        return sent
+        print(f"{wire.LAW_FAILED}{exc}", file=sys.stderr, flush=True)
 
     def close(self) -> None:
         """Log what the node answered, refused, clamped and did not send."""
-        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
-        if self.limiter.clamped:
-            extra += f", {self.limiter.clamped} clamped"
-        if self.gaps:
-            extra += f", {self.gaps} gap reset(s)"
-        self.get_logger().info(f"answered {self.answered} state(s), refused {self.refused}{extra}")
+        if self.loop is not None:
+            self.get_logger().info(self.loop.summary())
 
 
 def _main(default_type: str, preload: bool) -> None:

@@ -32,11 +32,13 @@ IMPORT_KEYS = {
     "diagnostic_msgs": "diagnostic_msgs",
     "launch": "launch",
     "launch_ros": "launch_ros",
+    "lifecycle_msgs": "lifecycle_msgs",
     "rcl_interfaces": "rcl_interfaces",
     "rclpy": "rclpy",
     "rosgraph_msgs": "rosgraph_msgs",
     "sensor_msgs": "sensor_msgs",
     "std_msgs": "std_msgs",
+    "trajectory_msgs": "trajectory_msgs",
     "matplotlib": "python3-matplotlib",
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",
@@ -50,6 +52,7 @@ IMPORT_KEYS = {
     "foxglove": "python3-foxglove-sdk-pip",
     "websockets": "python3-websockets-pip",
     "pinocchio": "pinocchio",
+    "sqlalchemy": "python3-sqlalchemy",
 }
 # NAME_TYPE = "pkg/msg/Type" (wire): a message package the recorder imports by name at run time.
 MSG_TYPE = re.compile(r"([a-z][a-z0-9_]*)/msg/[A-Z][A-Za-z0-9]*")

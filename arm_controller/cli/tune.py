@@ -17,7 +17,9 @@ Writes ``<out>/params/`` (a parameter directory for ``arm-experiment --config-di
 repeating the best trial), ``<out>/best.json``, and prints the outcome. Several
 invocations on one ``--storage`` share the study (other machines too: an RDB server or a
 journal file). ``--scheduler`` sends the runs to a dask cluster. Exit status: 0; 1 when
-no trial was complete within the bounds; 2 on bad input (one line); 128 + N on signal N.
+no trial was complete within the bounds, or when the dask cluster was lost (its scheduler
+gone, or no worker for ``--worker-timeout`` seconds; one line, every finished trial kept in
+the storage); 2 on bad input (one line); 128 + N on signal N.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from optuna.trial import FrozenTrial
 from arm_controller.analysis.paper import PAPER_CONTROLLERS
 from arm_controller.cli.common import guard, require_stdout
 from arm_controller.controllers.config import ProposedConfig
-from arm_controller.engines.pool import check_scheduler
+from arm_controller.engines.pool import WORKER_TIMEOUT_S, ClusterLost, check_scheduler, check_worker_timeout
 from arm_controller.paths import config_dir
 from arm_controller.signals import HANDLED_SIGNALS
 from arm_controller.tuning.objectives import (
@@ -55,6 +57,7 @@ from arm_controller.tuning.run import (
     check_seed,
     feasible,
     open_study,
+    redact,
     render,
     reproduce_command,
     summary,
@@ -62,6 +65,7 @@ from arm_controller.tuning.run import (
     write_params,
     write_summary,
 )
+from arm_controller.tuning.shared import GRACE_BEATS, HEARTBEAT_S
 from arm_controller.tuning.space import check_controller, dimensions_of, parse_ranges
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED
 from arm_sim.params import ConfigError
@@ -78,7 +82,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the law to tune: any installed law whose config declares tunable parameters "
                              "(default nftsmc_arbnn)")
     parser.add_argument("--objective", default="design", help="design or calibration (default design)")
-    parser.add_argument("--trials", type=int, default=40, help="finished trials the study should hold (default 40)")
+    parser.add_argument("--trials", type=int, default=40, help="complete trials the study should hold (default 40)")
     parser.add_argument("--workers", type=int, default=None,
                         help="trials evaluated at once: local processes, or tasks in flight on --scheduler "
                              "(default: the CPU count)")
@@ -110,6 +114,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--study-name", default=None, help="study in the storage (default <controller>-<objective>)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
                         help="evaluate on the workers of an existing dask cluster (e.g. tcp://host:8786)")
+    parser.add_argument("--worker-timeout", type=float, default=WORKER_TIMEOUT_S, metavar="SECONDS",
+                        help="with --scheduler: give up when the cluster has had no worker this long "
+                             f"(default {WORKER_TIMEOUT_S:g})")
+    parser.add_argument("--heartbeat", type=float, default=HEARTBEAT_S, metavar="SECONDS",
+                        help="how often this driver stamps its running trials; a running trial not stamped for "
+                             f"{GRACE_BEATS} of its driver's intervals is failed as the trial of a dead driver "
+                             f"(default {HEARTBEAT_S:g})")
     parser.add_argument("--engine", default="batch",
                         help=f"evaluation engine (default batch; all give the same numbers): {', '.join(ENGINES)}")
     parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
@@ -155,6 +166,8 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             duration=args.duration, run_seed=args.run_seed, seed=args.seed,
                             config=args.config_dir or config_dir(), out=out, storage=storage,
                             study_name=args.study_name or f"{controller}-{args.objective}", scheduler=scheduler,
+                            worker_timeout=check_worker_timeout(args.worker_timeout),
+                            heartbeat=check_positive(args.heartbeat, "--heartbeat", "a number of seconds > 0"),
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
     settings.plant()  # validates the parameter files and --run-seed
@@ -175,7 +188,7 @@ def _progress(started: float, before: FrozenTrial | None) -> Callable[[FrozenTri
         else:
             value = f"{trial.value:.4g} (out of bounds)"
         so_far = f", best {best[0]:.4g}" if best else ""
-        print(f"{PROG}: trial {trial.number} {value}; {done}/{total} finished{so_far} "
+        print(f"{PROG}: trial {trial.number} {value}; {done}/{total} complete{so_far} "
               f"[{(time.perf_counter() - started) / 60:.1f} min]", file=sys.stderr, flush=True)
 
     return show
@@ -213,18 +226,21 @@ def _main(argv: Sequence[str] | None) -> int:
         settings = settings_from(args)
         study = open_study(settings)
         where = f"the dask cluster at {settings.scheduler}" if settings.scheduler else f"{settings.workers} process(es)"
-        print(f"{PROG}: study {settings.study_name} in {settings.storage}: {settings.controller}, "
+        print(f"{PROG}: study {settings.study_name} in {redact(settings.storage)}: {settings.controller}, "
               f"{settings.objective.name}, up to {settings.trials} trials of 2 runs x {settings.duration:g} s "
               f"on {where}", file=sys.stderr, flush=True)
         noted = _note_signals()
         tune(settings, study, None if args.no_progress else _progress(time.perf_counter(), best_trial(study)),
-             lambda: noted[0] if noted else None)
+             lambda: noted[0] if noted else None, lambda line: print(f"{PROG}: {line}", file=sys.stderr, flush=True))
     except ConfigError as exc:
         print(f"{PROG}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except ClusterLost as exc:  # the finished trials are in the storage; a later invocation resumes
+        print(f"{PROG}: {exc}; the finished trials are kept in the study (run again to resume)", file=sys.stderr)
+        return EXIT_RUN_FAILED
     best = best_trial(study)
     data = summary(settings, study, best)
-    data["command"] = shlex.join([PROG, *arguments])
+    data["command"] = redact(shlex.join([PROG, *arguments]))
     settings.out.mkdir(parents=True, exist_ok=True)
     if best is not None:
         params_dir = write_params(settings, best, settings.out / "params")

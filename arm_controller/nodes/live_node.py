@@ -1,9 +1,13 @@
 """``live``: a running graph served to Foxglove through foxglove-sdk's WebSocket server.
 
-Off by default: started by ``arm-experiment --live`` (one more process of the graph) or
-by hand (``ros2 run arm_controller live``); then open Foxglove, "Open connection",
-``ws://HOST:PORT`` (default ``ws://127.0.0.1:8765``) and the layout in
-``docs/foxglove/``.
+Off by default: started by ``arm-experiment --live`` or by hand (``ros2 run
+arm_controller live``); then open Foxglove, "Open connection", ``ws://HOST:PORT``
+(default ``ws://127.0.0.1:8765``) and the layout in ``docs/foxglove/``. By hand the node
+serves its own :class:`LiveServer`; ``arm-experiment --live`` runs one live session for
+the whole invocation (:mod:`arm_controller.nodes.live_session`): one server, which a
+client connects to once, and one ``live`` node per run on that run's domain. Each run
+is announced as it starts (a status message and a ``foxglove.Log`` on ``/runs``) and
+clients are told to reset (a new session id), since sim time starts again from 0.
 
 The lockstep topics are decimated to ``rate`` messages per wall-clock second each. With
 ``source: recorder`` (the default, what ``arm-experiment --live`` runs) the recorder,
@@ -21,13 +25,19 @@ unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` fr
 run's typestore, the RIHS01 type hash in the channel metadata), with the header stamp
 (sim time) as log time. Nothing is forwarded while no client is connected.
 
-SIGINT and SIGTERM stop the server and end the node with status 0, like every node
-(:func:`arm_controller.nodes.runtime.run_node`). A port that cannot be bound is one
-line, exit status 2.
+Each client has a bounded queue (``backlog`` messages, foxglove-sdk's
+``message_backlog_size``): a client that reads slower than the node forwards loses the
+oldest messages, and one that stops reading altogether is dropped when its control queue
+fills. SIGINT and SIGTERM stop the server and end the node with status 0 within a second
+whatever its clients do, like every node (:func:`arm_controller.nodes.runtime.run_node`):
+foxglove-sdk's ``stop()`` waits for every client's socket to drain, for ever for a client
+that does not read, so it is given :data:`STOP_WAIT` s and then left to the process's
+exit, which closes those sockets. A port that cannot be bound is one line, exit status 2.
 """
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import threading
@@ -37,7 +47,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import foxglove
-from foxglove.websocket import WebSocketServer
+from foxglove.channels import LogChannel
+from foxglove.messages import Log, LogLevel
+from foxglove.websocket import StatusLevel, WebSocketServer
 from rclpy.node import Node
 from rclpy.subscription import Subscription
 
@@ -49,10 +61,8 @@ from arm_controller.nodes.runtime import run_node
 from arm_controller.wire.qos import SENSOR_QOS
 from arm_sim.params import ConfigError, param
 
-# /controller_state has what the layout plots but the applied torque; /joint_states (also the
-# plant's lockstep output) doubles the cost of a watched live view (CPU +24 % instead of +5.5 %
-# per lockstep step, bench/live.py), so it is forwarded only when asked for.
-DEFAULT_TOPICS = (wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
+# What the layout (docs/foxglove/) plots: /joint_states carries the applied torque (its effort).
+DEFAULT_TOPICS = (wire.JOINT_STATES, wire.CONTROLLER_STATE, wire.DIAGNOSTICS)
 LIVE_TOPICS = {t: wire.RUN_TOPICS[t] for t in (*wire.LOCKSTEP_TOPICS, *wire.EVENT_TOPICS)}
 
 
@@ -72,30 +82,33 @@ class LiveConfig:
         choices=("recorder", "direct")))
     topics: tuple[str, ...] = field(
         default=DEFAULT_TOPICS, metadata=param("Topics to forward (known: " + ", ".join(LIVE_TOPICS) + ")"))
+    backlog: int = field(default=256, metadata=param(
+        "Messages queued per WebSocket client; a slow client loses the oldest, one that stops reading is "
+        "dropped", minimum=16, maximum=1_000_000))
 
 
+STOP_WAIT = 0.5  # wall s: longest wait for foxglove-sdk's server to stop (a client that does not read)
+RUNS_CHANNEL = "/runs"  # Foxglove-only channel (foxglove.Log): one message as each run starts
 TAPS_NODE = "live_taps"  # the unspun node holding the lockstep subscriptions (a node of the graph)
 
 
-class LiveNode(Node):
-    """``live``: forwards the run's topics, decimated, to Foxglove clients over WebSocket."""
+class LiveServer:
+    """foxglove-sdk's WebSocket server and one channel per topic of ``config``; one per process.
 
-    def __init__(self, **node_options: Any) -> None:
-        super().__init__("live", **node_options)
-        ros_params.declare(self, LiveConfig)
-        self.config = ros_params.read(self, LiveConfig)
-        ros_params.refuse_changes(self, "live view parameters are fixed once it runs")
-        unknown = [t for t in self.config.topics if t not in LIVE_TOPICS]
+    A node forwards into it (:meth:`forward`); the live session of an invocation
+    (:mod:`arm_controller.nodes.live_session`) keeps one for all its runs and announces
+    each (:meth:`announce`).
+    """
+
+    def __init__(self, config: LiveConfig) -> None:
+        unknown = [t for t in config.topics if t not in LIVE_TOPICS]
         if unknown:
             raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(LIVE_TOPICS)}")
-        self.done = False
-        self.exit_code = 0
-        self.started = time.monotonic()
-        self.forwarded = dict.fromkeys(self.config.topics, 0)
+        self.config = config
         self.foxglove = foxglove.Context()
         store = run_typestore()
         self.channels: dict[str, foxglove.Channel] = {}
-        for topic in self.config.topics:
+        for topic in config.topics:
             msgtype = LIVE_TOPICS[topic]
             msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
             self.channels[topic] = foxglove.Channel(
@@ -103,18 +116,68 @@ class LiveNode(Node):
                 schema=foxglove.Schema(name=msgtype, encoding="ros2msg", data=msgdef.encode()),
                 metadata={"topic_type_hash": store.hash_rihs01(msgtype)},
             )
-        self.server: WebSocketServer | None = None
+        self.runs = LogChannel(RUNS_CHANNEL, context=self.foxglove)
+        self.announced = 0
         try:
-            self.server = foxglove.start_server(name="arm_controller", host=self.config.host, port=self.config.port,
-                                                context=self.foxglove)
+            self.server: WebSocketServer | None = foxglove.start_server(
+                name="arm_controller", host=config.host, port=config.port, context=self.foxglove,
+                message_backlog_size=config.backlog)
         except Exception as exc:  # foxglove raises its own error types for a port in use or a bad host
-            raise ConfigError("port", f"cannot serve on {self.config.host}:{self.config.port}: {exc}") from None
+            raise ConfigError("port", f"cannot serve on {config.host}:{config.port}: {exc}") from None
+        self.port = self.server.port
+
+    def forward(self, topic: str, data: bytes) -> bool:
+        """Log one CDR message on its channel, stamped with its header stamp; False when nobody listens."""
+        channel = self.channels[topic]
+        if channel.has_sinks() and len(data) >= 12:
+            channel.log(data, log_time=stamp_of(data))
+            return True
+        return False
+
+    def announce(self, run: str) -> None:
+        """A new run starts (its sim time from 0 again): clients reset their state and are told its name."""
+        if self.server is None:
+            return
+        if self.announced:
+            self.server.clear_session()  # the Foxglove app drops the last run's data
+        self.announced += 1
+        text = f"run {self.announced}: {run}"
+        self.server.publish_status(text, StatusLevel.Info, id="run")
+        self.runs.log(Log(message=text, level=LogLevel.Info, name="arm_controller"), log_time=0)
+
+    def stop(self) -> bool:
+        """Stop the server (once) within :data:`STOP_WAIT` s; False when a client would not let it."""
+        server, self.server = self.server, None
+        return stop_server(server) if server is not None else True
+
+
+class LiveNode(Node):
+    """``live``: forwards the run's topics, decimated, to Foxglove clients over WebSocket.
+
+    With ``server`` (the live session's) it forwards into that one and leaves it running
+    on close; else it serves on its own ``host:port`` and stops the server on close.
+    """
+
+    def __init__(self, server: LiveServer | None = None, **node_options: Any) -> None:
+        super().__init__("live", **node_options)
+        ros_params.attach(self, node_options)
+        ros_params.declare(self, LiveConfig)
+        self.config = ros_params.read(self, LiveConfig)
+        ros_params.refuse_changes(self, "live view parameters are fixed once it runs")
+        self.done = False
+        self.exit_code = 0
+        self.started = time.monotonic()
+        self.forwarded = dict.fromkeys(self.config.topics, 0)
+        self.owns_server = server is None
+        self.server = LiveServer(self.config) if server is None else server
         direct = self.config.source == "direct"
         # Never added to an executor: its samples wait, one deep, for _poll to take them.
         self.taps = Node(TAPS_NODE, context=self.context, start_parameter_services=False,
                          enable_rosout=False) if direct else None
         self.polled: list[tuple[str, Subscription[Any]]] = []
         for topic in self.config.topics:
+            if topic not in self.server.channels:
+                continue  # the session's server forwards what it was started with
             cls = _import_type(LIVE_TOPICS[topic])
             if not direct and topic not in wire.EVENT_TOPICS:  # the recorder's copies, already decimated
                 self.create_subscription(cls, wire.live_topic(topic), self._forwarder(topic), SENSOR_QOS, raw=True)
@@ -129,9 +192,11 @@ class LiveNode(Node):
         self._stop = threading.Event()
         self._poller = threading.Thread(target=self._poll_loop, name="live-poll", daemon=True)
         self._poller.start()
-        self.get_logger().info(
-            f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
-            f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
+        self._closed = False
+        if self.owns_server:
+            self.get_logger().info(
+                f"live view on ws://{self.config.host}:{self.server.port} (Foxglove: Open connection): "
+                f"{', '.join(self.config.topics)}, lockstep topics at most {self.config.rate:g} msg/s each")
 
     def _forwarder(self, topic: str) -> Any:
         def forward(data: bytes) -> None:
@@ -139,9 +204,7 @@ class LiveNode(Node):
         return forward
 
     def _forward(self, topic: str, data: bytes) -> None:
-        channel = self.channels[topic]
-        if channel.has_sinks() and len(data) >= 12:
-            channel.log(data, log_time=stamp_of(data))
+        if self.server.forward(topic, data):
             self.forwarded[topic] += 1
 
     def _poll_loop(self) -> None:
@@ -158,19 +221,53 @@ class LiveNode(Node):
             self._stop.wait(next_at - time.monotonic())
 
     def close(self) -> None:
-        """Stop the WebSocket server (once) and log what was forwarded."""
-        server, self.server = self.server, None
-        if server is not None:
-            self._stop.set()
-            self._poller.join(timeout=1.0)
-            if self.taps is not None:
-                self.taps.destroy_node()
-            server.stop()
-            counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
-            usage = resource.getrusage(resource.RUSAGE_SELF)
-            cpu = usage.ru_utime + usage.ru_stime
-            self.get_logger().info(f"live view stopped; forwarded {counts}; CPU {cpu:.2f} s "
-                                   f"in {time.monotonic() - self.started:.1f} s")
+        """Stop forwarding (once), stop the server if it is this node's own, and log what was forwarded."""
+        if self._closed:
+            return
+        self._closed = True
+        self._stop.set()
+        self._poller.join(timeout=1.0)
+        if self.taps is not None:
+            self.taps.destroy_node()
+        drained = self.server.stop() if self.owns_server else True
+        counts = ", ".join(f"{t} {n}" for t, n in self.forwarded.items())
+        usage = resource.getrusage(resource.RUSAGE_SELF)
+        cpu = usage.ru_utime + usage.ru_stime
+        what = "live view stopped" if self.owns_server else "live view left the run"
+        self.get_logger().info(f"{what}; forwarded {counts}; CPU {cpu:.2f} s "
+                               f"in {time.monotonic() - self.started:.1f} s"
+                               + ("" if drained else f"; a client that did not read was dropped after "
+                                                     f"{STOP_WAIT:g} s"))
+
+
+def stop_server(server: WebSocketServer, wait: float = STOP_WAIT) -> bool:
+    """Stop ``server`` within ``wait`` s; False when a client's socket would not drain in that time.
+
+    ``stop()`` releases the GIL while it waits for the clients, so a daemon thread runs it
+    and the process can end meanwhile: its exit closes the sockets of the clients left.
+    """
+    stopper = threading.Thread(target=server.stop, name="live-stop", daemon=True)
+    stopper.start()
+    stopper.join(wait)
+    if stopper.is_alive():
+        _ABANDONED.set()
+    return not stopper.is_alive()
+
+
+_ABANDONED = threading.Event()  # a server's stop() was left running: see exit_now
+
+
+def exit_now(code: int) -> None:
+    """End the process with ``code``; at once when a server's stop was abandoned.
+
+    The interpreter's finalisation then waits about a second for foxglove-sdk's runtime
+    (measured: 0.95 s after the last atexit handler); everything of ours is closed by then.
+    """
+    if _ABANDONED.is_set():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    sys.exit(code)
 
 
 def _never(_data: bytes) -> None:
@@ -181,7 +278,7 @@ def main(args: Sequence[str] | None = None) -> int:
     """``live`` executable: serve the graph to Foxglove until signalled (exits with its status)."""
     code = run_node(LiveNode, args)
     if args is None:
-        sys.exit(code)
+        exit_now(code)
     return code
 
 

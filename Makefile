@@ -37,6 +37,7 @@ run: setup
 
 test: setup
 	@scripts/install_postgresql.sh
+	@$(PY) -m arm_controller.engines.warmup
 	$(PY) -m pytest -q test
 
 bench: setup

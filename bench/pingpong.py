@@ -32,6 +32,7 @@ From Python: ``from bench.pingpong import measure_pingpong``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import statistics
@@ -279,10 +280,8 @@ def run_pingpong(
                 if node is not None:
                     node.destroy_node()
                 context.try_shutdown()
-            try:  # the echo side exits by itself once the plant is gone
+            with contextlib.suppress(subprocess.TimeoutExpired):  # the echo side exits once the plant is gone
                 echo.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:
-                pass
             result.echo_exit_code = echo.stop()
     return result
 
@@ -390,7 +389,8 @@ def _print_result(result: PingPongResult, as_json: bool) -> None:
         print(f"  repeat {i}: {rate:10,.0f} round trips/s  ({result.steps / rate:.2f} s)")
     print(
         f"  median:   {result.median:10,.0f} round trips/s  "
-        f"(resends {result.resends} + {result.warmup_resends} in warmup, stale answers {result.stale_answers}, echo exit {result.echo_exit_code})"
+        f"(resends {result.resends} + {result.warmup_resends} in warmup, stale answers {result.stale_answers}, "
+        f"echo exit {result.echo_exit_code})"
     )
 
 
@@ -406,7 +406,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--raw", action="store_true", help="raw=True subscriptions, publish(bytes)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--match-timeout", type=float, default=30.0, help="seconds to wait for discovery")
-    parser.add_argument("--count", type=int, default=0, help="echo: exit after this many answers (0: when plant is gone)")
+    parser.add_argument("--count", type=int, default=0,
+                        help="echo: exit after this many answers (0: when plant is gone)")
     parser.add_argument("--parent-pid", type=int, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.role == "echo":

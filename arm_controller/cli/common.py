@@ -20,13 +20,13 @@ broken or ambiguous plugin, say) is one line and exit 2 too.
 
 from __future__ import annotations
 
-import argparse
 import errno
 import os
 import sys
 from collections.abc import Callable
 
 from arm_controller.controllers import registry
+from arm_controller.controllers.listing import LawListingParser
 from arm_controller.engines.isolation import NoFreeDomainError
 from arm_controller.errors import describe_os_error
 from arm_controller.limits import ensure_open_files
@@ -79,16 +79,6 @@ def guard(prog: str, main: Callable[[], int]) -> int:
     except ConfigError as exc:  # e.g. a broken or ambiguous plugin met where the tool did not expect one
         print(f"{prog}: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
-
-
-class LawListingParser(argparse.ArgumentParser):
-    """An ArgumentParser whose ``--help`` ends with every registered law, broken ones marked
-    (``name (broken: <distribution> <version>: <error>)``); computed only when help is printed."""
-
-    def format_help(self) -> str:
-        """The help text, the law listing as its epilog."""
-        self.epilog = f"Installed control laws: {', '.join(registry.listing())}."
-        return super().format_help()
 
 
 def skipped_note(prog: str, given: str | None) -> None:

@@ -46,9 +46,9 @@ from arm_controller.engines.experiment import (
 )
 from arm_controller.engines.inprocess import RunFailed
 from arm_controller.engines.live import LiveView, LiveViewError, check_port
+from arm_controller.engines.switching import parse_switch, read_switch_run
 from arm_controller.paths import config_dir
 from arm_controller.progress import Progress
-from arm_controller.switching import parse_switch, read_switch_run
 from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params

@@ -21,7 +21,7 @@ Third-party code is part of every tool that loads it, so (docs/plugins.md):
   chooses one; so a third party cannot take over a built-in name (the paper's four,
   registered by :data:`BUILTIN_DISTRIBUTION`) unless the user says so;
 - a plugin's config field named like a parameter of the controller node
-  (:func:`arm_controller.nodes.controller_config.node_parameters`) makes it broken.
+  (:func:`arm_controller.controllers.node_config.node_parameters`) makes it broken.
 
 :func:`provenance` is the distribution and version of the law a name resolves to (a run's
 bag records it). Listings are ordered by the plugins' ``rank`` (the paper's laws first,
@@ -39,7 +39,7 @@ from pathlib import Path
 
 from arm_controller.controllers.base import Controller, ControllerPlugin
 from arm_controller.controllers.config import ControllerConfig
-from arm_controller.nodes.controller_config import node_parameters
+from arm_controller.controllers.node_config import node_parameters
 from arm_sim.params import ConfigError
 
 GROUP = "arm_controller.controllers"

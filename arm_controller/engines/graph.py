@@ -52,9 +52,9 @@ from arm_controller.engines.inprocess import RunFailed, run_label, start_on_refe
 from arm_controller.engines.isolation import DomainLease, dds_sockets, describe_participants
 from arm_controller.engines.live import LiveView, LiveViewError
 from arm_controller.engines.processes import ManagedProcess, stop_all
+from arm_controller.engines.switching import Switch, node_name
 from arm_controller.result import RunResult
 from arm_controller.signals import Interrupted
-from arm_controller.switching import Switch, node_name
 from arm_controller.wire import CLOCK, EXIT_LAW_FAILED, EXIT_MEANINGS, LAW_FAILED, TRACEBACK_HERE, check_namespace
 from arm_sim.params import ConfigError, to_parameters
 from arm_sim.plant import PlantConfig

@@ -19,7 +19,7 @@ between stamps longer than ``max_sample_gap`` resets the differentiator and the 
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
 A non-finite command is never sent. What happens between the decoded state and the
-command (checks, reference, law, limits, counters) is :class:`~arm_controller.control_loop.ControlLoop`'s,
+command (checks, reference, law, limits, counters) is :class:`~arm_controller.nodes.control_loop.ControlLoop`'s,
 ROS-free; this node is the adapter: parameters -> configs, messages -> loop -> messages.
 
 A managed (lifecycle) node, as ros2_control's controllers are: ``configure`` reads and
@@ -38,7 +38,7 @@ until a message comes). A malformed message is refused with one log line and cou
 
 ``standby hot``: while inactive, the law follows the run another controller commands (it
 also takes ``robot_joint_commands``), so that an activation takes over bumplessly
-(:meth:`~arm_controller.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
+(:meth:`~arm_controller.nodes.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
 laws while the arm moves").
 
 A command the law got wrong is never sent: a step that raises, or returns what
@@ -64,12 +64,12 @@ from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
 from arm_controller import wire
-from arm_controller.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, RESEND, ControlLoop, LawFailed, Step
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.controllers.node_config import ControllerNodeConfig
 from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.controller_config import ControllerNodeConfig
+from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, RESEND, ControlLoop, LawFailed, Step
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec

@@ -43,7 +43,7 @@ from rclpy.context import Context
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 
-from arm_controller.nodes.controller_config import ROS_BUILTIN_PARAMETERS, ROS_BUILTIN_PREFIXES
+from arm_controller.controllers.node_config import ROS_BUILTIN_PARAMETERS, ROS_BUILTIN_PREFIXES
 from arm_sim import params
 
 T = TypeVar("T")

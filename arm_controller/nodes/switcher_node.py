@@ -1,8 +1,8 @@
 """``switcher``: switches the law in command while the arm moves, through the controllers' lifecycle.
 
-Its parameter ``schedule`` (``pid:0,nftsmc_arbnn:3.0``, :func:`arm_controller.switching.parse_switch`)
+Its parameter ``schedule`` (``pid:0,nftsmc_arbnn:3.0``, :func:`arm_controller.engines.switching.parse_switch`)
 names the laws; each runs as a controller node ``controller_<law>``
-(:func:`arm_controller.switching.node_name`) started with ``autostart: false`` and
+(:func:`arm_controller.engines.switching.node_name`) started with ``autostart: false`` and
 ``standby: hot``. At start-up the switcher configures every one of them and activates
 the first; only then does it subscribe to ``joint_states`` (the plant waits for that
 subscription, so no state comes before a law commands). When a state's stamp reaches the
@@ -26,9 +26,9 @@ from sensor_msgs.msg import JointState
 
 from arm_controller import wire
 from arm_controller.controllers import registry
+from arm_controller.engines.switching import Switch, node_name, parse_switch
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.runtime import run_node
-from arm_controller.switching import Switch, node_name, parse_switch
 from arm_controller.wire.qos import LOCKSTEP_QOS
 from arm_sim.params import param
 

@@ -17,8 +17,8 @@ from arm_controller.bags.runstatus import read_status
 from arm_controller.controllers import registry
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_switching
+from arm_controller.engines.switching import parse_switch, read_switch_run
 from arm_controller.paths import config_dir
-from arm_controller.switching import parse_switch, read_switch_run
 
 SCHEDULE = "pid:0,nftsmc_arbnn:0.3"
 DURATION = 0.6  # s: 6000 lockstep steps

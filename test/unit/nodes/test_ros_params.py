@@ -265,7 +265,7 @@ def test_node_parameters_are_what_the_controller_node_declares_besides_its_law(c
     from dataclasses import fields
 
     from arm_controller.controllers import registry
-    from arm_controller.nodes.controller_config import node_parameters
+    from arm_controller.controllers.node_config import node_parameters
 
     node = controller(context, "pid")
     try:

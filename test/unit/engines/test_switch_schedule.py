@@ -1,11 +1,11 @@
-"""The switching schedule and the report of a switching run (arm_controller.switching), without ROS."""
+"""The switching schedule and the report of a switching run (arm_controller.engines.switching), without ROS."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from arm_controller.switching import Switch, node_name, parse_switch, switch_report
+from arm_controller.engines.switching import Switch, node_name, parse_switch, switch_report
 from arm_sim.params import ConfigError
 
 LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")

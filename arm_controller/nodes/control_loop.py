@@ -10,7 +10,7 @@ and the reconfiguration of each part at run time. The node
 messages into :meth:`ControlLoop.answer`'s arguments and its :class:`Step` into
 messages.
 
-:class:`~arm_controller.nodes.controller_config.ControllerNodeConfig` (ROS-free) is the
+:class:`~arm_controller.controllers.node_config.ControllerNodeConfig` (ROS-free) is the
 node's own parameters, the law's are its config class.
 """
 
@@ -25,8 +25,8 @@ from arm_controller import wire
 from arm_controller.controllers import Controller, registry
 from arm_controller.controllers.base import ControlOutput, law_failure, law_raised, output_problem
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.controllers.node_config import ControllerNodeConfig
 from arm_controller.joint_trajectory import PlannedTrajectory, TrajectoryFollower
-from arm_controller.nodes.controller_config import ControllerNodeConfig
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals, joint_order
 from arm_controller.trajectories import Reference, ReferenceSample, make_reference
 from arm_sim.params import ConfigError

@@ -3,7 +3,7 @@
 A schedule is ``law:time,law:time,...`` (``arm-experiment --switch pid:0,nftsmc_arbnn:3.0``):
 the first law from t = 0, each next one from its sim time on. Each law runs as a
 controller node of its own, named :func:`node_name`, all in hot standby
-(:class:`~arm_controller.control_loop.ControlLoop`); the switcher node deactivates the one
+(:class:`~arm_controller.nodes.control_loop.ControlLoop`); the switcher node deactivates the one
 in command and activates the next (lifecycle transitions) once the states reach the
 switch time, and the plant's lockstep waits for the command in between, so no sample goes
 unanswered. :func:`switch_report` reads back which law commanded each step and the jump

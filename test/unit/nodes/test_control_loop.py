@@ -1,4 +1,4 @@
-"""The controller node's work without ROS (arm_controller.control_loop): checks, reference, law, limits."""
+"""The controller node's work without ROS (arm_controller.nodes.control_loop): checks, reference, law, limits."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import math
 
 import pytest
 
-from arm_controller.control_loop import RESEND, ControlLoop, Step
 from arm_controller.controllers import registry
+from arm_controller.controllers.node_config import ControllerNodeConfig, node_parameters
 from arm_controller.engines.experiment import load_controller
 from arm_controller.engines.inprocess import run_inprocess
 from arm_controller.joint_trajectory import parse_trajectory
-from arm_controller.nodes.controller_config import ControllerNodeConfig, node_parameters
+from arm_controller.nodes.control_loop import RESEND, ControlLoop, Step
 from arm_controller.paths import config_dir
 from arm_sim.params import ConfigError
 from arm_sim.plant import PlantConfig

@@ -366,24 +366,28 @@ class _GraphRun:
             live = self.start_live(files)
             recorder = self.start("recorder", _node_command("recorder", files["recorder"], {}, self.ros_args))
             ctrl = self.start("controller", _node_command("controller", files["controller"], {}, self.ros_args))
-            plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args),
-                               stderr=subprocess.PIPE)
-            code = self.follow_plant(plant, {"controller": ctrl, "recorder": recorder, **live})
-            if code != 0:
-                meaning = EXIT_MEANINGS.get(code, "see log")
-                raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
-            try:
-                recorder_code = recorder.wait(timeout=30.0)
-            except subprocess.TimeoutExpired:
-                raise self.failed(
-                    f"the recorder did not receive all {self.steps} steps: {_tail(self.log['recorder'], 2)}"
-                ) from None
-            if recorder_code != 0:
-                raise self.failed(f"recorder exited with status {recorder_code}: {_tail(self.log['recorder'], 2)}")
+            self.run_plant(files, recorder, {"controller": ctrl, "recorder": recorder, **live})
         except Interrupted as exc:
             raise self.interrupted(exc) from None
         finally:
             self.stop_rest()
+
+    def run_plant(self, files: Mapping[str, Path], recorder: ManagedProcess,
+                  others: Mapping[str, ManagedProcess]) -> None:
+        """Start the plant last, follow it to its end, then wait for the recorder to hold every step."""
+        plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args), stderr=subprocess.PIPE)
+        code = self.follow_plant(plant, others)
+        if code != 0:
+            meaning = EXIT_MEANINGS.get(code, "see log")
+            raise self.failed(f"plant exited with status {code} ({meaning}): {_tail(self.log['plant'], 2)}")
+        try:
+            recorder_code = recorder.wait(timeout=30.0)
+        except subprocess.TimeoutExpired:
+            raise self.failed(
+                f"the recorder did not receive all {self.steps} steps: {_tail(self.log['recorder'], 2)}"
+            ) from None
+        if recorder_code != 0:
+            raise self.failed(f"recorder exited with status {recorder_code}: {_tail(self.log['recorder'], 2)}")
 
     def switching(self, files: Mapping[str, Path], controllers: Sequence[str]) -> None:
         """Recorder, one controller per law, the switcher and the plant (run_switching)."""
@@ -395,20 +399,7 @@ class _GraphRun:
                                                               [*self.ros_args, "-r", f"__node:={node}"]))
             others["switcher"] = self.start("switcher", _node_command("switcher", files["switcher"], {},
                                                                       self.ros_args))
-            plant = self.start("plant", _node_command("plant", files["plant"], {}, self.ros_args),
-                               stderr=subprocess.PIPE)
-            code = self.follow_plant(plant, others)
-            if code != 0:
-                raise self.failed(f"plant exited with status {code} ({EXIT_MEANINGS.get(code, 'see log')}): "
-                                  f"{_tail(self.log['plant'], 2)}")
-            try:
-                recorder_code = recorder.wait(timeout=30.0)
-            except subprocess.TimeoutExpired:
-                raise self.failed(
-                    f"the recorder did not receive all {self.steps} steps: {_tail(self.log['recorder'], 2)}"
-                ) from None
-            if recorder_code != 0:
-                raise self.failed(f"recorder exited with status {recorder_code}: {_tail(self.log['recorder'], 2)}")
+            self.run_plant(files, recorder, others)
         except Interrupted as exc:
             raise self.interrupted(exc) from None
         finally:

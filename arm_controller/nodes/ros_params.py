@@ -44,7 +44,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
 
 from arm_controller.controllers.node_config import ROS_BUILTIN_PARAMETERS, ROS_BUILTIN_PREFIXES
-from arm_sim import params
+from arm_sim import params, safe_yaml
 
 T = TypeVar("T")
 
@@ -306,7 +306,7 @@ def check_command_line(node: Node, args: Sequence[str], names: Collection[str] |
         if not node.has_parameter(name):
             continue  # refused as undeclared, or a parameter another node of the process declares
         try:
-            value = yaml.safe_load(text)
+            value = safe_yaml.load(text)
         except yaml.YAMLError:
             value = text
         actual = _python_value(node.get_parameter(name).value)

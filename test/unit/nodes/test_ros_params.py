@@ -143,12 +143,15 @@ def test_controller_tde_delay_keeps_the_nn_weights(context: Context) -> None:
     node = controller(context, "nftsmc_arbnn")
     try:
         law = node.loop.law
-        network = law.network  # type: ignore[attr-defined]
-        network.weights[0][0] = 0.5  # as if it had learnt something
+        reference = node.loop.reference
+        for k in range(50):  # let it learn something: the arm held away from the reference
+            law.step(k * 100_000, (0.1, -0.1), reference.sample(k * 1e-4))
+        learnt = law.weights()
+        assert any(w != 0.0 for w in learnt)
         assert set_one(node, "tde_delay_time", 0.002).successful
-        assert node.loop.law is law and law.network is network  # type: ignore[attr-defined]
-        assert network.weights[0][0] == 0.5
+        assert node.loop.law is law and law.weights() == learnt
         assert set_one(node, "tde_delay_time", 0.002).successful  # its value already: nothing to do
+        assert node.loop.law is law and law.weights() == learnt
     finally:
         node.destroy_node()
 
@@ -183,13 +186,12 @@ def test_controller_gain_change_keeps_the_law_a_structure_change_rebuilds_it(con
     node = controller(context, "nftsmc_tde")
     try:
         law, limiter = node.loop.law, node.loop.limiter
-        tde = law.tde  # type: ignore[attr-defined]
         node.loop.last_stamp = 123  # the node's history stays
         assert set_one(node, "alpha", 1.6).successful  # a gain: through the law's reconfigure hook
-        assert node.loop.law is law and law.tde is tde  # type: ignore[attr-defined]
+        assert node.loop.law is law
         assert node.loop.config.alpha == 1.6 and law.config.alpha == 1.6  # type: ignore[attr-defined]
         assert set_one(node, "tde_delay", 2).successful  # the TDE's size: a new law
-        assert node.loop.law is not law and node.loop.law.tde.delay == 2  # type: ignore[attr-defined]
+        assert node.loop.law is not law and node.loop.law.config.tde_delay == 2  # type: ignore[attr-defined]
         assert node.loop.limiter is limiter and node.loop.last_stamp == 123
         law = node.loop.law
         assert set_one(node, "effort_limit", [5.0, 5.0]).successful  # the limiter only
@@ -197,10 +199,10 @@ def test_controller_gain_change_keeps_the_law_a_structure_change_rebuilds_it(con
         assert set_one(node, "max_sample_gap", 0.1).successful  # the gap threshold only
         assert node.loop.law is law and node.loop._gap_ns == 100_000_000
         assert set_one(node, "tde_delay_time", 0.001).successful  # through the law's hook: the same law
-        assert node.loop.law is law and law.tde.delay_ns == 1_000_000  # type: ignore[attr-defined]
-        assert law.tde.max_age_ns == 100_000_000  # type: ignore[attr-defined]
+        assert node.loop.law is law and law._delay_ns == 1_000_000  # type: ignore[attr-defined]
+        assert law._max_age_ns == 100_000_000  # type: ignore[attr-defined]
         assert set_one(node, "tde_delay_time", 0.0).successful  # back to tde_delay samples
-        assert node.loop.law is law and law.tde.delay_ns == 0  # type: ignore[attr-defined]
+        assert node.loop.law is law and law._delay_ns == 0  # type: ignore[attr-defined]
     finally:
         node.destroy_node()
 

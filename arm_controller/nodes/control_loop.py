@@ -375,7 +375,7 @@ def _exercise(config: ControllerConfig, reference: Reference, node_config: Contr
     if node_config.tde_delay_time:
         law.use_delay_time(node_config.tde_delay_time, node_config.max_sample_gap)
     sample = reference.sample(0.0)
-    position = tuple(sample.position)
+    position = sample.position
     for k in range(4):
         out = law.step(k * 1_000_000, position, sample)
         law.effort_limited(out.effort, out.effort, position, out.velocity)

@@ -158,17 +158,6 @@ def test_lockstep_refuses_bad_commands_and_integrates_only_good_ones(tmp_path: P
 REALTIME = pytest.mark.flaky(reruns=2, reruns_delay=2)
 
 
-# A known regression since the compiled laws (merge 9b884e8, issue 17 stage 1): against the
-# real-time plant the controller node stalls ~0.3 s after its first samples (a compiled path
-# loaded on its first call inside the node; in process every step takes ~9 us), so the plant's
-# watchdog trips. These three tests passed at 7885709 and fail at 9b884e8 (run alone, quiet
-# machine). Left visible, not hidden: they run, and pass once the stall is gone (next session).
-STALL_AFTER_COMPILED_LAWS = pytest.mark.xfail(
-    reason="controller node stalls ~0.3 s after its first real-time samples since 9b884e8 (see comment)",
-    strict=False)
-
-
-@STALL_AFTER_COMPILED_LAWS
 @REALTIME
 def test_realtime_refuses_bad_commands(tmp_path: Path) -> None:
     config = dataclasses.replace(PlantConfig(), duration=0.8, enable_backlash=False)
@@ -266,7 +255,6 @@ def _trips(statuses: list[dict]) -> list[tuple[float, int]]:
     return out
 
 
-@STALL_AFTER_COMPILED_LAWS
 @REALTIME
 def test_watchdog_zero_torque_when_controller_is_killed(tmp_path: Path) -> None:
     with DomainLease() as lease, Graph(tmp_path, lease) as g:
@@ -393,7 +381,6 @@ def test_recorder_sigkill_leaves_a_recoverable_bag(tmp_path: Path) -> None:
 # -- realtime end to end -------------------------------------------------------------------------
 
 
-@STALL_AFTER_COMPILED_LAWS
 @REALTIME
 def test_realtime_tracks_with_jitter_drops_and_ros2_control_commands(tmp_path: Path) -> None:
     plant = start_on_reference(load_plant(config_dir(), {"duration": 1.5}), "periodic")

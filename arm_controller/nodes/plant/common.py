@@ -97,6 +97,9 @@ class PlantNodeBase(Node):
         ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         cfg = self.node_config
         self.plant = ArmPlant(self.config)
+        warm = ArmPlant(self.config)  # the compiled paths load on first call (tens of ms): not mid-run
+        for effort in ((0.0, 0.0), (1.0, -1.0), (-1.0, 1.0)):
+            warm.step(effort)
         self.steps = self.config.steps
         self.done = False
         self.exit_code = 0

@@ -94,7 +94,6 @@ class ControlLoop:
         self.law: Controller = registry.make_controller(config)
         self._term_count = 2 * len(self.law.term_names)
         self.reference: Reference = make_reference(config.trajectory)
-        _exercise(config, self.reference, ncfg)
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
         if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
             self.warn(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
@@ -361,24 +360,3 @@ class ControlLoop:
             if self.trajectory_refusals.total:
                 extra += f" ({self.trajectory_refusals.summary()})"
         return f"answered {self.answered} state(s), refused {self.refusals.total}{extra}"
-
-
-def _exercise(config: ControllerConfig, reference: Reference, node_config: ControllerNodeConfig) -> None:
-    """Run a throwaway law of ``config`` through every hook once, then drop it.
-
-    A law's compiled functions are loaded from the cache on their first call, each path on
-    its own (a sample gap, a clamped command, the time-based delay): 10-120 ms apiece, which
-    a real-time plant's 50 ms watchdog would see as a lost controller. Paid here, at
-    configuration, the first samples are answered at full speed.
-    """
-    law = registry.make_controller(config)
-    if node_config.tde_delay_time:
-        law.use_delay_time(node_config.tde_delay_time, node_config.max_sample_gap)
-    sample = reference.sample(0.0)
-    position = sample.position
-    for k in range(4):
-        out = law.step(k * 1_000_000, position, sample)
-        law.effort_limited(out.effort, out.effort, position, out.velocity)
-    law.sample_gap()
-    law.step(10_000_000, position, sample)
-

@@ -100,9 +100,9 @@ class Develop(develop):
 # as a third-party plugin registers its own law.
 CONTROLLERS = [
     "pid = arm_controller.controllers.pid:PLUGIN",
-    "nftsmc = arm_controller.controllers.sliding_mode:NFTSMC",
-    "nftsmc_tde = arm_controller.controllers.sliding_mode:NFTSMC_TDE",
-    "nftsmc_arbnn = arm_controller.controllers.sliding_mode:PROPOSED",
+    "nftsmc = arm_controller.controllers.nftsmc:NFTSMC",
+    "nftsmc_tde = arm_controller.controllers.nftsmc:NFTSMC_TDE",
+    "nftsmc_arbnn = arm_controller.controllers.nftsmc:PROPOSED",
 ]
 
 setup(

@@ -29,8 +29,9 @@ FAILED = "failed"
 UNKNOWN = "unknown"
 STATUSES = (COMPLETE, INTERRUPTED, DIVERGED, TIMED_OUT, FAILED)
 
-# Per-step arrays of every run, each (N, 2), in ControllerState's names; the law's
-# internal terms (its plugin's term_names) follow under their own names.
+# Per-step arrays of every run, each (N, joints) with one column per joint (the arm's, in
+# the order of the law's joint_names; the paper's arm has two), in ControllerState's names;
+# the law's internal terms (its plugin's term_names) follow under their own names.
 SIGNALS = (
     "position", "velocity", "true_velocity", "reference_position", "reference_velocity",
     "reference_acceleration", "effort", "applied_effort",
@@ -40,7 +41,7 @@ SIGNALS = (
 
 @dataclass
 class RunResult:
-    """Sampled arrays of one run; ``signals[name]`` is (N, 2) for each name in SIGNALS and each term."""
+    """Sampled arrays of one run; ``signals[name]`` is (N, joints) for each name in SIGNALS and each term."""
 
     controller: str
     trajectory: str
@@ -60,6 +61,11 @@ class RunResult:
     def steps(self) -> int:
         """Number of samples."""
         return int(self.time.shape[0])
+
+    @property
+    def joints(self) -> int:
+        """Number of joints (columns of every signal)."""
+        return int(self.signals[SIGNALS[0]].shape[1])
 
     def __getitem__(self, name: str) -> FloatArray:
         return self.signals[name]

@@ -2,6 +2,10 @@
 
 A reference is a class with ``sample(t) -> ReferenceSample``; register a new one with
 ``@register("name")`` and it is selectable by name everywhere (CLI, nodes, config).
+The class is built with no argument for the paper's two joints and with the number of
+joints for another arm (``cls(joints)``). The paper gives two joints' formulas; joint j
+of a longer arm takes paper joint ``j mod 2``'s (the periodic reference with the sign
+``(-1)^(j // 2)``: its phase advances by pi/2 per joint), see docs/arms.md.
 """
 
 from __future__ import annotations
@@ -12,11 +16,14 @@ from typing import NamedTuple, Protocol
 
 
 class ReferenceSample(NamedTuple):
-    """qd, qd', qd'' at one instant (each a per-joint pair)."""
+    """qd, qd', qd'' at one instant (each one value per joint)."""
 
-    position: tuple[float, float]
-    velocity: tuple[float, float]
-    acceleration: tuple[float, float]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
+    acceleration: tuple[float, ...]
+
+
+PAPER_JOINTS = 2
 
 
 class Reference(Protocol):
@@ -39,24 +46,38 @@ def register(name: str) -> Callable[[type], type]:
     return add
 
 
-def make_reference(name: str) -> Reference:
-    """The reference called ``name``; ValueError lists the known names."""
+def make_reference(name: str, joints: int = PAPER_JOINTS) -> Reference:
+    """The reference called ``name`` for ``joints`` joints; ValueError lists the known names."""
     try:
-        return TRAJECTORIES[name]()
+        cls = TRAJECTORIES[name]
     except KeyError:
         raise ValueError(
             f"unknown trajectory {name!r}; expected one of {', '.join(TRAJECTORIES)}"
         ) from None
+    return cls() if joints == PAPER_JOINTS else cls(joints)  # type: ignore[call-arg]
+
+
+def _extended(pair: tuple[float, float], joints: int, signs: bool = False) -> tuple[float, ...]:
+    """Joint j takes ``pair[j % 2]`` (times ``(-1)^(j // 2)`` with ``signs``): the paper's two joints, extended."""
+    if joints == PAPER_JOINTS:
+        return pair
+    return tuple(-pair[j % 2] if signs and (j // 2) % 2 else pair[j % 2] for j in range(joints))
 
 
 @register("periodic")
 class PeriodicReference:
-    """qd = [0.5 sin t, 0.5 cos t] (Section 4.1)."""
+    """qd = [0.5 sin t, 0.5 cos t] (Section 4.1); joint j: 0.5 sin(t + j pi/2)."""
+
+    def __init__(self, joints: int = PAPER_JOINTS) -> None:
+        self.joints = joints
 
     def sample(self, t: float) -> ReferenceSample:
         """qd, qd', qd'' at time ``t`` [s]."""
         s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
-        return ReferenceSample((s, c), (c, -s), (-s, -c))
+        n = self.joints
+        if n == PAPER_JOINTS:
+            return ReferenceSample((s, c), (c, -s), (-s, -c))
+        return ReferenceSample(_extended((s, c), n, True), _extended((c, -s), n, True), _extended((-s, -c), n, True))
 
 
 def sinc_derivatives(x: float) -> tuple[float, float, float]:
@@ -87,12 +108,15 @@ class AperiodicReference:
 
     amplitude = (0.5, 0.3)
 
+    def __init__(self, joints: int = PAPER_JOINTS) -> None:
+        self.amplitudes = _extended(self.amplitude, joints)
+
     def sample(self, t: float) -> ReferenceSample:
         """qd, qd', qd'' at time ``t`` [s] (the sinc's derivatives exact at t = 0)."""
         f, d1, d2 = sinc_derivatives(math.pi * t)
-        a1, a2 = self.amplitude
         w, w2 = math.pi, math.pi * math.pi  # chain rule: d/dt = pi d/dx
-        return ReferenceSample((a1 * f, a2 * f), (a1 * w * d1, a2 * w * d1), (a1 * w2 * d2, a2 * w2 * d2))
+        a = self.amplitudes
+        return ReferenceSample(tuple(x * f for x in a), tuple(x * w * d1 for x in a), tuple(x * w2 * d2 for x in a))
 
 
 def minimum_jerk(t: float, t0: float, t1: float, a: float, b: float) -> tuple[float, float, float]:
@@ -129,12 +153,15 @@ class PickAndPlaceReference:
     release = 5.5  # s
     back = (6.0, 9.0)  # s
 
+    def __init__(self, joints: int = PAPER_JOINTS) -> None:
+        self.poses = _extended(self.pick, joints), _extended(self.place, joints)
+
     def sample(self, t: float) -> ReferenceSample:
         """qd, qd', qd'' at time ``t`` [s]: the carry move before ``back[0]``, the move back after."""
+        pick, place = self.poses
         if t < self.back[0]:
-            (t0, t1), a, b = self.carry, self.pick, self.place
+            (t0, t1), a, b = self.carry, pick, place
         else:
-            (t0, t1), a, b = self.back, self.place, self.pick
-        x1, v1, a1 = minimum_jerk(t, t0, t1, a[0], b[0])
-        x2, v2, a2 = minimum_jerk(t, t0, t1, a[1], b[1])
-        return ReferenceSample((x1, x2), (v1, v2), (a1, a2))
+            (t0, t1), a, b = self.back, place, pick
+        moves = [minimum_jerk(t, t0, t1, a[j], b[j]) for j in range(len(a))]
+        return ReferenceSample(tuple(m[0] for m in moves), tuple(m[1] for m in moves), tuple(m[2] for m in moves))

@@ -43,6 +43,10 @@ class ArmParameters:
     i1: float = field(default=61.25e-3, metadata=param("Inertia of link 1 about its CoM [kg m^2]", minimum=0.0))
     i2: float = field(default=20.42e-3, metadata=param("Inertia of link 2 about its CoM [kg m^2]", minimum=0.0))
     g: float = field(default=9.81, metadata=param("Gravity [m/s^2]", minimum=0.0))
+    # Another arm: its URDF (arm_sim.model); the fields above then do not apply.
+    urdf: str = field(default="", metadata=param(
+        "URDF of the arm (a path, or a file name in the package's urdf/); empty: the paper's two-link arm "
+        "in closed form from the fields above"))
 
     def scaled(self, factor: float) -> ScaledModel:
         """The model with M, C and G all multiplied by ``factor`` (Delta M = 0.2 M, ...)."""

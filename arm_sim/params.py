@@ -106,6 +106,7 @@ class ParamSpec:
     maximum_open: bool = False
     choices: tuple[str, ...] = ()
     length: int | None = None  # arrays only: required number of elements
+    per_joint: bool = False  # arrays only: one element per joint of the arm (the config's validate checks it)
     tune: Tune | None = None  # how arm-tune may search it; None: never tuned
 
     def allowed(self, kind: type | str) -> str:
@@ -121,10 +122,9 @@ class ParamSpec:
             left = "(" if self.minimum_open or self.minimum is None else "["
             right = ")" if self.maximum_open or self.maximum is None else "]"
             bounds = f" in {left}{lo}, {hi}{right}"
-        if self.length is not None:
-            return f"a list of {self.length} {name}s, each{bounds}" if bounds else (
-                f"a list of {self.length} {name}s"
-            )
+        if self.length is not None or self.per_joint:
+            what = f"a list of {self.length} {name}s" if self.length is not None else f"a list of {name}s, one per joint"
+            return f"{what}, each{bounds}" if bounds else what
         article = "an" if name[0] in "aeiou" else "a"
         return f"{article} {name}{bounds}"
 
@@ -244,6 +244,27 @@ def parse(cls: type[T], values: Mapping[str, Any], source: str = "") -> T:
         except ConfigError as exc:
             raise ConfigError(exc.key, exc.message, source) from None
     return obj
+
+
+def check_joint_lengths(obj: Any, joints: int, source: str = "", names: str = "") -> None:
+    """Every ``per_joint`` field of config ``obj`` has ``joints`` values, else a ConfigError naming it.
+
+    With ``names`` (the field that names the joints, e.g. ``joint_names``): when every
+    per-joint field has the same other number of values, the error names ``names``."""
+    fields = [p for p in schema(type(obj)) if p.spec.per_joint and p.name != names]
+    wrong = [p for p in fields if len(getattr(obj, p.name)) != joints]
+    if not wrong:
+        return
+    lengths = {len(getattr(obj, p.name)) for p in fields}
+    if names and len(lengths) == 1:
+        (count,) = lengths
+        given = list(getattr(obj, names))
+        raise ConfigError(names, f"got {len(given)} values {given!r}; expected a list of {count} strs, "
+                                 f"one per joint ({', '.join(p.name for p in fields)} have {count} values)", source)
+    p = wrong[0]
+    value = list(getattr(obj, p.name))
+    raise ConfigError(p.name, f"got {len(value)} values {value!r}; expected a list of {joints} "
+                              f"{p.kind.__name__}s, one per joint", source)
 
 
 def to_parameters(obj: Any) -> dict[str, ParamValue]:

@@ -20,12 +20,20 @@ from arm_sim.jit import jit
 FloatArray = npt.NDArray[np.float64]
 
 NONE, SINUSOIDAL, SWITCHED = 0, 1, 2
-N_PARAMETERS = 4  # sinusoidal: a1, a2, frequency, 0; switched: Up1, Up2, grasp, release
+# Per joint a value (sinusoidal: amplitude; switched: torque), then two numbers
+# (sinusoidal: frequency, 0; switched: grasp, release). The paper's arm: a1, a2, frequency, 0.
+N_PARAMETERS = 4  # of the paper's two joints
+
+
+@jit
+def parameter_count(joints: int) -> int:
+    """How many numbers a payload of ``joints`` joints is."""
+    return joints + 2
 
 
 @jit
 def payload_torque(kind: int, p: FloatArray, t: float) -> tuple[float, float]:
-    """Up(t) per joint: ``a sin(frequency t)``, or the constant pair while ``grasp <= t < release``, or zero."""
+    """Up(t) of two joints: ``a sin(frequency t)``, or the constant pair while ``grasp <= t < release``, or zero."""
     if kind == SINUSOIDAL:
         s = math.sin(p[2] * t)
         return p[0] * s, p[1] * s
@@ -34,21 +42,37 @@ def payload_torque(kind: int, p: FloatArray, t: float) -> tuple[float, float]:
     return 0.0, 0.0
 
 
+@jit
+def payload_joint(kind: int, p: FloatArray, t: float, joint: int, joints: int) -> float:
+    """Up(t) of one joint of ``joints`` (:func:`payload_torque`'s formulas, any number of joints)."""
+    if kind == SINUSOIDAL:
+        return p[joint] * math.sin(p[joints] * t)
+    if kind == SWITCHED and p[joints] <= t < p[joints + 1]:
+        return p[joint]
+    return 0.0
+
+
 class Payload:
     """A payload torque Up(t) per joint: ``kind`` and ``parameters`` for :func:`payload_torque`."""
 
     kind = NONE
 
-    def __init__(self, parameters: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)) -> None:
+    def __init__(self, parameters: tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)) -> None:
         self.parameters: FloatArray = np.array(parameters, dtype=float)
+        self.joints = len(parameters) - 2
 
-    def torque(self, t: float) -> tuple[float, float]:
-        """Up at time ``t`` [N m]."""
-        return payload_torque(self.kind, self.parameters, t)  # type: ignore[no-any-return]
+    def torque(self, t: float) -> tuple[float, ...]:
+        """Up at time ``t`` [N m], one value per joint."""
+        if self.joints == 2:
+            return payload_torque(self.kind, self.parameters, t)  # type: ignore[no-any-return]
+        return tuple(payload_joint(self.kind, self.parameters, t, j, self.joints) for j in range(self.joints))
 
 
 class NoPayload(Payload):
     """No payload (``enable_payload`` false)."""
+
+    def __init__(self, joints: int = 2) -> None:
+        super().__init__((0.0,) * parameter_count(joints))
 
 
 class SinusoidalPayload(Payload):
@@ -57,15 +81,15 @@ class SinusoidalPayload(Payload):
     kind = SINUSOIDAL
 
     def __init__(
-        self, amplitude: tuple[float, float], frequency: float = 1.0, scale: float = 1.0
+        self, amplitude: tuple[float, ...], frequency: float = 1.0, scale: float = 1.0
     ) -> None:
-        super().__init__((scale * amplitude[0], scale * amplitude[1], frequency, 0.0))
+        super().__init__((*(scale * a for a in amplitude), frequency, 0.0))
 
 
 class SwitchedPayload(Payload):
-    """A constant torque pair applied only while ``grasp <= t < release``."""
+    """A constant torque per joint applied only while ``grasp <= t < release``."""
 
     kind = SWITCHED
 
-    def __init__(self, torque: tuple[float, float], grasp: float, release: float) -> None:
-        super().__init__((torque[0], torque[1], grasp, release))
+    def __init__(self, torque: tuple[float, ...], grasp: float, release: float) -> None:
+        super().__init__((*torque, grasp, release))

@@ -16,12 +16,14 @@ batch engine calls the same functions in its loop.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
 import numpy.typing as npt
 
+from arm_sim import model
 from arm_sim import payload as payloads
 from arm_sim.backlash import Backlash, play_joints
 from arm_sim.disturbance import UniformDisturbance
@@ -29,12 +31,12 @@ from arm_sim.dynamics import N_COEFFICIENTS, ArmParameters, ScaledModel, model_t
 from arm_sim.errors import ArmControllerError
 from arm_sim.friction import friction
 from arm_sim.jit import jit
-from arm_sim.params import ConfigError, param
-from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_torque
+from arm_sim.params import ConfigError, check_joint_lengths, param
+from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_joint, payload_torque
 
 FloatArray = npt.NDArray[np.float64]
 
-State = tuple[float, float, float, float]  # q1, q2, q1', q2'
+State = tuple[float, ...]  # q_1 .. q_n, q_1' .. q_n'
 
 
 class SimulationDiverged(ArmControllerError, RuntimeError):
@@ -62,10 +64,10 @@ class PlantConfig(ArmParameters):
     coulomb_friction: float = field(default=0.285, metadata=param("Coulomb friction Qc [N m]", minimum=0.0))
     disturbance_bound: tuple[float, float] = field(
         default=(0.01, 0.01),
-        metadata=param("Bound of the uniform white-noise disturbance d per joint [N m]", minimum=0.0, length=2),
+        metadata=param("Bound of the uniform white-noise disturbance d per joint [N m]", minimum=0.0, per_joint=True),
     )
     payload_amplitude: tuple[float, float] = field(
-        default=(0.5, 0.3), metadata=param("Payload torque amplitude per joint [N m]", length=2)
+        default=(0.5, 0.3), metadata=param("Payload torque amplitude per joint [N m]", per_joint=True)
     )
     payload_frequency: float = field(default=1.0, metadata=param("Payload angular frequency [rad/s]", minimum=0.0))
     payload_scale: float = field(default=1.0, metadata=param("Multiplier on the payload torque", minimum=0.0))
@@ -76,7 +78,7 @@ class PlantConfig(ArmParameters):
                        choices=("sinusoidal", "switched")),
     )
     payload_torque: tuple[float, float] = field(
-        default=(1.0, 0.5), metadata=param("Switched payload torque per joint [N m]", length=2)
+        default=(1.0, 0.5), metadata=param("Switched payload torque per joint [N m]", per_joint=True)
     )
     payload_grasp: float = field(default=1.0, metadata=param("Switched payload: grasp time [s]", minimum=0.0))
     payload_release: float = field(default=5.5, metadata=param("Switched payload: release time [s]", minimum=0.0))
@@ -87,10 +89,10 @@ class PlantConfig(ArmParameters):
     enable_payload: bool = field(default=True, metadata=param("Apply the payload torque"))
     enable_backlash: bool = field(default=True, metadata=param("Apply backlash to the command"))
     initial_position: tuple[float, float] = field(
-        default=(0.0, 0.0), metadata=param("q(0) [rad] (the experiment starts on the reference)", length=2)
+        default=(0.0, 0.0), metadata=param("q(0) [rad] (the experiment starts on the reference)", per_joint=True)
     )
     initial_velocity: tuple[float, float] = field(
-        default=(0.0, 0.0), metadata=param("q'(0) [rad/s]", length=2)
+        default=(0.0, 0.0), metadata=param("q'(0) [rad/s]", per_joint=True)
     )
 
     @property
@@ -103,59 +105,88 @@ class PlantConfig(ArmParameters):
         """Number of control steps in a run of ``duration``."""
         return round(self.duration / self.dt)
 
+    @property
+    def joints(self) -> int:
+        """The number of joints of the arm (2 for the paper's; a URDF's joints)."""
+        return model.joints(self)
+
+    def start(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """q(0) and q'(0), one value per joint; the default (0, 0) is the arm at rest at zero, whatever its joints."""
+        n = self.joints
+        rest = (0.0,) * n
+
+        def given(values: tuple[float, ...]) -> tuple[float, ...]:
+            return rest if len(values) != n and not any(values) else tuple(values)
+
+        return given(self.initial_position), given(self.initial_velocity)
+
     def validate(self) -> None:
-        """Relations between fields: dt in whole ns, lc within l, payload times in order."""
+        """Relations between fields: dt in whole ns, lc within l, payload times in order, one value per joint."""
         if abs(self.dt * 1e9 - self.dt_ns) > 1e-6:
             raise ConfigError("dt", f"got {self.dt!r}; expected a whole number of nanoseconds")
         if self.lc1 > self.l1:
             raise ConfigError("lc1", f"got {self.lc1!r}; expected a value in [0, l1 = {self.l1}]")
         if self.lc2 > self.l2:
             raise ConfigError("lc2", f"got {self.lc2!r}; expected a value in [0, l2 = {self.l2}]")
+        q0, v0 = self.start()
+        check_joint_lengths(dataclasses.replace(self, initial_position=q0, initial_velocity=v0), self.joints)
         if self.payload_release < self.payload_grasp:
             raise ConfigError(
                 "payload_release", f"got {self.payload_release!r}; expected >= payload_grasp = {self.payload_grasp}"
             )
 
 
-# Layout of the plant's parameter vector (pack).
+# Layout of the plant's parameter vector (pack): scalars, the payload (amplitudes per joint,
+# then two numbers), the true model (arm_sim.model's vector). For the paper's arm (two joints,
+# closed form) the offsets are constants: its model's coefficients sit at P_MODEL.
 P_DT = 0
-P_MODEL = 1  # N_COEFFICIENTS values: a, b, d, g1, g2 of the true model (dynamics.ScaledModel)
-P_VISCOUS = P_MODEL + N_COEFFICIENTS
-P_COULOMB = P_VISCOUS + 1
-P_HALF_WIDTH = P_COULOMB + 1
-P_PAYLOAD_KIND = P_HALF_WIDTH + 1  # payload.NONE, SINUSOIDAL or SWITCHED
-P_PAYLOAD = P_PAYLOAD_KIND + 1  # payload.N_PARAMETERS values
-N_PARAMETERS = P_PAYLOAD + payloads.N_PARAMETERS
+P_VISCOUS = 1
+P_COULOMB = 2
+P_HALF_WIDTH = 3
+P_PAYLOAD_KIND = 4  # payload.NONE, SINUSOIDAL or SWITCHED
+P_JOINTS = 5
+P_PAYLOAD = 6  # payloads.parameter_count(joints) values
+P_ARM = P_PAYLOAD + payloads.N_PARAMETERS  # the model vector, for two joints
+P_MODEL = P_ARM + model.HEADER  # N_COEFFICIENTS values: a, b, d, g1, g2 of the true model (dynamics.ScaledModel)
+N_PARAMETERS = P_MODEL + N_COEFFICIENTS  # of the paper's arm
 
 
 def true_model(config: PlantConfig) -> ScaledModel:
     """M = (1 + e) M0 and the same for C and G (or the nominal model without model error)."""
-    return config.scaled(1.0 + config.model_error if config.enable_model_error else 1.0)
+    return config.scaled(model_factor(config))
+
+
+def model_factor(config: PlantConfig) -> float:
+    """1 + e, or 1 without model error."""
+    return 1.0 + config.model_error if config.enable_model_error else 1.0
 
 
 def make_payload(config: PlantConfig) -> Payload:
     """The payload the config asks for."""
     c = config
     if c.enable_payload and c.payload_mode == "switched":
-        return SwitchedPayload((c.payload_scale * c.payload_torque[0], c.payload_scale * c.payload_torque[1]),
-                               c.payload_grasp, c.payload_release)
+        return SwitchedPayload(tuple(c.payload_scale * x for x in c.payload_torque), c.payload_grasp,
+                               c.payload_release)
     if c.enable_payload:
         return SinusoidalPayload(c.payload_amplitude, c.payload_frequency, c.payload_scale)
-    return NoPayload()
+    return NoPayload(c.joints)
 
 
 def pack(config: PlantConfig) -> FloatArray:
     """The parameter vector of :func:`advance` (layout ``P_*``)."""
     c = config
-    p = np.zeros(N_PARAMETERS)
+    n = c.joints
+    load = make_payload(c)
+    arm = model.pack(c, model_factor(c))
+    p = np.zeros(P_PAYLOAD + payloads.parameter_count(n) + arm.shape[0])
     p[P_DT] = c.dt
-    p[P_MODEL:P_MODEL + N_COEFFICIENTS] = true_model(c).coefficients
     p[P_VISCOUS] = c.viscous_friction if c.enable_friction else 0.0
     p[P_COULOMB] = c.coulomb_friction if c.enable_friction else 0.0
     p[P_HALF_WIDTH] = 0.5 * (c.backlash_width if c.enable_backlash else 0.0)
-    load = make_payload(c)
     p[P_PAYLOAD_KIND] = load.kind
-    p[P_PAYLOAD:P_PAYLOAD + payloads.N_PARAMETERS] = load.parameters
+    p[P_JOINTS] = n
+    p[P_PAYLOAD:P_PAYLOAD + payloads.parameter_count(n)] = load.parameters
+    p[P_PAYLOAD + payloads.parameter_count(n):] = arm
     return p
 
 
@@ -206,11 +237,76 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
 
 
 @jit
+def chain_acceleration(p: FloatArray, q: FloatArray, v: FloatArray, f: FloatArray) -> FloatArray:
+    """q'' = M^-1 (f - C q' - G - friction) of any arm (arm_sim.model), f = V - d - Up known for the stage."""
+    n = q.shape[0]
+    m = p[P_PAYLOAD + payloads.parameter_count(n):]
+    b, qc = p[P_VISCOUS], p[P_COULOMB]
+    mass = np.empty((n, n))
+    bias = np.empty(n)
+    model.mass_and_bias(m, q, v, mass, bias)
+    r = np.empty(n)
+    for j in range(n):
+        r[j] = f[j] - bias[j] - friction(v[j], b, qc)
+    a = np.empty(n)
+    model.solve(m, mass, r, a)
+    return a
+
+
+@jit
+def _stage_force(p: FloatArray, tau: FloatArray, t: float, f: FloatArray) -> None:
+    n = tau.shape[0]
+    kind = int(p[P_PAYLOAD_KIND])
+    load = p[P_PAYLOAD:P_PAYLOAD + payloads.parameter_count(n)]
+    for j in range(n):
+        f[j] = tau[j] - payload_joint(kind, load, t, j, n)
+
+
+@jit
+def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> bool:
+    """:func:`integrate` for any arm: one RK4 step of ``x = [q, q']`` (n joints each) with ``tau = V - d`` held."""
+    n = tau.shape[0]
+    h = p[P_DT]
+    hh = 0.5 * h
+    t = k * h
+    q, w = x[:n].copy(), x[n:].copy()
+    f = np.empty(n)
+    _stage_force(p, tau, t, f)
+    a1 = chain_acceleration(p, q, w, f)
+    x2q, x2w = q + hh * w, w + hh * a1
+    _stage_force(p, tau, t + hh, f)
+    b1 = chain_acceleration(p, x2q, x2w, f)
+    x3q, x3w = q + hh * x2w, w + hh * b1
+    c1 = chain_acceleration(p, x3q, x3w, f)
+    x4q, x4w = q + h * x3w, w + h * c1
+    _stage_force(p, tau, t + h, f)
+    e1 = chain_acceleration(p, x4q, x4w, f)
+    s = h / 6.0
+    new = np.empty(2 * n)
+    for j in range(n):
+        new[j] = q[j] + s * (w[j] + 2.0 * x2w[j] + 2.0 * x3w[j] + x4w[j])
+        new[n + j] = w[j] + s * (a1[j] + 2.0 * b1[j] + 2.0 * c1[j] + e1[j])
+    for j in range(2 * n):
+        if not math.isfinite(new[j]):
+            return False
+    x[:] = new
+    return True
+
+
+@jit
 def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: FloatArray,
-            d1: float, d2: float) -> bool:
-    """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held."""
+            d: FloatArray) -> bool:
+    """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held.
+
+    The paper's arm (closed form) integrates by :func:`integrate`, any other by :func:`integrate_joints`."""
     play_joints(command, p[P_HALF_WIDTH], applied)
-    return integrate(p, k, x, applied[0] - d1, applied[1] - d2)
+    if int(p[P_JOINTS]) == model.PAPER_JOINTS and p[P_ARM] == model.CLOSED_FORM:
+        return integrate(p, k, x, applied[0] - d[0], applied[1] - d[1])
+    n = applied.shape[0]
+    tau = np.empty(n)
+    for j in range(n):
+        tau[j] = applied[j] - d[j]
+    return integrate_joints(p, k, x, tau)
 
 
 class ArmPlant:
@@ -219,26 +315,30 @@ class ArmPlant:
     def __init__(self, config: PlantConfig) -> None:
         self.config = config
         c = config
-        self.model: ScaledModel = true_model(c)
+        self.joints = n = c.joints
+        self.chain = model.chain_of(c)  # None: the paper's arm in closed form
+        self.model: ScaledModel = true_model(c)  # the closed form's (ignored for a chain)
         self.dt = c.dt
         self.parameters = pack(c)
-        self.backlash = Backlash(c.backlash_width if c.enable_backlash else 0.0)
+        self.backlash = Backlash(c.backlash_width if c.enable_backlash else 0.0, n)
         self.disturbance = UniformDisturbance(
-            c.disturbance_bound if c.enable_disturbance else (0.0, 0.0), c.seed
+            c.disturbance_bound if c.enable_disturbance else (0.0,) * n, c.seed
         )
         self.payload: Payload = make_payload(c)
-        self.x: FloatArray = np.zeros(4)
+        self.x: FloatArray = np.zeros(2 * n)
+        self._d: FloatArray = np.zeros(n)
         self.reset()
 
-    def reset(self, position: tuple[float, float] | None = None,
-              velocity: tuple[float, float] | None = None) -> None:
+    def reset(self, position: tuple[float, ...] | None = None,
+              velocity: tuple[float, ...] | None = None) -> None:
         """Back to step 0 at ``position``/``velocity`` (default: the config's initial state)."""
-        q = self.config.initial_position if position is None else position
-        v = self.config.initial_velocity if velocity is None else velocity
-        self.x[:] = (q[0], q[1], v[0], v[1])
-        self.state: State = (float(q[0]), float(q[1]), float(v[0]), float(v[1]))
+        q0, v0 = self.config.start()
+        q = q0 if position is None else position
+        v = v0 if velocity is None else velocity
+        self.x[:] = (*q, *v)
+        self.state: State = tuple(float(x) for x in self.x)
         self.step_index = 0
-        self.applied: tuple[float, float] = (0.0, 0.0)  # V of the last step [N m]
+        self.applied: tuple[float, ...] = (0.0,) * self.joints  # V of the last step [N m]
         self.backlash.reset()
         self.disturbance.reset()
 
@@ -253,33 +353,38 @@ class ArmPlant:
         return self.step_index * self.config.dt_ns
 
     def acceleration(self, t: float, x: State, tau1: float, tau2: float) -> tuple[float, float]:
-        """q'' = M^-1 (tau - C q' - G - f - Up(t)), tau = V - d."""
+        """q'' = M^-1 (tau - C q' - G - f - Up(t)), tau = V - d (the paper's arm)."""
         up1, up2 = self.payload.torque(t)
         return acceleration(self.parameters, x[0], x[1], x[2], x[3], tau1 - up1, tau2 - up2)  # type: ignore[no-any-return]
 
     def step(self, command: npt.ArrayLike) -> State:
         """Apply ``command`` (torque U before backlash) for one dt; return the new state."""
-        d1, d2 = self.disturbance.next()
+        self._d[:] = self.disturbance.next()
         u = np.asarray(command, dtype=float)
         try:
-            ok = advance(self.parameters, self.step_index, self.x, self.backlash.output, u, d1, d2)
+            ok = advance(self.parameters, self.step_index, self.x, self.backlash.output, u, self._d)
         except (ValueError, OverflowError, ZeroDivisionError):
             # Python speed (NUMBA_DISABLE_JIT): an infinite intermediate (math.cos(inf) is a
             # ValueError) or an overflow is the same failure as a non-finite result.
             ok = False
             self.x[:] = self.state
-        out = self.backlash.output
-        self.applied = (float(out[0]), float(out[1]))
+        self.applied = tuple(self.backlash.output.tolist())
         if not ok:
             raise SimulationDiverged(f"plant state became non-finite at t = {self.time + self.dt:.4f} s")
-        x = self.x
-        self.state = new = (float(x[0]), float(x[1]), float(x[2]), float(x[3]))
+        self.state = new = tuple(self.x.tolist())
         self.step_index += 1
         return new
 
     def energy(self) -> float:
         """Kinetic plus potential energy of the true model [J] (for energy-balance checks)."""
-        q1, q2, v1, v2 = self.state
-        m11, m12, m22, _, _ = self.model.terms(q1, q2, 0.0, 0.0)
-        kinetic = 0.5 * (m11 * v1 * v1 + 2.0 * m12 * v1 * v2 + m22 * v2 * v2)
-        return kinetic + self.model.potential_energy(q1, q2)
+        if self.chain is None:
+            q1, q2, v1, v2 = self.state
+            m11, m12, m22, _, _ = self.model.terms(q1, q2, 0.0, 0.0)
+            kinetic = 0.5 * (m11 * v1 * v1 + 2.0 * m12 * v1 * v2 + m22 * v2 * v2)
+            return kinetic + self.model.potential_energy(q1, q2)
+        n = self.joints
+        q, v = self.x[:n].copy(), self.x[n:].copy()
+        m = self.parameters[P_PAYLOAD + payloads.parameter_count(n):]
+        mass, bias = np.empty((n, n)), np.empty(n)
+        model.mass_and_bias(m, q, np.zeros(n), mass, bias)
+        return 0.5 * float(v @ mass @ v) + model.potential_energy(m, q)

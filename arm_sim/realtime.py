@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 from arm_sim.plant import ArmPlant
 
-Pair = tuple[float, float]
+JointValues = tuple[float, ...]  # one value per joint of the plant
 SAFE_ACTIONS = ("zero", "brake")
 
 
@@ -52,9 +52,9 @@ class Sample:
     """One sensor reading of the free-running arm, as the driver would publish it."""
 
     step: int  # plant step index of the sample
-    position: Pair
-    velocity: Pair
-    effort: Pair  # torque applied over the previous step (after backlash)
+    position: JointValues
+    velocity: JointValues
+    effort: JointValues  # torque applied over the previous step (after backlash)
 
 
 @dataclass(frozen=True)
@@ -81,7 +81,7 @@ class FreeRunningPlant:
         watchdog_timeout_ns: int,
         safe_action: str = "zero",
         brake_damping: Sequence[float] = (5.0, 5.0),
-        limit: Callable[[Pair], tuple[Sequence[float], bool]] | None = None,
+        limit: Callable[[JointValues], tuple[Sequence[float], bool]] | None = None,
         end_step: int | None = None,
     ) -> None:
         """``limit`` clamps the safe action too; integration stops at ``end_step`` (the run's end)."""
@@ -96,12 +96,15 @@ class FreeRunningPlant:
         self.dt_ns = plant.config.dt_ns
         self.watchdog_timeout_ns = watchdog_timeout_ns
         self.safe_action = safe_action
-        self.brake_damping = (float(brake_damping[0]), float(brake_damping[1]))
+        n = plant.joints
+        if len(brake_damping) != n:
+            raise ValueError(f"brake_damping must have one value per joint ({n}), got {list(brake_damping)!r}")
+        self.brake_damping = tuple(float(b) for b in brake_damping)
         self.limit = limit
         self.end_step = end_step
         self._rng = random.Random(sensor.seed)
         self.start_ns: int | None = None
-        self.held: Pair = (0.0, 0.0)
+        self.held: JointValues = (0.0,) * n
         self.last_command_ns = 0
         self.tripped = False
         self.trips = 0
@@ -128,11 +131,12 @@ class FreeRunningPlant:
 
     # -- integration ------------------------------------------------------------------------
 
-    def _safe(self) -> Pair:
+    def _safe(self) -> JointValues:
+        n = self.plant.joints
         if self.safe_action == "zero":
-            return (0.0, 0.0)
-        _, _, v1, v2 = self.plant.state
-        return (-self.brake_damping[0] * v1, -self.brake_damping[1] * v2)
+            return (0.0,) * n
+        v = self.plant.state[n:]
+        return tuple(-b * x for b, x in zip(self.brake_damping, v, strict=True))
 
     def advance(self, now_ns: int, max_step: int | None = None) -> int:
         """Integrate every step that started before ``now_ns`` (at most up to ``max_step``)."""
@@ -153,8 +157,7 @@ class FreeRunningPlant:
             if self.tripped:
                 u = self._safe()
                 if self.limit is not None:
-                    limited = self.limit(u)[0]
-                    u = (limited[0], limited[1])
+                    u = tuple(self.limit(u)[0])
                 self.safe_steps += 1
             else:
                 u = self.held
@@ -162,7 +165,7 @@ class FreeRunningPlant:
             done += 1
         return done
 
-    def command(self, effort: Pair, now_ns: int) -> None:
+    def command(self, effort: JointValues, now_ns: int) -> None:
         """Hold ``effort`` (already validated and limited) from the step ``now_ns`` falls in."""
         self.advance(now_ns)
         if self.tripped:
@@ -187,12 +190,13 @@ class FreeRunningPlant:
         if drop:
             self.dropped += 1
             return None
-        q1, q2, v1, v2 = self.plant.state
+        n = self.plant.joints
+        state = self.plant.state
         pr, vr = s.position_resolution, s.velocity_resolution
         sample = Sample(
             self.plant.step_index,
-            (_quantise(q1, pr), _quantise(q2, pr)),
-            (_quantise(v1, vr), _quantise(v2, vr)),
+            tuple(_quantise(x, pr) for x in state[:n]),
+            tuple(_quantise(x, vr) for x in state[n:]),
             self.plant.applied,
         )
         if not all(math.isfinite(x) for x in (*sample.position, *sample.velocity)):

@@ -16,3 +16,4 @@
     i1: 0.06125  # Inertia of link 1 about its CoM [kg m^2]
     i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
     g: 9.81  # Gravity [m/s^2]
+    urdf: ""  # URDF of the arm (a path, or a file name in the package's urdf/); empty: the paper's two-link arm in closed form from the fields above

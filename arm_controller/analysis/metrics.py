@@ -24,10 +24,10 @@ PAPER_FILTER_TAU = 0.2
 
 @dataclass(frozen=True)
 class Scores:
-    """Per-joint RMSE: position [rad] and low-pass-filtered velocity [rad/s]."""
+    """Per-joint RMSE: position [rad] and low-pass-filtered velocity [rad/s], one value per joint."""
 
-    position: tuple[float, float]
-    velocity: tuple[float, float]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
 
     def as_dict(self) -> dict[str, list[float]]:
         """``{"position": [J1, J2], "velocity": [J1, J2]}`` (JSON-ready)."""
@@ -82,7 +82,7 @@ def score(
     reference_velocity: npt.ArrayLike,
     tau: float = PAPER_FILTER_TAU,
 ) -> Scores:
-    """Tables 2/3 metrics of one run sampled at uniform ``time`` (N) with (N, 2) arrays."""
+    """Tables 2/3 metrics of one run sampled at uniform ``time`` (N) with (N, joints) arrays."""
     t = np.asarray(time, dtype=float)
     if t.shape[0] < 2:
         raise ValueError("need at least two samples to score a run")
@@ -90,7 +90,7 @@ def score(
     q = np.asarray(position, dtype=float)
     pos = rmse(q - np.asarray(reference_position, dtype=float))
     vel = rmse(lowpass(velocity, dt, tau) - np.asarray(reference_velocity, dtype=float))
-    return Scores((pos[0], pos[1]), (vel[0], vel[1]))
+    return Scores(pos, vel)
 
 
 def score_run(run: RunResult) -> Scores:

@@ -413,8 +413,8 @@ class RunBagWriter:
             header=self._header(stamp_ns), controller_type=controller_type, step=int(step), dt=float(out.dt),
             joint_names=list(names), position=_f64(q), velocity=_f64(v),
             reference_position=_f64(qd), reference_velocity=_f64(qd_dot), reference_acceleration=_f64(qdd),
-            error=_f64((q[0] - qd[0], q[1] - qd[1])),
-            velocity_error=_f64((v[0] - qd_dot[0], v[1] - qd_dot[1])),
+            error=_f64(tuple(a - b for a, b in zip(q, qd, strict=True))),
+            velocity_error=_f64(tuple(a - b for a, b in zip(v, qd_dot, strict=True))),
             effort=_f64(out.effort), term_names=list(term_names), terms=_f64(out.terms),
             nn_weight_norm=weight_norm(nn_weights), nn_weights=_f64(nn_weights),
         )

@@ -27,11 +27,11 @@ import numpy as np
 import numpy.typing as npt
 
 from arm_controller.controllers.blocks.rbf import frobenius, weight_norm
-from arm_controller.controllers.config import ControllerConfig
+from arm_controller.controllers.base_config import ControllerConfig
 from arm_controller.trajectories import ReferenceSample
 
-Pair = tuple[float, float]
-ZERO: Pair = (0.0, 0.0)
+# One value per joint, in the order of the config's joint_names (n joints; the paper's arm has 2).
+JointValues = tuple[float, ...]
 FloatArray = npt.NDArray[np.float64]
 
 # The internal terms the paper's four laws report, in this order (ControllerState.term_names).
@@ -39,37 +39,43 @@ PAPER_TERMS: tuple[str, ...] = ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r
 
 
 class ControlOutput(NamedTuple):
-    """One control step. Torques in N m.
+    """One control step over n joints. Torques in N m.
 
-    ``terms`` holds the law's internal terms, term-major: (term 0 joint 1, term 0 joint 2,
-    term 1 joint 1, ...) in the order of the law's ``term_names``.
+    ``terms`` holds the law's internal terms, term-major: (term 0 joint 1, ..., term 0
+    joint n, term 1 joint 1, ...) in the order of the law's ``term_names``.
     """
 
-    effort: Pair  # U, the commanded torque (before backlash)
+    effort: JointValues  # U, the commanded torque (before backlash), one per joint
     dt: float  # seconds since the previous sample (0 on the first)
-    velocity: Pair  # v, the law's velocity estimate (backward difference of q)
-    terms: tuple[float, ...]
+    velocity: JointValues  # v, the law's velocity estimate (backward difference of q)
+    terms: tuple[float, ...]  # n per term name
 
 
-def output_problem(out: object, term_count: int) -> str | None:
+def output_problem(out: object, term_count: int, joints: int = 2) -> str | None:
     """What a step returned that no engine may pass on (None: it keeps the contract).
 
     The one check of a law's output, made by every engine (in process, the batch engine's
     in-process fallback) and by the controller node before it publishes: a
-    :class:`ControlOutput` with two finite efforts, two finite velocities and
-    ``term_count`` (two per term name) numeric terms. The text says what was returned,
-    e.g. ``returned a non-finite effort [nan, 0.0]``.
+    :class:`ControlOutput` with ``joints`` finite efforts, ``joints`` finite velocities and
+    ``term_count`` (``joints`` per term name) numeric terms. The text says what was
+    returned, e.g. ``returned a non-finite effort [nan, 0.0]``.
     """
-    # The hot path of every engine: a few operations, no call per value. 0 * x is 0 for a
-    # finite x and NaN for an infinite or NaN one (no overflow, unlike a sum of the values).
+    # The hot path of every engine: a few operations, no call per value for two joints.
+    # 0 * x is 0 for a finite x and NaN for an infinite or NaN one (no overflow, unlike a
+    # sum of the values).
     try:
-        (e0, e1), _, (v0, v1), terms = cast(Any, out)
+        effort, _, velocity, terms = cast(Any, out)
         sum(terms)  # TypeError for a term that is not a number
-        if len(terms) == term_count and _isfinite(0.0 * e0 + 0.0 * e1 + 0.0 * v0 + 0.0 * v1):
-            return None
+        if len(terms) == term_count and len(effort) == joints and len(velocity) == joints:
+            if joints == 2:
+                (e0, e1), (v0, v1) = effort, velocity
+                if _isfinite(0.0 * e0 + 0.0 * e1 + 0.0 * v0 + 0.0 * v1):
+                    return None
+            elif all(map(_isfinite, effort)) and all(map(_isfinite, velocity)):
+                return None
     except (TypeError, ValueError):
         pass
-    return _describe_problem(out, term_count)
+    return _describe_problem(out, term_count, joints)
 
 
 _isfinite = math.isfinite
@@ -85,19 +91,19 @@ def _article(name: str) -> str:
     return {"effort": "an ", "velocity": "a "}.get(name, "")
 
 
-def _describe_problem(out: object, term_count: int) -> str:
+def _describe_problem(out: object, term_count: int, joints: int = 2) -> str:
     """The text of :func:`output_problem` for an output that failed its fast check."""
     fields = ("effort", "velocity", "terms")
     if not all(hasattr(out, f) for f in fields):
         return f"returned {_show(out)} (a {type(out).__name__}, expected a ControlOutput)"
-    for name, size in (("effort", 2), ("velocity", 2), ("terms", term_count)):
+    for name, size in (("effort", joints), ("velocity", joints), ("terms", term_count)):
         value = getattr(out, name)
         try:
             values = [float(x) for x in value]
         except (TypeError, ValueError):
             return f"returned {_article(name)}{name} {_show(value)} (expected {size} numbers)"
         if len(values) != size:
-            unit = "one per joint" if name != "terms" else "two per term name, term-major"
+            unit = "one per joint" if name != "terms" else f"{joints} per term name (one per joint), term-major"
             return f"returned {_article(name)}{name} of {len(values)} values {_show(value)} (expected {size}, {unit})"
         if name != "terms" and not all(math.isfinite(x) for x in values):
             return f"returned a non-finite {name} {_show(values)}"
@@ -134,15 +140,16 @@ class Controller(Protocol):
         """Back to the state after construction (history, integrals, weights)."""
         ...
 
-    def step(self, stamp_ns: int, position: Pair, reference: ReferenceSample) -> ControlOutput:
-        """Answer the state measured at ``stamp_ns`` with reference ``reference``."""
+    def step(self, stamp_ns: int, position: JointValues, reference: ReferenceSample) -> ControlOutput:
+        """Answer the state measured at ``stamp_ns`` (q, one value per joint) with reference ``reference``."""
         ...
 
     def sample_gap(self) -> None:
         """The stamps jumped (a lost link): forget the sample history, keep what was learnt."""
         ...
 
-    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
+    def effort_limited(self, commanded: JointValues, sent: JointValues, position: JointValues,
+                       velocity: JointValues) -> None:
         """``commanded`` was clamped to ``sent`` before it reached the arm."""
         ...
 
@@ -176,7 +183,8 @@ class ControllerBase:
         """Default: start over, as after construction."""
         self.reset()
 
-    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
+    def effort_limited(self, commanded: JointValues, sent: JointValues, position: JointValues,
+                       velocity: JointValues) -> None:
         """Default: nothing to amend."""
 
     def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
@@ -273,7 +281,7 @@ class CompiledController(ControllerBase):
         self.dt = dt
         return self.out
 
-    def step(self, stamp_ns: int, position: Pair, reference: Any) -> ControlOutput:
+    def step(self, stamp_ns: int, position: JointValues, reference: Any) -> ControlOutput:
         """U for the state measured at ``stamp_ns``; terms in ``term_names`` order."""
         out = self.advance(stamp_ns, np.asarray(position, dtype=float), np.asarray(reference, dtype=float))
         return ControlOutput(tuple(out[OUT_EFFORT].tolist()), self.dt, tuple(out[OUT_VELOCITY].tolist()),

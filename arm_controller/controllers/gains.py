@@ -14,7 +14,9 @@ Pair = tuple[float, float]
 
 
 def stability_bounds(plant: PlantConfig, trajectory: str, delay: int = 1, samples: int = 20001) -> dict[str, Pair]:
-    """Bounds eta (|Delta + N|), rho (|eps|) and varphi (|Delta N|) per joint [rad/s^2]."""
+    """Bounds eta (|Delta + N|), rho (|eps|) and varphi (|Delta N|) per joint [rad/s^2] (the paper's arm)."""
+    if plant.urdf:
+        raise ConfigError("urdf", f"got {plant.urdf!r}; {PROG} bounds the paper's two-link arm (urdf empty) only")
     true = ArmPlant(plant)
     nominal = plant.scaled(1.0)
     reference = make_reference(trajectory)

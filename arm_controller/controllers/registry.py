@@ -38,7 +38,7 @@ from importlib.metadata import EntryPoint, entry_points
 from pathlib import Path
 
 from arm_controller.controllers.base import Controller, ControllerPlugin
-from arm_controller.controllers.config import ControllerConfig
+from arm_controller.controllers.base_config import ControllerConfig
 from arm_controller.controllers.node_config import node_parameters
 from arm_sim.params import ConfigError
 

@@ -32,7 +32,7 @@ from arm_controller.controllers import registry
 from arm_controller.controllers.base import LawKernel
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines import budget, loop
-from arm_controller.engines.inprocess import reference_table, sample_times, start_on_reference
+from arm_controller.engines.inprocess import check_joints, reference_table, sample_times, start_on_reference
 from arm_controller.result import SIGNALS, RunResult
 from arm_sim import jit
 from arm_sim import plant as arm_plant
@@ -100,7 +100,7 @@ def _probe(simulate: Callable[..., None], kernel: LawKernel, config: ControllerC
     terms = len(registry.get(config.controller_type).term_names)
     simulate(arm_plant.pack(PlantConfig())[None], np.zeros((1, 2 * joints)), law[None],
              np.array([len(law)], dtype=np.int64), np.zeros((1, steps, 3, joints)), np.zeros(1, dtype=np.int64),
-             np.zeros((1, steps, 2)), np.zeros(1, dtype=np.int64), steps, 100_000, 0.5, 0.5, terms,
+             np.zeros((1, steps, joints)), np.zeros(1, dtype=np.int64), steps, 100_000, 0.5, 0.5, terms,
              np.empty((1, steps, joints)), np.empty((1, steps, joints)), np.empty((1, steps, joints)),
              np.empty((1, steps)), np.empty((1, 0, len(SIGNALS) + terms, joints)), np.empty(1, dtype=np.int64))
 
@@ -133,9 +133,9 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
     simulate, reason = _simulator(kernel, plugin.name, jobs[0].controller)
     if simulate is None:
         raise ValueError(f"batch engine: {reason}")
-    joints = len(jobs[0].controller.joint_names)
+    joints = check_joints(jobs[0].plant, jobs[0].controller)
     terms = len(plugin.term_names)
-    sources: dict[tuple[tuple[float, float], int], int] = {}
+    sources: dict[tuple[tuple[float, ...], int], int] = {}
     trajectories: dict[str, int] = {}
     params, initial, laws, noise_rows, ref_rows, weighted = [], [], [], [], [], []
     dt_ns = jobs[0].plant.dt_ns
@@ -146,17 +146,17 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
         law = kernel.pack(job.controller, joints)
         laws.append(law)
         weighted.append(kernel.weights is not None and kernel.weights(law, kernel.initial(law)).size > 0)
-        key = (p.disturbance_bound if p.enable_disturbance else (0.0, 0.0), p.seed)
+        key = (p.disturbance_bound if p.enable_disturbance else (0.0,) * joints, p.seed)
         noise_rows.append(sources.setdefault(key, len(sources)))
         ref_rows.append(trajectories.setdefault(job.controller.trajectory, len(trajectories)))
-    noise = np.empty((len(sources), steps, 2))
+    noise = np.empty((len(sources), steps, joints))
     for (bound, seed), row in sources.items():
         noise[row] = UniformDisturbance(bound, seed).draw(steps)
     refs = np.empty((len(trajectories), steps, 3, joints))
     for name, row in trajectories.items():
         key_ref = (name, steps, dt_ns, joints)
         if key_ref not in references:
-            references[key_ref] = reference_table(name, steps, dt_ns)
+            references[key_ref] = reference_table(name, steps, dt_ns, joints)
         refs[row] = references[key_ref]
     runs = len(jobs)
     lengths = np.array([len(law) for law in laws], dtype=np.int64)
@@ -170,9 +170,12 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
     record_rows = np.empty((runs, steps if record else 0, len(SIGNALS) + terms, joints))
     failed = np.empty(runs, dtype=np.int64)
     gain, keep = filter_coefficients(sample_spacing(sample_times(2, dt_ns)))
+    plants = np.zeros((runs, max(len(pp) for pp in params)))  # arms of one number of joints may differ in size
+    for r, pp in enumerate(params):
+        plants[r, :len(pp)] = pp
     started = _time.perf_counter()
     with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
-        simulate(np.stack(params), np.array(initial, dtype=float), lp, lengths, refs,
+        simulate(plants, np.array(initial, dtype=float), lp, lengths, refs,
                  np.array(ref_rows, dtype=np.int64), noise, np.array(noise_rows, dtype=np.int64), steps, dt_ns,
                  gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed)
     wall = (_time.perf_counter() - started) * threads / runs
@@ -185,7 +188,7 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
             out.append(Outcome(job, int(failed[r]), None, wall, error=_failure(job, int(failed[r]))))
             continue
         pe, ve = rmse(pos_err[r]), rmse(vel_err[r])  # metrics.score's RMSE of the same arrays
-        outcome = Outcome(job, steps, Scores((pe[0], pe[1]), (ve[0], ve[1])), wall, records_weights=with_nn)
+        outcome = Outcome(job, steps, Scores(pe, ve), wall, records_weights=with_nn)
         if arrays:
             outcome.time, outcome.position_error, outcome.effort = time, pos_err[r], effort[r]
             outcome.nn_weight_norm = wnorm[r] if with_nn else np.zeros(steps)
@@ -206,7 +209,7 @@ def _chunk(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
     """Jobs of one length: each law's runs through its loop, outcomes in the jobs' order."""
     groups: dict[tuple[str, int], list[int]] = {}
     for i, job in enumerate(jobs):
-        groups.setdefault((job.controller.controller_type, len(job.controller.joint_names)), []).append(i)
+        groups.setdefault((job.controller.controller_type, job.plant.joints), []).append(i)
     outcomes: list[Outcome | None] = [None] * len(jobs)
     for indices in groups.values():
         for i, outcome in zip(indices, _group([jobs[i] for i in indices], record, arrays, threads, references),

@@ -36,6 +36,7 @@ from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
 from arm_controller.trajectories import ReferenceSample, make_reference
 from arm_sim.jit import jit
+from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
 FloatArray = npt.NDArray[np.float64]
@@ -109,10 +110,10 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
     def through_step(stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
         p, v, a = (tuple(r) for r in reference.tolist())
         o = controller.step(stamp_ns, tuple(q.tolist()), ReferenceSample(p, v, a))  # type: ignore[arg-type]
-        problem = output_problem(o, 2 * len(controller.term_names))
+        n = q.shape[0]
+        problem = output_problem(o, n * len(controller.term_names), n)
         if problem is not None:
             raise LawOutputProblem(problem)
-        n = len(o.effort)
         if not rows:
             rows.append(np.zeros((2 + len(o.terms) // n, n)))
         out = rows[0]
@@ -122,16 +123,25 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
     return through_step
 
 
-def reference_table(trajectory: str, steps: int, dt_ns: int) -> FloatArray:
+def reference_table(trajectory: str, steps: int, dt_ns: int, joints: int = 2) -> FloatArray:
     """qd, qd', qd'' of ``steps`` samples (steps x 3 x joints), from the registered reference at the stamps."""
-    sample = make_reference(trajectory).sample
+    sample = make_reference(trajectory, joints).sample
     return np.array([sample(k * dt_ns * 1e-9) for k in range(steps)], dtype=float)
 
 
 def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:
-    """The plant config with q(0) = qd(0), q'(0) = qd'(0) (docs/paper-conventions.md)."""
-    ref = make_reference(trajectory).sample(0.0)
+    """The plant config with q(0) = qd(0), q'(0) = qd'(0) (docs/paper-conventions.md), for the plant's joints."""
+    ref = make_reference(trajectory, plant.joints).sample(0.0)
     return dataclasses.replace(plant, initial_position=ref.position, initial_velocity=ref.velocity)
+
+
+def check_joints(plant: PlantConfig, controller: ControllerConfig) -> int:
+    """The number of joints, the plant's; a ConfigError when the law's config names another number."""
+    joints = plant.joints
+    if controller.joints != joints:
+        raise ConfigError("joint_names", f"got {controller.joints} names {list(controller.joint_names)!r} for "
+                                         f"{controller.controller_type}; the plant's arm has {joints} joints")
+    return joints
 
 
 def run_inprocess(
@@ -147,6 +157,7 @@ def run_inprocess(
     step raises (its traceback written to a file in ``log_dir``, default the temporary
     directory, that the message names) or returns what
     :func:`~arm_controller.controllers.base.output_problem` refuses."""
+    joints = check_joints(plant_config, controller_config)
     plant = ArmPlant(start_on_reference(plant_config, controller_config.trajectory))
     controller = make_controller(controller_config)
     steps, dt_ns = plant_config.steps, plant_config.dt_ns
@@ -158,12 +169,11 @@ def run_inprocess(
     # The law on arrays (its compiled step, or its Python step through an adapter), the
     # reference as the registered one's samples, one table row per step in SIGNALS order.
     advance = array_step(controller)
-    joints = len(controller_config.joint_names)
     norms = array("d")
     chunk = max(1, steps // 100)
     step_plant, x, applied = plant.step, plant.x, plant.backlash.output
     started = _time.perf_counter()
-    refs = reference_table(controller_config.trajectory, steps, dt_ns)
+    refs = reference_table(controller_config.trajectory, steps, dt_ns, joints)
     table = np.empty((steps, len(row), joints))
     for k in range(steps):
         ref, stamp = refs[k], k * dt_ns
@@ -177,7 +187,7 @@ def run_inprocess(
         # applied: V that brought the arm here (JointState.effort)
         if not record_sample(table[k], x, ref, out, applied):
             found = ControlOutput(tuple(out[0].tolist()), 0.0, tuple(out[1].tolist()), tuple(out[2:].ravel().tolist()))
-            found_problem = output_problem(found, 2 * len(controller.term_names))
+            found_problem = output_problem(found, joints * len(controller.term_names), joints)
             raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(found_problem))}")
         try:
             step_plant(out[0])

@@ -65,7 +65,7 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
         wnorm[k] = {weight_norm}
         if full:
             record_sample(record[k], x, ref[k], out, applied)
-        if not advance(pp, k, x, applied, out[0], noise[k, 0], noise[k, 1]):
+        if not advance(pp, k, x, applied, out[0], noise[k]):
             return k
     return -1
 

@@ -217,18 +217,19 @@ def replay(bag: Path, controller_type: str, output: Path | None = None, config_f
 
 
 def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
-                  recorded: Recorded) -> tuple[dict[int, tuple[float, float]], int]:
+                  recorded: Recorded) -> tuple[dict[int, tuple[float, ...]], int]:
     """The recorded joint states and the replayed commands and states; (efforts by stamp, skipped)."""
     controller_type = config.controller_type
     law = registry.make_controller(config)
-    term_count = 2 * len(law.term_names)
-    output = writer.path
-    reference = make_reference(config.trajectory)
     names = tuple(config.joint_names)
+    n = len(names)
+    term_count = n * len(law.term_names)
+    output = writer.path
+    reference = make_reference(config.trajectory, n)
     index: list[int] | None = None
     last: int | None = None
     skipped = 0
-    efforts: dict[int, tuple[float, float]] = {}
+    efforts: dict[int, tuple[float, ...]] = {}
     writer.add_connection(wire.JOINT_STATES, offered_qos_profiles=recorded.joint_qos)
     writer.add_connection(wire.COMMANDS)
     writer.add_connection(wire.CONTROLLER_STATE)
@@ -240,14 +241,14 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
             skipped += 1
             continue
         if index is None:
-            index = joint_order(msg_names, names, exact=False) if msg_names else [0, 1]
+            index = joint_order(msg_names, names, exact=False) if msg_names else list(range(n))
             if index is None:
                 raise BagError(f"{bag}: joint names {msg_names} do not contain {list(names)}")
-        if len(position) < 2:
+        if len(position) < n:
             skipped += 1
             continue
-        q = (position[index[0]], position[index[1]])
-        if not (math.isfinite(q[0]) and math.isfinite(q[1])):
+        q = tuple(position[i] for i in index)
+        if not all(math.isfinite(x) for x in q):
             skipped += 1
             continue
         ref = reference.sample(stamp * 1e-9)
@@ -256,7 +257,7 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
         except Exception as exc:  # third-party code: one line, the traceback in a file
             where = log_traceback(exc, f"{controller_type}-replay", output.parent)
             raise RunFailed(f"{bag}: {law_raised(controller_type, stamp, exc)} (traceback in {where})") from None
-        problem = output_problem(out, term_count)
+        problem = output_problem(out, term_count, n)
         if problem is not None:
             raise RunFailed(f"{bag}: {law_failure(controller_type, stamp, problem)}")
         last = stamp
@@ -270,7 +271,7 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
 
 
 def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Recorded, *,
-             efforts: dict[int, tuple[float, float]], skipped: int) -> ReplayReport:
+             efforts: dict[int, tuple[float, ...]], skipped: int) -> ReplayReport:
     common = [s for s in efforts if s in recorded.commands and len(recorded.commands[s]) >= 2]
     differences: list[JointDifference] = []
     identical = 0

@@ -92,8 +92,8 @@ class ControlLoop:
         ncfg = self.node_config
         self.config = config
         self.law: Controller = registry.make_controller(config)
-        self._term_count = 2 * len(self.law.term_names)
-        self.reference: Reference = make_reference(config.trajectory)
+        self._term_count = len(config.joint_names) * len(self.law.term_names)
+        self.reference: Reference = make_reference(config.trajectory, len(config.joint_names))
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
         if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
             self.warn(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
@@ -265,7 +265,7 @@ class ControlLoop:
             out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
         except Exception as exc:  # third-party code: the node logs the traceback and ends in one line
             raise LawFailed(f"{law_raised(self.config.controller_type, stamp, exc)} {wire.TRACEBACK_HERE}") from exc
-        problem = output_problem(out, self._term_count)
+        problem = output_problem(out, self._term_count, len(self.config.joint_names))
         if problem is not None:
             raise LawFailed(law_failure(self.config.controller_type, stamp, problem))
         self.last_stamp = stamp
@@ -317,7 +317,7 @@ class ControlLoop:
             return
         self.config = config
         if changed & REFERENCE_FIELDS:
-            self.reference = make_reference(config.trajectory)
+            self.reference = make_reference(config.trajectory, len(config.joint_names))
         what = f"reference '{config.trajectory}'; " if changed & REFERENCE_FIELDS else ""
         self.info(f"{names} changed: {what}the law keeps its state")
 

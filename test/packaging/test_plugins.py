@@ -139,6 +139,20 @@ def test_plugin_kernel_runs_on_the_batch_engine_bitwise_as_in_process(installed:
             assert np.array_equal(outcome.result[name].view(np.int64), values.view(np.int64)), (trajectory, name)
 
 
+def test_plugin_runs_on_the_three_link_arm_bitwise_in_both_engines(installed: Path) -> None:
+    """A third-party law on another arm: its model-based step over the URDF's chain (config/arms/three_link/)."""
+    arm = config_dir() / "arms" / "three_link"
+    plant = load_plant(arm, {"duration": 0.3, "seed": 2})
+    control = load_controller(arm, LAW, {"trajectory": "aperiodic"})
+    local = run_inprocess(plant, control)
+    (outcome,) = run_batch([Job(plant, control)], record=True)
+    assert outcome.result is not None and set(outcome.result.signals) == set(local.signals)
+    for name, values in local.signals.items():
+        assert values.shape == (plant.steps, 3)
+        assert np.array_equal(outcome.result[name].view(np.int64), values.view(np.int64)), name
+    assert np.abs(local["position"] - local["reference_position"]).max() < 0.05
+
+
 def test_the_plugin_template_test_passes_on_the_example(installed: Path) -> None:
     """docs/plugins.md's template test, run as a plugin author runs it, on the installed example."""
     proc = _run(sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",

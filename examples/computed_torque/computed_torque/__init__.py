@@ -30,8 +30,8 @@ from arm_controller.controllers.base import (
     LawKernel,
 )
 from arm_controller.controllers.blocks import measurement
-from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
-from arm_sim.dynamics import N_COEFFICIENTS, model_terms
+from arm_controller.controllers.base_config import ModelBasedConfig, controller_type_field
+from arm_sim import model
 from arm_sim.jit import jit
 from arm_sim.params import Tune, param
 
@@ -44,13 +44,14 @@ class ComputedTorqueConfig(ModelBasedConfig):
 
     controller_type: str = controller_type_field("computed_torque")
     # tune=Tune(low, high): arm-tune may search it (log scale, one value per joint).
-    kp: tuple[float, float] = field(default=(2500.0, 2500.0), metadata=param(
-        "Kp per joint [1/s^2]", length=2, minimum=0.0, tune=Tune(10.0, 1e5)))
-    kd: tuple[float, float] = field(default=(100.0, 100.0), metadata=param(
-        "Kd per joint [1/s]", length=2, minimum=0.0, tune=Tune(1.0, 1e3)))
+    kp: tuple[float, ...] = field(default=(2500.0, 2500.0), metadata=param(
+        "Kp per joint [1/s^2]", per_joint=True, minimum=0.0, tune=Tune(10.0, 1e5)))
+    kd: tuple[float, ...] = field(default=(100.0, 100.0), metadata=param(
+        "Kd per joint [1/s]", per_joint=True, minimum=0.0, tune=Tune(1.0, 1e3)))
 
 
-# Params: [joints, initial velocity is the reference's, kp (joints), kd (joints), nominal model].
+# Params: [joints, initial velocity is the reference's, kp (joints), kd (joints), nominal model
+# (arm_sim.model's vector: the paper's closed form, or the chain of the config's urdf)].
 P_JOINTS, P_GUESS, P_GAINS = 0, 1, 2
 U_MODEL, U_FEEDBACK = OUT_TERMS, OUT_TERMS + 1
 
@@ -58,27 +59,29 @@ U_MODEL, U_FEEDBACK = OUT_TERMS, OUT_TERMS + 1
 def pack(config: ComputedTorqueConfig, joints: int) -> FloatArray:
     """The params of ``config`` for ``joints`` joints."""
     return np.array([joints, config.initial_velocity == "reference", *config.kp, *config.kd,
-                     *config.scaled(1.0).coefficients], dtype=float)
+                     *model.pack(config, 1.0)], dtype=float)
+
+
+State = tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 
 
 @jit
-def initial(p: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
-    """Differentiator state, its acceleration, the outer loop's acceleration."""
+def initial(p: FloatArray) -> State:
+    """Differentiator state, its acceleration, the outer loop's acceleration, M0 and C0 v + G0 scratch."""
     n = int(p[P_JOINTS])
-    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n)
+    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros(n)
 
 
 @jit
-def sample_gap(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray]) -> None:
+def sample_gap(p: FloatArray, state: State) -> None:
     """Forget the sample history (there is nothing else)."""
     measurement.forget(state[0])
 
 
 @jit
-def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray], stamp_ns: int,
-         q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
+def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
     """U for the state measured at ``stamp_ns``; terms u_model, u_feedback."""
-    counts, last, a, acc = state
+    counts, last, a, acc, mass, bias = state
     n = q.shape[0]
     v = out[OUT_VELOCITY]
     dt, _ = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
@@ -87,11 +90,11 @@ def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatAr
     qd, qd_dot, qdd = reference[0], reference[1], reference[2]
     for j in range(n):  # the outer PD loop: qd'' - Kp e - Kd e' without qd''
         acc[j] = -p[P_GAINS + j] * (q[j] - qd[j]) - p[P_GAINS + n + j] * (v[j] - qd_dot[j])
-    model = p[P_GAINS + 2 * n:P_GAINS + 2 * n + N_COEFFICIENTS]
-    m11, m12, m22, n1, n2 = model_terms(model, q[0], q[1], v[0], v[1])
-    out[U_MODEL, 0], out[U_MODEL, 1] = m11 * qdd[0] + m12 * qdd[1] + n1, m12 * qdd[0] + m22 * qdd[1] + n2
-    out[U_FEEDBACK, 0], out[U_FEEDBACK, 1] = m11 * acc[0] + m12 * acc[1], m12 * acc[0] + m22 * acc[1]
+    model.mass_and_bias(p[P_GAINS + 2 * n:], q, v, mass, bias)  # M0(q), C0(q, v) v + G0(q)
+    model.multiply(mass, qdd, out[U_MODEL], 1.0)
+    model.multiply(mass, acc, out[U_FEEDBACK], 1.0)
     for j in range(n):
+        out[U_MODEL, j] = out[U_MODEL, j] + bias[j]
         out[OUT_EFFORT, j] = out[U_MODEL, j] + out[U_FEEDBACK, j]
     return dt
 

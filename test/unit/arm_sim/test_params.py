@@ -35,7 +35,7 @@ BAD = [
     (PlantConfig, {"seed": 1.5}, "seed", ["1.5", "int in [0, inf)"]),
     (PlantConfig, {"enable_payload": 1}, "enable_payload", ["a bool"]),
     (PlantConfig, {"disturbance_bound": [0.01]}, "disturbance_bound", ["1 values", "a list of 2 floats"]),
-    (PlantConfig, {"disturbance_bound": "0.01"}, "disturbance_bound", ["a list of 2 floats"]),
+    (PlantConfig, {"disturbance_bound": "0.01"}, "disturbance_bound", ["a list of floats, one per joint"]),
     (PlantConfig, {"m1": -1.0}, "m1", ["-1.0", "(0, inf)"]),
     (PlantConfig, {"m2": 0.0}, "m2", ["(0, inf)"]),
     (PlantConfig, {"m1": math.nan}, "m1", ["nan", "(0, inf)"]),

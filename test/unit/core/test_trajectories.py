@@ -99,3 +99,16 @@ def test_make_reference_unknown_name_lists_names():
     for name in ("periodic", "aperiodic"):
         assert name in str(info.value)
     assert set(TRAJECTORIES) >= {"periodic", "aperiodic"}
+
+
+@pytest.mark.parametrize("name", sorted(TRAJECTORIES))
+def test_more_joints_extend_the_paper_formulas_per_joint(name: str) -> None:
+    """Joint j takes paper joint j mod 2's formula (periodic: sign (-1)^(j // 2)); joints 1-2 are the paper's, bitwise."""
+    two, five = make_reference(name), make_reference(name, 5)
+    for t in np.linspace(0.0, 10.0, 401):
+        a, b = two.sample(float(t)), five.sample(float(t))
+        for pa, pb in zip(a, b, strict=True):
+            assert len(pa) == 2 and len(pb) == 5
+            assert pb[:2] == pa
+            sign = -1.0 if name == "periodic" else 1.0
+            assert pb[2:4] == tuple(sign * x for x in pa) and pb[4] == pa[0]

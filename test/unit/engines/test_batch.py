@@ -338,7 +338,7 @@ def test_the_loop_and_the_laws_are_cached_on_disk() -> None:
     list(run_batch([_job("nftsmc_arbnn", "periodic", duration=0.01)]))  # compiled and cached here at the latest
     cached = list(Path(jit.numba.config.CACHE_DIR).rglob("*.nbi"))
     assert any(p.name.startswith("arm_loop_") for p in cached), cached
-    assert any(p.name.startswith("sliding_mode.step") for p in cached), cached
+    assert any(p.name.startswith("kernel.step") for p in cached), cached
     # A new process loads the loop from the cache instead of compiling it.
     code = ("from arm_controller.engines import loop; from arm_controller.engines.batch import Job, run_batch; "
             "from arm_controller.engines.experiment import load_controller, load_plant; "

@@ -48,7 +48,7 @@ def digests(duration: float) -> dict[str, str]:
 def test_disabling_numba_gives_the_same_numbers_at_python_speed() -> None:
     compiled = digests(0.02)
     assert all(compiled[f"{law}/inprocess"] == compiled[f"{law}/batch"] for law in PAPER_LAWS)
-    code = ("import json, numba; from arm_controller.controllers import pid; "
+    code = ("import json, numba; from arm_controller.controllers.pid import kernel as pid; "
             "from test_one_source import digests; "
             "assert numba.config.DISABLE_JIT and type(pid.step).__name__ == 'function'; "
             "print(json.dumps(digests(0.02)))")

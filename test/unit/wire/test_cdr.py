@@ -46,15 +46,16 @@ def bag_joint_state(stamp: int, names, pos, vel, eff) -> bytes:
 TERMS = ("sliding_surface", "u_eq", "u_nn", "u_tde", "u_r", "tde_estimate", "nn_output")
 
 
-def controller_values(rng: random.Random, weights: int, terms: tuple[str, ...] = TERMS) -> dict[str, object]:
+def controller_values(rng: random.Random, weights: int, terms: tuple[str, ...] = TERMS,
+                      names: tuple[str, ...] = NAMES) -> dict[str, object]:
     values: dict[str, object] = {
         "stamp": rng.randrange(0, 10**12), "frame_id": "", "controller_type": "nftsmc_arbnn",
-        "step": rng.randrange(0, 10**6), "dt": 1e-4, "joint_names": NAMES,
+        "step": rng.randrange(0, 10**6), "dt": 1e-4, "joint_names": names,
         "nn_weight_norm": rng.random(), "nn_weights": [rng.uniform(-1, 1) for _ in range(weights)],
-        "term_names": terms, "terms": [rng.uniform(-10, 10) for _ in range(2 * len(terms))],
+        "term_names": terms, "terms": [rng.uniform(-10, 10) for _ in range(len(names) * len(terms))],
     }
     for name in STATE_ARRAYS:
-        values[name] = (rng.uniform(-10, 10), rng.uniform(-10, 10))
+        values[name] = tuple(rng.uniform(-10, 10) for _ in names)
     return values
 
 
@@ -121,6 +122,23 @@ def test_controller_state_bytes_equal_rosbags_and_rclpy(weights: int, terms: tup
     if terms:
         assert columns["terms"].tolist() == [list(values["terms"])] * 2  # type: ignore[call-overload]
     assert msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec == values["stamp"]
+
+
+@pytest.mark.parametrize("names", [("joint1",), ("joint1", "joint2", "joint3"), tuple(f"j{i}" for i in range(7))])
+def test_controller_state_of_any_number_of_joints(names: tuple[str, ...]) -> None:
+    """The layout is arrays sized by joint_names (terms term-major, n per term): n joints need no new layout."""
+    values = controller_values(random.Random(len(names)), 18, TERMS, names)
+    codec = ControllerStateCodec("nftsmc_arbnn", names, TERMS)
+    ours = codec.encode(values)
+    assert ours == encode(CONTROLLER_STATE, values)
+    assert STORE.serialize_cdr(STORE.deserialize_cdr(ours, "arm_msgs/msg/ControllerState"),
+                               "arm_msgs/msg/ControllerState").tobytes() == ours
+    msg = deserialize_message(ours, ControllerState)
+    assert list(msg.joint_names) == list(names) and len(msg.terms) == len(TERMS) * len(names)
+    assert list(msg.effort) == list(values["effort"])  # type: ignore[call-overload]
+    columns = decode_columns(codec.layout(18), [ours] * 3)
+    assert columns is not None and columns["position"].shape == (3, len(names))
+    assert columns["terms"].shape == (3, len(TERMS) * len(names))
 
 
 def test_controller_state_decode_round_trip() -> None:

@@ -1,4 +1,4 @@
-"""NFTSMC, NFTSMC + TDE and the proposed NFTSMC + TDE + ARBNN (paper Eqs. 27-45, 52).
+"""The sliding-mode laws' math: NFTSMC, NFTSMC + TDE and the proposed NFTSMC + TDE + ARBNN (Eqs. 27-45, 52).
 
 One law serves the three controllers; the estimators are optional parts. At the
 acceleration level (then U = M0 u):
@@ -11,14 +11,13 @@ with F = -M0^-1 (C0 q' + G0) from the nominal model and the measured velocity.
 - Proposed (Eq. 45): varpi s, N_hat (Eq. 35, adapted by Eq. 52) and Delta_hat,
   k = delta + varphi + rho.
 
-The math is :func:`step` over joint vectors (compiled; the nominal model is the 2-link
-arm's), with the blocks' functions (:mod:`.blocks.measurement`, :mod:`.blocks.tde`,
-:mod:`.blocks.rbf`, :mod:`.blocks.sliding_surface`) on the state :func:`initial` makes.
+The math is :func:`step` over joint vectors of any length n (compiled), with the
+blocks' functions (:mod:`..blocks.measurement`, :mod:`..blocks.tde`, :mod:`..blocks.rbf`,
+:mod:`..blocks.sliding_surface`) on the state :func:`initial` makes, and the nominal
+model M0, C0, G0 of :mod:`arm_sim.model` (the paper's closed form, or a URDF's chain).
 """
 
 from __future__ import annotations
-
-from typing import Any
 
 import numpy as np
 
@@ -26,36 +25,34 @@ from arm_controller.controllers.base import (
     OUT_EFFORT,
     OUT_TERMS,
     OUT_VELOCITY,
-    PAPER_TERMS,
-    CompiledController,
-    ControllerPlugin,
     FloatArray,
     LawKernel,
-    Pair,
 )
 from arm_controller.controllers.blocks import measurement, rbf, tde
 from arm_controller.controllers.blocks.sliding_surface import surface_terms
-from arm_controller.controllers.config import NFTSMCConfig, NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
-from arm_sim.dynamics import N_COEFFICIENTS, model_terms, solve2
+from arm_controller.controllers.nftsmc.config import NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
+from arm_sim import model
 from arm_sim.jit import jit
 
 # Fields whose change needs a new law: they size or switch its parts (TDE, network).
 STRUCTURE = frozenset({"joint_names", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width", "nn_inputs"})
 
-# Params: scalars, the nominal model, then per joint c1, c2, k, varpi, then the NN table (nodes x 2).
+# Params: scalars, then per joint c1, c2, k, varpi, then the NN table (nodes x 2), then the
+# nominal model (arm_sim.model's vector, from P_MODEL_AT).
 (P_JOINTS, P_GUESS, P_SATURATE, P_INV_LAYER, P_ALPHA, P_RATIO, P_TDE, P_TDE_DELAY, P_TDE_CENTRAL, P_TDE_DELAY_NS,
- P_TDE_MAX_AGE_NS, P_TDE_CAPACITY, P_NN, P_NN_STATE, P_NN_NODES, P_NN_RATE, P_NN_LEAKAGE, P_NN_SCALE) = range(18)
-P_MODEL = 18
-P_JOINT = P_MODEL + N_COEFFICIENTS  # c1, c2, k, varpi: joints values each
+ P_TDE_MAX_AGE_NS, P_TDE_CAPACITY, P_NN, P_NN_STATE, P_NN_NODES, P_NN_RATE, P_NN_LEAKAGE, P_NN_SCALE,
+ P_MODEL_AT) = range(19)
+P_JOINT = 19  # c1, c2, k, varpi: joints values each
 J_C1, J_C2, J_GAIN, J_VARPI = range(4)
-# Rows of the work array: s, O2^-1 (1 + O1) e', O2, equivalent control, N_hat, Delta_hat, u_r, u, NN input x2.
-W_S, W_T, W_O2, W_EQ, W_NN, W_DELTA, W_R, W_U, W_X = range(9)
+# Rows of the work array: s, O2^-1 (1 + O1) e', O2, equivalent control, N_hat, Delta_hat, u_r, u,
+# F = -M0^-1 (C0 q' + G0), -(C0 q' + G0), NN input x2 (last: the input is rows W_X, W_X + 1 in a row).
+W_S, W_T, W_O2, W_EQ, W_NN, W_DELTA, W_R, W_U, W_F, W_BIAS, W_X = range(11)
 T_S, T_EQ, T_NN, T_TDE, T_R, T_DELTA, T_NN_OUT = (OUT_TERMS + i for i in range(7))  # PAPER_TERMS rows of out
 
 
 def pack(config: SlidingModeConfig, joints: int) -> FloatArray:
     """The params of ``config`` for ``joints`` joints (the TDE's delay in samples)."""
-    scalars = np.zeros(P_MODEL)
+    scalars = np.zeros(P_JOINT)
     scalars[P_JOINTS] = joints
     scalars[P_GUESS] = config.initial_velocity == "reference"
     scalars[P_SATURATE] = config.switching == "saturation"
@@ -68,7 +65,7 @@ def pack(config: SlidingModeConfig, joints: int) -> FloatArray:
         scalars[P_TDE_CENTRAL] = config.tde_alignment == "central"
     scalars[P_TDE_CAPACITY] = scalars[P_TDE_DELAY] + 1
     table = np.zeros((0, 2))
-    varpi: Pair = (0.0, 0.0)
+    varpi: tuple[float, ...] = (0.0,) * joints
     if isinstance(config, ProposedConfig):
         varpi = config.varpi
         scalars[P_NN_STATE] = config.nn_inputs == "state"
@@ -79,24 +76,25 @@ def pack(config: SlidingModeConfig, joints: int) -> FloatArray:
             scalars[P_NN_RATE], scalars[P_NN_LEAKAGE] = config.nn_learning_rate, config.nn_leakage
             scalars[P_NN_SCALE] = -0.5 / (config.nn_width * config.nn_width)
     per_joint = (config.c1, config.c2, config.switching_gain(), varpi)
-    return np.concatenate([scalars, config.scaled(1.0).coefficients, *(np.asarray(v, dtype=float) for v in per_joint),
-                           table.ravel()])
+    scalars[P_MODEL_AT] = P_JOINT + 4 * joints + table.size
+    return np.concatenate([scalars, *(np.asarray(v, dtype=float) for v in per_joint), table.ravel(),
+                           model.pack(config, 1.0)])
 
 
 State = tuple[np.ndarray, FloatArray, FloatArray, np.ndarray, np.ndarray, FloatArray, FloatArray, FloatArray,
-              FloatArray]
+              FloatArray, FloatArray]
 
 
 @jit
 def initial(p: FloatArray) -> State:
-    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows."""
+    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows, M0 (n x n)."""
     n = int(p[P_JOINTS])
     nodes = int(p[P_NN_NODES])
     ring = np.zeros(2, dtype=np.int64)
     flags = np.zeros((int(p[P_TDE_CAPACITY]), 4), dtype=np.int64)
     values = np.zeros((int(p[P_TDE_CAPACITY]), 3 * n))
     return (np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), ring, flags, values, np.zeros((nodes, n)),
-            np.zeros(nodes), np.zeros((W_X + 2, n)))
+            np.zeros(nodes), np.zeros((W_X + 2, n)), np.zeros((n, n)))
 
 
 @jit
@@ -125,7 +123,7 @@ def switch(saturate: bool, inv_layer: float, s: float) -> float:
 @jit
 def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
     """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order."""
-    counts, last, a, ring, flags, values, w_hat, mu, work = state
+    counts, last, a, ring, flags, values, w_hat, mu, work, mass = state
     n = q.shape[0]
     v = out[OUT_VELOCITY]
     dt, known = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
@@ -137,14 +135,18 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     gain, varpi = p[P_JOINT + J_GAIN * n:], p[P_JOINT + J_VARPI * n:]
     s, t, o2, eq = work[W_S], work[W_T], work[W_O2], work[W_EQ]
     nn, delta, r, u, x = work[W_NN], work[W_DELTA], work[W_R], work[W_U], work[W_X:].ravel()
+    f, bias = work[W_F], work[W_BIAS]
     # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
     for j in range(n):
         s[j], t[j], o2[j] = surface_terms(q[j] - qd[j], v[j] - qd_dot[j], c1[j], c2[j], alpha, ratio)
-    m11, m12, m22, n1, n2 = model_terms(p[P_MODEL:P_MODEL + N_COEFFICIENTS], q[0], q[1], v[0], v[1])
-    f1, f2 = solve2(m11, m12, m22, -n1, -n2)  # F = -M0^-1 (C0 q' + G0)
+    m0 = p[int(p[P_MODEL_AT]):]
+    model.mass_and_bias(m0, q, v, mass, bias)
+    for j in range(n):
+        bias[j] = -bias[j]
+    model.solve(m0, mass, bias, f)  # F = -M0^-1 (C0 q' + G0)
     # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
-    eq[0] = qdd[0] - f1 - t[0] - varpi[0] * s[0]
-    eq[1] = qdd[1] - f2 - t[1] - varpi[1] * s[1]
+    for j in range(n):
+        eq[j] = qdd[j] - f[j] - t[j] - varpi[j] * s[j]
     use_nn = p[P_NN] != 0.0
     if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35
         for j in range(n):
@@ -152,7 +154,7 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
                 x[j], x[n + j] = q[j], v[j]
             else:
                 x[j], x[n + j] = q[j] - qd[j], v[j] - qd_dot[j]
-        table = p[P_JOINT + 4 * n:].reshape((-1, 2))
+        table = p[P_JOINT + 4 * n:int(p[P_MODEL_AT])].reshape((-1, 2))
         rbf.hidden(table, p[P_NN_SCALE], x, mu)
         rbf.output(w_hat, mu, nn)
     else:
@@ -167,10 +169,11 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     for j in range(n):
         r[j] = -gain[j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], s[j])
         u[j] = eq[j] - nn[j] - delta[j] + r[j]
-    out[OUT_EFFORT, 0], out[OUT_EFFORT, 1] = m11 * u[0] + m12 * u[1], m12 * u[0] + m22 * u[1]  # U = M0 u
+    model.multiply(mass, u, out[OUT_EFFORT], 1.0)  # U = M0 u
     if use_tde:
         # g_k = M0^-1 U_k + F_k + N_hat_k = u_k + F_k + N_hat_k (Eq. 41), for later estimates.
-        u[0], u[1] = u[0] + f1 + nn[0], u[1] + f2 + nn[1]
+        for j in range(n):
+            u[j] = u[j] + f[j] + nn[j]
         tde.record(ring, flags, values, u)
     if use_nn:
         # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
@@ -182,10 +185,10 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
         out[T_S, j] = s[j]
         out[T_DELTA, j] = delta[j]
         out[T_NN_OUT, j] = nn[j]
-    out[T_EQ, 0], out[T_EQ, 1] = m11 * eq[0] + m12 * eq[1], m12 * eq[0] + m22 * eq[1]
-    out[T_NN, 0], out[T_NN, 1] = -(m11 * nn[0] + m12 * nn[1]), -(m12 * nn[0] + m22 * nn[1])
-    out[T_TDE, 0], out[T_TDE, 1] = -(m11 * delta[0] + m12 * delta[1]), -(m12 * delta[0] + m22 * delta[1])
-    out[T_R, 0], out[T_R, 1] = m11 * r[0] + m12 * r[1], m12 * r[0] + m22 * r[1]
+    model.multiply(mass, eq, out[T_EQ], 1.0)
+    model.multiply(mass, nn, out[T_NN], -1.0)
+    model.multiply(mass, delta, out[T_TDE], -1.0)
+    model.multiply(mass, r, out[T_R], 1.0)
     return dt
 
 
@@ -193,59 +196,16 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
 def effort_limited(p: FloatArray, state: State, q: FloatArray, v: FloatArray, commanded: FloatArray,
                    sent: FloatArray) -> None:
     """The TDE pairs the measured acceleration with the torque sent: g_k += M0^-1 (sent - commanded)."""
-    m11, m12, m22, _, _ = model_terms(p[P_MODEL:P_MODEL + N_COEFFICIENTS], q[0], q[1], v[0], v[1])
-    c1, c2 = solve2(m11, m12, m22, sent[0] - commanded[0], sent[1] - commanded[1])
-    change = np.empty(2)
-    change[0], change[1] = c1, c2
+    n = q.shape[0]
+    m0 = p[int(p[P_MODEL_AT]):]
+    mass, bias = np.empty((n, n)), np.empty(n)
+    model.mass_and_bias(m0, q, v, mass, bias)
+    difference = np.empty(n)
+    for j in range(n):
+        difference[j] = sent[j] - commanded[j]
+    change = np.empty(n)
+    model.solve(m0, mass, difference, change)
     tde.amend(state[3], state[4], state[5], change)
 
 
 KERNEL = LawKernel(pack, initial, step, sample_gap, weights, STRUCTURE)
-
-
-class SlidingModeController(CompiledController):
-    """The NFTSMC family; which terms are active follows the config's type."""
-
-    def __init__(self, config: SlidingModeConfig) -> None:
-        self._delay_ns = self._max_age_ns = 0
-        super().__init__(config, KERNEL, PAPER_TERMS)
-
-    def _pack(self, config: Any) -> FloatArray:
-        params = super()._pack(config)
-        if self._delay_ns and params[P_TDE]:
-            params[P_TDE_DELAY_NS], params[P_TDE_MAX_AGE_NS] = self._delay_ns, self._max_age_ns
-            params[P_TDE_CAPACITY] = 16  # grows when full (step)
-        return params
-
-    def effort_limited(self, commanded: Pair, sent: Pair, position: Pair, velocity: Pair) -> None:
-        """The TDE must pair the measured acceleration with the torque actually sent."""
-        if self.params[P_TDE]:
-            effort_limited(self.params, self.state, np.asarray(position, dtype=float),
-                           np.asarray(velocity, dtype=float), np.asarray(commanded, dtype=float),
-                           np.asarray(sent, dtype=float))
-
-    def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
-        """The TDE delay as a time (laws with a TDE); clears the TDE history."""
-        if not self.params[P_TDE]:
-            return False
-        self._delay_ns, self._max_age_ns = tde.delay_times(delay_s, max_age_s)
-        self.params = self._pack(self.config)
-        fresh = initial(self.params)
-        self.state = (*self.state[:3], *fresh[3:6], *self.state[6:])
-        return True
-
-    def advance(self, stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
-        """One sample; with the TDE delay in time, a full history first grows."""
-        if self._delay_ns and tde.full(self.state[3], self.state[4]):
-            self.state = (*self.state[:3], *tde.grown(self.state[3:6]), *self.state[6:])
-        return super().advance(stamp_ns, q, reference)
-
-
-PLUGINS = (
-    NFTSMC := ControllerPlugin("nftsmc", NFTSMCConfig, SlidingModeController, PAPER_TERMS, label="NFTSMC", rank=1,
-                               kernel=KERNEL),
-    NFTSMC_TDE := ControllerPlugin("nftsmc_tde", NFTSMCTDEConfig, SlidingModeController, PAPER_TERMS,
-                                   label="NFTSMC+TDE", rank=2, kernel=KERNEL),
-    PROPOSED := ControllerPlugin("nftsmc_arbnn", ProposedConfig, SlidingModeController, PAPER_TERMS,
-                                 label="Proposed", rank=3, kernel=KERNEL),
-)

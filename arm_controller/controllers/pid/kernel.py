@@ -1,8 +1,9 @@
-"""PID per joint, paper Section 4.1 (P = 100, I = 50, D = 100): U = -(P e + I int e + D e').
+"""The PID law's math over n joints: U = -(P e + I int e + D e') per joint (Section 4.1).
 
 No model terms. The integral is a rectangle sum of e_k dt_k; e' uses the backward-
-difference velocity, like the other laws. The math is :func:`step` over joint vectors
-(compiled; :class:`~arm_controller.controllers.base.LawKernel`).
+difference velocity, like the other laws. :func:`step` is compiled
+(:class:`~arm_controller.controllers.base.LawKernel`) and is the one code the wrapper,
+the nodes and the batch engine run.
 """
 
 from __future__ import annotations
@@ -14,13 +15,11 @@ from arm_controller.controllers.base import (
     OUT_TERMS,
     OUT_VELOCITY,
     PAPER_TERMS,
-    CompiledController,
-    ControllerPlugin,
     FloatArray,
     LawKernel,
 )
 from arm_controller.controllers.blocks import measurement
-from arm_controller.controllers.config import PIDConfig
+from arm_controller.controllers.pid.config import PIDConfig
 from arm_sim.jit import jit
 
 # Params: [joints, initial velocity is the reference's, kp (joints), ki (joints), kd (joints)].
@@ -69,13 +68,3 @@ def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatAr
 
 
 KERNEL = LawKernel(pack, initial, step, sample_gap)
-
-
-class PIDController(CompiledController):
-    """PID per joint; reports the paper's terms (u_eq is the whole PID torque, the rest zero)."""
-
-    def __init__(self, config: PIDConfig) -> None:
-        super().__init__(config, KERNEL, PAPER_TERMS)
-
-
-PLUGIN = ControllerPlugin("pid", PIDConfig, PIDController, PAPER_TERMS, label="PID", rank=0, kernel=KERNEL)

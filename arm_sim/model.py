@@ -1,0 +1,149 @@
+"""The rigid-body model of an arm as one parameter vector: the paper's closed form or a URDF's chain.
+
+An arm is :class:`~arm_sim.dynamics.ArmParameters`: with ``urdf`` empty it is the
+paper's two-link arm (Table 1) in the closed form of :mod:`arm_sim.dynamics`; with a
+URDF it is the serial chain :mod:`arm_sim.chain` reads, of any number of joints.
+:func:`pack` makes of either, scaled by a factor (the plant's 1 + e, a law's 1), the
+float vector that the compiled :func:`mass_and_bias` and :func:`solve` take, so the
+plant, the model-based laws and the batch engine use one nominal-model code path:
+
+    [kind, joints, a, b, d, g1, g2]                         kind CLOSED_FORM (joints 2)
+    [kind, joints, rotation, translation, axis, mass, com, inertia, gravity]   kind CHAIN
+
+The chain's masses and inertias are multiplied by the factor: M, C and G are linear in
+them, so the scaled chain is ``factor * (M0, C0, G0)``, as :class:`~arm_sim.dynamics.ScaledModel`
+is for the closed form.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from pathlib import Path
+
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim import chain as chains
+from arm_sim.dynamics import ArmParameters, model_terms, solve2
+from arm_sim.jit import jit
+from arm_sim.params import ConfigError
+
+FloatArray = npt.NDArray[np.float64]
+
+CLOSED_FORM, CHAIN = 0, 1
+HEADER = 2  # kind, joints
+PAPER_JOINTS = 2
+PER_JOINT = 9 + 3 + 3 + 1 + 3 + 9  # rotation, translation, axis, mass, com, inertia of one joint
+
+
+def urdf_path(text: str) -> Path:
+    """The file ``urdf`` names: a path as given, else a file of the package's ``urdf/`` directory."""
+    given = Path(text).expanduser()
+    if given.is_absolute() or given.exists():
+        return given
+    for root in (Path(__file__).resolve().parents[1] / "urdf", Path(sys.prefix) / "share" / "arm_controller" / "urdf"):
+        if (root / given).exists():
+            return root / given
+    raise ConfigError("urdf", f"got {text!r}: no such file (a path, or a file name in the package's urdf/)")
+
+
+@functools.lru_cache(maxsize=16)
+def _load(text: str) -> chains.Chain:
+    return chains.load_urdf(urdf_path(text))
+
+
+def chain_of(arm: ArmParameters) -> chains.Chain | None:
+    """The arm's chain (read once per process), or None for the paper's closed form."""
+    return _load(arm.urdf) if arm.urdf else None
+
+
+def joints(arm: ArmParameters) -> int:
+    """The number of joints of the arm."""
+    found = chain_of(arm)
+    return PAPER_JOINTS if found is None else found.n_joints
+
+
+def joint_names(arm: ArmParameters) -> tuple[str, ...] | None:
+    """The URDF's joint names in chain order (None for the closed form, whose joints the config names)."""
+    found = chain_of(arm)
+    return None if found is None else found.joint_names
+
+
+def pack(arm: ArmParameters, factor: float = 1.0) -> FloatArray:
+    """The model vector of ``factor`` times the arm's M, C and G (layout in the module docstring)."""
+    found = chain_of(arm)
+    if found is None:
+        return np.concatenate([[CLOSED_FORM, PAPER_JOINTS], arm.scaled(factor).coefficients])
+    n = found.n_joints
+    return np.concatenate([
+        [CHAIN, n], found.rotation.ravel(), found.translation.ravel(), found.axis.ravel(),
+        factor * found.mass, found.com.ravel(), (factor * found.inertia).ravel(), found.gravity])
+
+
+@jit
+def model_joints(m: FloatArray) -> int:
+    """The number of joints of a model vector."""
+    return int(m[1])
+
+
+@jit
+def chain_arrays(m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray,
+                                        FloatArray]:
+    """The :class:`~arm_sim.chain.Chain` arrays of a CHAIN model vector (views, no copy)."""
+    n = int(m[1])
+    at = HEADER
+    rotation = m[at:at + 9 * n].reshape((n, 3, 3))
+    at += 9 * n
+    translation = m[at:at + 3 * n].reshape((n, 3))
+    at += 3 * n
+    axis = m[at:at + 3 * n].reshape((n, 3))
+    at += 3 * n
+    mass = m[at:at + n]
+    at += n
+    com = m[at:at + 3 * n].reshape((n, 3))
+    at += 3 * n
+    inertia = m[at:at + 9 * n].reshape((n, 3, 3))
+    at += 9 * n
+    gravity = m[at:at + 3]
+    return rotation, translation, axis, mass, com, inertia, gravity
+
+
+@jit
+def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
+    """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``."""
+    if m[0] == CLOSED_FORM:
+        m11, m12, m22, n1, n2 = model_terms(m[HEADER:], q[0], q[1], v[0], v[1])
+        mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
+        bias[0], bias[1] = n1, n2
+        return
+    rotation, translation, axis, body, com, inertia, gravity = chain_arrays(m)
+    mass[:, :] = chains.mass_matrix(rotation, translation, axis, body, com, inertia, q)
+    bias[:] = chains.nonlinear_effects(rotation, translation, axis, body, com, inertia, gravity, q, v)
+
+
+@jit
+def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray) -> None:
+    """``out`` = M^-1 r for the M of :func:`mass_and_bias` (Cramer's rule for the closed form, else Cholesky)."""
+    if m[0] == CLOSED_FORM:
+        out[0], out[1] = solve2(mass[0, 0], mass[0, 1], mass[1, 1], r[0], r[1])
+        return
+    out[:] = chains.cholesky_solve(mass, r)
+
+
+@jit
+def multiply(mass: FloatArray, u: FloatArray, out: FloatArray, sign: float) -> None:
+    """``out`` = sign * M u, each row summed left to right (for two joints: m_i1 u_1 + m_i2 u_2)."""
+    n = u.shape[0]
+    for i in range(n):
+        total = mass[i, 0] * u[0]
+        for j in range(1, n):
+            total += mass[i, j] * u[j]
+        out[i] = sign * total
+
+
+@jit
+def potential_energy(m: FloatArray, q: FloatArray) -> float:
+    """P(q) of a CHAIN model vector, with G = dP/dq (:func:`arm_sim.chain.potential_energy`)."""
+    rotation, translation, axis, body, com, _, gravity = chain_arrays(m)
+    return chains.potential_energy(rotation, translation, axis, body, com, gravity, q)  # type: ignore[no-any-return]

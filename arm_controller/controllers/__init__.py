@@ -1,5 +1,6 @@
-"""Control laws as plugins: the contract (:mod:`.base`), the registry (:mod:`.registry`)
-and the paper's four laws (:mod:`.pid`, :mod:`.sliding_mode`), registered like any plugin."""
+"""Control laws as plugins: the contract (:mod:`.base`, :mod:`.base_config`), the registry
+(:mod:`.registry`) and the paper's four laws, one package per law as a plugin writes it
+(:mod:`.pid`, :mod:`.nftsmc`: config, kernel, wrapper), registered like any plugin."""
 
 from __future__ import annotations
 

@@ -123,7 +123,8 @@ class ParamSpec:
             right = ")" if self.maximum_open or self.maximum is None else "]"
             bounds = f" in {left}{lo}, {hi}{right}"
         if self.length is not None or self.per_joint:
-            what = f"a list of {self.length} {name}s" if self.length is not None else f"a list of {name}s, one per joint"
+            what = (f"a list of {self.length} {name}s" if self.length is not None
+                    else f"a list of {name}s, one per joint")
             return f"{what}, each{bounds}" if bounds else what
         article = "an" if name[0] in "aeiou" else "a"
         return f"{article} {name}{bounds}"

@@ -354,7 +354,7 @@ class ArmPlant:
 
     def acceleration(self, t: float, x: State, tau1: float, tau2: float) -> tuple[float, float]:
         """q'' = M^-1 (tau - C q' - G - f - Up(t)), tau = V - d (the paper's arm)."""
-        up1, up2 = self.payload.torque(t)
+        up1, up2 = self.payload.torque(t)[:2]
         return acceleration(self.parameters, x[0], x[1], x[2], x[3], tau1 - up1, tau2 - up2)  # type: ignore[no-any-return]
 
     def step(self, command: npt.ArrayLike) -> State:

@@ -21,8 +21,9 @@ NAMES = ("joint1", "joint2")
 Pair = tuple[float, float]
 
 
-def _pair(a: np.ndarray, k: int) -> Pair:
-    return float(a[k, 0]), float(a[k, 1])
+def _pair(a: np.ndarray, k: int) -> tuple[float, ...]:
+    """Row k of a signal: one value per joint."""
+    return tuple(float(x) for x in a[k])
 
 
 StatusArg = RunStatus | str | None
@@ -44,6 +45,8 @@ def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE
     dt_ns = round(result.dt * 1e9)
     s = result.signals
     terms = tuple(n for n in s if n not in SIGNALS)  # the law's terms, in the order it reports them
+    joints = s["position"].shape[1]
+    names = NAMES if joints == 2 else tuple(f"joint{j + 1}" for j in range(joints))
     with RunBagWriter(path) as w:
         run_status = make_status(status, result.steps, result.dt, result.controller, result.trajectory,
                                  result.seed, planned)
@@ -52,16 +55,16 @@ def write_result_bag(path: Path, result: RunResult, status: StatusArg = COMPLETE
         for k in range(result.steps):
             stamp = k * dt_ns
             q = _pair(s["position"], k)
-            w.write_joint_state(stamp, NAMES, q, _pair(s["true_velocity"], k), _pair(s["applied_effort"], k))
+            w.write_joint_state(stamp, names, q, _pair(s["true_velocity"], k), _pair(s["applied_effort"], k))
             out = ControlOutput(_pair(s["effort"], k), result.dt if k else 0.0, _pair(s["velocity"], k),
                                 tuple(x for n in terms for x in _pair(s[n], k)))
             ref = ReferenceSample(_pair(s["reference_position"], k), _pair(s["reference_velocity"], k),
                                   _pair(s["reference_acceleration"], k))
-            w.write_command(stamp, NAMES, out.effort)
+            w.write_command(stamp, names, out.effort)
             # Only the norm of the weights is in a RunResult: one weight of that size has it
             # (none if the law recorded none, as the controller node writes it).
             weights = [float(result.nn_weight_norm[k])] if result.records_weights else []
-            w.write_controller_state(stamp, controller_type=result.controller, step=k, names=NAMES, position=q,
+            w.write_controller_state(stamp, controller_type=result.controller, step=k, names=names, position=q,
                                      reference=ref, out=out, term_names=terms, nn_weights=weights)
     return path
 

@@ -155,8 +155,9 @@ def read_raw(path: Path, topics: tuple[str, ...]) -> dict[str, list[bytes]]:
     return out
 
 
-def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str, Any]:
-    """Numpy columns of messages: vectorised when all share ``layout``, else one by one."""
+def columns(schema: Schema, layout: FixedLayout, raws: list[bytes], joints: int = 2) -> dict[str, Any]:
+    """Numpy columns of messages: vectorised when all share ``layout``, else one by one (arrays padded
+    or cut to ``joints`` values)."""
     fast = decode_columns(layout, raws)
     if fast is not None:
         return fast
@@ -169,7 +170,7 @@ def columns(schema: Schema, layout: FixedLayout, raws: list[bytes]) -> dict[str,
             width = len(rows[0][name])
             out[name] = np.array([(*r[name], *[np.nan] * width)[:width] for r in rows], dtype=float)
         elif kind.endswith("[]"):
-            out[name] = np.array([(*r[name], np.nan, np.nan)[:2] for r in rows], dtype=float)
+            out[name] = np.array([(*r[name], *[np.nan] * joints)[:joints] for r in rows], dtype=float)
         else:
             out[name] = np.array([r[name] for r in rows])
     return out
@@ -190,19 +191,20 @@ def read_run(path: str | Path) -> RunResult:
             raise CdrError(f"{len(first['terms'])} term values for {len(term_names)} terms x {len(names)} joints")
         codec = ControllerStateCodec(first["controller_type"], names, term_names)
         layout = codec.layout(len(first["nn_weights"]))
-        st = columns(CONTROLLER_STATE, layout, states)
+        n = len(names)
+        st = columns(CONTROLLER_STATE, layout, states, n)
         joints = raw[wire.JOINT_STATES]
-        js = columns(JOINT_STATE, JointStateCodec(names).layout(2, 2, 2), joints) if joints else None
+        js = columns(JOINT_STATE, JointStateCodec(names).layout(n, n, n), joints, n) if joints else None
     except CdrError as exc:
         raise BagError(f"{path}: undecodable message ({exc}; bags of ControllerState layout 1, recorded "
                        "before controller plugins, are not readable)") from None
     stamps = np.asarray(st["stamp"], dtype=np.int64)
-    signals = {name: np.asarray(st[name], dtype=float).reshape(-1, 2) for name in _FROM_STATE}
+    signals = {name: np.asarray(st[name], dtype=float).reshape(-1, n) for name in _FROM_STATE}
     if term_names:
         terms = np.asarray(st["terms"], dtype=float).reshape(len(stamps), -1)
         for i, name in enumerate(term_names):
-            signals[name] = terms[:, 2 * i:2 * i + 2]
-    nan = np.full((len(stamps), 2), np.nan)
+            signals[name] = terms[:, n * i:n * i + n]
+    nan = np.full((len(stamps), n), np.nan)
     signals["true_velocity"], signals["applied_effort"] = nan, nan.copy()
     if js is not None:
         jstamps = np.asarray(js["stamp"], dtype=np.int64)
@@ -211,7 +213,7 @@ def read_run(path: str | Path) -> RunResult:
         match = jstamps[order][where] == stamps
         picked = order[where]
         for signal, field in (("true_velocity", "velocity"), ("applied_effort", "effort")):
-            values = np.asarray(js[field], dtype=float).reshape(-1, 2)[picked]
+            values = np.asarray(js[field], dtype=float).reshape(-1, n)[picked]
             signals[signal] = np.where(match[:, None], values, np.nan)
     dt = float(np.median(np.diff(stamps))) * 1e-9 if len(stamps) > 1 else 0.0
     return RunResult(

@@ -38,7 +38,8 @@ def test_every_law_on_three_joints_is_the_same_in_process_and_in_the_batch_engin
         assert values.shape == (plant.steps, 3), name
         assert np.array_equal(outcome.result[name].view(np.int64), values.view(np.int64)), name
     assert np.array_equal(outcome.result.nn_weight_norm.view(np.int64), local.nn_weight_norm.view(np.int64))
-    assert local.records_weights == (law == "nftsmc_arbnn") and (local.nn_weight_norm.max() > 0) == local.records_weights
+    assert local.records_weights == (law == "nftsmc_arbnn")
+    assert (local.nn_weight_norm.max() > 0) == local.records_weights
     scores = score_run(local)
     assert outcome.scores == scores and len(scores.position) == 3
     # The law controls every joint: the position error stays small (the run starts on the reference).

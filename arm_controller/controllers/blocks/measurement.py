@@ -21,7 +21,7 @@ from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-Pair = tuple[float, float]
+JointValues = tuple[float, ...]  # one value per joint
 
 
 def initial(joints: int) -> tuple[IntArray, FloatArray]:
@@ -83,7 +83,8 @@ class BackwardDifference:
         """Forget every sample: the next one is the first again."""
         forget(self._counts)
 
-    def update(self, stamp_ns: int, q: Pair, initial_velocity: Pair) -> tuple[float, Pair, Pair | None]:
+    def update(self, stamp_ns: int, q: JointValues,
+               initial_velocity: JointValues) -> tuple[float, JointValues, JointValues | None]:
         """Take sample ``q`` at ``stamp_ns``; return ``(dt, v_k, a_k or None)``.
 
         dt is 0 for the first sample. A stamp not after the previous one is a ValueError.

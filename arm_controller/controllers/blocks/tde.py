@@ -41,7 +41,7 @@ from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
-Pair = tuple[float, float]
+JointValues = tuple[float, ...]  # one value per joint
 ALIGNMENTS = ("central", "backward")
 
 # Columns of the ring's integer part: the stamp and whether a central a, a backward a, g are known.
@@ -201,7 +201,7 @@ class TimeDelayEstimator:
         """Forget the history of a and g: Delta_hat is zero until enough of it exists again."""
         forget(self._state[0])
 
-    def estimate(self, measured: Pair | None, stamp_ns: int | None = None) -> Pair:
+    def estimate(self, measured: JointValues | None, stamp_ns: int | None = None) -> JointValues:
         """Push a_k (None while unknown) and return Delta_hat_k (Eq. 42).
 
         ``stamp_ns`` (the stamp of sample k) is needed when the delay is a time.
@@ -218,10 +218,10 @@ class TimeDelayEstimator:
         estimate(*self._state, stamp_ns, self.delay, self.delay_ns, self.max_age_ns, self._central, out)
         return tuple(out.tolist())  # type: ignore[return-value]
 
-    def record(self, model_acceleration: Pair) -> None:
+    def record(self, model_acceleration: JointValues) -> None:
         """Push g_k = M0^-1 U_k + F_k + N_hat_k once U_k is known."""
         record(*self._state, np.asarray(model_acceleration, dtype=float))
 
-    def amend(self, change: Pair) -> None:
+    def amend(self, change: JointValues) -> None:
         """Add ``change`` to the newest g (when the command sent differs from U_k, e.g. clamped)."""
         amend(*self._state, np.asarray(change, dtype=float))

@@ -35,7 +35,8 @@ from arm_sim import model
 from arm_sim.jit import jit
 
 # Fields whose change needs a new law: they size or switch its parts (TDE, network).
-STRUCTURE = frozenset({"joint_names", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width", "nn_inputs"})
+STRUCTURE = frozenset({"joint_names", "urdf", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width",
+                       "nn_inputs"})
 
 # Params: scalars, then per joint c1, c2, k, varpi, then the NN table (nodes x 2), then the
 # nominal model (arm_sim.model's vector, from P_MODEL_AT).

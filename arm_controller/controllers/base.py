@@ -26,8 +26,8 @@ from typing import Any, NamedTuple, Protocol, cast
 import numpy as np
 import numpy.typing as npt
 
-from arm_controller.controllers.blocks.rbf import frobenius, weight_norm
 from arm_controller.controllers.base_config import ControllerConfig
+from arm_controller.controllers.blocks.rbf import frobenius, weight_norm
 from arm_controller.trajectories import ReferenceSample
 
 # One value per joint, in the order of the config's joint_names (n joints; the paper's arm has 2).

@@ -29,8 +29,8 @@ from arm_controller.controllers.base import (
     FloatArray,
     LawKernel,
 )
-from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.base_config import ModelBasedConfig, controller_type_field
+from arm_controller.controllers.blocks import measurement
 from arm_sim import model
 from arm_sim.jit import jit
 from arm_sim.params import Tune, param

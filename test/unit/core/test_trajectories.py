@@ -103,7 +103,7 @@ def test_make_reference_unknown_name_lists_names():
 
 @pytest.mark.parametrize("name", sorted(TRAJECTORIES))
 def test_more_joints_extend_the_paper_formulas_per_joint(name: str) -> None:
-    """Joint j takes paper joint j mod 2's formula (periodic: sign (-1)^(j // 2)); joints 1-2 are the paper's, bitwise."""
+    """Joint j takes paper joint j mod 2's formula (periodic: sign (-1)^(j // 2)); joints 1-2 the paper's."""
     two, five = make_reference(name), make_reference(name, 5)
     for t in np.linspace(0.0, 10.0, 401):
         a, b = two.sample(float(t)), five.sample(float(t))

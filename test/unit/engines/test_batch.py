@@ -22,11 +22,12 @@ import pytest
 
 from arm_controller.analysis.metrics import score_run
 from arm_controller.cli import experiment as experiment_cli
-from arm_controller.controllers import ControllerPlugin, pid, registry
+from arm_controller.controllers import ControllerPlugin, registry
 from arm_controller.controllers.base import PAPER_TERMS, CompiledController, LawKernel
 from arm_controller.controllers.blocks.rbf import frobenius
 from arm_controller.controllers.config import PIDConfig, controller_type_field
 from arm_controller.controllers.pid import PIDController
+from arm_controller.controllers.pid import kernel as pid
 from arm_controller.engines import experiment
 from arm_controller.engines.batch import Job, run_batch, unsupported
 from arm_controller.engines.experiment import load_controller, load_plant, parse_seeds

@@ -46,9 +46,9 @@ def payload_torque(kind: int, p: FloatArray, t: float) -> tuple[float, float]:
 def payload_joint(kind: int, p: FloatArray, t: float, joint: int, joints: int) -> float:
     """Up(t) of one joint of ``joints`` (:func:`payload_torque`'s formulas, any number of joints)."""
     if kind == SINUSOIDAL:
-        return p[joint] * math.sin(p[joints] * t)
+        return p[joint] * math.sin(p[joints] * t)  # type: ignore[no-any-return]
     if kind == SWITCHED and p[joints] <= t < p[joints + 1]:
-        return p[joint]
+        return p[joint]  # type: ignore[no-any-return]
     return 0.0
 
 

@@ -62,11 +62,11 @@ class PlantConfig(ArmParameters):
     )
     viscous_friction: float = field(default=0.3, metadata=param("Viscous friction B [N m s/rad]", minimum=0.0))
     coulomb_friction: float = field(default=0.285, metadata=param("Coulomb friction Qc [N m]", minimum=0.0))
-    disturbance_bound: tuple[float, float] = field(
+    disturbance_bound: tuple[float, ...] = field(
         default=(0.01, 0.01),
         metadata=param("Bound of the uniform white-noise disturbance d per joint [N m]", minimum=0.0, per_joint=True),
     )
-    payload_amplitude: tuple[float, float] = field(
+    payload_amplitude: tuple[float, ...] = field(
         default=(0.5, 0.3), metadata=param("Payload torque amplitude per joint [N m]", per_joint=True)
     )
     payload_frequency: float = field(default=1.0, metadata=param("Payload angular frequency [rad/s]", minimum=0.0))
@@ -77,7 +77,7 @@ class PlantConfig(ArmParameters):
         metadata=param("Payload: sinusoidal (paper) or switched (payload_torque from grasp to release)",
                        choices=("sinusoidal", "switched")),
     )
-    payload_torque: tuple[float, float] = field(
+    payload_torque: tuple[float, ...] = field(
         default=(1.0, 0.5), metadata=param("Switched payload torque per joint [N m]", per_joint=True)
     )
     payload_grasp: float = field(default=1.0, metadata=param("Switched payload: grasp time [s]", minimum=0.0))
@@ -88,10 +88,10 @@ class PlantConfig(ArmParameters):
     enable_disturbance: bool = field(default=True, metadata=param("Apply the white-noise disturbance"))
     enable_payload: bool = field(default=True, metadata=param("Apply the payload torque"))
     enable_backlash: bool = field(default=True, metadata=param("Apply backlash to the command"))
-    initial_position: tuple[float, float] = field(
+    initial_position: tuple[float, ...] = field(
         default=(0.0, 0.0), metadata=param("q(0) [rad] (the experiment starts on the reference)", per_joint=True)
     )
-    initial_velocity: tuple[float, float] = field(
+    initial_velocity: tuple[float, ...] = field(
         default=(0.0, 0.0), metadata=param("q'(0) [rad/s]", per_joint=True)
     )
 

@@ -25,8 +25,8 @@ class TaskResult:
     """The outcome of one study run: RMSE, extras, and the arrays if kept."""
 
     task: Task
-    position: tuple[float, float]
-    velocity: tuple[float, float]
+    position: tuple[float, ...]
+    velocity: tuple[float, ...]
     extra: dict[str, float]
     wall_s: float
     steps: int

@@ -68,8 +68,8 @@ class RunMetrics:
     chattering [N m/s]; ``error`` says why a run gave none (it diverged)."""
 
     trajectory: str
-    position: tuple[float, float] = (math.nan, math.nan)
-    velocity: tuple[float, float] = (math.nan, math.nan)
+    position: tuple[float, ...] = (math.nan, math.nan)
+    velocity: tuple[float, ...] = (math.nan, math.nan)
     torque_rms: tuple[float, float] = (math.nan, math.nan)
     chattering: tuple[float, float] = (math.nan, math.nan)
     error: str = ""

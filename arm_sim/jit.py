@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
+from numba.core.dispatcher import Dispatcher
 
 from arm_sim import compile_cache
 
@@ -78,3 +79,14 @@ def jit(fn: F) -> F:
 def parallel_jit(fn: F) -> F:
     """:func:`jit` for a loop with ``numba.prange`` (the batch engine's)."""
     return cast(F, numba.njit(cache=True, nogil=True, parallel=True)(fn))
+
+
+def preload(fn: Callable[..., Any], *args: Any) -> None:
+    """Load ``fn``'s machine code for the types of ``args`` (from the cache, else compiled) without running it.
+
+    A compiled function loads on its first call (about 0.3 s for a law's step): a node
+    preloads at configuration so that its first sample is answered in time. A function
+    that is not compiled (plain Python, or ``NUMBA_DISABLE_JIT=1``) is left alone.
+    """
+    if isinstance(fn, Dispatcher):
+        fn.compile(tuple(numba.typeof(a) for a in args))  # type: ignore[no-untyped-call]

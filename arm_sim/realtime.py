@@ -67,6 +67,38 @@ class WatchdogEvent:
     silence_ns: int  # how long no command had come
 
 
+class CommandLatency:
+    """How old each applied command was when it arrived: its state's stamp to the step it came in.
+
+    The plant is where a command's lateness matters (the arm holds the previous one until
+    then), so the plant measures it, on its own step grid (resolution dt), for every
+    command it applies; a command is late when it came more than one sample period after
+    the state it answers.
+    """
+
+    def __init__(self, period_ns: int) -> None:
+        self.period_ns = period_ns
+        self.ages_ns: list[int] = []
+        self.late = 0  # applied commands that came more than one sample period after their state
+
+    def add(self, age_ns: int) -> None:
+        """One applied command, ``age_ns`` after its state's stamp."""
+        self.ages_ns.append(age_ns)
+        if age_ns > self.period_ns:
+            self.late += 1
+
+    def summary(self) -> dict[str, float]:
+        """Median, 99th and 99.9th percentile and max of the ages [ms] (nan without a command); it sorts
+        every age, so it is for the end of a run."""
+        ages = sorted(self.ages_ns)
+
+        def q(p: float) -> float:  # nearest rank
+            return ages[min(len(ages) - 1, max(0, math.ceil(p * len(ages)) - 1))] * 1e-6 if ages else math.nan
+
+        return {"latency_median_ms": q(0.5), "latency_p99_ms": q(0.99), "latency_p999_ms": q(0.999),
+                "latency_max_ms": ages[-1] * 1e-6 if ages else math.nan}
+
+
 def _quantise(x: float, resolution: float) -> float:
     return round(x / resolution) * resolution if resolution > 0.0 else x
 

@@ -8,19 +8,20 @@ controller (``qos_profile: realtime``, ``reference_time: first_sample``,
 probe node in this process that takes every command and ``/controller_state`` (raw,
 kept for after the run) and the plant's final status on ``/diagnostics``. Reported:
 
-* latency from the state's stamp (system time, when the plant sampled it) to the
-  command's receipt by the probe: median, 99th, 99.9th percentile, max [ms];
-* late: commands that came more than one sample period after their state's stamp, and
-  never: states published (the plant's ``samples_published``) that no command answered,
-  as shares of the states published;
+* latency from the state's stamp (when the plant sampled it) to the command's arrival at
+  the plant, measured by the plant on its 10 kHz step grid for every command it applied
+  (its final status: ``latency_median_ms``, ``latency_p99_ms``, ``latency_p999_ms``,
+  ``latency_max_ms``): median, 99th, 99.9th percentile, max [ms];
+* late: applied commands that came more than one sample period after their state
+  (``commands_late``), and never: states published (``samples_published``) that no
+  applied command answered, as shares of the states published;
 * the plant's watchdog trips;
 * position RMSE per joint from ``/controller_state`` (q - qd over the run), beside the
   lockstep run of the same law (in process: bitwise the graph's) at 10 kHz.
 
-The probe takes three messages per sample in this process: its own queueing is part of
-every latency it measures (an upper bound of the controller's), and on a loaded machine
-it dominates; "state lag" (stamp -> the probe's receipt of the state) shows how much of
-a latency is the plant's and the probe's, not the controller's.
+The probe takes three messages per sample in this process; best effort, it may miss some
+under load, so the counts and latencies are the plant's, not the probe's. "State lag"
+(stamp -> the probe's receipt of the state) shows how late the probe itself runs.
 
     python bench/realtime.py [--rates 1000,2000,5000,10000] [--controllers pid,...] [--duration 20] [--json]
 """
@@ -153,11 +154,14 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
     # The plant's count; when it ended without its final status (diverged), the states the probe saw.
     published = int(final.get("samples_published", "0")) or len({_stamp(d) for _, d in arrivals})
     exit_code = procs["plant"].returncode
+    # Latency and lateness as the plant measured them on its step grid (stamp -> the step the
+    # command came in), for every command it applied; the probe's copies may miss some.
     stamps = np.array([_stamp(d) for _, d in commands], dtype=np.int64)
-    received = np.array([t for t, _ in commands], dtype=np.int64)
-    answered = len(set(stamps.tolist()))
-    latency = (received - stamps) * 1e-6 if len(stamps) else np.array([math.nan])
-    late = int(np.sum(latency > period_ns * 1e-6))
+    applied = int(final.get("commands_applied", "0"))
+    answered = applied or len(set(stamps.tolist()))
+    latency_ms = {k: float(final.get(f"latency_{key}_ms", "nan"))
+                  for k, key in (("median", "median"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))}
+    late = int(final.get("commands_late", "0"))
     state_lag = np.array([(t - _stamp(d)) * 1e-6 for t, d in arrivals]) if arrivals else np.array([math.nan])
     msgs = [decode(CONTROLLER_STATE, d) for d in states]
     error = np.array([m["error"] for m in msgs]) if msgs else np.full((1, 2), math.nan)
@@ -165,8 +169,7 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
     lock_error = lockstep.signals["position"] - lockstep.signals["reference_position"]
     return Row(
         controller=law, rate_hz=rate, duration_s=duration, published=published, answered=answered,
-        latency_ms={"median": float(np.median(latency)), "p99": float(np.percentile(latency, 99)),
-                    "p99.9": float(np.percentile(latency, 99.9)), "max": float(np.max(latency))},
+        latency_ms=latency_ms,
         state_lag_ms=float(np.median(state_lag)),
         late_share=late / published if published else math.nan,
         never_share=max(0, published - answered) / published if published else math.nan,

@@ -29,6 +29,7 @@ import numpy.typing as npt
 from arm_controller.controllers.blocks.rbf import frobenius, weight_norm
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.trajectories import ReferenceSample
+from arm_sim.jit import preload
 
 Pair = tuple[float, float]
 ZERO: Pair = (0.0, 0.0)
@@ -169,6 +170,9 @@ class ControllerBase:
     controller_type: str
     term_names: tuple[str, ...] = ()
 
+    def preload(self) -> None:
+        """Load compiled code ahead of the first sample (a node calls it at configuration); nothing by default."""
+
     def reset(self) -> None:
         """Nothing to forget (override in a law with state)."""
 
@@ -239,6 +243,7 @@ class CompiledController(ControllerBase):
         self.params = self._pack(config)
         self.state = kernel.initial(self.params)
         self.out = np.zeros((OUT_TERMS + len(term_names), self.joints))
+        self._w: FloatArray | None = None  # the weights of the current state, once read
 
     def _pack(self, config: Any) -> FloatArray:
         """The params of ``config`` (a law with settings outside its config extends this)."""
@@ -247,6 +252,15 @@ class CompiledController(ControllerBase):
     def reset(self) -> None:
         """Back to the initial state (history, integrals, weights)."""
         self.state = self.kernel.initial(self.params)
+        self._w = None
+
+    def preload(self) -> None:
+        """Load the compiled step and hooks for this law's arrays without running them (:func:`arm_sim.jit.preload`)."""
+        q, reference = np.zeros(self.joints), np.zeros((3, self.joints))
+        preload(self.kernel.step, self.params, self.state, 0, q, reference, self.out)
+        for hook in (self.kernel.sample_gap, self.kernel.weights):
+            if hook is not None:
+                preload(hook, self.params, self.state)
 
     def sample_gap(self) -> None:
         """Forget the sample history (the kernel's ``sample_gap``; without one, start over)."""
@@ -254,6 +268,7 @@ class CompiledController(ControllerBase):
             self.reset()
         else:
             self.kernel.sample_gap(self.params, self.state)
+            self._w = None
 
     def reconfigure(self, config: Any, changed: frozenset[str]) -> bool:
         """New params in place, the state kept; False (rebuild me) for another type or a change of structure."""
@@ -263,10 +278,12 @@ class CompiledController(ControllerBase):
         if params.shape != self.params.shape:
             return False
         self.config, self.params = config, params
+        self._w = None
         return True
 
     def advance(self, stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
         """One sample on arrays (q: joints, reference: 3 x joints); returns ``out`` (reused next call)."""
+        self._w = None
         dt = self.kernel.step(self.params, self.state, stamp_ns, q, reference, self.out)
         if dt < 0.0:
             raise ValueError(f"stamp {stamp_ns} ns is not after the previous sample's")
@@ -280,9 +297,12 @@ class CompiledController(ControllerBase):
                              tuple(out[OUT_TERMS:].ravel().tolist()))
 
     def _weights(self) -> FloatArray | None:
+        # Read once per sample: a node records both the weights and their norm.
         if self.kernel.weights is None:
             return None
-        return self.kernel.weights(self.params, self.state)
+        if self._w is None:
+            self._w = self.kernel.weights(self.params, self.state)
+        return self._w
 
     def weights(self) -> list[float]:
         """The kernel's adaptive weights, flattened row-major; empty if none."""

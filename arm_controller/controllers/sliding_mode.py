@@ -37,7 +37,7 @@ from arm_controller.controllers.blocks import measurement, rbf, tde
 from arm_controller.controllers.blocks.sliding_surface import surface_terms
 from arm_controller.controllers.config import NFTSMCConfig, NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
 from arm_sim.dynamics import N_COEFFICIENTS, model_terms, solve2
-from arm_sim.jit import jit
+from arm_sim.jit import jit, preload
 
 # Fields whose change needs a new law: they size or switch its parts (TDE, network).
 STRUCTURE = frozenset({"joint_names", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width", "nn_inputs"})
@@ -223,6 +223,13 @@ class SlidingModeController(CompiledController):
             effort_limited(self.params, self.state, np.asarray(position, dtype=float),
                            np.asarray(velocity, dtype=float), np.asarray(commanded, dtype=float),
                            np.asarray(sent, dtype=float))
+
+    def preload(self) -> None:
+        """The step and hooks, and the TDE's torque pairing (:meth:`effort_limited`)."""
+        super().preload()
+        if self.params[P_TDE]:
+            x = np.zeros(self.joints)
+            preload(effort_limited, self.params, self.state, x, x, x, x)
 
     def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
         """The TDE delay as a time (laws with a TDE); clears the TDE history."""

@@ -97,6 +97,13 @@ class ControlLoop:
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
         if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
             self.warn(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+        preload = getattr(self.law, "preload", None)
+        if preload is not None:  # its compiled code loaded now (~0.3 s), not at the first sample
+            try:
+                preload()
+            except Exception as exc:  # third-party code: its first step says what is wrong, as a law failure
+                self.warn(f"the law's compiled code could not be loaded ahead ({type(exc).__name__}: {exc}); "
+                          "it loads at the first sample")
 
     def reset(self) -> None:
         """Start afresh (lifecycle activate): the law's history, integrals and weights, the stamps, the

@@ -16,6 +16,7 @@ file and exit status 2, like any bad parameter.
 
 from __future__ import annotations
 
+import gc
 import os
 import re
 import signal
@@ -59,6 +60,7 @@ def spin_while(executor: Executor, node: Node, keep_going: Callable[[], bool], p
     on a future keeps the dispatch inside the executor for the whole slice: one
     ``spin_once`` per message would return to Python, at 10 kHz more than a third of a step.
     """
+    gc.freeze()  # what start-up built lives for the run: the collector need not scan it at every pass
     future: Future[None] = Future()
 
     def check() -> None:

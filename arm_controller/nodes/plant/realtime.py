@@ -31,7 +31,7 @@ from arm_controller.wire.cdr import CdrError, Float64MultiArrayCodec
 from arm_controller.wire.qos import COMMAND_QOS, RELIABLE_SENSOR_QOS, SENSOR_QOS
 from arm_sim.params import ConfigError
 from arm_sim.plant import SimulationDiverged
-from arm_sim.realtime import FreeRunningPlant, SensorModel
+from arm_sim.realtime import CommandLatency, FreeRunningPlant, SensorModel
 
 
 class RealtimePlantNode(PlantNodeBase):
@@ -49,6 +49,8 @@ class RealtimePlantNode(PlantNodeBase):
         self._last_published: int | None = None  # stamp of the newest published state
         self._last_command_stamp: int | None = None
         self.applied_commands = 0
+        self.latency = CommandLatency(round(1e9 / cfg.publish_rate))  # the commands' lateness, in the final status
+        self._final = False
         self.published = 0
         self._next_status = 0.0
         self._progress_mark = 0
@@ -91,7 +93,8 @@ class RealtimePlantNode(PlantNodeBase):
             "watchdog": "tripped" if self.free.tripped else "ok", "safe_action": self.free.safe_action,
             "watchdog_trips": self.free.trips, "safe_steps": self.free.safe_steps,
             "commands_applied": self.applied_commands, "samples_published": self.published,
-            "samples_dropped": self.free.dropped,
+            "samples_dropped": self.free.dropped, "commands_late": self.latency.late,
+            **(self.latency.summary() if self._final else {}),
             "command_silence_ms": round(self.free.silence_ns(time.monotonic_ns()) * 1e-6, 3),
         }
 
@@ -99,6 +102,7 @@ class RealtimePlantNode(PlantNodeBase):
         return f", {self.free.trips} watchdog trip(s), {self.free.safe_steps} safe step(s)"
 
     def _on_complete(self) -> None:
+        self._final = True  # the last status carries the latency percentiles
         self._publish_diagnostics(diagnostics.ERROR if self.free.tripped else diagnostics.OK, "run complete")
 
     # -- commands ----------------------------------------------------------------------------------
@@ -128,6 +132,7 @@ class RealtimePlantNode(PlantNodeBase):
             self._refuse(refusal, str(checked))
             return
         self._last_command_stamp = stamp
+        self.latency.add(age)
         self._apply(self._limit(checked))  # type: ignore[arg-type]
 
     def _on_array_data(self, data: bytes) -> None:

@@ -224,3 +224,19 @@ def test_controller_with_delay_time_equals_delay_samples(ctype: str) -> None:
         q = (0.01 * math.sin(k / 30), 0.02 * math.cos(k / 20))
         ref = reference.sample(t * 1e-9)
         assert a.step(t, q, ref) == b.step(t, q, ref), k
+
+
+def test_command_latency_percentiles_and_late_count() -> None:
+    """Nearest-rank percentiles of the ages, and late = ages above one sample period."""
+    from arm_sim.realtime import CommandLatency
+
+    lat = CommandLatency(period_ns=1_000_000)
+    assert all(math.isnan(v) for v in lat.summary().values())
+    for k in range(1, 1001):  # 0.01 ms ... 10 ms
+        lat.add(k * 10_000)
+    s = lat.summary()
+    assert s["latency_median_ms"] == 5.0
+    assert s["latency_p99_ms"] == 9.9
+    assert s["latency_p999_ms"] == 9.99
+    assert s["latency_max_ms"] == 10.0
+    assert lat.late == 900  # 1.01 ms and above

@@ -18,6 +18,7 @@ from arm_controller.analysis.paper import TABLE_NUMBERS, TABLE_UNITS, paper_rmse
 from arm_controller.analysis.stats import mean_interval
 from arm_controller.controllers import registry
 from arm_controller.result import DIVERGED, RunStatus
+from arm_sim.params import ConfigError
 
 
 @dataclass(frozen=True)
@@ -122,8 +123,20 @@ def render_table(title: str, rows: Sequence[tuple[str, Sequence[Cell]]], notes: 
     return [*lines, *notes, ""]
 
 
-def _paper_cells(trajectory: str, controller: str) -> Iterable[float | None]:
-    paper = paper_rmse(trajectory, controller)
+def paper_law(r: RunSummary) -> bool:
+    """Whether the run's law is this package's law of that name, so the paper's values stand
+    beside it: the law the run recorded, else (an older bag, or a run of this invocation with
+    no record) the law the name resolves to now; a third-party ``pid`` is not the paper's PID."""
+    if r.law:
+        return registry.is_builtin_distribution(r.law.split()[0])
+    try:
+        return registry.is_builtin_distribution(registry.provenance(r.controller)[0])
+    except ConfigError:  # not installed now (a bag of a law since removed): not the paper's
+        return False
+
+
+def _paper_cells(trajectory: str, controller: str, paper_values: bool = True) -> Iterable[float | None]:
+    paper = paper_rmse(trajectory, controller) if paper_values else None
     if not paper:
         return (None,) * 4
     return paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1]
@@ -152,7 +165,7 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
                 cells = [Cell(note=r.status.describe())] * 4
             else:
                 cells = [_cell(o, p, unit, mark) for o, p in
-                         zip(_ours(r.scores), _paper_cells(trajectory, r.controller), strict=True)]
+                         zip(_ours(r.scores), _paper_cells(trajectory, r.controller, paper_law(r)), strict=True)]
             table.append((r.label or registry.label(r.controller), cells))
         notes = [f"* {r.label or registry.label(r.controller)}: {r.status.summary()} ({r.bag})"
                  for r in rows if r.marked and r.status is not None]
@@ -183,7 +196,7 @@ def format_seed_tables(runs: Sequence[RunSummary], level: float = 0.95) -> str:
             if mark:
                 notes.append(f"* {label}: {len(mine)} of {len(seeds)} seeds (the other runs failed)")
             cells = []
-            for i, paper in enumerate(_paper_cells(trajectory, controller)):
+            for i, paper in enumerate(_paper_cells(trajectory, controller, paper_law(mine[0]))):
                 iv = mean_interval([_ours(r.scores)[i] for r in mine], level)
                 cells.append(_cell(iv.mean, paper, unit, mark, iv.high - iv.mean))
             table.append((label, cells))

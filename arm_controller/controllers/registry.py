@@ -63,7 +63,7 @@ class Registration:
     @property
     def builtin(self) -> bool:
         """Whether this package registered it."""
-        return _normal(self.distribution) == _normal(BUILTIN_DISTRIBUTION)
+        return is_builtin_distribution(self.distribution)
 
     @property
     def where(self) -> str:
@@ -73,6 +73,11 @@ class Registration:
 
 def _normal(name: str) -> str:
     return name.lower().replace("-", "_").replace(".", "_")
+
+
+def is_builtin_distribution(distribution: str) -> bool:
+    """Whether ``distribution`` (as a bag records it) is this package."""
+    return _normal(distribution) == _normal(BUILTIN_DISTRIBUTION)
 
 
 @functools.cache

@@ -53,6 +53,24 @@ def test_a_trajectory_or_law_the_paper_has_not_shows_dashes() -> None:
     assert row.split(" | ")[1].split() == ["0.500", "-", "-"]
 
 
+@pytest.mark.parametrize("seeds", [1, 3])
+def test_a_third_party_law_under_a_paper_name_gets_no_paper_values(seeds: int) -> None:
+    """A bag of another distribution's ``pid`` is not the paper's PID: no paper value, no ratio."""
+    import dataclasses
+
+    runs = [dataclasses.replace(summary("pid"), seed=k, label="Impostor PID", law="arm-hostile-impostor 0.3.0")
+            for k in range(seeds)]
+    ours = [dataclasses.replace(summary("pid"), seed=k, law="arm-controller 0.1.0") for k in range(seeds)]
+    for table, law in ((runs, "Impostor PID"), (ours, registry.label("pid"))):
+        text = format_tables(table) if seeds == 1 else format_seed_tables(table)
+        (row,) = [line for line in text.splitlines() if line.startswith(law)]
+        cell = row.split(" | ")[1].split()
+        if law == "Impostor PID":
+            assert cell[-2:] == ["-", "-"], row
+        else:
+            assert cell[-1] == "1.00", row
+
+
 def test_a_diverged_run_shows_where_not_numbers_and_null_rmse() -> None:
     status = RunStatus(DIVERGED, 0.0014, 100_000, 14)
     run = summary(scores=Scores((math.inf, 1.0), (1.0, 1.0)), status=status, bag="b")

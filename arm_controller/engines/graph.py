@@ -75,6 +75,7 @@ _PROGRESS = re.compile(rb"step (\d+)/(\d+)")
 # inside the publishers' history depth (1000), so a lagging recorder loses nothing.
 MAX_LEAD_STEPS = 500
 STOP_TIMEOUT = 1.5  # wall s: after a signal, how long the nodes get before SIGKILL (all at once)
+RECORDER_CLOSE_WAIT = 2.0  # wall s: after a law failed, for the recorder to close its bag (failed) by itself
 
 
 class RunInterrupted(Interrupted):
@@ -500,6 +501,7 @@ class _GraphRun:
                 # while the plant is still waiting for its last samples to be acknowledged.
                 if other is not None and not (node == "recorder" and other == 0):
                     if other == EXIT_LAW_FAILED:
+                        self._let_recorder_close(others.get("recorder"))
                         failure = self.law_failed(node)
                         if failure is not None:
                             raise failure
@@ -508,6 +510,14 @@ class _GraphRun:
                 raise self.failed(f"the plant did not finish within {self.budget:.0f} s")
         self.join_reader(5.0)
         return code
+
+    @staticmethod
+    def _let_recorder_close(recorder: ManagedProcess | None) -> None:
+        """A failed law's controller said so on /diagnostics: the recorder closes its bag
+        (status failed) by itself; give it a moment before it is stopped."""
+        if recorder is not None:
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                recorder.wait(timeout=RECORDER_CLOSE_WAIT)
 
     def join_reader(self, timeout: float) -> None:
         if self.reader is not None:

@@ -88,6 +88,9 @@ def _run(args: argparse.Namespace, stop: StopFlag) -> int:
         spin_while(executor, plant, lambda: rclpy.ok() and not stop.requested and not controller.done and not (
             plant.done and (recorder.done or plant.exit_code != 0)))
         if controller.done:  # its law failed: the controller said why (wire.LAW_FAILED), its status is the run's
+            # ... and on /diagnostics, so the recorder closes the bag as failed.
+            deadline = time.monotonic() + 0.5
+            spin_while(executor, plant, lambda: rclpy.ok() and not recorder.done and time.monotonic() < deadline)
             return controller.exit_code
         if plant.exit_code != 0 and not stop.requested:
             # Let the plant's abort diagnostic reach the recorder, so the bag's run status

@@ -219,7 +219,9 @@ class RecorderNode(Node):
         self._live_next = dict.fromkeys(self._live, 0.0)
         # What the bag calls each topic: the name the subscription resolved to (namespace, remaps).
         self.recorded_names = {topic: sub.topic_name for topic, sub in self.subscriptions_by_topic.items()}
-        self.status_name = diagnostics.status_name(self.get_namespace())  # its plant's, on the shared /diagnostics
+        ns = self.get_namespace()  # its plant's and controller's statuses, on the shared /diagnostics
+        self.status_name = diagnostics.status_name(ns)
+        self._abort_names = (self.status_name, diagnostics.status_name(ns, diagnostics.CONTROLLER))
         # Until every lockstep topic has a publisher, announce nothing: the plant's flow
         # control waits for the first /recorder_progress, so no step runs unrecorded. The
         # timer runs on the steady clock: with use_sim_time the ROS clock stands still
@@ -329,11 +331,16 @@ class RecorderNode(Node):
 
     def _note_abort(self, data: bytes) -> None:
         try:
-            found = diagnostics.aborted(data, self.status_name)
+            found = diagnostics.aborted(data, self._abort_names)
         except (CdrError, ValueError, IndexError, struct.error):
             return
         if found is not None:
             self.aborted = found
+            if self._controller_failed(data):
+                self.done = True  # the law ended the run: close the bag now (failed), nothing more comes
+
+    def _controller_failed(self, data: bytes) -> bool:
+        return diagnostics.aborted(data, self._abort_names[1]) is not None
 
     def run_status(self, writer: CrcWriter) -> RunStatus:
         """The status the bag is closed with (see the module docstring)."""

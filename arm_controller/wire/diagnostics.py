@@ -12,7 +12,8 @@ key/values carry the counters (see :func:`plant_status`). The recorder keeps
 When the plant aborts a run, its ERROR status also carries ``run_status``
 (``diverged``, ``timed_out`` or ``failed``) and ``sim_time_s`` (:func:`abort_values`); the recorder
 reads them back (:func:`aborted`, from its own namespace's plant only) to close the bag
-with that run status.
+with that run status. A controller whose law fails publishes the same (status ``controller``,
+``run_status`` ``failed``), so the bag of a run its law ended is ``failed``, not ``interrupted``.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from arm_controller.result import DIVERGED, FAILED, TIMED_OUT
 from arm_controller.wire.cdr import DiagnosticStatusTuple, decode_diagnostic_array, encode_diagnostic_array
 
 __all__ = [
-    "ABORT_STATUSES", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "NAME", "OK",
+    "ABORT_STATUSES", "CONTROLLER", "DIVERGED", "ERROR", "FAILED", "HARDWARE_ID", "LEVEL_NAMES", "NAME", "OK",
     "RUN_STATUS", "SIM_TIME", "STALE", "TIMED_OUT", "WARN",
     "abort_values", "aborted", "encode", "plant_status", "read_bag", "status_name",
 ]
@@ -34,13 +35,14 @@ __all__ = [
 OK, WARN, ERROR, STALE = 0, 1, 2, 3
 LEVEL_NAMES = {OK: "OK", WARN: "WARN", ERROR: "ERROR", STALE: "STALE"}
 NAME = "plant"
+CONTROLLER = "controller"  # the controller's status: only when its law fails (run_status failed)
 HARDWARE_ID = "arm_sim"
 
 
-def status_name(namespace: str) -> str:
-    """The name of the plant's status under the ROS ``namespace`` (``/`` or ``""``: ``plant``)."""
+def status_name(namespace: str, node: str = NAME) -> str:
+    """The name of ``node``'s status under the ROS ``namespace`` (``/`` or ``""``: ``plant``)."""
     namespace = namespace.rstrip("/")
-    return f"{namespace}/{NAME}" if namespace else NAME
+    return f"{namespace}/{node}" if namespace else node
 
 
 def plant_status(level: int, message: str, values: Mapping[str, Any], name: str = NAME) -> DiagnosticStatusTuple:
@@ -64,11 +66,13 @@ def abort_values(values: Mapping[str, Any], status: str, sim_time_s: float) -> d
     return {**values, RUN_STATUS: status, SIM_TIME: repr(round(float(sim_time_s), 9))}
 
 
-def aborted(data: bytes, name: str = NAME) -> tuple[str, float, str] | None:
+def aborted(data: bytes, name: str | tuple[str, ...] = NAME) -> tuple[str, float, str] | None:
     """(run status, sim time, message) when the DiagnosticArray ``data`` says the run of the
-    plant called ``name`` aborted (another arm's plant on the domain is not this run's)."""
+    plant (or controller) called ``name`` (one of ``name``) aborted; another arm's nodes on the
+    domain are not this run's."""
+    names = (name,) if isinstance(name, str) else name
     for _level, status, message, _hw, values in decode_diagnostic_array(data)["status"]:
-        if status != name:
+        if status not in names:
             continue
         found = dict(values)
         if found.get(RUN_STATUS) in ABORT_STATUSES:

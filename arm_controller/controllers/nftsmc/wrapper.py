@@ -18,6 +18,7 @@ from arm_controller.controllers.nftsmc.kernel import (
     effort_limited,
     initial,
 )
+from arm_sim.jit import preload
 
 
 class SlidingModeController(CompiledController):
@@ -41,6 +42,13 @@ class SlidingModeController(CompiledController):
             effort_limited(self.params, self.state, np.asarray(position, dtype=float),
                            np.asarray(velocity, dtype=float), np.asarray(commanded, dtype=float),
                            np.asarray(sent, dtype=float))
+
+    def preload(self) -> None:
+        """The step and hooks, and the TDE's torque pairing (:meth:`effort_limited`)."""
+        super().preload()
+        if self.params[P_TDE]:
+            x = np.zeros(self.joints)
+            preload(effort_limited, self.params, self.state, x, x, x, x)
 
     def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
         """The TDE delay as a time (laws with a TDE); clears the TDE history."""

@@ -114,6 +114,8 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/config", sorted(str(p) for p in Path("config").glob("*.yaml"))),
+        *((f"share/{PACKAGE}/{d.as_posix()}", sorted(str(p) for p in d.glob("*.yaml")))
+          for d in sorted(Path("config/arms").glob("*")) if d.is_dir()),
         (f"share/{PACKAGE}/launch", sorted(str(p) for p in Path("launch").glob("*.py"))),
         (f"share/{PACKAGE}/urdf", sorted(str(p) for p in Path("urdf").glob("*.urdf"))),
     ],

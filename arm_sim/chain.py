@@ -285,13 +285,24 @@ _UNALIGNED = ("JointModelRevoluteUnaligned", "JointModelRevoluteUnboundedUnalign
 
 def load_urdf(path: str | Path) -> Chain:
     """The chain of the URDF at ``path``; a :class:`UrdfError` (one line) if it is not one we can run."""
+    path = Path(path)
+    return chain_from_model(model_from_urdf(read_urdf(path), path), path)
+
+
+def read_urdf(path: str | Path) -> str:
+    """The text of the URDF at ``path``; a :class:`UrdfError` (one line) when it cannot be read."""
+    try:
+        return Path(path).read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else "not UTF-8 text"
+        raise UrdfError(path, f"cannot be read ({reason or exc})") from None
+
+
+def model_from_urdf(text: str, where: str | Path) -> object:
+    """Pinocchio's ``Model`` of the URDF ``text`` (``where`` names it in errors); a one-line
+    :class:`UrdfError` when urdfdom cannot parse it."""
     import pinocchio as pin  # a heavy import: only where an arm is read
 
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise UrdfError(path, f"cannot be read ({exc.strerror or exc})") from None
     with _stderr_captured() as said:
         try:
             model = pin.buildModelFromXML(text)
@@ -303,8 +314,8 @@ def load_urdf(path: str | Path) -> Chain:
     # parse (a NaN mass leaves the link without inertia) while Pinocchio's parse succeeds.
     reasons = [line.split(":", 1)[1].strip() for line in said() if line.startswith("Error:")]
     if failure or reasons:
-        raise UrdfError(path, f"is not a URDF Pinocchio can read: {'; '.join(reasons[:2]) or failure}")
-    return chain_from_model(model, path)
+        raise UrdfError(where, f"is not a URDF Pinocchio can read: {'; '.join(reasons[:2]) or failure}")
+    return model
 
 
 @contextlib.contextmanager

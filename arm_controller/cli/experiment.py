@@ -25,10 +25,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from arm_controller import paths
+from arm_controller import arms, paths
 from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
 from arm_controller.cli.common import LawListingParser, require_stdout, skipped_note
 from arm_controller.controllers import registry
+from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
     BATCH,
@@ -53,6 +54,7 @@ from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
 from arm_sim.params import ConfigError
+from arm_sim.plant import PlantConfig
 
 # --live: the Foxglove live view (arm_controller.nodes.live_node), its port and rate.
 DEFAULT_LIVE_PORT = 8765
@@ -64,6 +66,10 @@ LIVE_HOST = "127.0.0.1"
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
+    parser.add_argument("--arm", default=arms.DEFAULT_ARM, metavar="NAME|PATH.urdf",
+                        help=f"the arm: a shipped one ({', '.join(arms.shipped())}; urdf/NAME.urdf, installed to "
+                             f"share/arm_controller/urdf) or a URDF file (default {arms.DEFAULT_ARM}, the paper's); "
+                             "the laws' joint_names must be its joints (docs/arms.md)")
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
@@ -191,6 +197,16 @@ def make_output(output_dir: Path | None) -> Path:
         raise _output_error(target, exc, output_dir is not None) from None
 
 
+def check_arm(spec: str, plant: PlantConfig, laws: dict[str, ControllerConfig], directory: Path) -> str:
+    """``--arm``: the URDF read and checked (arm_controller.arms), the laws' joint names against
+    its joints; the path the plant node is given (absolute: the nodes may run elsewhere)."""
+    arm = arms.load(spec)
+    arms.check_runnable(arm, plant)
+    for name, config in laws.items():
+        arms.check_joint_names(arm, config.joint_names, "joint_names", str(registry.parameter_file(directory, name)))
+    return str(Path(arm.source).resolve())
+
+
 def plan(args: argparse.Namespace) -> list[RunSpec]:
     """Validate every input and build the run list, before anything runs.
 
@@ -243,12 +259,13 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
+    arm = check_arm(args.arm, plant, {c: controls[c, trajectories[0]] for c in controllers}, directory)
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
     specs = []
     for seed in seeds:
         seeded = dataclasses.replace(plant, seed=seed)
         where = output if output is None or len(seeds) == 1 else output / f"seed-{seed}"
-        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace, live) for t in trajectories
+        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace, live, arm) for t in trajectories
                   for c in controllers]
     return specs
 
@@ -282,7 +299,7 @@ def _switching(args: argparse.Namespace, specs: Sequence[RunSpec]) -> int:
         where = group[0].output_dir
         assert where is not None
         try:
-            bag = run_switching(group[0].plant, [g.controller for g in group], switches, where)
+            bag = run_switching(group[0].plant, [g.controller for g in group], switches, where, arm=group[0].arm)
         except RunFailed as exc:
             failed += 1
             print(f"arm-experiment: run failed: {exc}", file=sys.stderr)

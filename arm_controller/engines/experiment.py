@@ -38,6 +38,7 @@ class RunSpec:
     # The live view (--live): the live node's parameters (a view for the run alone), or the
     # invocation's started LiveView (arm_controller.engines.live), else none.
     live: dict[str, Any] | LiveView | None = None
+    arm: str = ""  # graph engines: the plant's urdf parameter (a URDF path, checked; "": the paper's arm)
 
 
 Engine = Callable[[RunSpec, Progress | None], RunSummary]
@@ -58,7 +59,7 @@ def _graph(spec: RunSpec, progress: Progress | None, composed: bool = False) -> 
     assert spec.output_dir is not None
     result, bag = run_graph(
         spec.plant, spec.controller, spec.output_dir, progress.update if progress else None, composed=composed,
-        namespace=spec.namespace, live=spec.live,
+        namespace=spec.namespace, live=spec.live, arm=spec.arm,
     )
     return RunSummary(
         controller=result.controller, trajectory=result.trajectory, engine=result.engine,

@@ -145,6 +145,7 @@ def run_graph(
     lease: DomainLease | None = None,
     peers: Sequence[str] = (),
     live: Mapping[str, Any] | LiveView | None = None,
+    arm: str = "",
 ) -> tuple[RunResult, Path]:
     """Run one (controller, trajectory) through the graph; return the scored arrays and the bag.
 
@@ -158,7 +159,8 @@ def run_graph(
     ``live`` (the live
     node's parameters, e.g. ``{"port": 8765, "rate": 100.0}``) starts the Foxglove live
     view (arm_controller.engines.live) for this run; a started :class:`LiveView` (one
-    invocation's, serving every run) joins it instead. It dying early fails the run. Raises
+    invocation's, serving every run) joins it instead. It dying early fails the run. ``arm``
+    is the plant's ``urdf`` parameter (arm_controller.arms; "": its default, the paper's arm). Raises
     :class:`RunFailed` (the run is not good), :class:`RunInterrupted` (a signal) or
     :class:`~arm_controller.engines.isolation.NoFreeDomainError`.
     """
@@ -177,7 +179,7 @@ def run_graph(
     node_params: dict[str, dict[str, Any]] = {
         "plant": {
             **to_parameters(plant), "expected_subscribers": 2, "clock_period_steps": clock_period_steps,
-            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(own),
+            "max_lead_steps": MAX_LEAD_STEPS, "graph_nodes": ",".join(own), **({"urdf": arm} if arm else {}),
         },
         "controller": to_parameters(controller),
         "recorder": {
@@ -246,6 +248,7 @@ def run_switching(
     output_dir: Path,
     progress: Callable[[int, int], None] | None = None,
     clock_period_steps: int = 10,
+    arm: str = "",
 ) -> Path:
     """One run through the graph whose law in command switches as ``switches`` say; the bag.
 
@@ -274,7 +277,7 @@ def run_switching(
             # No graph_nodes: the lockstep plant's exclusivity check takes a second publisher of
             # commands for a foreign graph, and here one controller per law has one. The leased
             # domain keeps other graphs out; the recorder still marks cross-talk (stamps).
-            "max_lead_steps": MAX_LEAD_STEPS,
+            "max_lead_steps": MAX_LEAD_STEPS, **({"urdf": arm} if arm else {}),
         },
         **{node_name(law): {**to_parameters(by_law[law]), "autostart": False, "standby": "hot"} for law in laws},
         "recorder": {

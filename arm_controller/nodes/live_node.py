@@ -25,6 +25,12 @@ unchanged on a channel of the same name (encoding ``cdr``, schema ``ros2msg`` fr
 run's typestore, the RIHS01 type hash in the channel metadata), with the header stamp
 (sim time) as log time. Nothing is forwarded while no client is connected.
 
+The arm is shown too (:mod:`arm_controller.wire.tf`): the plant's ``robot_description``
+(subscribed transient local, forwarded on ``/robot_description`` and again once a wall
+second, so a client that connects later gets it), and with every ``/joint_states`` it
+forwards, the transforms of the URDF's joints at that state on ``/tf`` (tf2_msgs/TFMessage,
+what the recorder writes into the bag), which Foxglove's 3D panel draws.
+
 Each client has a bounded queue (``backlog`` messages, foxglove-sdk's
 ``message_backlog_size``): a client that reads slower than the node forwards loses the
 oldest messages, and one that stops reading altogether is dropped when its control queue
@@ -52,13 +58,16 @@ from foxglove.messages import Log, LogLevel
 from foxglove.websocket import StatusLevel, WebSocketServer
 from rclpy.node import Node
 from rclpy.subscription import Subscription
+from std_msgs.msg import String
 
 from arm_controller import wire
 from arm_controller.bags.write import run_typestore
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.recorder_node import _import_type, stamp_of
 from arm_controller.nodes.runtime import run_node
-from arm_controller.wire.qos import SENSOR_QOS
+from arm_controller.wire.cdr import CdrError
+from arm_controller.wire.qos import DESCRIPTION_QOS, SENSOR_QOS
+from arm_controller.wire.tf import ArmTransforms, decode_description
 from arm_sim.params import ConfigError, param
 
 # What the layout (docs/foxglove/) plots: /joint_states carries the applied torque (its effort).
@@ -88,6 +97,7 @@ class LiveConfig:
 
 
 STOP_WAIT = 0.5  # wall s: longest wait for foxglove-sdk's server to stop (a client that does not read)
+DESCRIPTION_PERIOD = 1.0  # wall s: how often robot_description is sent again (for clients that joined later)
 RUNS_CHANNEL = "/runs"  # Foxglove-only channel (foxglove.Log): one message as each run starts
 TAPS_NODE = "live_taps"  # the unspun node holding the lockstep subscriptions (a node of the graph)
 
@@ -106,10 +116,11 @@ class LiveServer:
             raise ConfigError("topics", f"got {unknown}; expected topics among {', '.join(LIVE_TOPICS)}")
         self.config = config
         self.foxglove = foxglove.Context()
-        store = run_typestore()
+        store = self.typestore = run_typestore()
         self.channels: dict[str, foxglove.Channel] = {}
-        for topic in config.topics:
-            msgtype = LIVE_TOPICS[topic]
+        # The arm (robot_description, and /tf with each /joint_states) beside the run's topics.
+        arm_topics = wire.ARM_TOPICS if wire.JOINT_STATES in config.topics else {}
+        for topic, msgtype in (*((t, LIVE_TOPICS[t]) for t in config.topics), *arm_topics.items()):
             msgdef, _ = store.generate_msgdef(msgtype, ros_version=2)
             self.channels[topic] = foxglove.Channel(
                 topic, message_encoding="cdr", context=self.foxglove,
@@ -126,11 +137,12 @@ class LiveServer:
             raise ConfigError("port", f"cannot serve on {config.host}:{config.port}: {exc}") from None
         self.port = self.server.port
 
-    def forward(self, topic: str, data: bytes) -> bool:
-        """Log one CDR message on its channel, stamped with its header stamp; False when nobody listens."""
+    def forward(self, topic: str, data: bytes, log_time: int | None = None) -> bool:
+        """Log one CDR message on its channel, stamped with its header stamp (or ``log_time``);
+        False when nobody listens."""
         channel = self.channels[topic]
-        if channel.has_sinks() and len(data) >= 12:
-            channel.log(data, log_time=stamp_of(data))
+        if channel.has_sinks() and (log_time is not None or len(data) >= 12):
+            channel.log(data, log_time=stamp_of(data) if log_time is None else log_time)
             return True
         return False
 
@@ -187,6 +199,15 @@ class LiveNode(Node):
                 assert self.taps is not None
                 self.polled.append((topic, self.taps.create_subscription(cls, wire.node_topic(topic), _never,
                                                                          SENSOR_QOS, raw=True)))
+        # The arm: robot_description (latched by the plant) and /tf with each forwarded state.
+        self.arm_tf = ArmTransforms(self.server.typestore)
+        self._arm_lock = threading.Lock()  # the executor (description, states) and the poller (states)
+        self._description: bytes | None = None
+        self._last_stamp = 0
+        if wire.TF in self.server.channels:
+            self.forwarded.update(dict.fromkeys(wire.ARM_TOPICS, 0))
+            self.create_subscription(String, wire.node_topic(wire.ROBOT_DESCRIPTION), self._on_description,
+                                     DESCRIPTION_QOS, raw=True)
         # A plain thread, not an rclpy timer: a timer costs the executor ~0.2 ms a tick
         # (2 % of a core at 100 Hz, measured), the thread's wake-up a few microseconds.
         self._stop = threading.Event()
@@ -206,17 +227,52 @@ class LiveNode(Node):
     def _forward(self, topic: str, data: bytes) -> None:
         if self.server.forward(topic, data):
             self.forwarded[topic] += 1
+            if topic == wire.JOINT_STATES and wire.TF in self.server.channels:
+                self._forward_tf(data)
+
+    def _forward_tf(self, state: bytes) -> None:
+        """The transforms of the arm at a forwarded state, on /tf."""
+        with self._arm_lock:
+            self._last_stamp = stamp_of(state)
+            try:
+                transforms = self.arm_tf.sample(self._last_stamp, state)
+            except CdrError:
+                return
+            for stamp, data in transforms:
+                if self.server.forward(wire.TF, data, log_time=stamp):
+                    self.forwarded[wire.TF] += 1
+
+    def _on_description(self, data: bytes) -> None:
+        """The plant's robot_description: forwarded, and the arm of /tf from now on."""
+        try:
+            text = decode_description(data)
+            with self._arm_lock:
+                self.arm_tf.describe(text, "robot_description")
+                self._description = data
+        except (CdrError, ConfigError) as exc:
+            self.get_logger().warning(f"the arm is not shown: {exc}")
+        self._send_description()
+
+    def _send_description(self) -> None:
+        with self._arm_lock:
+            data, stamp = self._description, self._last_stamp
+        if data is not None and self.server.forward(wire.ROBOT_DESCRIPTION, data, log_time=stamp):
+            self.forwarded[wire.ROBOT_DESCRIPTION] += 1
 
     def _poll_loop(self) -> None:
         """``rate`` times a wall second: take the newest sample of each lockstep topic and forward it."""
         period = 1.0 / self.config.rate
         next_at = time.monotonic()
+        describe_at = next_at + DESCRIPTION_PERIOD
         while not self._stop.is_set():
             for topic, sub in self.polled:
                 with sub.handle:
                     taken = sub.handle.take_message(sub.msg_type, True)
                 if taken is not None:
                     self._forward(topic, taken[0])
+            if time.monotonic() >= describe_at:  # for the clients that connected since
+                describe_at += DESCRIPTION_PERIOD
+                self._send_description()
             next_at = max(next_at + period, time.monotonic())
             self._stop.wait(next_at - time.monotonic())
 

@@ -28,6 +28,14 @@ with ``reference: topic``) is recorded the same way, each message at its header 
 (at the newest step's time when stamped 0, "start now"); a run with the built-in
 reference has none.
 
+The arm, made visible (:mod:`arm_controller.wire.tf`): the plant's ``robot_description``
+(std_msgs/String, subscribed transient local, so it comes whenever the recorder joins) is
+recorded under the name it resolved to, at the log time of the run's first message (or
+the newest one when it comes later), with the offered QoS of its publisher; and ``/tf``
+(tf2_msgs/TFMessage, one transform per URDF joint, from the forward kinematics of the
+URDF at each recorded ``/joint_states``) at most ``tf_rate`` times a simulated second, each
+at its state's stamp. /tf is not a run topic: it counts for no completion.
+
 Killed (SIGKILL, power loss of the process), the recorder leaves an MCAP file without
 summary and no metadata.yaml: every chunk written so far (rosbags closes one per MiB of
 messages) is intact. ``python -m arm_controller.bags.recover BAG`` rewrites those messages
@@ -71,7 +79,7 @@ from rclpy.clock_type import ClockType
 from rclpy.node import Node
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 from rosbags.rosbag2 import StoragePlugin
-from std_msgs.msg import UInt64
+from std_msgs.msg import String, UInt64
 
 from arm_controller import wire
 from arm_controller.bags.write import COMPRESSIONS, DEFAULT_COMPRESSION, CrcWriter, run_typestore
@@ -81,7 +89,8 @@ from arm_controller.nodes.runtime import run_node
 from arm_controller.result import COMPLETE, FAILED, INTERRUPTED, RunStatus
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import CdrError
-from arm_controller.wire.qos import LOCKSTEP_QOS, PROGRESS_QOS, SENSOR_QOS
+from arm_controller.wire.qos import DESCRIPTION_QOS, LOCKSTEP_QOS, PROGRESS_QOS, SENSOR_QOS, TF_QOS
+from arm_controller.wire.tf import ArmTransforms, decode_description
 from arm_sim.params import ConfigError, param
 
 _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte CDR header
@@ -134,6 +143,11 @@ class RecorderConfig:
             "For the live view: republish each recorded lockstep topic on live/<topic> at most this many "
             "times a wall second (0: off), so that only these messages reach the live node", minimum=0.0,
             maximum=10_000.0),
+    )
+    tf_rate: float = field(
+        default=50.0, metadata=param(
+            "/tf messages per simulated second, from robot_description and /joint_states (0: no /tf)",
+            minimum=0.0, maximum=100_000.0),
     )
     compression: str = field(
         default=DEFAULT_COMPRESSION,
@@ -219,6 +233,16 @@ class RecorderNode(Node):
         self._live_next = dict.fromkeys(self._live, 0.0)
         # What the bag calls each topic: the name the subscription resolved to (namespace, remaps).
         self.recorded_names = {topic: sub.topic_name for topic, sub in self.subscriptions_by_topic.items()}
+        # The arm (arm_controller.wire.tf): robot_description as the plant latches it, and /tf
+        # computed from it and the recorded /joint_states, one per 1/tf_rate simulated seconds.
+        self.description_sub = self.create_subscription(
+            String, wire.node_topic(wire.ROBOT_DESCRIPTION), self._on_description, DESCRIPTION_QOS, raw=True)
+        self.arm_names = {wire.ROBOT_DESCRIPTION: self.description_sub.topic_name, wire.TF: wire.TF}
+        rate = self.config.tf_rate
+        self.arm_tf = ArmTransforms(self.typestore, round(1e9 / rate) if rate > 0 else 0)
+        self._tf_on = rate > 0 and wire.JOINT_STATES in self.config.topics
+        self._held_description: bytes | None = None  # until the run's first stamp is known
+        self.arm_counts = dict.fromkeys(wire.ARM_TOPICS, 0)
         self.status_name = diagnostics.status_name(self.get_namespace())  # its plant's, on the shared /diagnostics
         # Until every lockstep topic has a publisher, announce nothing: the plant's flow
         # control waits for the first /recorder_progress, so no step runs unrecorded. The
@@ -244,10 +268,12 @@ class RecorderNode(Node):
     def _connection(self, topic: str) -> object:
         conn = self.connections.get(topic)
         if conn is None:
-            name = self.recorded_names[topic]
-            infos = self.get_publishers_info_by_topic(name)
-            profiles = [_to_bag_qos(i.qos_profile) for i in infos]
-            msgtype = wire.RUN_TOPICS[topic]
+            name = self.recorded_names.get(topic) or self.arm_names[topic]
+            infos = self.get_publishers_info_by_topic(name) if topic != wire.TF else []
+            # /tf is the recorder's own: recorded with tf2's QoS (a broadcaster's, reliable, volatile)
+            profiles = [_to_bag_qos(i.qos_profile) for i in infos] or (
+                [_to_bag_qos(TF_QOS)] if topic == wire.TF else [])
+            msgtype = wire.RUN_TOPICS.get(topic) or wire.ARM_TOPICS[topic]
             msgdef, _ = self.typestore.generate_msgdef(msgtype, ros_version=2)
             assert self.writer is not None
             conn = self.writer.add_connection(
@@ -305,8 +331,13 @@ class RecorderNode(Node):
             if last is not None and stamp < last:
                 self.disordered += 1
             self.last_stamp[topic] = max(stamp, last if last is not None else stamp)
+        if self._held_description is not None:  # the run's first stamp: the description goes there
+            held, self._held_description = self._held_description, None
+            self._write_arm(wire.ROBOT_DESCRIPTION, stamp, held)
         if not self._write(topic, stamp, data):
             return
+        if self._tf_on and topic == wire.JOINT_STATES and self.arm_tf.due(stamp):
+            self._record_tf(stamp, data)
         live = self._live.get(topic)
         if live is not None:
             now = time.monotonic()
@@ -326,6 +357,36 @@ class RecorderNode(Node):
         if n and clock_done and all(self.counts.get(t, n) >= n for t in wire.LOCKSTEP_TOPICS if t in self.counts):
             self.get_logger().info(f"recorded {n} steps: closing {self.config.output}")
             self.done = True
+
+    def _on_description(self, data: bytes) -> None:
+        """The plant's robot_description: recorded, and the arm of /tf from now on."""
+        if self.writer is None or self.write_error is not None:
+            return
+        if self.last_stamp:
+            self._write_arm(wire.ROBOT_DESCRIPTION, max(self.last_stamp.values()), data)
+        else:
+            self._held_description = data
+        if not self._tf_on:
+            return
+        try:
+            pending = self.arm_tf.describe(decode_description(data), self.arm_names[wire.ROBOT_DESCRIPTION])
+        except (CdrError, ConfigError) as exc:
+            self.get_logger().warning(f"no /tf in the bag: {exc}")
+            return
+        for stamp, tf in pending:
+            self._write_arm(wire.TF, stamp, tf)
+
+    def _record_tf(self, stamp: int, state: bytes) -> None:
+        try:
+            transforms = self.arm_tf.sample(stamp, state)
+        except CdrError:
+            return  # a state that is not a JointState: recorded as it came, no /tf from it
+        for tf_stamp, tf in transforms:
+            self._write_arm(wire.TF, tf_stamp, tf)
+
+    def _write_arm(self, topic: str, stamp: int, data: bytes) -> None:
+        if self._write(topic, stamp, data):
+            self.arm_counts[topic] += 1
 
     def _note_abort(self, data: bytes) -> None:
         try:
@@ -381,7 +442,8 @@ class RecorderNode(Node):
                     f"bag not closed: {describe_os_error(exc)}; what was written is recoverable with "
                     f"arm-bag-recover {self.config.output}")
                 return
-            counts = ", ".join(f"{self.recorded_names[t]} {c}" for t, c in self.counts.items())
+            counts = ", ".join([f"{self.recorded_names[t]} {c}" for t, c in self.counts.items()]
+                               + [f"{self.arm_names[t]} {c}" for t, c in self.arm_counts.items() if c])
             self.get_logger().info(f"bag closed ({status.status}): {counts}; {self.skipped} re-sent message(s) skipped"
                                    + (f", {self.unstamped} unstamped message(s) kept" if self.unstamped else ""))
 

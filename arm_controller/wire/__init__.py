@@ -6,6 +6,8 @@
   absolute as ROS conventions have it (:data:`GLOBAL_TOPICS`); :func:`split_namespace`
   takes a recorded name (``/arm/joint_states``) back to its namespace and run topic;
 - the message type of each topic;
+- the arm's topics (:data:`ARM_TOPICS`): ``robot_description`` and ``/tf``, which every
+  bag and the live view carry beside the run's (:mod:`arm_controller.wire.tf`);
 - the exit statuses of the tools and the nodes.
 
 The QoS profiles need rclpy, so they live in :mod:`arm_controller.wire.qos`.
@@ -18,6 +20,7 @@ import re
 from arm_sim.params import ConfigError
 
 __all__ = [
+    "ARM_TOPICS",
     "CLOCK",
     "CLOCK_TYPE",
     "COMMANDS",
@@ -48,7 +51,11 @@ __all__ = [
     "NAMESPACE_MAX_LENGTH",
     "RECORDER_PROGRESS",
     "REFERENCE_TOPICS",
+    "ROBOT_DESCRIPTION",
     "RUN_TOPICS",
+    "STRING_TYPE",
+    "TF",
+    "TF_MESSAGE_TYPE",
     "TOPIC_TYPES",
     "TRACEBACK_HERE",
     "UINT64_TYPE",
@@ -69,6 +76,8 @@ DIAGNOSTICS = "/diagnostics"  # plant -> recorder
 RECORDER_PROGRESS = "/recorder_progress"  # recorder -> plant (flow control)
 EFFORT_COMMANDS = "/effort_controller/commands"  # controller -> plant (ros2_control's array form)
 JOINT_TRAJECTORY = "/joint_trajectory"  # a planner -> controller (reference: topic), recorder
+ROBOT_DESCRIPTION = "/robot_description"  # plant -> recorder, live (the URDF, latched as robot_state_publisher's)
+TF = "/tf"  # the recorder -> the bag, the live view -> Foxglove (forward kinematics of /joint_states)
 
 # Message types.
 JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
@@ -78,6 +87,8 @@ DIAGNOSTIC_ARRAY_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 UINT64_TYPE = "std_msgs/msg/UInt64"
 FLOAT64_MULTI_ARRAY_TYPE = "std_msgs/msg/Float64MultiArray"
 JOINT_TRAJECTORY_TYPE = "trajectory_msgs/msg/JointTrajectory"
+STRING_TYPE = "std_msgs/msg/String"
+TF_MESSAGE_TYPE = "tf2_msgs/msg/TFMessage"  # no wheel on PyPI: encoded with the typestore's definition
 
 TOPIC_TYPES = {
     JOINT_STATES: JOINT_STATE_TYPE,
@@ -97,6 +108,11 @@ EVENT_TOPICS = (DIAGNOSTICS,)  # recorded as they come: no stamp de-duplication,
 # The reference messages of a run driven by a planner (reference: topic): recorded as they
 # come, like the event topics; a run with the built-in reference has none.
 REFERENCE_TOPICS = (JOINT_TRAJECTORY,)
+# The arm, made visible: the plant's robot_description (relative: it follows the namespace,
+# as robot_state_publisher's does) and the transforms of its links (/tf, absolute as tf2
+# has it). Not run topics: no reader of a run's results needs them, and /tf has no rclpy
+# type here (written from its CDR).
+ARM_TOPICS = {ROBOT_DESCRIPTION: STRING_TYPE, TF: TF_MESSAGE_TYPE}
 
 
 GLOBAL_TOPICS = (CLOCK, DIAGNOSTICS)  # absolute in every namespace (one clock, one diagnostics bus per domain)

@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
-from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
+from rclpy.qos import QoSDurabilityPolicy, QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 
 __all__ = [
     "COMMAND_PUBLISH_QOS",
     "COMMAND_QOS",
+    "DESCRIPTION_QOS",
     "DIAGNOSTICS_QOS",
     "LOCKSTEP_QOS",
     "PROGRESS_QOS",
     "RELIABLE_SENSOR_QOS",
     "SENSOR_QOS",
+    "TF_QOS",
     "TRAJECTORY_QOS",
 ]
 
@@ -34,3 +36,9 @@ PROGRESS_QOS = QoSProfile(depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
 # A planner's trajectories (joint_trajectory), as joint_trajectory_controller takes them:
 # reliable, volatile (the system default), a few deep.
 TRAJECTORY_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=10, reliability=QoSReliabilityPolicy.RELIABLE)
+# robot_description, as robot_state_publisher publishes it (and a late subscriber still gets
+# it): reliable, transient local, the one latest message.
+DESCRIPTION_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1, reliability=QoSReliabilityPolicy.RELIABLE,
+                             durability=QoSDurabilityPolicy.TRANSIENT_LOCAL)
+# /tf as tf2_ros's TransformBroadcaster publishes it: reliable, volatile, 100 deep.
+TF_QOS = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=100, reliability=QoSReliabilityPolicy.RELIABLE)

@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_controller import wire
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.plant import description
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
 from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
 from arm_controller.wire import diagnostics
@@ -89,10 +90,13 @@ class PlantNodeBase(Node):
         ros_params.declare(self, PlantConfig)
         ros_params.declare(self, PlantNodeConfig, {"mode": self.MODE})
         ros_params.declare(self, mode_class)
+        description.declare(self)  # urdf, robot_description (arm_controller.nodes.plant.description)
         self.config = ros_params.read(self, PlantConfig)
         self.node_config = ros_params.read(self, PlantNodeConfig)
         if self.node_config.mode != self.MODE:
             raise ConfigError("mode", f"got {self.node_config.mode!r}; this node is the {self.MODE} plant", source)
+        # The arm (its joint names are the plant's) and its robot_description, latched.
+        self.node_config, self.arm, self.description_pub = description.attach(self, self.node_config, self.config)
         # The physics is fixed for a run: refuse changes instead of applying them half-way.
         ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         cfg = self.node_config

@@ -1,0 +1,174 @@
+"""Choosing an arm: a shipped arm's name or a URDF path, read once, checked, and what the run can do with it.
+
+ROS-free. ``arm-experiment --arm NAME|PATH.urdf`` and the plant node's ``urdf`` /
+``robot_description`` parameters come here:
+
+- :func:`resolve`: ``two_link`` (the default, the paper's arm) is ``urdf/two_link.urdf``
+  of the package (the source tree, else ``share/arm_controller/urdf/``, where the package
+  installs it); a value ending in ``.urdf`` or holding a ``/`` is a path;
+- :func:`load` / :func:`from_description`: the URDF read by Pinocchio into an :class:`Arm`,
+  its dynamics (:class:`~arm_sim.chain.Chain`) and its links (:class:`~arm_sim.links.LinkFrames`,
+  for /tf); a URDF that is not a serial chain of revolute joints with finite, positive
+  inertias is one line naming the joint or link (:class:`~arm_sim.chain.UrdfError`);
+- :func:`check_joint_names`: the joint names of a gains or parameter file must be the URDF's,
+  in the chain's order;
+- :func:`check_runnable`: what the plant and the laws can run today. Until the laws take
+  any number of joints (issue "One source of math"), the plant and the laws compute the
+  paper's closed form (:mod:`arm_sim.dynamics`), so an arm runs only when it has two
+  joints whose dynamics are that closed form with the configured model parameters
+  (``model.yaml``); any other is refused with one line, never simulated as the paper's arm.
+
+Every error is a :class:`~arm_sim.params.ConfigError` naming the option or parameter
+given (``--arm``, ``urdf``): one line, exit status 2 in the tools.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from arm_sim import chain
+from arm_sim.chain import Chain, UrdfError
+from arm_sim.dynamics import ArmParameters
+from arm_sim.links import LinkFrames, frames_from_model
+from arm_sim.params import ConfigError, param
+
+__all__ = ["DEFAULT_ARM", "LAW_JOINTS", "Arm", "ArmConfig", "check_joint_names", "check_runnable", "from_config",
+           "from_description", "load", "resolve", "shipped", "urdf_dir"]
+
+PACKAGE = "arm_controller"
+DEFAULT_ARM = "two_link"  # the paper's arm (Table 1)
+LAW_JOINTS = 2  # the joint count the laws, the plant and the engines serve until "One source of math" lands
+_CHECK_STATES = 25  # states on which a URDF's dynamics are compared with the closed form
+_CHECK_TOLERANCE = 1e-9  # relative to the size of M and C q' + G (the URDF of Table 1 agrees to 1e-12)
+
+
+@dataclass(frozen=True)
+class Arm:
+    """A URDF arm read and checked: its text (what ``robot_description`` carries), dynamics and links."""
+
+    source: str  # the path it was read from, or where its text came from
+    description: str  # the URDF XML
+    chain: Chain
+    links: LinkFrames
+
+    @property
+    def name(self) -> str:
+        """The URDF's robot name."""
+        return self.chain.name
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """The moving joints, base to tip."""
+        return self.chain.joint_names
+
+
+@dataclass(frozen=True)
+class ArmConfig:
+    """Which arm a node simulates or shows: the plant node's parameters ``urdf`` and ``robot_description``."""
+
+    urdf: str = field(default=DEFAULT_ARM, metadata=param(
+        "The arm: a shipped arm's name (urdf/NAME.urdf, installed to share/arm_controller/urdf) or a path to a "
+        ".urdf file; its joint names are the plant's"))
+    robot_description: str = field(default="", metadata=param(
+        "The arm's URDF itself, as robot_state_publisher takes it ('': read the file urdf names); given, "
+        "it is used instead of urdf"))
+
+
+def urdf_dir() -> Path:
+    """The shipped URDFs: the source tree's ``urdf/``, else ``share/arm_controller/urdf``."""
+    source = Path(__file__).resolve().parent.parent / "urdf"
+    if source.is_dir():
+        return source
+    from ament_index_python.packages import get_package_share_directory
+
+    return Path(get_package_share_directory(PACKAGE)) / "urdf"
+
+
+def shipped() -> list[str]:
+    """The names of the shipped arms (``urdf/<name>.urdf``)."""
+    try:
+        return sorted(p.stem for p in urdf_dir().glob("*.urdf"))
+    except (LookupError, OSError):  # neither the source tree nor an installed package
+        return []
+
+
+def resolve(spec: str, key: str = "--arm") -> Path:
+    """The URDF file ``spec`` names: a shipped arm's name, or a path (ending in ``.urdf`` or holding a ``/``)."""
+    text = spec.strip()
+    names = shipped()
+    allowed = f"a shipped arm ({', '.join(names) or 'none installed'}) or a path to a .urdf file"
+    if not text:
+        raise ConfigError(key, f"got an empty value; expected {allowed}")
+    if text.endswith(".urdf") or "/" in text:
+        path = Path(text).expanduser()
+        if not path.is_file():
+            raise ConfigError(key, f"{path}: no such file; expected {allowed}")
+        return path
+    if text not in names:
+        raise ConfigError(key, f"got {text!r}; expected {allowed}")
+    return urdf_dir() / f"{text}.urdf"
+
+
+def from_description(description: str, source: str, key: str = "urdf") -> Arm:
+    """The :class:`Arm` of URDF text ``description`` (``source`` names it); ConfigError naming ``key``."""
+    try:
+        model = chain.model_from_urdf(description, source)
+        return Arm(source=source, description=description, chain=chain.chain_from_model(model, source),
+                   links=frames_from_model(model, source))
+    except UrdfError as exc:
+        raise ConfigError(key, exc.message) from None
+
+
+def load(spec: str, key: str = "--arm") -> Arm:
+    """The arm ``spec`` names (:func:`resolve`), read and checked; ConfigError naming ``key``."""
+    path = resolve(spec, key)
+    try:
+        text = chain.read_urdf(path)
+    except UrdfError as exc:
+        raise ConfigError(key, exc.message) from None
+    return from_description(text, str(path), key)
+
+
+def from_config(config: ArmConfig) -> Arm:
+    """The arm of a node's :class:`ArmConfig`: its ``robot_description`` when given, else the file ``urdf`` names."""
+    if config.robot_description.strip():
+        return from_description(config.robot_description, "parameter 'robot_description'", "robot_description")
+    return load(config.urdf, "urdf")
+
+
+def check_joint_names(arm: Arm, names: Sequence[str], key: str = "joint_names", source: str = "") -> None:
+    """ConfigError unless ``names`` (a gains or parameter file's) are the arm's joints, in chain order."""
+    if tuple(names) != arm.joint_names:
+        raise ConfigError(key, f"got {list(names)}; the arm {arm.source} has the joints {list(arm.joint_names)} "
+                               "(base to tip): use those names, in that order", source)
+
+
+def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm") -> None:
+    """ConfigError unless the plant and the laws can run ``arm`` as it is (see the module docstring).
+
+    ``model``: the nominal model the plant and the laws compute (``model.yaml``, Table 1)."""
+    n = arm.chain.n_joints
+    if n != LAW_JOINTS:
+        raise ConfigError(key, f"{arm.source}: the arm has {n} joints; the plant and the control laws simulate "
+                               f"{LAW_JOINTS}-joint arms only, until they take any arm (issue 'One source of math')")
+    from arm_sim.dynamics import coriolis, gravity, mass_matrix
+
+    closed = model.scaled(1.0)
+    rng = np.random.default_rng(0)
+    for _ in range(_CHECK_STATES):
+        q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)
+        ours_m = chain.mass_matrix(*arm.chain.arrays[:6], q)
+        ours_n = chain.nonlinear_effects(*arm.chain.arrays, q, qd)
+        their_m = mass_matrix(closed, q)
+        their_n = coriolis(closed, q, qd) @ qd + gravity(closed, q)
+        scale = max(1.0, float(np.max(np.abs(their_m))), float(np.max(np.abs(their_n))))
+        worst = max(float(np.max(np.abs(ours_m - their_m))), float(np.max(np.abs(ours_n - their_n))))
+        if worst > _CHECK_TOLERANCE * scale:
+            raise ConfigError(key, f"{arm.source}: its dynamics differ from the paper's two-link model the plant "
+                                   f"and the laws compute (model.yaml: m1, l1, lc1, i1, ...; by up to {worst:.3g} "
+                                   "in M or C q' + G); until they take any arm (issue 'One source of math') a "
+                                   "2-joint URDF must be that model")

@@ -136,7 +136,7 @@ def load(spec: str, key: str = "--arm") -> Arm:
 def from_config(config: ArmConfig) -> Arm:
     """The arm of a node's :class:`ArmConfig`: its ``robot_description`` when given, else the file ``urdf`` names."""
     if config.robot_description.strip():
-        return from_description(config.robot_description, "parameter 'robot_description'", "robot_description")
+        return from_description(config.robot_description, "URDF text", "robot_description")
     return load(config.urdf, "urdf")
 
 

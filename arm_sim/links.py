@@ -123,3 +123,14 @@ def quaternion(r: FloatArray) -> tuple[float, float, float, float]:
         x, y, z, w = -x, -y, -z, -w
     norm = math.sqrt(x * x + y * y + z * z + w * w)
     return x / norm, y / norm, z / norm, w / norm
+
+
+def rotation_matrix(x: float, y: float, z: float, w: float) -> FloatArray:
+    """The rotation matrix of the quaternion ``(x, y, z, w)`` (normalised first): :func:`quaternion`'s inverse."""
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    x, y, z, w = x / n, y / n, z / n, w / n
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])

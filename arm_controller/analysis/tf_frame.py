@@ -29,6 +29,7 @@ import numpy.typing as npt
 
 from arm_controller import wire
 from arm_controller.wire import EXIT_BAD_INPUT
+from arm_sim.links import rotation_matrix
 
 PROG = "tf_frame"
 FloatArray = npt.NDArray[np.float64]
@@ -59,17 +60,6 @@ class Frame:
             return n
 
         return max(self.origins, key=lambda link: (depth(link), link))
-
-
-def rotation(x: float, y: float, z: float, w: float) -> FloatArray:
-    """The rotation matrix of a unit quaternion (x, y, z, w)."""
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
 
 
 def compose(transforms: Sequence[tuple[str, str, FloatArray, FloatArray]], time_s: float = 0.0) -> Frame:
@@ -127,7 +117,7 @@ def read_frame(bag: Path, time_s: float) -> Frame:
     transforms = []
     for t in message.transforms:
         q, p = t.transform.rotation, t.transform.translation
-        transforms.append((t.header.frame_id, t.child_frame_id, rotation(q.x, q.y, q.z, q.w),
+        transforms.append((t.header.frame_id, t.child_frame_id, rotation_matrix(q.x, q.y, q.z, q.w),
                            np.array([p.x, p.y, p.z])))
     if not transforms:
         raise TfFrameError(f"{bag}: the {wire.TF} message at {(stamp - start) * 1e-9:.3f} s is empty")

@@ -12,7 +12,14 @@ recorded; then
   ``rosbags-convert`` writes an sqlite3 bag that holds the same messages;
 - the Foxglove layout ``docs/foxglove/arm_controller.json`` refers only to topics and
   fields the bag has, and each law term it plots is selected by the name its label gives
-  (through the layout's user script, which pairs ``term_names`` with ``terms``).
+  (through the layout's user script, which pairs ``term_names`` with ``terms``); its 3D
+  panel shows the URDF of the bag's ``/robot_description`` posed by its ``/tf``, in a
+  frame the bag's ``/tf`` has;
+- the arm is in the bag: ``/robot_description`` is the URDF the plant ran, and the
+  end effector that ``/tf`` (decoded by mcap-ros2-support) places is where Pinocchio's
+  forward kinematics of the URDF puts it at the recorded ``/joint_states``, every /tf;
+  ``python -m arm_controller.analysis.tf_frame`` draws one frame to a PNG and prints
+  that same position.
 """
 
 from __future__ import annotations
@@ -25,6 +32,7 @@ from collections import Counter
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 import yaml
 from ament_index_python.packages import get_package_share_directory
@@ -38,6 +46,7 @@ from arm_controller.engines import budget
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
 from arm_controller.paths import config_dir
+from arm_sim.links import rotation_matrix
 
 LAYOUT = Path(__file__).resolve().parents[2] / "docs" / "foxglove" / "arm_controller.json"
 _PATH = re.compile(r"^(?P<topic>/[\w/]+)\.(?P<field>\w+)(?:\[(?P<index>\d+)\])?$")
@@ -75,6 +84,11 @@ def _share(package: str) -> Path:
         return Path(sys.prefix) / "share" / package
 
 
+def _has_share(msgtype: str) -> bool:
+    package, _, name = msgtype.split("/")
+    return (_share(package) / "msg" / f"{name}.json").is_file()
+
+
 def _installed_hash(msgtype: str) -> str:
     """The RIHS01 hash rosidl generated for ``msgtype`` in the installed type support."""
     package, _, name = msgtype.split("/")
@@ -95,11 +109,14 @@ def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None
         summary = reader.get_summary()
         assert summary is not None
         channels = {c.topic: c for c in summary.channels.values()}
-        # no fault: no /diagnostics; the built-in reference: no /joint_trajectory
-        assert set(channels) == set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS, *wire.REFERENCE_TOPICS}
+        # no fault: no /diagnostics; the built-in reference: no /joint_trajectory; the arm: its two
+        assert set(channels) == (set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS, *wire.REFERENCE_TOPICS}) | set(wire.ARM_TOPICS)
         for topic, channel in channels.items():
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
-            assert channel.metadata["topic_type_hash"] == _installed_hash(wire.RUN_TOPICS[topic]), topic
+            msgtype = {**wire.RUN_TOPICS, **wire.ARM_TOPICS}[topic]
+            # tf2_msgs has no wheel: without a ROS installation, the hash of the typestore's definition
+            expected = _installed_hash(msgtype) if _has_share(msgtype) else run_typestore().hash_rihs01(msgtype)
+            assert channel.metadata["topic_type_hash"] == expected, topic
             qos = yaml.safe_load(channel.metadata["offered_qos_profiles"])  # rosbag2 v9 (Jazzy+) QoS YAML
             assert qos[0]["reliability"] == "reliable", topic
         assert summary.chunk_indexes and {c.compression for c in summary.chunk_indexes} == {"zstd"}
@@ -134,7 +151,11 @@ def test_mcap_ros2_support_decodes_every_message(bag: Path) -> None:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
         for _schema, channel, message, decoded in reader.iter_decoded_messages():
             counts[channel.topic] += 1
-            stamp = decoded.clock if channel.topic == wire.CLOCK else decoded.header.stamp
+            if channel.topic == wire.ROBOT_DESCRIPTION:  # no stamp: at the run's first message
+                assert message.log_time == 0 and decoded.data.startswith("<?xml")
+                continue
+            stamp = (decoded.clock if channel.topic == wire.CLOCK else
+                     decoded.transforms[0].header.stamp if channel.topic == wire.TF else decoded.header.stamp)
             assert stamp.sec * 1_000_000_000 + stamp.nanosec == message.log_time  # log time = the stamp
             if channel.topic == wire.CONTROLLER_STATE:
                 steps.append(decoded.step)
@@ -164,8 +185,8 @@ def _layout_paths() -> list[tuple[str, str]]:
     layout = json.loads(LAYOUT.read_text())
     out = []
     for panel_id, config in layout["configById"].items():
-        assert panel_id.split("!")[0] == "Plot", panel_id
-        out += [(p["value"], p["label"]) for p in config["paths"]]
+        assert panel_id.split("!")[0] in ("Plot", "3D"), panel_id
+        out += [(p["value"], p["label"]) for p in config.get("paths", ())]
     return out
 
 
@@ -209,3 +230,102 @@ def test_the_foxglove_layout_plots_only_what_the_bag_has(bag: Path) -> None:
         assert name != "terms", f"{value}: a term by its index, not by its name"
     # The sliding surface and the effort's parts.
     assert {"sliding_surface", "u_eq", "u_nn", "u_tde", "u_r"} <= plotted_terms
+
+
+TWO_LINK = Path(__file__).resolve().parents[2] / "urdf" / "two_link.urdf"
+
+
+def _decoded(bag: Path, topics: set[str]) -> dict[str, list[tuple[int, Any]]]:
+    out: dict[str, list[tuple[int, Any]]] = {t: [] for t in topics}
+    with _mcap(bag).open("rb") as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()], validate_crcs=True)
+        for _s, channel, message, decoded in reader.iter_decoded_messages(topics=sorted(topics)):
+            out[channel.topic].append((message.log_time, decoded))
+    return out
+
+
+def _pinocchio_tip(q: list[float]) -> Any:
+    """Where Pinocchio's forward kinematics of the URDF puts the tool link at ``q``."""
+    pin = pytest.importorskip("pinocchio")
+    model = pin.buildModelFromUrdf(str(TWO_LINK))
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, np.array(q))
+    return data.oMf[model.getFrameId("tool")].translation
+
+
+def test_the_bags_tf_puts_the_end_effector_where_pinocchio_does(bag: Path) -> None:
+    """/tf decoded by mcap-ros2-support, composed base_link -> tool, against pin.framesForwardKinematics."""
+
+    found = _decoded(bag, {wire.TF, wire.JOINT_STATES, wire.ROBOT_DESCRIPTION})
+    ((_, description),) = found[wire.ROBOT_DESCRIPTION]
+    assert description.data == TWO_LINK.read_text()  # the URDF the plant ran
+    states = {t: list(m.position) for t, m in found[wire.JOINT_STATES]}
+    tfs = found[wire.TF]
+    assert len(tfs) == 15  # 0.3 s at the recorder's default tf_rate, 50 per sim second
+    assert [t for t, _ in tfs] == [k * 20_000_000 for k in range(15)]
+    worst = 0.0
+    for stamp, message in tfs:
+        chain = {t.child_frame_id: t for t in message.transforms}
+        assert {(t.header.frame_id, t.child_frame_id) for t in message.transforms} == {
+            ("base_link", "link1"), ("link1", "link2"), ("link2", "tool")}
+        pose_r, pose_p, link = np.eye(3), np.zeros(3), "tool"
+        path = []
+        while link in chain:
+            path.append(chain[link])
+            link = chain[link].header.frame_id
+        for t in reversed(path):  # base_link first
+            tr, qr = t.transform.translation, t.transform.rotation
+            pose_p = pose_p + pose_r @ np.array([tr.x, tr.y, tr.z])
+            pose_r = pose_r @ rotation_matrix(qr.x, qr.y, qr.z, qr.w)
+        worst = max(worst, float(np.max(np.abs(pose_p - _pinocchio_tip(states[stamp])))))
+    assert worst < 1e-12, worst
+    moved = [states[t] for t, _ in tfs]
+    assert moved[0] != moved[-1]  # the arm moves: the check is not of one pose
+
+
+def test_tf_frame_draws_one_frame_to_a_png_and_prints_the_end_effector(bag: Path, tmp_path: Path) -> None:
+    out = tmp_path / "frame.png"
+    done = subprocess.run([sys.executable, "-m", "arm_controller.analysis.tf_frame", str(bag), "--time", "0.2",
+                           "--out", str(out)], capture_output=True, text=True, timeout=120, check=False)
+    assert done.returncode == 0, done.stderr
+    first = done.stdout.splitlines()[0]
+    match = re.fullmatch(r"t = 0\.200 s: tool at x = (\S+), y = (\S+), z = (\S+) m in base_link \(3 transforms\); "
+                         + re.escape(str(out)), first)
+    assert match, first
+    states = {t: list(m.position) for t, m in _decoded(bag, {wire.JOINT_STATES})[wire.JOINT_STATES]}
+    tip = _pinocchio_tip(states[200_000_000])
+    assert [float(v) for v in match.groups()] == pytest.approx(list(tip), abs=1e-4)  # printed to 4 decimals
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 10_000
+    missing = subprocess.run([sys.executable, "-m", "arm_controller.analysis.tf_frame", str(tmp_path / "none")],
+                             capture_output=True, text=True, timeout=120, check=False)
+    assert missing.returncode == 2 and missing.stderr.strip().count("\n") == 0 and "no such bag" in missing.stderr
+
+
+def test_the_layouts_3d_panel_shows_the_bags_arm(bag: Path) -> None:
+    """The 3D panel: the URDF layer reads the bag's /robot_description, poses come from /tf (the panel reads
+    every TFMessage topic), and it follows a frame that /tf has. Its keys are foxglove-sdk's 3D panel schema."""
+    import foxglove.layouts as fl
+
+    layout = json.loads(LAYOUT.read_text())
+    (panel,) = [k for k in layout["configById"] if k.startswith("3D!")]
+    config = layout["configById"][panel]
+    assert panel in json.dumps(layout["layout"])  # placed in the layout tree
+    found = _decoded(bag, {wire.TF, wire.ROBOT_DESCRIPTION})
+    frames = {f for _, m in found[wire.TF] for t in m.transforms for f in (t.header.frame_id, t.child_frame_id)}
+    (urdf,) = [layer for layer in config["layers"].values() if layer["layerId"] == "foxglove.Urdf"]
+    assert (urdf["sourceType"], urdf["topic"], urdf["controlMode"]) == ("topic", wire.ROBOT_DESCRIPTION, "transforms")
+    assert found[wire.ROBOT_DESCRIPTION] and config["followTf"] in frames
+    grid = config["layers"]["grid"]
+    sdk = fl.ThreeDeeConfig(
+        camera_state=fl.ThreeDeeCameraState(**{_snake(k): v for k, v in config["cameraState"].items()}),
+        follow_mode=config["followMode"], follow_tf=config["followTf"], scene=fl.BaseRendererSceneSettings(),
+        transforms={}, topics={},
+        layers={"grid": fl.BaseRendererGridLayerSettings(**{_snake(k): v for k, v in grid.items() if k != "layerId"}),
+                "arm": fl.BaseRendererUrdfLayerSettings(**{_snake(k): v for k, v in urdf.items() if k != "layerId"})})
+    expected = json.loads(sdk.to_json())
+    ours = {k: v for k, v in config.items() if k != "foxglovePanelTitle"}
+    assert ours == expected, (ours, expected)
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<!^)([A-Z])", r"_\1", name).lower()

@@ -43,8 +43,10 @@ from arm_controller.nodes.live_node import DEFAULT_TOPICS, RUNS_CHANNEL
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, JOINT_STATE, decode
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
+from arm_controller.wire.tf import decode_description
 from arm_sim.params import ConfigError
 
+TWO_LINK = Path(__file__).resolve().parents[2] / "urdf" / "two_link.urdf"
 RATE = 40.0  # msg/s per lockstep topic asked of the live node
 TOPICS = list(DEFAULT_TOPICS)  # /joint_states (the applied torque), /controller_state, /diagnostics
 RUNS = ("pid-periodic", "pid-aperiodic")
@@ -124,10 +126,10 @@ def test_one_live_view_serves_every_run_of_an_invocation(tmp_path: Path, capsys:
     assert seen.infos[0]["name"] == "arm_controller"
 
     by_topic = {c["topic"]: c for c in seen.channels}
-    assert set(by_topic) == {*TOPICS, RUNS_CHANNEL}
+    assert set(by_topic) == {*TOPICS, *wire.ARM_TOPICS, RUNS_CHANNEL}
     store = run_typestore()
-    for topic in TOPICS:
-        channel, msgtype = by_topic[topic], wire.RUN_TOPICS[topic]
+    for topic in (*TOPICS, *wire.ARM_TOPICS):
+        channel, msgtype = by_topic[topic], {**wire.RUN_TOPICS, **wire.ARM_TOPICS}[topic]
         assert (channel["encoding"], channel["schemaName"], channel["schemaEncoding"]) == ("cdr", msgtype, "ros2msg")
         assert channel["schema"] == store.generate_msgdef(msgtype, ros_version=2)[0]
 
@@ -151,6 +153,15 @@ def test_one_live_view_serves_every_run_of_an_invocation(tmp_path: Path, capsys:
                 assert (stamps[-1] - stamps[0]) / dt_ns > 5 * (len(stamps) - 1), (run, topic, len(stamps))
         runs_log = [e for e in data if e[1] == by_topic[RUNS_CHANNEL]["id"]]
         assert len(runs_log) == 1 and run.encode() in runs_log[0][3], (run, runs_log)
+        # The arm: its URDF, and with each forwarded state the transforms of its joints at that state.
+        described = [payload for _, sub, _, payload in data if sub == by_topic[wire.ROBOT_DESCRIPTION]["id"]]
+        assert described and decode_description(described[0]) == TWO_LINK.read_text(), run
+        states = {t for _, sub, t, _ in data if sub == by_topic[wire.JOINT_STATES]["id"]}
+        tfs = [(t, payload) for _, sub, t, payload in data if sub == by_topic[wire.TF]["id"]]
+        assert tfs and {t for t, _ in tfs} <= states, (run, len(tfs), len(states))
+        message = store.deserialize_cdr(tfs[-1][1], wire.TF_MESSAGE_TYPE)
+        assert [(t.header.frame_id, t.child_frame_id) for t in message.transforms] == [
+            ("base_link", "link1"), ("link1", "link2"), ("link2", "tool")]
     live_log = (out / "logs" / "live.log").read_text()
     assert live_log.count("live view left the run; forwarded") == 2, live_log
     assert "live view stopped after 2 run(s)" in live_log and "Traceback" not in live_log, live_log

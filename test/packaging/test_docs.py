@@ -145,7 +145,7 @@ def test_a_path_within_arm_controller_names_a_file_too() -> None:
 def test_the_foxglove_layout_selects_the_laws_terms_by_name() -> None:
     """A plugin's terms are its own (``u_sta``): an index would plot them under a paper term's label."""
     layout = json.loads((REPO / "docs" / "foxglove" / "arm_controller.json").read_text())
-    values = [(p["value"], p["label"]) for c in layout["configById"].values() for p in c["paths"]]
+    values = [(p["value"], p["label"]) for c in layout["configById"].values() for p in c.get("paths", ())]
     assert not [v for v, _ in values if ".terms[" in v and "{name==" not in v], "a term selected by index"
     by_name = [(re.fullmatch(r"/studio_script/controller_terms\.terms\[:\]\{name=='(\w+)'\}\.j([12])", v), label)
                for v, label in values if "{name==" in v]

@@ -5,14 +5,22 @@ In-process nodes on a context of their own (a leased domain, LOCALHOST discovery
 
 from __future__ import annotations
 
+import time
+from pathlib import Path
 from typing import Any
 
 import pytest
 from rclpy.context import Context
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSDurabilityPolicy
+from std_msgs.msg import String
 
 from arm_controller.nodes.plant.config import LockstepConfig, PlantNodeConfig, RealtimeConfig
 from arm_controller.nodes.plant_node import LockstepPlantNode, RealtimePlantNode, make_plant
+from arm_controller.nodes.runtime import spin_while
+from arm_controller.wire.qos import DESCRIPTION_QOS
 from arm_sim.params import ConfigError, schema
 from arm_sim.plant import PlantConfig
 
@@ -86,3 +94,53 @@ def test_the_topics_follow_the_namespace_but_clock_and_diagnostics(context: Cont
         assert node.status_name == "/cell/arm/plant"
     finally:
         node.destroy_node()
+
+
+TWO_LINK = (Path(__file__).resolve().parents[3] / "urdf" / "two_link.urdf").read_text()
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_the_plant_publishes_its_urdf_latched_and_takes_its_joint_names(context: Context, mode: str) -> None:
+    """robot_description as robot_state_publisher expects it: std_msgs/String, transient local (a late
+    subscriber gets it), under the node's namespace; the joint names are the URDF's."""
+    node = _plant(context, namespace="/cell", mode=mode)
+    listener = Node("listener", context=context, start_parameter_services=False, namespace="/cell")
+    got: list[str] = []
+    try:
+        assert node.description_pub.topic_name == "/cell/robot_description"
+        assert node.description_pub.qos_profile.durability == QoSDurabilityPolicy.TRANSIENT_LOCAL
+        assert node.arm.name == "two_link" and node.node_config.joint_names == ("joint1", "joint2")
+        listener.create_subscription(String, "robot_description", lambda m: got.append(m.data), DESCRIPTION_QOS)
+        executor = EventsExecutor(context=context)
+        executor.add_node(listener)
+        deadline = time.monotonic() + 20.0
+        spin_while(executor, listener, lambda: not got and time.monotonic() < deadline, period=0.05)
+        executor.shutdown(timeout_sec=1.0)
+    finally:
+        listener.destroy_node()
+        node.destroy_node()
+    assert got == [TWO_LINK]
+
+
+def test_the_urdf_or_the_robot_description_parameter_chooses_the_arm(context: Context, tmp_path: Path) -> None:
+    copy = tmp_path / "mine.urdf"
+    copy.write_text(TWO_LINK.replace('name="two_link"', 'name="mine"'))
+    for values, name in (({"urdf": str(copy)}, "mine"), ({"urdf": "ur5e", "robot_description": TWO_LINK}, "two_link")):
+        node = _plant(context, **values)
+        try:
+            assert node.arm.name == name
+        finally:
+            node.destroy_node()
+
+
+@pytest.mark.parametrize(("values", "message"), [
+    ({"urdf": "ur5e"}, "parameter 'urdf': "),
+    ({"urdf": "nothing"}, "parameter 'urdf': got 'nothing'; expected a shipped arm"),
+    ({"robot_description": "<robot"}, "parameter 'robot_description': URDF text: is not a URDF"),
+    ({"joint_names": ["a", "b"]}, "parameter 'joint_names': got ['a', 'b']; the arm "),
+])
+def test_an_arm_the_plant_cannot_simulate_is_one_line(context: Context, values: dict[str, Any], message: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        _plant(context, **values)
+    text = str(caught.value)
+    assert text.startswith("node 'plant': ") and message in text and "\n" not in text, text

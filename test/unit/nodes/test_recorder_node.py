@@ -17,14 +17,15 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosbags.rosbag2 import Reader
 from sensor_msgs.msg import JointState
-from std_msgs.msg import UInt64
+from std_msgs.msg import String, UInt64
 
 from arm_controller import wire
 from arm_controller.bags import runstatus
 from arm_controller.nodes.recorder_node import RecorderNode, stamp_of
 from arm_controller.nodes.runtime import spin_while
 from arm_controller.wire.cdr import JointStateCodec
-from arm_controller.wire.qos import LOCKSTEP_QOS
+from arm_controller.wire.qos import DESCRIPTION_QOS, LOCKSTEP_QOS
+from arm_controller.wire.tf import decode_description, encode_description
 from arm_sim.params import ConfigError
 
 TOPICS = ["/joint_states", "/robot_joint_commands"]  # the JointState lockstep pair
@@ -201,3 +202,79 @@ def test_live_rate_republishes_one_message_per_period_per_topic(context: Context
     finally:
         node.close()
         node.destroy_node()
+
+
+TWO_LINK = (Path(__file__).resolve().parents[3] / "urdf" / "two_link.urdf").read_text()
+
+
+def test_the_arm_goes_into_the_bag_its_description_and_tf_at_tf_rate(context: Context, tmp_path: Path) -> None:
+    """robot_description before the first state waits for its stamp; /tf once per 1/tf_rate of sim time."""
+    pytest.importorskip("pinocchio")
+    bag = tmp_path / "bag"
+    node = recorder(context, bag, tf_rate=1000.0)  # one /tf per ms of sim time
+    try:
+        node._on_description(encode_description(TWO_LINK))
+        feed(node, [k * MS // 2 for k in range(10)])  # states every 0.5 ms for 5 ms
+        assert node.arm_counts == {"/robot_description": 1, "/tf": 5}
+    finally:
+        node.close()
+        node.destroy_node()
+    got = {t: sorted(s) for t, s in messages(bag).items()}
+    assert got["/robot_description"] == [0] and got["/tf"] == [0, MS, 2 * MS, 3 * MS, 4 * MS]
+    with Reader(bag) as reader:
+        (conn,) = [c for c in reader.connections if c.topic == "/tf"]
+        assert conn.msgtype == "tf2_msgs/msg/TFMessage"
+        assert conn.ext.offered_qos_profiles[0].reliability.name == "RELIABLE"  # tf2's broadcaster QoS
+    status = runstatus.read_status(bag)
+    assert status is not None and status.status == "complete"  # /tf counts for no completion
+
+
+def test_states_before_the_description_get_their_tf_and_tf_rate_0_records_none(context: Context,
+                                                                                tmp_path: Path) -> None:
+    pytest.importorskip("pinocchio")
+    node = recorder(context, tmp_path / "late", tf_rate=1000.0)
+    try:
+        feed(node, [0, MS, 2 * MS])
+        node._on_description(encode_description(TWO_LINK))  # DDS delivered it after three states
+        feed(node, [3 * MS])
+    finally:
+        node.close()
+        node.destroy_node()
+    got = {t: sorted(s) for t, s in messages(tmp_path / "late").items()}
+    assert got["/robot_description"] == [2 * MS] and got["/tf"] == [0, MS, 2 * MS, 3 * MS]
+    node = recorder(context, tmp_path / "off", tf_rate=0.0)
+    try:
+        node._on_description(encode_description(TWO_LINK))
+        feed(node, [0, MS])
+    finally:
+        node.close()
+        node.destroy_node()
+    assert set(messages(tmp_path / "off")) == {*TOPICS, "/robot_description"}
+
+
+def test_the_description_latched_before_the_recorder_started_is_recorded(context: Context, tmp_path: Path) -> None:
+    """Transient local, as robot_state_publisher has it: a recorder that joins later still gets it."""
+    source = Node("describer", context=context, start_parameter_services=False)
+    publisher = source.create_publisher(String, "robot_description", DESCRIPTION_QOS)
+    publisher.publish(String(data="<robot name='late'/>"))
+    node = recorder(context, tmp_path / "bag")
+    try:
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        executor.add_node(source)
+        deadline = time.monotonic() + 20.0
+        spin_while(executor, source, lambda: node._held_description is None and time.monotonic() < deadline,
+                   period=0.05)
+        executor.shutdown(timeout_sec=1.0)
+        assert node._held_description is not None, "robot_description never came"
+        feed(node, [5 * MS])
+    finally:
+        node.close()
+        node.destroy_node()
+        source.destroy_node()
+    with Reader(tmp_path / "bag") as reader:
+        found = [(c.topic, t, decode_description(bytes(raw))) for c, t, raw in reader.messages()
+                 if c.topic == "/robot_description"]
+        (conn,) = [c for c in reader.connections if c.topic == "/robot_description"]
+        assert conn.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
+    assert found == [("/robot_description", 5 * MS, "<robot name='late'/>")]

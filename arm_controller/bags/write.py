@@ -314,10 +314,31 @@ def controller_state_msgdef() -> str:
     raise FileNotFoundError("arm_msgs/msg/ControllerState.msg not found")
 
 
+def installed_definition(msgtype: str) -> str | None:
+    """The ``.msg`` text of ``msgtype`` in a ROS installation (``share/<pkg>/msg/`` of the ament index), else None."""
+    package, _, name = msgtype.split("/")
+    try:
+        from ament_index_python.packages import get_package_share_directory
+
+        path = Path(get_package_share_directory(package)) / "msg" / f"{name}.msg"
+    except Exception:  # the package is not in the ament index (tf2_msgs has no wheel), or there is no index
+        return None
+    return path.read_text() if path.is_file() else None
+
+
 def run_typestore() -> Typestore:
-    """The Kilted typestore plus arm_msgs/ControllerState."""
+    """The Kilted typestore plus arm_msgs/ControllerState, and a ROS installation's tf2_msgs/TFMessage.
+
+    tf2_msgs has no wheel on PyPI: /tf is written with the typestore's definition (Kilted's),
+    or with the installed package's when a ROS installation provides it (sourced: the
+    ament index has it), so a bag's /tf is the type that installation's tools read."""
     store = get_typestore(Stores.ROS2_KILTED)
     store.register(get_types_from_msg(controller_state_msgdef(), wire.CONTROLLER_STATE_TYPE))
+    installed = installed_definition(wire.TF_MESSAGE_TYPE)
+    if installed is not None:
+        for table in (store.fielddefs, store.types, store.cache):
+            table.pop(wire.TF_MESSAGE_TYPE, None)  # type: ignore[attr-defined]
+        store.register(get_types_from_msg(installed, wire.TF_MESSAGE_TYPE))
     return store
 
 

@@ -76,7 +76,7 @@ def test_ros_arguments_put_all_three_nodes_under_a_namespace(leased: DomainLease
     with Reader(bag) as reader:
         topics = {connection.topic for connection in reader.connections}
     assert topics == {"/cell/arm/joint_states", "/cell/arm/robot_joint_commands", "/cell/arm/controller_state",
-                      "/clock"}
+                      "/clock", "/cell/arm/robot_description", "/tf"}
     plant = start_on_reference(load_plant(config_dir(), {"duration": STEPS * 1e-4}), "periodic")
     ref = run_inprocess(plant, load_controller(config_dir(), "pid", {"trajectory": "periodic"}))
     result = read_run(bag)

@@ -38,14 +38,16 @@ from arm_controller.engines.graph import run_graph
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
 from arm_controller.engines.isolation import DomainLease
 from arm_controller.engines.processes import ManagedProcess
+from arm_controller.nodes.recorder_node import RecorderConfig
 from arm_controller.paths import config_dir
 from arm_controller.result import RunResult
-from arm_controller.wire import CLOCK, EXIT_BAD_INPUT, EXIT_TIMEOUT, LOCKSTEP_TOPICS
+from arm_controller.wire import ARM_TOPICS, CLOCK, EXIT_BAD_INPUT, EXIT_TIMEOUT, LOCKSTEP_TOPICS, ROBOT_DESCRIPTION, TF
 
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")  # the paper's four (plugins may add more)
 DURATION = 0.2  # s of simulated time: 2000 steps at dt = 1e-4 s
 CLOCK_PERIOD_STEPS = 10
-ALL_TOPICS = (*LOCKSTEP_TOPICS, CLOCK)
+ALL_TOPICS = (*LOCKSTEP_TOPICS, CLOCK, *ARM_TOPICS)  # the arm: /robot_description and /tf (docs/arms.md)
+TF_PER_S = RecorderConfig().tf_rate  # the recorder's default: /tf messages per simulated second
 PROCESS_TIMEOUT = 60.0  # wall s for any single node process started by a test
 PLANT_MODULE = "arm_controller.nodes.plant_node"
 CONTROLLER_MODULE = "arm_controller.nodes.controller_node"
@@ -207,7 +209,7 @@ def test_two_arms_under_two_namespaces_on_one_domain_at_once(tmp_path: Path) -> 
         _assert_bit_identical(result, ref, plant.steps, f" ({ns})")
         topics = set(_read_bag(bag))
         # The lockstep topics under the namespace; the shared domain's /clock moved into it too.
-        assert topics == {f"{ns}{t}" for t in LOCKSTEP_TOPICS} | {f"{ns}{CLOCK}"}, topics
+        assert topics == {f"{ns}{t}" for t in LOCKSTEP_TOPICS} | {f"{ns}{CLOCK}", f"{ns}{ROBOT_DESCRIPTION}", TF}, topics
         params = yaml.safe_load((bag.parent / "params" / f"{bag.name}-plant.yaml").read_text())
         assert list(params) == [f"{ns}/plant"]
         assert set(params[f"{ns}/plant"]["ros__parameters"]["graph_nodes"].split(",")) == {
@@ -293,7 +295,8 @@ def test_bag_metadata(graph_runs: Callable[..., GraphRun]) -> None:
     assert topics["/controller_state"]["topic_metadata"]["type"] == "arm_msgs/msg/ControllerState"
     for topic in LOCKSTEP_TOPICS:
         assert topics[topic]["message_count"] == run.steps
-    assert info["message_count"] == 3 * run.steps + run.steps // CLOCK_PERIOD_STEPS
+    assert topics[TF]["message_count"] == round(DURATION * TF_PER_S) and topics[ROBOT_DESCRIPTION]["message_count"] == 1
+    assert info["message_count"] == 3 * run.steps + run.steps // CLOCK_PERIOD_STEPS + round(DURATION * TF_PER_S) + 1
 
 
 def test_bag_readable_with_mcap_package(graph_runs: Callable[..., GraphRun]) -> None:
@@ -319,7 +322,8 @@ def test_bag_readable_with_mcap_package(graph_runs: Callable[..., GraphRun]) -> 
             if channel.topic == "/controller_state":
                 assert message.log_time == _stamp_ns(decoded)
                 positions.append(tuple(decoded.position))
-    assert counts == {**dict.fromkeys(LOCKSTEP_TOPICS, run.steps), "/clock": run.steps // CLOCK_PERIOD_STEPS}
+    assert counts == {**dict.fromkeys(LOCKSTEP_TOPICS, run.steps), "/clock": run.steps // CLOCK_PERIOD_STEPS,
+                      ROBOT_DESCRIPTION: 1, TF: round(DURATION * TF_PER_S)}
     assert np.array_equal(np.array(positions), run.inprocess.signals["position"])
 
 

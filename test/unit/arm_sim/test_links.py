@@ -45,6 +45,14 @@ _BRANCHED = """<robot name="branched">
 </robot>"""
 
 
+def _pin_q(model: object, q: np.ndarray) -> np.ndarray:
+    """Pinocchio's configuration of joint angles ``q``: a continuous joint is (cos q, sin q) there."""
+    out: list[float] = []
+    for joint, angle in zip(list(model.joints)[1:], q, strict=True):  # type: ignore[attr-defined]
+        out += [np.cos(angle), np.sin(angle)] if joint.nq == 2 else [angle]
+    return np.array(out)
+
+
 def _models(text: str) -> tuple[object, object, chain.Chain, links.LinkFrames]:
     model = chain.model_from_urdf(text, "test")
     return model, model.createData(), chain.chain_from_model(model, "test"), links.frames_from_model(model, "test")
@@ -60,8 +68,7 @@ def test_every_urdf_joints_transform_is_pinocchios(text: str) -> None:
     rng = np.random.default_rng(11)
     for _ in range(50):
         q = rng.uniform(-np.pi, np.pi, arm.n_joints)
-        pin.forwardKinematics(model, data, q)
-        pin.updateFramePlacements(model, data)
+        pin.framesForwardKinematics(model, data, _pin_q(model, q))
         rot, trans = links.joint_transforms(frames, arm, q)
         for e, edge in enumerate(frames.edges):
             expected = data.oMf[body[frames.links[edge.parent]]].actInv(data.oMf[body[frames.links[edge.child]]])

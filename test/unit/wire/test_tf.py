@@ -10,6 +10,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -80,3 +82,21 @@ def test_states_of_other_joints_give_no_tf_and_a_bad_description_is_one_line() -
     assert len(tf.sample(MS, _state(JointStateCodec(("joint1", "joint2")), MS, (0.0, 0.0)))) == 1  # period 0: all
     with pytest.raises(ConfigError, match=r"parameter 'robot_description': topic: is not a URDF"):
         tf.describe("<robot name='x'><link name='a'/>", "topic")
+
+
+def test_a_ros_installations_tf2_msgs_definition_is_used_when_there_is_one(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without one (these wheels), /tf is the typestore's Kilted TFMessage; with one, the installed .msg."""
+    import os
+
+    assert STORE.fielddefs[wire.TF_MESSAGE_TYPE][1][0][0] == "transforms"
+    (tmp_path / "share" / "ament_index" / "resource_index" / "packages").mkdir(parents=True)
+    (tmp_path / "share" / "ament_index" / "resource_index" / "packages" / "tf2_msgs").touch()
+    (tmp_path / "share" / "tf2_msgs" / "msg").mkdir(parents=True)
+    # A definition that differs from Kilted's, so that it shows which one the typestore took.
+    (tmp_path / "share" / "tf2_msgs" / "msg" / "TFMessage.msg").write_text(
+        "geometry_msgs/TransformStamped[] transforms\nstring source\n")
+    monkeypatch.setenv("AMENT_PREFIX_PATH", os.pathsep.join([str(tmp_path), os.environ.get("AMENT_PREFIX_PATH", "")]))
+    store = run_typestore()
+    assert [name for name, _ in store.fielddefs[wire.TF_MESSAGE_TYPE][1]] == ["transforms", "source"]
+    assert store.hash_rihs01(wire.TF_MESSAGE_TYPE) != STORE.hash_rihs01(wire.TF_MESSAGE_TYPE)

@@ -161,8 +161,9 @@ def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm") -> None:
     rng = np.random.default_rng(0)
     for _ in range(_CHECK_STATES):
         q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)
-        ours_m = chain.mass_matrix(*arm.chain.arrays[:6], q)
-        ours_n = chain.nonlinear_effects(*arm.chain.arrays, q, qd)
+        c = arm.chain
+        ours_m = chain.mass_matrix(c.rotation, c.translation, c.axis, c.mass, c.com, c.inertia, q)
+        ours_n = chain.nonlinear_effects(c.rotation, c.translation, c.axis, c.mass, c.com, c.inertia, c.gravity, q, qd)
         their_m = mass_matrix(closed, q)
         their_n = coriolis(closed, q, qd) @ qd + gravity(closed, q)
         scale = max(1.0, float(np.max(np.abs(their_m))), float(np.max(np.abs(their_n))))

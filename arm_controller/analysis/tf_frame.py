@@ -23,6 +23,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -101,16 +102,16 @@ def read_frame(bag: Path, time_s: float) -> Frame:
             if not conns:
                 raise TfFrameError(f"{bag}: no {wire.TF} in the bag (recorded before the arm was made visible?)")
             target = reader.start_time + round(time_s * 1e9)
-            best: tuple[int, int, bytes, object] | None = None
+            best: tuple[int, bytes, str] | None = None  # (log time, CDR, type) of the nearest so far
             for conn, stamp, raw in reader.messages(connections=conns):
                 if best is None or abs(stamp - target) < abs(best[0] - target):
-                    best = (stamp, conn.id, bytes(raw), conn)
+                    best = (stamp, bytes(raw), conn.msgtype)
                 elif stamp > target:
                     break
             if best is None:
                 raise TfFrameError(f"{bag}: {wire.TF} holds no message")
-            stamp, _, raw, conn = best
-            message = reader.deserialize(raw, conn.msgtype)  # type: ignore[attr-defined]
+            stamp, raw, msgtype = best
+            message: Any = reader.deserialize(raw, msgtype)
             start = reader.start_time
     except (AnyReaderError, OSError, KeyError, ValueError) as exc:
         raise TfFrameError(f"{bag}: not a readable bag ({exc})") from None

@@ -110,7 +110,8 @@ def test_channels_carry_rosbag2s_metadata_and_chunks_are_zstd(bag: Path) -> None
         assert summary is not None
         channels = {c.topic: c for c in summary.channels.values()}
         # no fault: no /diagnostics; the built-in reference: no /joint_trajectory; the arm: its two
-        assert set(channels) == (set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS, *wire.REFERENCE_TOPICS}) | set(wire.ARM_TOPICS)
+        expected_topics = set(wire.RUN_TOPICS) - {wire.DIAGNOSTICS, *wire.REFERENCE_TOPICS}
+        assert set(channels) == expected_topics | set(wire.ARM_TOPICS)
         for topic, channel in channels.items():
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}, topic
             msgtype = {**wire.RUN_TOPICS, **wire.ARM_TOPICS}[topic]

@@ -209,7 +209,8 @@ def test_two_arms_under_two_namespaces_on_one_domain_at_once(tmp_path: Path) -> 
         _assert_bit_identical(result, ref, plant.steps, f" ({ns})")
         topics = set(_read_bag(bag))
         # The lockstep topics under the namespace; the shared domain's /clock moved into it too.
-        assert topics == {f"{ns}{t}" for t in LOCKSTEP_TOPICS} | {f"{ns}{CLOCK}", f"{ns}{ROBOT_DESCRIPTION}", TF}, topics
+        arm = {f"{ns}{ROBOT_DESCRIPTION}", TF}  # its plant's description; /tf is absolute, as tf2 has it
+        assert topics == {f"{ns}{t}" for t in LOCKSTEP_TOPICS} | {f"{ns}{CLOCK}"} | arm, topics
         params = yaml.safe_load((bag.parent / "params" / f"{bag.name}-plant.yaml").read_text())
         assert list(params) == [f"{ns}/plant"]
         assert set(params[f"{ns}/plant"]["ros__parameters"]["graph_nodes"].split(",")) == {

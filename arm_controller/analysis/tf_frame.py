@@ -134,15 +134,19 @@ def draw(frame: Frame, out: Path, title: str = "") -> Path:
 
     fig, axes = plt.subplots(1, 2, figsize=(10, 5), constrained_layout=True)
     points = np.array(list(frame.origins.values()))
-    span = max(0.1, float(np.max(np.abs(points))) * 1.15)
+    span = max(0.1, float(np.max(np.abs(points))) * 1.3)  # room for the labels
     for ax, (i, j, name) in zip(axes, ((0, 2, "side (x-z)"), (0, 1, "top (x-y)")), strict=True):
         for child, parent in frame.parents.items():
             a, b = frame.origins[parent], frame.origins[child]
             ax.plot([a[i], b[i]], [a[j], b[j]], "-", color="#1f77b4", linewidth=4, solid_capstyle="round")
+        labels: dict[tuple[float, float], list[str]] = {}  # links at one point in this view share a label
         for link, p in frame.origins.items():
             marker = "s" if link == frame.root else ("*" if link == frame.tip else "o")
             ax.plot(p[i], p[j], marker, color="#d62728" if link == frame.tip else "#333333", markersize=9)
-            ax.annotate(link, (p[i], p[j]), textcoords="offset points", xytext=(6, 6), fontsize=8)
+            labels.setdefault((round(float(p[i]), 4), round(float(p[j]), 4)), []).append(link)
+        for (u, v), names in labels.items():
+            ax.annotate(", ".join(names), (u, v), textcoords="offset points", xytext=(6, 6), fontsize=8,
+                        annotation_clip=False)
         ax.set_xlim(-span, span)
         ax.set_ylim(-span, span)
         ax.set_aspect("equal")

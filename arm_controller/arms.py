@@ -27,6 +27,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -54,6 +55,7 @@ class Arm:
     description: str  # the URDF XML
     chain: Chain
     links: LinkFrames
+    model: Any = field(repr=False, compare=False)  # Pinocchio's Model of the URDF (the reference checks use it)
 
     @property
     def name(self) -> str:
@@ -118,7 +120,7 @@ def from_description(description: str, source: str, key: str = "urdf") -> Arm:
     try:
         model = chain.model_from_urdf(description, source)
         return Arm(source=source, description=description, chain=chain.chain_from_model(model, source),
-                   links=frames_from_model(model, source))
+                   links=frames_from_model(model, source), model=model)
     except UrdfError as exc:
         raise ConfigError(key, exc.message) from None
 
@@ -150,20 +152,27 @@ def check_joint_names(arm: Arm, names: Sequence[str], key: str = "joint_names", 
 def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm") -> None:
     """ConfigError unless the plant and the laws can run ``arm`` as it is (see the module docstring).
 
-    ``model``: the nominal model the plant and the laws compute (``model.yaml``, Table 1)."""
+    ``model``: the nominal model the plant and the laws compute (``model.yaml``, Table 1). The
+    URDF's M and C q' + G are Pinocchio's (CRBA, nonlinear effects; our compiled chain agrees
+    with them to 1e-10, test_chain.py): no compiled code is loaded for the check, so a node
+    that only checks an arm starts as fast as before."""
     n = arm.chain.n_joints
     if n != LAW_JOINTS:
         raise ConfigError(key, f"{arm.source}: the arm has {n} joints; the plant and the control laws simulate "
                                f"{LAW_JOINTS}-joint arms only, until they take any arm (issue 'One source of math')")
+    import pinocchio as pin
+
     from arm_sim.dynamics import coriolis, gravity, mass_matrix
 
     closed = model.scaled(1.0)
+    data = arm.model.createData()
     rng = np.random.default_rng(0)
     for _ in range(_CHECK_STATES):
         q, qd = rng.uniform(-np.pi, np.pi, n), rng.uniform(-3.0, 3.0, n)
-        c = arm.chain
-        ours_m = chain.mass_matrix(c.rotation, c.translation, c.axis, c.mass, c.com, c.inertia, q)
-        ours_n = chain.nonlinear_effects(c.rotation, c.translation, c.axis, c.mass, c.com, c.inertia, c.gravity, q, qd)
+        config = _configuration(arm.model, q)
+        ours_m = np.array(pin.crba(arm.model, data, config))
+        ours_m = np.triu(ours_m) + np.triu(ours_m, 1).T  # CRBA fills the upper triangle
+        ours_n = np.array(pin.nonLinearEffects(arm.model, data, config, qd))
         their_m = mass_matrix(closed, q)
         their_n = coriolis(closed, q, qd) @ qd + gravity(closed, q)
         scale = max(1.0, float(np.max(np.abs(their_m))), float(np.max(np.abs(their_n))))
@@ -173,3 +182,11 @@ def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm") -> None:
                                    f"and the laws compute (model.yaml: m1, l1, lc1, i1, ...; by up to {worst:.3g} "
                                    "in M or C q' + G); until they take any arm (issue 'One source of math') a "
                                    "2-joint URDF must be that model")
+
+
+def _configuration(model: Any, q: Any) -> Any:
+    """Pinocchio's configuration of joint angles ``q``: a continuous joint is (cos q, sin q) there."""
+    out: list[float] = []
+    for joint, angle in zip(list(model.joints)[1:], q, strict=True):
+        out += [float(np.cos(angle)), float(np.sin(angle))] if joint.nq == 2 else [float(angle)]
+    return np.array(out)

@@ -15,8 +15,10 @@ ROS-free. ``arm-experiment --arm NAME|PATH.urdf`` and the plant node's ``urdf`` 
 - :func:`check_runnable`: what the plant and the laws can run today. Until the laws take
   any number of joints (issue "One source of math"), the plant and the laws compute the
   paper's closed form (:mod:`arm_sim.dynamics`), so an arm runs only when it has two
-  joints whose dynamics are that closed form with the configured model parameters
-  (``model.yaml``); any other is refused with one line, never simulated as the paper's arm.
+  joints, and an arm chosen explicitly only when its dynamics are that closed form with
+  the configured model parameters (``model.yaml``); any other is refused with one line,
+  never simulated as the paper's arm. The default arm stands for the paper's arm as the
+  model parameters configure it (``--set plant.m1=...`` is honoured as before).
 
 Every error is a :class:`~arm_sim.params.ConfigError` naming the option or parameter
 given (``--arm``, ``urdf``): one line, exit status 2 in the tools.
@@ -149,17 +151,21 @@ def check_joint_names(arm: Arm, names: Sequence[str], key: str = "joint_names", 
                                "(base to tip): use those names, in that order", source)
 
 
-def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm") -> None:
+def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm", dynamics: bool = True) -> None:
     """ConfigError unless the plant and the laws can run ``arm`` as it is (see the module docstring).
 
     ``model``: the nominal model the plant and the laws compute (``model.yaml``, Table 1). The
     URDF's M and C q' + G are Pinocchio's (CRBA, nonlinear effects; our compiled chain agrees
     with them to 1e-10, test_chain.py): no compiled code is loaded for the check, so a node
-    that only checks an arm starts as fast as before."""
+    that only checks an arm starts as fast as before. ``dynamics`` False checks the joint count
+    only: for the default arm, which stands for the paper's arm as ``model.yaml`` (and
+    ``--set plant.m1=...``) configures it."""
     n = arm.chain.n_joints
     if n != LAW_JOINTS:
         raise ConfigError(key, f"{arm.source}: the arm has {n} joints; the plant and the control laws simulate "
                                f"{LAW_JOINTS}-joint arms only, until they take any arm (issue 'One source of math')")
+    if not dynamics:
+        return
     import pinocchio as pin
 
     from arm_sim.dynamics import coriolis, gravity, mass_matrix

@@ -66,10 +66,10 @@ LIVE_HOST = "127.0.0.1"
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
-    parser.add_argument("--arm", default=arms.DEFAULT_ARM, metavar="NAME|PATH.urdf",
+    parser.add_argument("--arm", default=None, metavar="NAME|PATH.urdf",
                         help=f"the arm: a shipped one ({', '.join(arms.shipped())}; urdf/NAME.urdf, installed to "
-                             f"share/arm_controller/urdf) or a URDF file (default {arms.DEFAULT_ARM}, the paper's); "
-                             "the laws' joint_names must be its joints (docs/arms.md)")
+                             f"share/arm_controller/urdf) or a URDF file (default {arms.DEFAULT_ARM}, the paper's, as "
+                             "model.yaml configures it); the laws' joint_names must be its joints (docs/arms.md)")
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
@@ -197,14 +197,16 @@ def make_output(output_dir: Path | None) -> Path:
         raise _output_error(target, exc, output_dir is not None) from None
 
 
-def check_arm(spec: str, plant: PlantConfig, laws: dict[str, ControllerConfig], directory: Path) -> str:
+def check_arm(spec: str | None, plant: PlantConfig, laws: dict[str, ControllerConfig], directory: Path) -> str:
     """``--arm``: the URDF read and checked (arm_controller.arms), the laws' joint names against
-    its joints; the path the plant node is given (absolute: the nodes may run elsewhere)."""
-    arm = arms.load(spec)
-    arms.check_runnable(arm, plant)
+    its joints; the path the plant node is given (absolute: the nodes may run elsewhere), or ""
+    without ``--arm`` (the plant's default, the paper's arm as model.yaml configures it, whose
+    dynamics are not compared with the URDF: ``--set plant.m1=...`` changes the model)."""
+    arm = arms.load(arms.DEFAULT_ARM if spec is None else spec)
+    arms.check_runnable(arm, plant, dynamics=spec is not None)
     for name, config in laws.items():
         arms.check_joint_names(arm, config.joint_names, "joint_names", str(registry.parameter_file(directory, name)))
-    return str(Path(arm.source).resolve())
+    return "" if spec is None else str(Path(arm.source).resolve())
 
 
 def plan(args: argparse.Namespace) -> list[RunSpec]:

@@ -43,12 +43,15 @@ def attach(node: Node, node_config: PlantNodeConfig, model: ArmParameters
     config = ros_params.read(node, ArmConfig)
     source = f"node '{node.get_name()}'"
     key = "robot_description" if config.robot_description.strip() else "urdf"
+    given = ros_params.given(node)
     try:
         arm = arms.from_config(config)
-        arms.check_runnable(arm, model, key)
+        # The default arm is the paper's as the model parameters configure it: its dynamics are
+        # compared with the URDF only when an arm was given (arm_controller.arms.check_runnable).
+        arms.check_runnable(arm, model, key, dynamics="urdf" in given or "robot_description" in given)
     except ConfigError as exc:
         raise ConfigError(exc.key, exc.message, source) from None
-    if "joint_names" in ros_params.given(node):
+    if "joint_names" in given:
         arms.check_joint_names(arm, node_config.joint_names, "joint_names", source)
     node_config = dataclasses.replace(node_config, joint_names=arm.joint_names)
     publisher = node.create_publisher(String, wire.node_topic(wire.ROBOT_DESCRIPTION), DESCRIPTION_QOS)

@@ -88,7 +88,7 @@ def test_the_default_arm_is_the_papers_and_a_name_or_a_path_choose_it(tmp_path: 
     copy = tmp_path / "mine.urdf"
     copy.write_text(_GOOD)
     (given,) = plan(build_parser().parse_args([*base, "--arm", str(copy)]))
-    assert Path(default.arm) == Path(named.arm) == TWO_LINK.resolve()
+    assert default.arm == "" and Path(named.arm) == TWO_LINK.resolve()  # "": the plant's default, two_link
     assert Path(given.arm) == copy.resolve() and Path(given.arm).is_absolute()
 
 
@@ -120,3 +120,15 @@ def test_as_users_run_it_a_bad_arm_is_exit_2(tmp_path: Path) -> None:
                            "--arm", str(urdf)], capture_output=True, text=True, timeout=120, check=False)
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 2 and len(lines) == 1 and BAD["prismatic"][1] in lines[0], done.stderr
+
+
+def test_the_default_arm_honours_model_overrides_an_explicit_one_must_agree(
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --arm the arm is the paper's as model.yaml and --set configure it (as before --arm existed);
+    an arm given explicitly must be the model the plant and the laws compute."""
+    base = ["--engine", "inprocess", "--controllers", "pid", "--trajectories", "periodic", "--duration", "0.01",
+            "--set", "plant.m1=3.0"]
+    (spec,) = plan(build_parser().parse_args(base))
+    assert spec.plant.m1 == 3.0 and spec.arm == ""
+    code, lines = _experiment(capsys, *base[6:], "--controllers", "pid", "--arm", "two_link")
+    assert code == 2 and len(lines) == 1 and "its dynamics differ" in lines[0], lines

@@ -144,3 +144,13 @@ def test_an_arm_the_plant_cannot_simulate_is_one_line(context: Context, values: 
         _plant(context, **values)
     text = str(caught.value)
     assert text.startswith("node 'plant': ") and message in text and "\n" not in text, text
+
+
+def test_the_default_arm_takes_the_model_parameters_an_explicit_urdf_must_agree(context: Context) -> None:
+    node = _plant(context, m1=3.0)  # the paper's arm as its parameters configure it
+    try:
+        assert node.arm.name == "two_link" and node.config.m1 == 3.0
+    finally:
+        node.destroy_node()
+    with pytest.raises(ConfigError, match="parameter 'urdf': .*its dynamics differ"):
+        _plant(context, m1=3.0, urdf="two_link")

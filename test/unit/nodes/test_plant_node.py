@@ -152,5 +152,5 @@ def test_the_default_arm_takes_the_model_parameters_an_explicit_urdf_must_agree(
         assert node.arm.name == "two_link" and node.config.m1 == 3.0
     finally:
         node.destroy_node()
-    with pytest.raises(ConfigError, match="parameter 'urdf': .*its dynamics differ"):
+    with pytest.raises(ConfigError, match=r"parameter 'urdf': .*its dynamics differ"):
         _plant(context, m1=3.0, urdf="two_link")

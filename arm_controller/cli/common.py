@@ -20,11 +20,15 @@ broken or ambiguous plugin, say) is one line and exit 2 too.
 
 from __future__ import annotations
 
+import argparse
 import errno
 import os
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
 
+from arm_controller import arms
 from arm_controller.controllers import registry
 from arm_controller.controllers.listing import LawListingParser
 from arm_controller.engines.isolation import NoFreeDomainError
@@ -39,6 +43,9 @@ __all__ = [
     "EXIT_OK",
     "EXIT_RUN_FAILED",
     "LawListingParser",
+    "add_arm_option",
+    "check_arm",
+    "check_arm_files",
     "guard",
     "require_stdout",
     "skipped_note",
@@ -98,3 +105,33 @@ def require_stdout() -> None:
     """
     if sys.stdout is None:
         raise OSError(errno.EBADF, "standard output is closed; the results would be lost (use > FILE)")
+
+
+def add_arm_option(parser: argparse.ArgumentParser) -> None:
+    """``--arm NAME|PATH.urdf`` (docs/arms.md), the same in every tool that takes it."""
+    parser.add_argument("--arm", default=None, metavar="NAME|PATH.urdf",
+                        help=f"the arm: a shipped one ({', '.join(arms.shipped())}; urdf/NAME.urdf, installed to "
+                             f"share/arm_controller/urdf) or a URDF file (default {arms.DEFAULT_ARM}, the paper's, as "
+                             "model.yaml configures it); the laws' joint_names must be its joints (docs/arms.md)")
+
+
+def check_arm(spec: str | None, plant: Any, laws: Mapping[str, Any], directory: Path) -> str:
+    """``--arm``: the URDF read and checked (arm_controller.arms), the laws' joint names against
+    its joints; the path the plant node is given (absolute: the nodes may run elsewhere), or ""
+    without ``--arm`` (the plant's default, the paper's arm as model.yaml configures it, whose
+    dynamics are not compared with the URDF: ``--set plant.m1=...`` changes the model).
+
+    ``plant``: the run's PlantConfig; ``laws``: law name -> its ControllerConfig."""
+    arm = arms.load(arms.DEFAULT_ARM if spec is None else spec)
+    arms.check_runnable(arm, plant, dynamics=spec is not None)
+    for name, config in laws.items():
+        arms.check_joint_names(arm, config.joint_names, "joint_names", str(registry.parameter_file(directory, name)))
+    return "" if spec is None else str(Path(arm.source).resolve())
+
+
+def check_arm_files(spec: str | None, directory: Path, controllers: Sequence[str]) -> str:
+    """:func:`check_arm` against the parameter files of ``directory`` (model, plant, each law's)."""
+    from arm_controller.engines.experiment import load_controller, load_plant
+
+    laws = {c: load_controller(directory, c, {"trajectory": "periodic"}) for c in controllers}
+    return check_arm(spec, load_plant(directory, {}), laws, directory)

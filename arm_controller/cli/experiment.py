@@ -25,11 +25,10 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
-from arm_controller import arms, paths
+from arm_controller import paths
 from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
-from arm_controller.cli.common import LawListingParser, require_stdout, skipped_note
+from arm_controller.cli.common import LawListingParser, add_arm_option, check_arm, require_stdout, skipped_note
 from arm_controller.controllers import registry
-from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
     BATCH,
@@ -54,7 +53,6 @@ from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
 from arm_sim.params import ConfigError
-from arm_sim.plant import PlantConfig
 
 # --live: the Foxglove live view (arm_controller.nodes.live_node), its port and rate.
 DEFAULT_LIVE_PORT = 8765
@@ -66,10 +64,7 @@ LIVE_HOST = "127.0.0.1"
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
-    parser.add_argument("--arm", default=None, metavar="NAME|PATH.urdf",
-                        help=f"the arm: a shipped one ({', '.join(arms.shipped())}; urdf/NAME.urdf, installed to "
-                             f"share/arm_controller/urdf) or a URDF file (default {arms.DEFAULT_ARM}, the paper's, as "
-                             "model.yaml configures it); the laws' joint_names must be its joints (docs/arms.md)")
+    add_arm_option(parser)
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
@@ -195,18 +190,6 @@ def make_output(output_dir: Path | None) -> Path:
         return paths.writable_dir(output_dir)
     except OSError as exc:
         raise _output_error(target, exc, output_dir is not None) from None
-
-
-def check_arm(spec: str | None, plant: PlantConfig, laws: dict[str, ControllerConfig], directory: Path) -> str:
-    """``--arm``: the URDF read and checked (arm_controller.arms), the laws' joint names against
-    its joints; the path the plant node is given (absolute: the nodes may run elsewhere), or ""
-    without ``--arm`` (the plant's default, the paper's arm as model.yaml configures it, whose
-    dynamics are not compared with the URDF: ``--set plant.m1=...`` changes the model)."""
-    arm = arms.load(arms.DEFAULT_ARM if spec is None else spec)
-    arms.check_runnable(arm, plant, dynamics=spec is not None)
-    for name, config in laws.items():
-        arms.check_joint_names(arm, config.joint_names, "joint_names", str(registry.parameter_file(directory, name)))
-    return "" if spec is None else str(Path(arm.source).resolve())
 
 
 def plan(args: argparse.Namespace) -> list[RunSpec]:

@@ -54,7 +54,14 @@ from pathlib import Path
 from typing import Any
 
 from arm_controller import paths
-from arm_controller.cli.common import LawListingParser, guard, require_stdout, skipped_note
+from arm_controller.cli.common import (
+    LawListingParser,
+    add_arm_option,
+    check_arm_files,
+    guard,
+    require_stdout,
+    skipped_note,
+)
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.pool import WORKER_TIMEOUT_S, check_scheduler, check_worker_timeout
@@ -110,6 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="with --scheduler: give up when the cluster has had no worker this long "
                              f"(default {WORKER_TIMEOUT_S:g})")
     parser.add_argument("--quick", action="store_true", help="smoke run: 2 seeds, 0.2 s, 1 graph cell of 0.05 s")
+    add_arm_option(parser)
     return parser
 
 
@@ -144,9 +152,11 @@ def settings_from(args: argparse.Namespace) -> Settings:
                                                f"names among {', '.join(registry.listing())}")
     scheduler = check_scheduler(args.scheduler) if args.scheduler is not None else None
     out = args.out if args.out is not None else RUNS
+    # The arm (docs/arms.md): checked against the parameter files; the graph cells' plant gets it.
+    arm = check_arm_files(args.arm, Settings().config, controllers)
     return Settings(seeds=seeds, duration=duration, out=out, jobs=jobs, graph_cells=cells,
                     graph_duration=graph_duration, quick=quick, controllers=controllers, engine=args.engine,
-                    scheduler=scheduler, worker_timeout=check_worker_timeout(args.worker_timeout))
+                    scheduler=scheduler, worker_timeout=check_worker_timeout(args.worker_timeout), arm=arm)
 
 
 def new_output(args: argparse.Namespace, settings: Settings) -> Settings:

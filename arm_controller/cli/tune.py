@@ -37,7 +37,7 @@ from types import FrameType
 from optuna.trial import FrozenTrial
 
 from arm_controller.analysis.paper import PAPER_CONTROLLERS
-from arm_controller.cli.common import guard, require_stdout
+from arm_controller.cli.common import add_arm_option, check_arm_files, guard, require_stdout
 from arm_controller.controllers.config import ProposedConfig
 from arm_controller.engines.pool import WORKER_TIMEOUT_S, ClusterLost, check_scheduler, check_worker_timeout
 from arm_controller.paths import config_dir
@@ -124,6 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--engine", default="batch",
                         help=f"evaluation engine (default batch; all give the same numbers): {', '.join(ENGINES)}")
     parser.add_argument("--no-progress", action="store_true", help="no line per trial on stderr")
+    add_arm_option(parser)
     return parser
 
 
@@ -171,6 +172,9 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
     settings.plant()  # validates the parameter files and --run-seed
+    # The arm (docs/arms.md): the runs are in process, so it is checked (runnable, the law's joint
+    # names) and nothing else: an arm that passes is the model the runs compute.
+    check_arm_files(args.arm, settings.config, [controller])
     return settings
 
 

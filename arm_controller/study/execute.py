@@ -234,7 +234,7 @@ def graph_spot_check(settings: Settings) -> list[GraphCheck]:
         started = time.perf_counter()
         try:
             with tempfile.TemporaryDirectory(prefix="arm-study-graph-") as tmp:
-                graph, _ = run_graph(plant, control, Path(tmp) / "run")
+                graph, _ = run_graph(plant, control, Path(tmp) / "run", arm=settings.arm)
         except (RunFailed, OSError) as exc:
             checks.append(GraphCheck(controller, trajectory, settings.graph_duration, 0, False, float("nan"),
                                      float("nan"), {}, {}, time.perf_counter() - started, error=str(exc)))

@@ -73,6 +73,7 @@ class Settings:
     engine: str = "batch"  # or "inprocess" (worker processes)
     scheduler: str | None = None  # a dask scheduler's address: the runs go to its workers instead of `jobs`
     worker_timeout: float = 60.0  # seconds the cluster may have no worker before the study gives up
+    arm: str = ""  # the graph cells' plant urdf (arm_controller.arms, checked; "": the paper's arm)
 
     @property
     def seed_list(self) -> list[int]:

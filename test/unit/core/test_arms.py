@@ -132,3 +132,22 @@ def test_the_default_arm_honours_model_overrides_an_explicit_one_must_agree(
     assert spec.plant.m1 == 3.0 and spec.arm == ""
     code, lines = _experiment(capsys, *base[6:], "--controllers", "pid", "--arm", "two_link")
     assert code == 2 and len(lines) == 1 and "its dynamics differ" in lines[0], lines
+
+
+@pytest.mark.parametrize("tool", ["arm-study", "arm-tune"])
+def test_study_and_tune_take_the_same_arm_and_refuse_the_same_bad_one(
+        tool: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from arm_controller.cli import study, tune
+
+    main_of = {"arm-study": study.main, "arm-tune": tune.main}[tool]
+    extra = ["--out", str(tmp_path / "out")]
+    assert main_of(["--arm", "ur5e", *extra]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert lines[-1].startswith(f"{tool}: parameter '--arm': ") and "6 joints" in lines[-1], lines
+    if tool == "arm-study":
+        args = study.build_parser().parse_args(["--arm", "two_link", *extra])
+        assert Path(study.settings_from(args).arm) == TWO_LINK.resolve()  # the graph cells' plant
+        assert study.settings_from(study.build_parser().parse_args(extra)).arm == ""
+    else:
+        settings = tune.settings_from(tune.build_parser().parse_args(["--arm", "two_link", *extra]))
+        assert settings.controller == "nftsmc_arbnn"

@@ -1,6 +1,6 @@
 """The rigid-body model of an arm as one parameter vector: the paper's closed form or a URDF's chain.
 
-An arm is :class:`~arm_sim.dynamics.ArmParameters`: with ``urdf`` empty it is the
+An arm is :class:`~arm_sim.dynamics.ArmParameters`: with ``model_urdf`` empty it is the
 paper's two-link arm (Table 1) in the closed form of :mod:`arm_sim.dynamics`; with a
 URDF it is the serial chain :mod:`arm_sim.chain` reads, of any number of joints.
 :func:`pack` makes of either, scaled by a factor (the plant's 1 + e, a law's 1), the
@@ -34,28 +34,32 @@ FloatArray = npt.NDArray[np.float64]
 CLOSED_FORM, CHAIN = 0, 1
 HEADER = 2  # kind, joints
 PAPER_JOINTS = 2
+URDF_KEY = "model_urdf"  # the parameter (ArmParameters.model_urdf) errors name
 PER_JOINT = 9 + 3 + 3 + 1 + 3 + 9  # rotation, translation, axis, mass, com, inertia of one joint
 
 
 def urdf_path(text: str) -> Path:
-    """The file ``urdf`` names: a path as given, else a file of the package's ``urdf/`` directory."""
+    """The file ``model_urdf`` names: a path as given, else a file of the package's ``urdf/`` directory."""
     given = Path(text).expanduser()
     if given.is_absolute() or given.exists():
         return given
     for root in (Path(__file__).resolve().parents[1] / "urdf", Path(sys.prefix) / "share" / "arm_controller" / "urdf"):
         if (root / given).exists():
             return root / given
-    raise ConfigError("urdf", f"got {text!r}: no such file (a path, or a file name in the package's urdf/)")
+    raise ConfigError(URDF_KEY, f"got {text!r}: no such file (a path, or a file name in the package's urdf/)")
 
 
 @functools.lru_cache(maxsize=16)
 def _load(text: str) -> chains.Chain:
-    return chains.load_urdf(urdf_path(text))
+    try:
+        return chains.load_urdf(urdf_path(text))
+    except ConfigError as exc:  # the chain's errors name 'urdf' (the plant node's parameter): name ours
+        raise ConfigError(URDF_KEY, exc.message) from None
 
 
 def chain_of(arm: ArmParameters) -> chains.Chain | None:
     """The arm's chain (read once per process), or None for the paper's closed form."""
-    return _load(arm.urdf) if arm.urdf else None
+    return _load(arm.model_urdf) if arm.model_urdf else None
 
 
 def joints(arm: ArmParameters) -> int:

@@ -64,15 +64,15 @@ class ControllerConfig:
 
 @dataclass(frozen=True)
 class ModelBasedConfig(ControllerConfig, ArmParameters):
-    """A law that uses the nominal model M0, C0, G0 (Table 1, or ``urdf``; ``config/model.yaml``)."""
+    """A law that uses the nominal model M0, C0, G0 (Table 1, or ``model_urdf``; ``config/model.yaml``)."""
 
     def validate(self) -> None:
         """The joints are the model's: two for the paper's arm, the URDF's (names and order) for a chain."""
         expected = model.joint_names(self)
         if expected is None and self.joints != model.PAPER_JOINTS:
             raise ConfigError("joint_names", f"got {self.joints} names {list(self.joint_names)!r}; expected 2 for "
-                                             "the paper's arm (urdf empty), or set urdf to the arm's URDF")
+                                             "the paper's arm (model_urdf empty), or set model_urdf to the arm's URDF")
         if expected is not None and tuple(self.joint_names) != expected:
             raise ConfigError("joint_names", f"got {list(self.joint_names)!r}; expected the URDF's joints in order "
-                                             f"{list(expected)!r} ({self.urdf})")
+                                             f"{list(expected)!r} ({self.model_urdf})")
         super().validate()

@@ -3,4 +3,4 @@
 # apply to a URDF arm and are left out.
 /**:
   ros__parameters:
-    urdf: three_link.urdf  # URDF of the arm (a path, or a file name in the package's urdf/)
+    model_urdf: three_link.urdf  # URDF of the arm (a path, or a file name in the package's urdf/)

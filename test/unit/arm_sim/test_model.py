@@ -22,7 +22,7 @@ QUIET = {"enable_friction": False, "enable_disturbance": False, "enable_payload"
 
 
 def test_the_two_link_urdf_is_the_closed_form() -> None:
-    closed, chain = PlantConfig(), PlantConfig(urdf="two_link.urdf")
+    closed, chain = PlantConfig(), PlantConfig(model_urdf="two_link.urdf")
     assert model.joints(closed) == model.joints(chain) == 2
     rng = np.random.default_rng(1)
     for factor in (1.0, 1.2):
@@ -44,7 +44,7 @@ def test_the_two_link_urdf_is_the_closed_form() -> None:
 def test_the_chain_plant_runs_the_paper_arm_as_the_closed_form_does() -> None:
     start = {"initial_position": (0.3, -0.2), "initial_velocity": (0.1, 0.4)}
     closed = ArmPlant(PlantConfig(**start))
-    chain = ArmPlant(PlantConfig(urdf="two_link.urdf", **start))
+    chain = ArmPlant(PlantConfig(model_urdf="two_link.urdf", **start))
     assert chain.parameters.shape != closed.parameters.shape
     for k in range(2000):
         u = (2.0 * np.sin(k * 1e-3), -1.0 + np.cos(k * 2e-3))
@@ -54,7 +54,7 @@ def test_the_chain_plant_runs_the_paper_arm_as_the_closed_form_does() -> None:
 
 
 def test_the_three_link_plant_conserves_energy_unforced() -> None:
-    plant = ArmPlant(PlantConfig(urdf="three_link.urdf", initial_position=(0.4, -0.3, 0.8),
+    plant = ArmPlant(PlantConfig(model_urdf="three_link.urdf", initial_position=(0.4, -0.3, 0.8),
                                  initial_velocity=(0.0, 1.0, -1.0), **QUIET))
     assert plant.joints == 3 and plant.x.shape == (6,)
     e0 = plant.energy()
@@ -65,7 +65,7 @@ def test_the_three_link_plant_conserves_energy_unforced() -> None:
 
 
 def test_three_joints_feel_their_own_torque_and_noise() -> None:
-    config = PlantConfig(urdf="three_link.urdf", disturbance_bound=(0.0, 0.0, 0.5), payload_amplitude=(0.0,) * 3,
+    config = PlantConfig(model_urdf="three_link.urdf", disturbance_bound=(0.0, 0.0, 0.5), payload_amplitude=(0.0,) * 3,
                          payload_torque=(0.0,) * 3, **{k: v for k, v in QUIET.items() if k != "enable_disturbance"})
     noisy, calm = ArmPlant(config), ArmPlant(dataclasses.replace(config, enable_disturbance=False))
     draws = noisy.disturbance.draw(1000)
@@ -83,11 +83,11 @@ def test_three_joints_feel_their_own_torque_and_noise() -> None:
 
 
 def test_a_default_rest_state_fits_any_arm_but_other_lengths_are_refused() -> None:
-    config = PlantConfig(urdf="three_link.urdf", disturbance_bound=(0.01,) * 3, payload_amplitude=(0.5, 0.3, 0.1),
+    config = PlantConfig(model_urdf="three_link.urdf", disturbance_bound=(0.01,) * 3, payload_amplitude=(0.5, 0.3, 0.1),
                          payload_torque=(1.0, 0.5, 0.2))
     config.validate()
     assert config.start() == ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
     with pytest.raises(ValueError, match="parameter 'initial_position': got 2 values"):
         dataclasses.replace(config, initial_position=(0.1, 0.2)).validate()
-    with pytest.raises(ValueError, match=r"parameter 'urdf': got 'nosuch.urdf': no such file"):
-        PlantConfig(urdf="nosuch.urdf").validate()
+    with pytest.raises(ValueError, match=r"parameter 'model_urdf': got 'nosuch.urdf': no such file"):
+        PlantConfig(model_urdf="nosuch.urdf").validate()

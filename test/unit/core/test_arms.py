@@ -71,7 +71,7 @@ def test_a_bad_arm_is_one_line_and_exit_2(case: str, tmp_path: Path, capsys: pyt
 
 @pytest.mark.parametrize(("arm", "message"), [
     ("ur5e", "the arm has 6 joints; the plant and the control laws simulate 2-joint arms only"),
-    ("panda", "got 'panda'; expected a shipped arm (two_link, ur5e) or a path to a .urdf file"),
+    ("panda", "got 'panda'; expected a shipped arm (three_link, two_link, ur5e) or a path to a .urdf file"),
     ("missing/arm.urdf", "missing/arm.urdf: no such file"),
     ("", "got an empty value"),
 ])

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from arm_sim import chain
+from arm_sim import model as sim_model
 from arm_sim.chain import Chain, UrdfError
 from arm_sim.dynamics import ArmParameters
 from arm_sim.links import LinkFrames, frames_from_model
@@ -159,11 +160,15 @@ def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm", dynamics:
     with them to 1e-10, test_chain.py): no compiled code is loaded for the check, so a node
     that only checks an arm starts as fast as before. ``dynamics`` False checks the joint count
     only: for the default arm, which stands for the paper's arm as ``model.yaml`` (and
-    ``--set plant.m1=...``) configures it."""
+    ``--set plant.m1=...``) configures it. When the model is this very URDF (``model_urdf``,
+    :mod:`arm_sim.model`), the plant and the laws compute its chain: any number of joints runs."""
+    if model.model_urdf and _same_file(sim_model.urdf_path(model.model_urdf), Path(arm.source)):
+        return
     n = arm.chain.n_joints
     if n != LAW_JOINTS:
         raise ConfigError(key, f"{arm.source}: the arm has {n} joints; the plant and the control laws simulate "
-                               f"{LAW_JOINTS}-joint arms only, until they take any arm (issue 'One source of math')")
+                               f"{LAW_JOINTS}-joint arms only while the model is the paper's closed form: set "
+                               "model_urdf (model.yaml) to this URDF to simulate it (docs/arms.md)")
     if not dynamics:
         return
     import pinocchio as pin
@@ -188,6 +193,13 @@ def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm", dynamics:
                                    f"and the laws compute (model.yaml: m1, l1, lc1, i1, ...; by up to {worst:.3g} "
                                    "in M or C q' + G); until they take any arm (issue 'One source of math') a "
                                    "2-joint URDF must be that model")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.resolve() == b.resolve() or a.samefile(b)
+    except OSError:
+        return False
 
 
 def _configuration(model: Any, q: Any) -> Any:

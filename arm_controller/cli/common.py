@@ -36,6 +36,7 @@ from arm_controller.errors import describe_os_error
 from arm_controller.limits import ensure_open_files
 from arm_controller.signals import Interrupted, signals_raise
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
+from arm_sim import model
 from arm_sim.params import ConfigError
 
 __all__ = [
@@ -122,7 +123,8 @@ def check_arm(spec: str | None, plant: Any, laws: Mapping[str, Any], directory: 
     dynamics are not compared with the URDF: ``--set plant.m1=...`` changes the model).
 
     ``plant``: the run's PlantConfig; ``laws``: law name -> its ControllerConfig."""
-    arm = arms.load(arms.DEFAULT_ARM if spec is None else spec)
+    default = str(model.urdf_path(plant.model_urdf)) if plant.model_urdf else arms.DEFAULT_ARM  # the model's arm
+    arm = arms.load(default if spec is None else spec)
     arms.check_runnable(arm, plant, dynamics=spec is not None)
     for name, config in laws.items():
         arms.check_joint_names(arm, config.joint_names, "joint_names", str(registry.parameter_file(directory, name)))

@@ -48,7 +48,7 @@ from arm_controller.engines.inprocess import RunFailed
 from arm_controller.engines.live import LiveView, LiveViewError, check_port
 from arm_controller.engines.switching import parse_switch, read_switch_run
 from arm_controller.paths import config_dir
-from arm_controller.progress import Progress
+from arm_controller.progress import BatchProgress, Progress
 from arm_controller.trajectories import TRAJECTORIES
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_RUN_FAILED, check_namespace
 from arm_sim import params
@@ -370,7 +370,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.switch is not None:
             return _switching(args, specs)
         if args.engine == BATCH:
-            batch_runs, failures = run_batch(specs, lambda line: print(f"arm-experiment: {line}", file=sys.stderr))
+            # One display for all runs (they run at once); a signal ends it with one line, via guard.
+            shown = None if args.no_progress else BatchProgress(len(specs), sum(s.plant.steps for s in specs))
+
+            def say(line: str) -> None:
+                if shown is not None:
+                    shown.clear()
+                print(f"arm-experiment: {line}", file=sys.stderr)
+
+            try:
+                batch_runs, failures = run_batch(specs, say, shown.update if shown is not None else None)
+            except BaseException:
+                if shown is not None:
+                    shown.clear()
+                raise
+            if shown is not None:
+                shown.close()
             for message in failures:
                 print(f"arm-experiment: run failed: {message}", file=sys.stderr)
             _print(batch_runs, args.format, args.per_seed)

@@ -15,11 +15,18 @@ plant state becomes non-finite fails with the in-process engine's message.
 A law takes part when its plugin carries a kernel (``ControllerPlugin.kernel``) that
 numba compiles; :func:`unsupported` says why another does not (the callers run it in
 process).
+
+The loop runs in a worker thread (compiled with ``nogil``) while the caller's thread
+polls it every :data:`POLL_S`: ``progress`` gets (runs done, steps done) of the whole
+call, and a signal (Ctrl-C) stops every run of the chunk within milliseconds
+(:data:`loop.POLL_STEPS` steps) and raises :class:`BatchInterrupted` with the runs that
+completed; a stopped run never yields an outcome.
 """
 
 from __future__ import annotations
 
 import contextlib
+import threading
 import time as _time
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
@@ -34,6 +41,7 @@ from arm_controller.controllers.config import ControllerConfig
 from arm_controller.engines import budget, loop
 from arm_controller.engines.inprocess import reference_table, sample_times, start_on_reference
 from arm_controller.result import SIGNALS, RunResult
+from arm_controller.signals import Interrupted, signals_deferred
 from arm_sim import jit
 from arm_sim import plant as arm_plant
 from arm_sim.disturbance import UniformDisturbance
@@ -71,6 +79,35 @@ class Outcome:
     result: RunResult | None = None
 
 
+# How often the caller's thread looks at a running chunk (progress, signals) [s].
+POLL_S = 0.05
+# (runs done, steps done) of a whole run_batch call, from its thread.
+BatchProgress = Callable[[int, int], None]
+
+
+class BatchInterrupted(Interrupted):
+    """A signal stopped :func:`run_batch` within a chunk.
+
+    ``finished``: the outcomes of the chunk's runs that had completed (or diverged), in job
+    order; ``stopped``: the jobs that had not, whose outcome is never given. The outcomes
+    of earlier chunks were yielded before.
+    """
+
+    def __init__(self, signum: int, finished: list[Outcome], stopped: list[Job]) -> None:
+        super().__init__(signum)
+        self.finished = finished
+        self.stopped = stopped
+
+
+class _Stopped(BaseException):
+    """Within the batch engine: a signal stopped a group; its complete outcomes by row."""
+
+    def __init__(self, signum: int, complete: dict[int, Outcome]) -> None:
+        super().__init__(signum)
+        self.signum = signum
+        self.complete = complete
+
+
 _COMPILED: dict[int, tuple[LawKernel, Callable[..., None] | None, str | None]] = {}
 
 
@@ -102,7 +139,8 @@ def _probe(simulate: Callable[..., None], kernel: LawKernel, config: ControllerC
              np.array([len(law)], dtype=np.int64), np.zeros((1, steps, 3, joints)), np.zeros(1, dtype=np.int64),
              np.zeros((1, steps, 2)), np.zeros(1, dtype=np.int64), steps, 100_000, 0.5, 0.5, terms,
              np.empty((1, steps, joints)), np.empty((1, steps, joints)), np.empty((1, steps, joints)),
-             np.empty((1, steps)), np.empty((1, 0, len(SIGNALS) + terms, joints)), np.empty(1, dtype=np.int64))
+             np.empty((1, steps)), np.empty((1, 0, len(SIGNALS) + terms, joints)), np.empty(1, dtype=np.int64),
+             np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int64))
 
 
 def unsupported(controller: ControllerConfig) -> str | None:
@@ -123,8 +161,59 @@ def _failure(job: Job, step: int) -> str:
             f"the plant state became non-finite at t = {(step + 1) * job.plant.dt:.4f} s")
 
 
+class _Watch:
+    """The progress of a run_batch call: steps of the chunks done, and the caller's callback."""
+
+    def __init__(self, progress: BatchProgress | None) -> None:
+        self.progress = progress
+        self.runs = 0
+        self.steps = 0
+
+    def report(self, done: np.ndarray, failed: np.ndarray) -> None:
+        if self.progress is not None:
+            self.progress(self.runs + int(np.count_nonzero(failed != _RUNNING)), self.steps + int(done.sum()))
+
+    def add(self, done: np.ndarray) -> None:
+        self.runs += len(done)
+        self.steps += int(done.sum())
+        self.report(done[:0], done[:0])
+
+
+_RUNNING = -3  # failed[r] before run r returns (loop.COMPLETE, loop.STOPPED or the diverged step after)
+
+
+def _simulate(simulate: Callable[..., None], args: tuple[object, ...], threads: int, watch: _Watch) -> None:
+    """``simulate(*args)`` in a worker thread, polled from this one; on a signal, stop it and re-raise."""
+    failed, done, stop = args[-3], args[-2], args[-1]
+    assert isinstance(failed, np.ndarray) and isinstance(done, np.ndarray) and isinstance(stop, np.ndarray)
+    errors: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            numba.set_num_threads(threads)  # numba's settings are per thread: the caller's
+            with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
+                simulate(*args)
+        except BaseException as exc:  # re-raised in the caller's thread
+            errors.append(exc)
+
+    worker = threading.Thread(target=work, name="arm-batch", daemon=True)
+    try:
+        with signals_deferred():  # started whole, so that a signal always finds it joinable
+            worker.start()
+        while worker.is_alive():
+            worker.join(POLL_S)
+            watch.report(done, failed)
+    except BaseException:  # a signal (Interrupted, KeyboardInterrupt): every run stops within POLL_STEPS steps
+        stop[0] = 1
+        if worker.ident is not None:
+            worker.join()
+        raise
+    if errors:
+        raise errors[0]
+
+
 def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
-           references: dict[tuple[str, int, int, int], np.ndarray]) -> list[Outcome]:
+           references: dict[tuple[str, int, int, int], np.ndarray], watch: _Watch) -> list[Outcome]:
     """Runs of one law, one length and one number of joints through the law's loop."""
     steps = jobs[0].plant.steps
     plugin = registry.get(jobs[0].controller.controller_type)
@@ -168,18 +257,37 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
     effort = np.empty((runs, steps, joints))
     wnorm = np.empty((runs, steps))
     record_rows = np.empty((runs, steps if record else 0, len(SIGNALS) + terms, joints))
-    failed = np.empty(runs, dtype=np.int64)
+    failed = np.full(runs, _RUNNING, dtype=np.int64)
+    done = np.zeros(runs, dtype=np.int64)
     gain, keep = filter_coefficients(sample_spacing(sample_times(2, dt_ns)))
     started = _time.perf_counter()
-    with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
-        simulate(np.stack(params), np.array(initial, dtype=float), lp, lengths, refs,
-                 np.array(ref_rows, dtype=np.int64), noise, np.array(noise_rows, dtype=np.int64), steps, dt_ns,
-                 gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed)
+    try:
+        _simulate(simulate, (np.stack(params), np.array(initial, dtype=float), lp, lengths, refs,
+                             np.array(ref_rows, dtype=np.int64), noise, np.array(noise_rows, dtype=np.int64), steps,
+                             dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed, done,
+                             np.zeros(1, dtype=np.int64)), threads, watch)
+    except Interrupted as exc:
+        complete = [r for r in range(runs) if failed[r] != loop.STOPPED]
+        finished = _outcomes(jobs, complete, failed, pos_err, vel_err, effort, wnorm, record_rows, weighted,
+                             plugin.term_names, record, arrays, (_time.perf_counter() - started) * threads / runs)
+        raise _Stopped(exc.signum, dict(zip(complete, finished, strict=True))) from exc
     wall = (_time.perf_counter() - started) * threads / runs
+    watch.add(done)
+    return _outcomes(jobs, range(runs), failed, pos_err, vel_err, effort, wnorm, record_rows, weighted,
+                     plugin.term_names, record, arrays, wall)
+
+
+def _outcomes(jobs: Sequence[Job], rows: Sequence[int], failed: np.ndarray, pos_err: np.ndarray,
+              vel_err: np.ndarray, effort: np.ndarray, wnorm: np.ndarray, record_rows: np.ndarray,
+              weighted: list[bool], term_names: tuple[str, ...], record: bool, arrays: bool,
+              wall: float) -> list[Outcome]:
+    """The outcomes of the runs ``rows`` of a chunk (each complete or diverged)."""
+    steps, dt_ns = pos_err.shape[1], jobs[0].plant.dt_ns
     time = sample_times(steps, dt_ns)
-    names = (*SIGNALS, *plugin.term_names)
+    names = (*SIGNALS, *term_names)
     out = []
-    for r, job in enumerate(jobs):
+    for r in rows:
+        job = jobs[r]
         with_nn = weighted[r]
         if failed[r] >= 0:
             out.append(Outcome(job, int(failed[r]), None, wall, error=_failure(job, int(failed[r]))))
@@ -190,11 +298,11 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
             outcome.time, outcome.position_error, outcome.effort = time, pos_err[r], effort[r]
             outcome.nn_weight_norm = wnorm[r] if with_nn else np.zeros(steps)
         if record:
-            rows = record_rows[r]
+            recorded = record_rows[r]
             outcome.result = RunResult(
                 controller=job.controller.controller_type, trajectory=job.controller.trajectory,
                 seed=job.plant.seed, dt=job.plant.dt, time=time,
-                signals={name: rows[:, i, :] for i, name in enumerate(names)},
+                signals={name: recorded[:, i, :] for i, name in enumerate(names)},
                 nn_weight_norm=wnorm[r].copy() if with_nn else np.zeros(steps), wall_s=wall, engine="batch",
                 records_weights=with_nn)
         out.append(outcome)
@@ -202,15 +310,22 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
 
 
 def _chunk(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
-           references: dict[tuple[str, int, int, int], np.ndarray]) -> list[Outcome]:
+           references: dict[tuple[str, int, int, int], np.ndarray], watch: _Watch) -> list[Outcome]:
     """Jobs of one length: each law's runs through its loop, outcomes in the jobs' order."""
     groups: dict[tuple[str, int], list[int]] = {}
     for i, job in enumerate(jobs):
         groups.setdefault((job.controller.controller_type, len(job.controller.joint_names)), []).append(i)
     outcomes: list[Outcome | None] = [None] * len(jobs)
     for indices in groups.values():
-        for i, outcome in zip(indices, _group([jobs[i] for i in indices], record, arrays, threads, references),
-                              strict=True):
+        try:
+            group = _group([jobs[i] for i in indices], record, arrays, threads, references, watch)
+        except _Stopped as exc:  # the chunk's runs that completed, in the jobs' order
+            for row, outcome in exc.complete.items():
+                outcomes[indices[row]] = outcome
+            raise BatchInterrupted(exc.signum, [o for o in outcomes if o is not None],
+                                   [job for job, o in zip(jobs, outcomes, strict=True) if o is None]
+                                   ) from exc.__cause__
+        for i, outcome in zip(indices, group, strict=True):
             outcomes[i] = outcome
     return [o for o in outcomes if o is not None]
 
@@ -233,12 +348,15 @@ def limited_threads(n: int) -> Iterator[int]:
 
 
 def run_batch(jobs: Sequence[Job], *, record: bool = False, arrays: bool = False,
-              chunk: int = budget.BATCH_CHUNK) -> Iterator[Outcome]:
+              chunk: int = budget.BATCH_CHUNK, progress: BatchProgress | None = None) -> Iterator[Outcome]:
     """Run ``jobs`` (each supported: :func:`unsupported` is None) and yield their outcomes in order.
 
     Consecutive jobs of equal length run as one chunk of at most ``chunk`` runs; with
     ``record`` every outcome carries the whole :class:`RunResult`, with ``arrays`` the
     position error, command and weight norm per sample (each costs memory per step).
+    ``progress(runs done, steps done)`` is called every :data:`POLL_S` while a chunk runs.
+    A signal (:class:`~arm_controller.signals.Interrupted`) within a chunk stops it at
+    once and raises :class:`BatchInterrupted`.
     """
     if chunk < 1:
         raise ValueError(f"chunk must be >= 1, got {chunk}")
@@ -248,11 +366,12 @@ def run_batch(jobs: Sequence[Job], *, record: bool = False, arrays: bool = False
             raise ValueError(f"batch engine: {reason}")
     n = threads()
     references: dict[tuple[str, int, int, int], np.ndarray] = {}
+    watch = _Watch(progress)
     start = 0
     while start < len(jobs):
         steps = jobs[start].plant.steps
         end = start + 1
         while end < len(jobs) and end - start < chunk and jobs[end].plant.steps == steps:
             end += 1
-        yield from _chunk(jobs[start:end], record, arrays, n, references)
+        yield from _chunk(jobs[start:end], record, arrays, n, references, watch)
         start = end

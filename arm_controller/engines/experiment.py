@@ -5,6 +5,7 @@ Used by ``arm-experiment`` (:mod:`arm_controller.cli.experiment`) and the study.
 
 from __future__ import annotations
 
+import time as _time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +21,7 @@ from arm_controller.engines import budget
 from arm_controller.engines.inprocess import RunFailed, run_inprocess
 from arm_controller.engines.live import LiveView
 from arm_controller.progress import Progress
+from arm_controller.signals import Interrupted
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
 from arm_sim.params import ConfigError
@@ -236,33 +238,65 @@ def _cell(spec: RunSpec) -> tuple[str, str]:
     return spec.controller.controller_type, spec.controller.trajectory
 
 
-def run_batch(specs: Sequence[RunSpec], say: Callable[[str], None]) -> tuple[list[RunSummary], list[str]]:
+class RunsInterrupted(Interrupted):
+    """A signal stopped :func:`run_batch`: ``finished`` of ``total`` runs had ended (scored or failed)."""
+
+    def __init__(self, signum: int, finished: int, total: int, elapsed_s: float) -> None:
+        super().__init__(signum)
+        self.finished, self.total = finished, total
+        self.args = (f"batch interrupted by {self.name} after {elapsed_s:.1f} s; finished {finished} of {total} "
+                     f"run(s), the {total - finished} others stopped unfinished (not scored)",)
+
+
+def run_batch(specs: Sequence[RunSpec], say: Callable[[str], None],
+              progress: Callable[[int, int], None] | None = None) -> tuple[list[RunSummary], list[str]]:
     """Every run of ``specs`` on the batch engine, in order: (summaries, failure messages).
 
     The runs of a law without a compiled kernel go through the in-process engine, and
-    ``say`` gets one line per such law."""
+    ``say`` gets one line per such law. ``progress(runs done, steps done)`` follows every
+    run. A signal stops the runs at once and raises :class:`RunsInterrupted` (the runs
+    that ended are counted; none that did not is reported)."""
     from arm_controller.engines import batch
 
+    started = _time.perf_counter()
     reasons = {_cell(spec): batch.unsupported(spec.controller) for spec in specs}
     for reason in dict.fromkeys(r for r in reasons.values() if r is not None):
         say(f"batch engine: {reason}; its runs go through the in-process engine")
     compiled = [s for s in specs if reasons[_cell(s)] is None]
-    outcomes = iter(batch.run_batch([batch.Job(s.plant, s.controller) for s in compiled], chunk=budget.BATCH_CHUNK))
+    local = {"runs": 0, "steps": 0}  # in-process runs done
+    compiled_done = [0, 0]
+
+    def compiled_progress(runs: int, steps: int) -> None:
+        compiled_done[:] = [runs, steps]
+        if progress is not None:
+            progress(runs + local["runs"], steps + local["steps"])
+
+    outcomes = iter(batch.run_batch([batch.Job(s.plant, s.controller) for s in compiled], chunk=budget.BATCH_CHUNK,
+                                    progress=compiled_progress))
     summaries: list[RunSummary] = []
     failures: list[str] = []
-    for spec in specs:
-        if reasons[_cell(spec)] is not None:
-            try:
-                summaries.append(_inprocess(spec, None))
-            except RunFailed as exc:
-                failures.append(str(exc))
-            continue
-        outcome = next(outcomes)
-        if outcome.scores is None:
-            failures.append(outcome.error or "failed")
-            continue
-        summaries.append(RunSummary(
-            controller=spec.controller.controller_type, trajectory=spec.controller.trajectory, engine=BATCH,
-            seed=spec.plant.seed, duration_s=spec.plant.duration, steps=outcome.steps, scores=outcome.scores,
-            wall_s=outcome.wall_s))
+    try:
+        for spec in specs:
+            if reasons[_cell(spec)] is not None:
+                try:
+                    summaries.append(_inprocess(spec, None))
+                except RunFailed as exc:
+                    failures.append(str(exc))
+                local["runs"] += 1
+                local["steps"] += spec.plant.steps
+                compiled_progress(*compiled_done)
+                continue
+            outcome = next(outcomes)
+            if outcome.scores is None:
+                failures.append(outcome.error or "failed")
+                continue
+            summaries.append(RunSummary(
+                controller=spec.controller.controller_type, trajectory=spec.controller.trajectory, engine=BATCH,
+                seed=spec.plant.seed, duration_s=spec.plant.duration, steps=outcome.steps, scores=outcome.scores,
+                wall_s=outcome.wall_s))
+    except Interrupted as exc:
+        ended = len(summaries) + len(failures)
+        if isinstance(exc, batch.BatchInterrupted):
+            ended += len(exc.finished)  # those of the chunk cut short that had ended
+        raise RunsInterrupted(exc.signum, ended, len(specs), _time.perf_counter() - started) from exc
     return summaries, failures

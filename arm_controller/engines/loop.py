@@ -6,6 +6,9 @@ reference (rows precomputed by the registered reference itself), the law's own c
 ``step``, the score's low-pass filter, the in-process engine's record of the sample
 (:func:`~arm_controller.engines.inprocess.record_sample`), then the plant's
 :func:`arm_sim.plant.advance` (backlash, noise held, RK4). Nothing of the law is copied: the loop calls its functions.
+Every :data:`POLL_STEPS` steps a run writes how far it is (``done``) and reads ``stop``:
+non-zero ends it there, returning :data:`STOPPED`, so a caller polling from another
+thread shows progress and stops the loop within a millisecond, not at the end of a chunk.
 
 numba caches a function by its source file, and a function that takes another one as an
 argument or closes over it is never cached. So the loop is written here once as a
@@ -43,7 +46,8 @@ from {initial_module} import {initial_name} as law_initial
 {weights_import}
 
 @jit
-def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record):
+def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record,
+            done, r, stop):
     n = pos_err.shape[1]
     state = law_initial(lp)
     out = np.zeros((2 + terms, n))
@@ -53,6 +57,10 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
     y = np.zeros(n)
     full = record.shape[0] > 0
     for k in range(steps):
+        if k % {poll} == 0:
+            done[r] = k
+            if stop[0] != 0:
+                return {stopped}
         for j in range(n):
             q[j] = x[j]
         law_step(lp, state, k * dt_ns, q, ref[k], out)
@@ -66,17 +74,25 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
         if full:
             record_sample(record[k], x, ref[k], out, applied)
         if not advance(pp, k, x, applied, out[0], noise[k, 0], noise[k, 1]):
+            done[r] = k + 1
             return k
+    done[r] = steps
     return -1
 
 
 @parallel_jit
 def simulate(pp, x0, lp, lengths, refs, ref_rows, noise, noise_rows, steps, dt_ns, gain, keep, terms,
-             pos_err, vel_err, effort, wnorm, record, failed):
+             pos_err, vel_err, effort, wnorm, record, failed, done, stop):
     for r in numba.prange(pp.shape[0]):
         failed[r] = run_one(pp[r], x0[r], lp[r, :lengths[r]].copy(), refs[ref_rows[r]], noise[noise_rows[r]], steps,
-                            dt_ns, gain, keep, terms, pos_err[r], vel_err[r], effort[r], wnorm[r], record[r])
+                            dt_ns, gain, keep, terms, pos_err[r], vel_err[r], effort[r], wnorm[r], record[r],
+                            done, r, stop)
 '''
+
+# A run polls ``stop`` (and writes ``done``) every POLL_STEPS steps: ~1 ms of one core.
+POLL_STEPS = 1024
+# ``failed[r]`` of a run: -1 complete, k >= 0 diverged at step k, STOPPED stopped by ``stop``.
+COMPLETE, STOPPED = -1, -2
 
 
 def _where(fn: Any) -> tuple[str, str] | None:
@@ -103,7 +119,7 @@ def source_of(kernel: LawKernel) -> str | None:
         law=f"{step[0]}.{step[1]}", digest=digest, step_module=step[0], step_name=step[1],
         initial_module=initial[0], initial_name=initial[1],
         weights_import=f"from {weights[0]} import {weights[1]} as law_weights" if weights else "",
-        weight_norm="frobenius(law_weights(lp, state))" if weights else "0.0")
+        weight_norm="frobenius(law_weights(lp, state))" if weights else "0.0", poll=POLL_STEPS, stopped=STOPPED)
 
 
 _LOADED: dict[str, ModuleType] = {}

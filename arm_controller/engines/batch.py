@@ -187,6 +187,7 @@ def _simulate(simulate: Callable[..., None], args: tuple[object, ...], threads: 
     failed, done, stop = args[-3], args[-2], args[-1]
     assert isinstance(failed, np.ndarray) and isinstance(done, np.ndarray) and isinstance(stop, np.ndarray)
     errors: list[BaseException] = []
+    ended = threading.Event()
 
     def work() -> None:
         try:
@@ -195,19 +196,25 @@ def _simulate(simulate: Callable[..., None], args: tuple[object, ...], threads: 
                 simulate(*args)
         except BaseException as exc:  # re-raised in the caller's thread
             errors.append(exc)
+        finally:
+            ended.set()
 
     worker = threading.Thread(target=work, name="arm-batch", daemon=True)
+    # Waited for on an Event, not by Thread.join: a join cut by a signal can leave the thread
+    # looking finished while it runs (CPython gh-90882).
     try:
-        with signals_deferred():  # started whole, so that a signal always finds it joinable
+        with signals_deferred():  # started whole, so that a signal always finds it running
             worker.start()
-        while worker.is_alive():
-            worker.join(POLL_S)
+        while not ended.wait(POLL_S):
             watch.report(done, failed)
     except BaseException:  # a signal (Interrupted, KeyboardInterrupt): every run stops within POLL_STEPS steps
         stop[0] = 1
         if worker.ident is not None:
-            worker.join()
+            ended.wait()
         raise
+    finally:
+        if ended.is_set():
+            worker.join()
     if errors:
         raise errors[0]
 
@@ -267,7 +274,7 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
                              dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed, done,
                              np.zeros(1, dtype=np.int64)), threads, watch)
     except Interrupted as exc:
-        complete = [r for r in range(runs) if failed[r] != loop.STOPPED]
+        complete = [r for r in range(runs) if failed[r] == loop.COMPLETE or failed[r] >= 0]  # never one cut short
         finished = _outcomes(jobs, complete, failed, pos_err, vel_err, effort, wnorm, record_rows, weighted,
                              plugin.term_names, record, arrays, (_time.perf_counter() - started) * threads / runs)
         raise _Stopped(exc.signum, dict(zip(complete, finished, strict=True))) from exc

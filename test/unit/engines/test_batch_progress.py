@@ -73,13 +73,15 @@ def test_progress_follows_the_runs_and_ends_at_the_total() -> None:
 
 
 def test_a_signal_stops_the_chunk_at_once_and_keeps_only_the_runs_that_ended() -> None:
-    # One chunk: the PID runs' group completes, then the slow law's long runs are cut short.
-    fast = [_job("pid", 1.0, seed) for seed in range(2)]
-    slow = [_job("nftsmc_arbnn", 100.0, seed) for seed in range(2)]  # 1e6 steps each: seconds on one core
+    # One chunk (runs of one length): the PID runs' group completes, then the slow law's
+    # runs (0.2 s or more each on one core) are cut short.
+    steps = 200_000
+    fast = [_job("pid", steps * 1e-4, seed) for seed in range(2)]
+    slow = [_job("nftsmc_arbnn", steps * 1e-4, seed) for seed in range(2)]
     sent: dict[str, float] = {}
 
-    def progress(runs: int, steps: int) -> None:
-        if runs == 2 and steps > 2 * 10_000 and not sent:  # the slow runs are under way
+    def progress(runs: int, done: int) -> None:
+        if runs == 2 and done > 2 * steps and not sent:  # the slow runs are under way
             sent["at"] = time.perf_counter()
             os.kill(os.getpid(), signal.SIGINT)
 
@@ -92,7 +94,7 @@ def test_a_signal_stops_the_chunk_at_once_and_keeps_only_the_runs_that_ended() -
     assert [o.job for o in exc.finished] == fast and exc.stopped == slow
     # What ended is what an uninterrupted call gives, bit for bit.
     for got, expected in zip(exc.finished, run_batch(fast), strict=True):
-        assert got.steps == expected.steps == 10_000 and got.scores == expected.scores
+        assert got.steps == expected.steps == steps and got.scores == expected.scores
 
 
 def _pty_run(args: list[str], wait_for: bytes, timeout: float = 120.0) -> dict[str, Any]:
@@ -102,7 +104,8 @@ def _pty_run(args: list[str], wait_for: bytes, timeout: float = 120.0) -> dict[s
                             stdout=subprocess.PIPE, stderr=secondary, stdin=subprocess.DEVNULL)
     os.close(secondary)
     seen = b""
-    sent = None
+    sent = line = None
+    mark = 0
     try:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
@@ -115,9 +118,11 @@ def _pty_run(args: list[str], wait_for: bytes, timeout: float = 120.0) -> dict[s
                 if not chunk:
                     break
                 seen += chunk
+            if sent is not None and line is None and b"interrupted" in seen[mark:]:
+                line = time.monotonic() - sent
             if sent is None and wait_for in seen:
                 proc.send_signal(signal.SIGINT)
-                sent = time.monotonic()
+                sent, mark = time.monotonic(), len(seen)
             if proc.poll() is not None and not ready:
                 break
         code = proc.wait(timeout=10)
@@ -129,18 +134,19 @@ def _pty_run(args: list[str], wait_for: bytes, timeout: float = 120.0) -> dict[s
         os.close(primary)
     assert proc.stdout is not None
     return {"code": code, "stderr": seen.decode(errors="replace"), "stdout": proc.stdout.read().decode(),
-            "after": None if sent is None else ended - sent}
+            "after": None if sent is None else ended - sent, "line": line}
 
 
 @pytest.mark.slow
 def test_ctrl_c_ends_the_batch_command_within_a_second_with_one_line() -> None:
-    # 64 runs of 5 s (one chunk, 3.2e6 steps of the slowest law): seconds on two cores,
-    # so the signal lands within the chunk.
+    # 64 runs of 10 s: one chunk of 6.4e6 steps of the slowest law, seconds on two cores.
+    # The bar is drawn once the command has run 1 s, within the chunk: the signal lands there.
     run = _pty_run(["--engine", "batch", "--controllers", "nftsmc_arbnn", "--trajectories", "periodic",
-                    "--seeds", "0-63", "--duration", "5", "--format", "json"], wait_for=b" runs, ")
+                    "--seeds", "0-63", "--duration", "10", "--format", "json"], wait_for=b"/64 runs, ")
     assert run["after"] is not None, run["stderr"]
     assert run["code"] == 130, run
-    assert run["after"] < 1.5, run["after"]  # the process is gone: interpreter exit included
+    assert run["line"] < 1.0, run  # the line, once every run has stopped
+    assert run["after"] < 2.0, run  # the process is gone: interpreter exit included
     assert run["stdout"] == ""  # no JSON, no table: nothing cut short passes for a result
     text = run["stderr"].replace("\033[K", "").replace("\r", "\n")
     last = [x for x in text.split("\n") if x.strip()][-1]

@@ -20,7 +20,7 @@ from arm_controller.paths import config_dir
 
 LAW = "super_twisting"
 DURATION = 1.0  # seconds of simulated time per run
-MAX_POSITION_RMSE = 1e-2  # rad: what this law must reach on both references
+MAX_POSITION_RMSE = 1e-3  # rad: what this law must reach on both references (1 s runs: at most 9.6e-5)
 
 
 def _run(trajectory: str):  # type: ignore[no-untyped-def]

@@ -10,6 +10,7 @@ second with one line and exit 130.
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import os
 import pty
@@ -68,7 +69,7 @@ def test_progress_follows_the_runs_and_ends_at_the_total() -> None:
     outcomes = list(run_batch(jobs, chunk=2, progress=lambda runs, steps: seen.append((runs, steps))))
     assert all(o.scores is not None for o in outcomes)
     assert seen[-1] == (4, 3 * 3000 + 2000), seen
-    assert all(a[0] <= b[0] and a[1] <= b[1] for a, b in zip(seen, seen[1:], strict=False)), seen
+    assert all(a[0] <= b[0] and a[1] <= b[1] for a, b in itertools.pairwise(seen)), seen
     assert all(0 <= runs <= 4 for runs, _ in seen)
 
 

@@ -94,9 +94,9 @@ class BatchProgress:
             return
         fraction = steps_done / self.steps if self.steps else 1.0
         bar = "#" * int(30 * fraction)
+        self._drawn = True  # before the write: a signal within it still finds the bar to clear
         self.stream.write(f"\r\033[K{self.label} [{bar:30s}] {self.line()}")
         self.stream.flush()
-        self._drawn = True
 
     def clear(self) -> None:
         """Clear the bar, if drawn (before another line is printed)."""

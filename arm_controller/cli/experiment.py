@@ -27,7 +27,7 @@ from typing import Any
 
 from arm_controller import paths
 from arm_controller.analysis.report import RunSummary, format_seed_tables, format_tables
-from arm_controller.cli.common import LawListingParser, require_stdout, skipped_note
+from arm_controller.cli.common import LawListingParser, add_arm_option, check_arm, require_stdout, skipped_note
 from arm_controller.controllers import registry
 from arm_controller.engines import budget
 from arm_controller.engines.experiment import (
@@ -64,6 +64,7 @@ LIVE_HOST = "127.0.0.1"
 def build_parser() -> argparse.ArgumentParser:
     """The command line of ``arm-experiment``."""
     parser = LawListingParser(prog="arm-experiment", description=__doc__.split("\n")[0])
+    add_arm_option(parser)
     parser.add_argument("--engine", default=DEFAULT_ENGINE,
                         help=f"one of {', '.join(ENGINE_NAMES)} (default {DEFAULT_ENGINE})")
     parser.add_argument("--controllers", default=None,
@@ -243,12 +244,13 @@ def plan(args: argparse.Namespace) -> list[RunSpec]:
         budget.check_disk([plant.steps] * len(runs), target, key, budget.disk_free(target))
     controls = {(c, t): load_controller(directory, c, {**controller_set[c], "trajectory": t})
                 for t in trajectories for c in controllers}
+    arm = check_arm(args.arm, plant, {c: controls[c, trajectories[0]] for c in controllers}, directory)
     output = None if target is None else make_output(args.output_dir)  # last: a refused plan creates nothing
     specs = []
     for seed in seeds:
         seeded = dataclasses.replace(plant, seed=seed)
         where = output if output is None or len(seeds) == 1 else output / f"seed-{seed}"
-        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace, live) for t in trajectories
+        specs += [RunSpec(seeded, controls[c, t], directory, where, namespace, live, arm) for t in trajectories
                   for c in controllers]
     return specs
 
@@ -282,7 +284,7 @@ def _switching(args: argparse.Namespace, specs: Sequence[RunSpec]) -> int:
         where = group[0].output_dir
         assert where is not None
         try:
-            bag = run_switching(group[0].plant, [g.controller for g in group], switches, where)
+            bag = run_switching(group[0].plant, [g.controller for g in group], switches, where, arm=group[0].arm)
         except RunFailed as exc:
             failed += 1
             print(f"arm-experiment: run failed: {exc}", file=sys.stderr)

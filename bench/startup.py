@@ -83,8 +83,11 @@ def commit_of(tree: Path) -> str:
 
 
 def _lines(stream: IO[bytes], into: queue.Queue[str | None]) -> None:
-    for raw in iter(stream.readline, b""):
-        into.put(raw.decode(errors="replace"))
+    try:
+        for raw in iter(stream.readline, b""):
+            into.put(raw.decode(errors="replace"))
+    except (ValueError, OSError):  # the pipe closed by ManagedProcess.stop while reading
+        pass
     into.put(None)
 
 

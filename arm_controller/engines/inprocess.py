@@ -162,13 +162,14 @@ def run_inprocess(
     norms = array("d")
     chunk = max(1, steps // 100)
     step_plant, x, applied = plant.step, plant.x, plant.backlash.output
+    q = x[:joints]  # a view: the plant updates x in place
     started = _time.perf_counter()
     refs = reference_table(controller_config.trajectory, steps, dt_ns)
     table = np.empty((steps, len(row), joints))
     for k in range(steps):
         ref, stamp = refs[k], k * dt_ns
         try:
-            out = advance(stamp, x[:joints], ref)
+            out = advance(stamp, q, ref)
         except LawOutputProblem as refused:
             raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(refused))}") from None
         except Exception as exc:  # third-party code: one line naming the run, the traceback in a file

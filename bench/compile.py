@@ -4,7 +4,9 @@
 For each tree (this one, and ``--old`` trees side by side, e.g. a checkout of main), a
 fresh Python process with an empty ``NUMBA_CACHE_DIR`` runs each paper law for 10 ms in
 process and on the batch engine (what compiles every law, the plant and the loop), then
-a second process does the same with the cache filled. Prints wall seconds per tree:
+a second process does the same with the cache filled. Prints wall seconds per tree, and
+the CPU seconds of each process (user + system; less sensitive to other load than the
+wall time on a shared machine):
 
     python bench/compile.py --old /path/to/old/tree [--repeats 1]
 """
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import statistics
 import subprocess
 import sys
@@ -33,11 +36,15 @@ list(run_batch(jobs))
 """
 
 
-def _run(tree: Path, cache: Path) -> float:
+def _run(tree: Path, cache: Path) -> tuple[float, float]:
+    """Wall and CPU seconds of one process."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(tree)}
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
     subprocess.run([sys.executable, "-c", CODE], check=True, env=env, cwd=tree, timeout=3600)
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime
 
 
 def main() -> None:
@@ -47,14 +54,18 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=1)
     args = parser.parse_args()
     trees = [*args.old, Path(__file__).resolve().parents[1]]
+    print(f"load average {os.getloadavg()[0]:.2f}", flush=True)
     for tree in trees:
         cold, warm = [], []
         for _ in range(args.repeats):
             with tempfile.TemporaryDirectory() as cache:
                 cold.append(_run(tree, Path(cache)))
                 warm.append(_run(tree, Path(cache)))
-        print(f"{tree}: empty cache {statistics.median(cold):.1f} s, warm cache {statistics.median(warm):.1f} s "
-              f"(process start to end, 4 laws in process and in batch)")
+        print(f"{tree}: empty cache {statistics.median(w for w, _ in cold):.1f} s "
+              f"({statistics.median(c for _, c in cold):.1f} CPU s), warm cache "
+              f"{statistics.median(w for w, _ in warm):.1f} s ({statistics.median(c for _, c in warm):.1f} CPU s) "
+              f"(process start to end, 4 laws in process and in batch)", flush=True)
+    print(f"load average {os.getloadavg()[0]:.2f}")
 
 
 if __name__ == "__main__":

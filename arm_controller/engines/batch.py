@@ -171,10 +171,9 @@ def _group(jobs: Sequence[Job], record: bool, arrays: bool, threads: int,
     failed = np.empty(runs, dtype=np.int64)
     gain, keep = filter_coefficients(sample_spacing(sample_times(2, dt_ns)))
     started = _time.perf_counter()
-    with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
-        simulate(np.stack(params), np.array(initial, dtype=float), lp, lengths, refs,
-                 np.array(ref_rows, dtype=np.int64), noise, np.array(noise_rows, dtype=np.int64), steps, dt_ns,
-                 gain, keep, terms, pos_err, vel_err, effort, wnorm, record_rows, failed)
+    simulate(np.stack(params), np.array(initial, dtype=float), lp, lengths, refs, np.array(ref_rows, dtype=np.int64),
+             noise, np.array(noise_rows, dtype=np.int64), steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort,
+             wnorm, record_rows, failed)  # one run at a time per thread (engines.loop)
     wall = (_time.perf_counter() - started) * threads / runs
     time = sample_times(steps, dt_ns)
     names = (*SIGNALS, *plugin.term_names)

@@ -18,47 +18,35 @@ torque sent; ``tde_delay_time`` defines the TDE delay in time instead of samples
 between stamps longer than ``max_sample_gap`` resets the differentiator and the TDE
 history instead of differencing across it (logged); ``reference_time first_sample``
 samples the reference from the first stamp on (for drivers that stamp in system time).
-A non-finite command is never sent. What happens between the decoded state and the
-command (checks, reference, law, limits, counters) is :class:`~arm_controller.nodes.control_loop.ControlLoop`'s,
-ROS-free; this node is the adapter: parameters -> configs, messages -> loop -> messages.
+``reference topic`` takes the reference from a planner (``trajectory_msgs/JointTrajectory``
+on ``joint_trajectory``, followed as ros2_control's joint_trajectory_controller follows it,
+:mod:`arm_controller.joint_trajectory`). ``standby hot``: while inactive, the law follows
+the run another controller commands (it also takes ``robot_joint_commands``), so that an
+activation takes over bumplessly (docs/hardware.md, "Switching laws while the arm moves").
 
-A managed (lifecycle) node, as ros2_control's controllers are: ``configure`` reads and
-validates the parameters and builds the law, publishers and subscriptions; ``activate``
-resets the law's history, integrals and weights and starts the commands;
-``deactivate`` stops them (the plant's watchdog takes over as on a lost controller);
-``cleanup`` drops the law and the topics; ``shutdown`` ends the node. ``autostart``
-(default true: ``ros2 run`` and the lockstep runs) configures and activates at start-up;
-false leaves it unconfigured for ``change_state`` (``ros2 lifecycle set``).
+A managed (lifecycle) node, as ros2_control's controllers are: ``configure``,
+``activate``, ``deactivate``, ``cleanup``, ``shutdown``. ``autostart`` (default true:
+``ros2 run`` and the lockstep runs) configures and activates at start-up; false leaves it
+unconfigured for ``change_state`` (``ros2 lifecycle set``). A law that fails ends the node
+with the line ``controller: law failed: ...`` and exit status 7
+(:data:`arm_controller.wire.EXIT_LAW_FAILED`); a non-finite command is never sent.
 
-``reference topic`` takes the reference from a planner instead of the built-in
-``trajectory``: ``trajectory_msgs/JointTrajectory`` on ``joint_trajectory``, the topic
-interface of ros2_control's joint_trajectory_controller, followed as that controller
-follows it (:mod:`arm_controller.joint_trajectory`; the first measured position is held
-until a message comes). A malformed message is refused with one log line and counted.
-
-``standby hot``: while inactive, the law follows the run another controller commands (it
-also takes ``robot_joint_commands``), so that an activation takes over bumplessly
-(:meth:`~arm_controller.nodes.control_loop.ControlLoop.take_over`; docs/hardware.md, "Switching
-laws while the arm moves").
-
-A command the law got wrong is never sent: a step that raises, or returns what
-:func:`arm_controller.controllers.base.output_problem` refuses (a non-finite or
-wrong-length effort, ...), ends the node at once with the traceback (if any) in its log,
-the line ``controller: law failed: <the message the in-process engine gives>`` and
-exit status 7 (:data:`arm_controller.wire.EXIT_LAW_FAILED`).
+This node is the adapter: parameters -> configs, topics <-> raw CDR bytes. What the
+transitions do and what a message is answered with is
+:class:`~arm_controller.nodes.controller_lifecycle.ControllerLifecycle`'s (the codecs,
+:mod:`arm_controller.nodes.controller_messages`; the checks, reference, law, limits and
+counters, :class:`~arm_controller.nodes.control_loop.ControlLoop`), all ROS-free.
 """
 
 from __future__ import annotations
 
-import sys
-import time
-import traceback
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.timer import Timer
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -67,12 +55,11 @@ from arm_controller import wire
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.controllers.node_config import ControllerNodeConfig
-from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes import ros_params
-from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, RESEND, ControlLoop, LawFailed, Step
+from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, ControlLoop
+from arm_controller.nodes.controller_lifecycle import TAKE_OVER_QUIET, ControllerLifecycle, Outgoing
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.wire.cdr import CdrError, ControllerStateCodec, Float64MultiArrayCodec, JointStateCodec
 from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
@@ -82,8 +69,10 @@ from arm_sim.params import ConfigError
 __all__ = ["ControllerNode", "ControllerNodeConfig", "main"]
 
 SUCCESS, FAILURE = TransitionCallbackReturn.SUCCESS, TransitionCallbackReturn.FAILURE
-# Lockstep take-over after a hot standby: the run waits for the new law once nothing came for this long [wall s].
-TAKE_OVER_QUIET = 0.01
+
+
+def _stamp_ns(stamp: Any) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
 
 
 class ControllerNode(LifecycleNode):
@@ -100,8 +89,6 @@ class ControllerNode(LifecycleNode):
         ctype = self.get_parameter("controller_type").value
         plugin = registry.get(ctype)
         self.config_class: type[ControllerConfig] = plugin.config_class
-        self._type = ctype
-        self._terms = plugin.term_names
         defaults: dict[str, Any] = {}
         if preload:
             path = registry.parameter_file(config_dir(), ctype)
@@ -113,14 +100,10 @@ class ControllerNode(LifecycleNode):
         ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
-        self.done = False
-        self.exit_code = 0
-        self.active = False
-        self._taking_over = False  # activated after a hot standby, following on until the run waits
-        self._heard = 0.0
-        self.loop: ControlLoop | None = None
+        log = self.get_logger()
+        self.lifecycle = ControllerLifecycle(ctype, plugin.term_names, log.warning, log.info)
         self._topics: list[Any] = []
-        self._last_command = b""
+        self._take_over_timer: Timer | None = None
         self._autostarting = bool(self.get_parameter("autostart").value)
         if self._autostarting:
             self._configure_error: ConfigError | None = None
@@ -129,7 +112,21 @@ class ControllerNode(LifecycleNode):
             self.trigger_activate()
             self._autostarting = False
         else:
-            self.get_logger().info(f"controller '{ctype}' unconfigured: waiting for the configure transition")
+            log.info(f"controller '{ctype}' unconfigured: waiting for the configure transition")
+
+    @property
+    def loop(self) -> ControlLoop | None:
+        """The configured law and what surrounds it (None when unconfigured)."""
+        return self.lifecycle.loop
+
+    @property
+    def done(self) -> bool:
+        """The law failed or the node shut down (run_node ends it)."""
+        return self.lifecycle.done
+
+    @property
+    def exit_code(self) -> int:
+        return self.lifecycle.exit_code
 
     # -- lifecycle ------------------------------------------------------------------------------
 
@@ -137,108 +134,45 @@ class ControllerNode(LifecycleNode):
         """Read and validate the parameters, build the law, the publishers and the subscriptions."""
         try:
             node_config = ros_params.read(self, ControllerNodeConfig)
-            config = ros_params.read(self, self.config_class)
-            log = self.get_logger()
-            self.loop = ControlLoop(config, node_config, log.warning, log.info)
+            self.lifecycle.configure(ros_params.read(self, self.config_class), node_config)
         except ConfigError as exc:
             if self._autostarting:
                 self._configure_error = exc  # raised by the constructor: one line, exit status 2
             else:
                 self.get_logger().error(f"configure failed: {exc}")
             return FAILURE
-        names = config.joint_names
         realtime = node_config.qos_profile == "realtime"
-        self._commands = JointStateCodec(names)
-        self._states = ControllerStateCodec(self._type, names, self._terms)
+        state_qos = SENSOR_QOS if realtime else LOCKSTEP_QOS
         # Raw CDR both ways (arm_controller.wire.cdr): no message-object conversion per step.
         if node_config.command_interface == "joint_state":
-            self.command_pub = self.create_publisher(
-                JointState, wire.relative(wire.COMMANDS), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
-            self._arrays: Float64MultiArrayCodec | None = None
+            command_type, command_topic = JointState, wire.COMMANDS
         else:
-            self.command_pub = self.create_publisher(
-                Float64MultiArray, wire.relative(wire.EFFORT_COMMANDS),
-                COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
-            self._arrays = Float64MultiArrayCodec(len(names))
-        self._array_order = [list(names).index(j) for j in node_config.command_joints]
+            command_type, command_topic = Float64MultiArray, wire.EFFORT_COMMANDS
+        self.command_pub = self.create_publisher(
+            command_type, wire.relative(command_topic), COMMAND_PUBLISH_QOS if realtime else LOCKSTEP_QOS)
         self.state_pub = self.create_publisher(ControllerState, wire.relative(wire.CONTROLLER_STATE), LOCKSTEP_QOS)
         self._topics = [self.command_pub, self.state_pub, self.create_subscription(
-            JointState, wire.relative(wire.JOINT_STATES), self._on_state,
-            SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True)]
+            JointState, wire.relative(wire.JOINT_STATES), self._on_state, state_qos, raw=True)]
         if node_config.reference == "topic":
             self._topics.append(self.create_subscription(
                 JointTrajectory, wire.relative(wire.JOINT_TRAJECTORY), self._on_trajectory, TRAJECTORY_QOS))
         if node_config.standby == "hot":  # the commands another controller sends, followed while inactive
             self._topics.append(self.create_subscription(
-                JointState, wire.relative(wire.COMMANDS), self._on_command,
-                SENSOR_QOS if realtime else LOCKSTEP_QOS, raw=True))
-        self.get_logger().info(
-            f"controller '{self._type}' configured on "
-            + ("the trajectories on joint_trajectory" if node_config.reference == "topic"
-               else f"trajectory '{config.trajectory}'")
-            + (f" ({node_config.qos_profile} QoS, commands as {node_config.command_interface})"
-               if realtime or self._arrays else "")
-        )
+                JointState, wire.relative(wire.COMMANDS), self.lifecycle.on_command, state_qos, raw=True))
         return SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Reset the law's history, integrals and weights; answer states from now on.
-
-        After a hot standby the law is not reset: it takes over from the run it followed,
-        answers the states still unanswered at once, and its commands start from the last
-        one sent (ControlLoop.take_over)."""
-        loop = self.loop
-        assert loop is not None
-        self._last_command = b""
-        self.active = True
-        if loop.shadowing and loop.node_config.qos_profile == "lockstep":
-            # It may still be behind the run: it follows on until the run waits for it (nothing came
-            # for TAKE_OVER_QUIET), then answers the state the previous law left unanswered.
-            self._taking_over = True
-            self._heard = time.monotonic()
-            self._take_over_timer = self.create_timer(TAKE_OVER_QUIET / 2, self._take_over,
+        """Reset the law's history, integrals and weights, or take over after a hot standby; command from now on."""
+        self._publish_all(self.lifecycle.activate())
+        if self.lifecycle.taking_over:
+            self._take_over_timer = self.create_timer(TAKE_OVER_QUIET / 2, self._poll_take_over,
                                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
-            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly once the run waits")
-        elif loop.shadowing:
-            try:
-                self._answer_waiting()
-            except LawFailed as exc:
-                self._law_failed(exc)
-            self.get_logger().info(f"controller '{self._type}' active: takes over bumplessly")
-        else:
-            loop.reset()
-            self.get_logger().info(f"controller '{self._type}' ready: active, commanding")
         return SUCCESS
-
-    def _take_over(self) -> None:
-        if not self._taking_over or time.monotonic() - self._heard < TAKE_OVER_QUIET:
-            return
-        self._taking_over = False
-        self.destroy_timer(self._take_over_timer)
-        try:
-            self._answer_waiting()
-        except LawFailed as exc:
-            self._law_failed(exc)
-
-    def _answer_waiting(self) -> None:
-        loop = self.loop
-        assert loop is not None
-        for stamp, q in loop.take_over():
-            step = loop.answer(stamp, loop.config.joint_names, q)
-            if isinstance(step, Step):
-                self._publish(step)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop commanding (the plant's watchdog takes over, as on a lost controller)."""
-        self.active = False
-        if self._taking_over:
-            self._taking_over = False
-            self.destroy_timer(self._take_over_timer)
-        if self.loop is not None:
-            self.loop.standby()
-        hot = self.loop is not None and self.loop.node_config.standby == "hot"
-        self.get_logger().info(f"controller '{self._type}' inactive: no commands"
-                               + (" (hot standby: following the run)" if hot else ""))
+        self._stop_take_over()
+        self.lifecycle.deactivate()
         return SUCCESS
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -248,8 +182,7 @@ class ControllerNode(LifecycleNode):
 
     def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Stop commanding and end the node."""
-        self.active = False
-        self.done = True
+        self.lifecycle.shutdown()
         return SUCCESS
 
     def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -259,16 +192,25 @@ class ControllerNode(LifecycleNode):
         return SUCCESS
 
     def _drop(self) -> None:
-        self.active = False
-        if self.loop is not None:
-            self.get_logger().info(self.loop.summary())
+        self._stop_take_over()
+        self.lifecycle.drop()
         for entity in self._topics:
             if hasattr(entity, "publish"):
                 self.destroy_publisher(entity)
             else:
                 self.destroy_subscription(entity)
         self._topics = []
-        self.loop = None
+
+    def _poll_take_over(self) -> None:
+        out = self.lifecycle.poll_take_over()
+        if out is not None:
+            self._stop_take_over()
+            self._publish_all(out)
+
+    def _stop_take_over(self) -> None:
+        if self._take_over_timer is not None:
+            self.destroy_timer(self._take_over_timer)
+            self._take_over_timer = None
 
     # -- parameters at run time ------------------------------------------------------------------
 
@@ -284,111 +226,31 @@ class ControllerNode(LifecycleNode):
 
     # -- messages ------------------------------------------------------------------------------
 
-    def _on_trajectory(self, msg: JointTrajectory) -> None:
-        """Take a planner's trajectory, or refuse it (one log line, counted): never follow a malformed one."""
-        loop = self.loop
-        if loop is None:
-            return
-        points = msg.points
-        try:
-            trajectory = parse_trajectory(
-                loop.config.joint_names, msg.joint_names,
-                msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec,
-                [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in points],
-                [p.positions for p in points], [p.velocities for p in points], [p.accelerations for p in points])
-        except TrajectoryError as exc:
-            loop.refuse_trajectory(exc.reason, str(exc))
-            return
-        loop.follow(trajectory)
-
-    def _on_command(self, data: bytes) -> None:
-        """standby hot: the command another controller sent (ignored while this one commands)."""
-        loop = self.loop
-        if (self.active and not self._taking_over) or loop is None:
-            return
-        try:
-            msg = self._commands.decode(data)
-        except CdrError:
-            return  # the plant refuses and counts it
-        self._heard = time.monotonic()
-        try:
-            loop.shadow_command(msg["stamp"], msg["effort"])
-        except LawFailed as exc:
-            self._law_failed(exc)
-
     def _on_state(self, data: bytes) -> None:
-        loop = self.loop
-        if loop is None or self.done:  # done: the law failed, the node is ending
-            return
-        if not self.active or self._taking_over:
-            if loop.node_config.standby == "hot":
-                try:
-                    msg = self._commands.decode(data)
-                except CdrError:
-                    return
-                self._heard = time.monotonic()
-                try:
-                    loop.shadow_state(msg["stamp"], msg["name"], msg["position"])
-                except LawFailed as exc:
-                    self._law_failed(exc)
-            return
-        try:
-            msg = self._commands.decode(data)
-        except CdrError as exc:
-            loop.refuse("undecodable", f"undecodable JointState: {exc}")
-            return
-        try:
-            step = loop.answer(msg["stamp"], msg["name"], msg["position"])
-        except LawFailed as exc:
-            self._law_failed(exc)
-            return
-        if step is None:
-            return  # refused, or not sent (the loop then answers no re-send of it either)
-        if step is RESEND:
-            self.command_pub.publish(self._last_command)  # a re-sent state: answer it again
-            return
-        assert not isinstance(step, str)
-        self._publish(step)
+        out = self.lifecycle.on_state(data)
+        if out is not None:
+            self._publish(out)
 
-    def _publish(self, step: Step) -> None:
-        """The command and the /controller_state of one answered state."""
-        loop = self.loop
-        assert loop is not None
-        stamp, effort, q, ref = step.stamp, step.effort, step.position, step.reference
-        if self._arrays is None:
-            command = self._commands.encode(stamp, (), (), effort)
-        else:
-            command = self._arrays.encode([effort[k] for k in self._array_order])
-        self.command_pub.publish(command)
-        self._last_command = command
-        out = step.output
-        v = out.velocity
-        law = loop.law
-        self.state_pub.publish(self._states.encode({
-            "stamp": stamp, "controller_type": self._type, "step": step.step, "dt": out.dt,
-            "joint_names": loop.config.joint_names, "position": q, "velocity": v,
-            "reference_position": ref.position, "reference_velocity": ref.velocity,
-            "reference_acceleration": ref.acceleration,
-            "error": tuple([a - b for a, b in zip(q, ref.position, strict=True)]),
-            "velocity_error": tuple([a - b for a, b in zip(v, ref.velocity, strict=True)]),
-            "effort": effort, "term_names": self._terms, "terms": out.terms,
-            "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
-        }))
+    def _publish(self, out: Outgoing) -> None:
+        self.command_pub.publish(out.command)
+        if out.state is not None:
+            self.state_pub.publish(out.state)
 
-    def _law_failed(self, exc: LawFailed) -> None:
-        """End the node: nothing more is sent, the last line says why (read by the graph engine)."""
-        if exc.__cause__ is not None:
-            traceback.print_exception(exc.__cause__)
-        self._last_command = b""
-        self.active = False
-        self.done = True
-        self.exit_code = wire.EXIT_LAW_FAILED
-        print(f"{wire.LAW_FAILED}{exc}", file=sys.stderr, flush=True)
+    def _publish_all(self, outgoing: list[Outgoing]) -> None:
+        for out in outgoing:
+            self._publish(out)
+
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        points = msg.points
+        self.lifecycle.on_trajectory(
+            msg.joint_names, _stamp_ns(msg.header.stamp), [_stamp_ns(p.time_from_start) for p in points],
+            [p.positions for p in points], [p.velocities for p in points], [p.accelerations for p in points])
 
     def close(self) -> None:
         """Log what the node answered, refused, clamped and did not send."""
-        if self.loop is not None:
-            self.get_logger().info(self.loop.summary())
+        summary = self.lifecycle.summary()
+        if summary is not None:
+            self.get_logger().info(summary)
 
 
 def _main(default_type: str, preload: bool) -> None:

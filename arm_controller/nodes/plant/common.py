@@ -1,19 +1,19 @@
-"""What both plant nodes share: the command guard, diagnostics, start-up and the exclusive-graph check.
+"""What both plant nodes share: parameters, topics, diagnostics and start-up, as a ROS node.
 
 :class:`PlantNodeBase` is the node named ``plant``: it declares the physics
 (:class:`~arm_sim.plant.PlantConfig`), the common node parameters
 (:class:`~arm_controller.nodes.plant.config.PlantNodeConfig`) and its mode's own ones,
-and refuses the other mode's with one line. It owns
+and refuses the other mode's with one line. It is the adapter around ROS-free parts:
 
-- the command guard: a command is refused, counted per reason and logged (at most one
-  line per reason and second), never integrated, when it is undecodable, of the wrong
-  length, for unknown joint names or non-finite (:func:`arm_controller.safety.check_command`);
-  the mode adds its stamp rules; efforts beyond ``effort_limit`` are clamped and counted;
+- the command guard (:class:`~arm_controller.nodes.plant.guard.CommandGuard`): a command
+  is refused, counted per reason and logged, never integrated, when it is undecodable, of
+  the wrong length, for unknown joint names or non-finite; the mode adds its stamp rules;
+  efforts beyond ``effort_limit`` are clamped and counted;
 - ``/diagnostics`` (absolute, as ROS has it: an aggregator finds every arm there) and the
-  abort of a run with its status and sim time;
+  abort of a run with its status and sim time (:mod:`arm_controller.nodes.plant.report`);
 - start-up: the run begins once ``/joint_states`` has ``expected_subscribers`` and the
   commands a publisher (plus what the mode waits for), and the check that no foreign
-  node joined an exclusive graph (``graph_nodes``);
+  node joined an exclusive graph (``graph_nodes``) (:mod:`arm_controller.nodes.plant.startup`);
 - ``close()``: readers get the writers' last samples.
 
 The topics follow the node's namespace and remaps (``joint_states``, ``robot_joint_commands``,
@@ -37,25 +37,19 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_controller import wire
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.plant import report
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
-from arm_controller.safety import EffortLimiter, RateLimitedLog, Refusals
+from arm_controller.nodes.plant.guard import CommandGuard
+from arm_controller.nodes.plant.startup import (
+    START, WAIT, GraphCheck, StartupGate, foreign, own_nodes, qualified, warmed_plant)
 from arm_controller.wire import diagnostics
-from arm_controller.wire.cdr import CdrError, JointStateCodec
+from arm_controller.wire.cdr import JointStateCodec
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
 from arm_sim.params import ConfigError
-from arm_sim.plant import ArmPlant, PlantConfig
+from arm_sim.plant import PlantConfig
 
 NODE_NAME = "plant"
 INTERRUPTED_ACK_WAIT = 0.3  # wall s: on a signal, how long close() waits for readers' acks in all
-GRAPH_CHECK_PERIOD = 0.25  # wall s: how often a running plant looks for foreign nodes (discovery takes ~1-2 s)
-MATCH_SETTLE = 0.3  # wall s: once matched, let both sides finish matching before the first state
-
-
-def qualified(name: str, namespace: str) -> str:
-    """``name`` as ``/ns/name``: a name with a slash is already qualified, a bare one is in ``namespace``."""
-    if name.startswith("/"):
-        return name
-    return f"{namespace.rstrip('/')}/{name}"
 
 
 class PlantNodeBase(Node):
@@ -82,39 +76,32 @@ class PlantNodeBase(Node):
 
     def _set_up(self) -> None:
         source = f"node '{self.get_name()}'"
-        foreign = other_mode_message(self.MODE, ros_params.given(self))
-        if foreign is not None:
-            raise ConfigError(*foreign, source)
-        mode_class = MODE_CONFIGS[self.MODE]
+        foreign_param = other_mode_message(self.MODE, ros_params.given(self))
+        if foreign_param is not None:
+            raise ConfigError(*foreign_param, source)
         ros_params.declare(self, PlantConfig)
         ros_params.declare(self, PlantNodeConfig, {"mode": self.MODE})
-        ros_params.declare(self, mode_class)
+        ros_params.declare(self, MODE_CONFIGS[self.MODE])
         self.config = ros_params.read(self, PlantConfig)
-        self.node_config = ros_params.read(self, PlantNodeConfig)
-        if self.node_config.mode != self.MODE:
-            raise ConfigError("mode", f"got {self.node_config.mode!r}; this node is the {self.MODE} plant", source)
+        self.node_config = cfg = ros_params.read(self, PlantNodeConfig)
+        if cfg.mode != self.MODE:
+            raise ConfigError("mode", f"got {cfg.mode!r}; this node is the {self.MODE} plant", source)
         # The physics is fixed for a run: refuse changes instead of applying them half-way.
         ros_params.refuse_changes(self, "plant parameters are fixed during a run")
-        cfg = self.node_config
-        self.plant = ArmPlant(self.config)
-        warm = ArmPlant(self.config)  # the compiled paths load on first call (tens of ms): not mid-run
-        for effort in ((0.0, 0.0), (1.0, -1.0), (-1.0, 1.0)):
-            warm.step(effort)
+        self.plant = warmed_plant(self.config)
         self.steps = self.config.steps
         self.done = False
         self.exit_code = 0
         self.started = False
         self.interrupted = False  # set by the spin loop before close() after a signal
-        self.refusals = Refusals()
-        self.limiter = EffortLimiter(cfg.effort_limit)
-        self._log_refusal = RateLimitedLog(self.get_logger().warning, 1.0)
-        self._log_event = RateLimitedLog(self.get_logger().warning, 1.0)
-        self._diag_refusals = RateLimitedLog(lambda _m: None, 1.0)  # at most one refusal status per second
-        self._matched_at: float | None = None
-        self._created = time.monotonic()
-        self._next_graph_check = 0.0
-        self._progress_every = max(1, round(cfg.progress_period / self.config.dt)) if cfg.progress_period else 0
+        created = time.monotonic()
         self._names = tuple(cfg.joint_names)
+        self.guard = CommandGuard(self._names, cfg.effort_limit, self.get_logger().warning,
+                                  lambda message: self._publish_diagnostics(diagnostics.WARN, message))
+        self.refusals, self.limiter = self.guard.refusals, self.guard.limiter
+        self._graph_check = GraphCheck()
+        self._own = own_nodes(cfg.graph_nodes, self.get_namespace())  # an exclusive graph's nodes (none: unchecked)
+        self._progress_every = max(1, round(cfg.progress_period / self.config.dt)) if cfg.progress_period else 0
         self._states = JointStateCodec(self._names)
         self.status_name = diagnostics.status_name(self.get_namespace())  # /diagnostics is shared by every arm
         state_qos, command_qos = self._read_mode()
@@ -128,6 +115,8 @@ class PlantNodeBase(Node):
         self.array_sub = self.create_subscription(
             Float64MultiArray, wire.node_topic(wire.EFFORT_COMMANDS), self._on_array_command, command_qos, raw=True
         )
+        self._startup = StartupGate(cfg.expected_subscribers, cfg.startup_timeout, created,
+                                    self.state_pub.topic_name, self._command_topics())
         self.watchdog = self.create_timer(0.05, self._on_watchdog, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _announce(self) -> None:
@@ -192,7 +181,7 @@ class PlantNodeBase(Node):
     def _on_complete(self) -> None:
         """What the mode does once the run is complete (before the node ends)."""
 
-    # -- the command guard ------------------------------------------------------------------------
+    # -- commands ---------------------------------------------------------------------------------
 
     def _on_command(self, data: bytes) -> None:
         if self.started and not self.done:
@@ -202,38 +191,11 @@ class PlantNodeBase(Node):
         if self.started and not self.done:
             self._on_array_data(data)
 
-    def _refuse(self, reason: str, message: str) -> None:
-        n = self.refusals.add(reason)
-        self._log_refusal(reason, f"refused command #{n} ({reason}): {message}")
-        # Lockstep: a repeated answer to the re-sent first state is benign and reports nothing.
-        if reason != "repeated" and self._diag_refusals("refused", ""):
-            self._publish_diagnostics(diagnostics.WARN, f"refused command ({reason}): {message}")
-
-    def _decode_command(self, data: bytes) -> dict[str, Any] | None:
-        """The JointState command in ``data``, or None (refused as undecodable)."""
-        try:
-            return self._states.decode(data)
-        except CdrError as exc:
-            self._refuse("undecodable", f"undecodable JointState: {exc}")
-            return None
-
-    def _limit(self, effort: tuple[float, ...]) -> tuple[float, float]:
-        limited, clamped = self.limiter(effort)
-        if clamped:
-            self._log_event("clamped", f"command {list(effort)} clamped to {list(limited)} by effort_limit "
-                                       f"{list(self.node_config.effort_limit)} ({self.limiter.clamped} so far)")
-        return limited[0], limited[1]
-
     # -- diagnostics and the end of a run ------------------------------------------------------
 
     def _status_values(self) -> dict[str, Any]:
-        values: dict[str, Any] = {
-            "mode": self.MODE, "step": self.plant.step_index, "stamp_ns": self._current_stamp(),
-            "refused": self.refusals.total, "clamped": self.limiter.clamped,
-        }
-        values.update({f"refused_{k}": v for k, v in sorted(self.refusals.counts.items())})
-        values.update(self._status_extra())
-        return values
+        return report.status_values(self.MODE, self.plant.step_index, self._current_stamp(), self.guard,
+                                    self._status_extra())
 
     def _publish_diagnostics(self, level: int, message: str) -> None:
         self.diag_pub.publish(diagnostics.encode(
@@ -243,9 +205,7 @@ class PlantNodeBase(Node):
     def _abort(self, code: int, message: str) -> None:
         """End the run; the ERROR on /diagnostics carries the run status and the sim time (for the bag)."""
         self.get_logger().error(f"run aborted: {message}")
-        statuses = {wire.EXIT_DIVERGED: diagnostics.DIVERGED, wire.EXIT_TIMEOUT: diagnostics.TIMED_OUT}
-        status = statuses.get(code, diagnostics.FAILED)
-        values = diagnostics.abort_values(self._status_values(), status, self.plant.time)
+        values = diagnostics.abort_values(self._status_values(), report.abort_status(code), self.plant.time)
         self.diag_pub.publish(diagnostics.encode(
             self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values,
                                                            self.status_name)
@@ -253,13 +213,8 @@ class PlantNodeBase(Node):
         self._finish(code)
 
     def _complete(self) -> None:
-        extra = f" ({self.refusals.summary()})" if self.refusals.total else ""
-        if self.limiter.clamped:
-            extra += f", {self.limiter.clamped} clamped"
-        extra += self._summary_extra()
-        self.get_logger().info(
-            f"run complete: {self.plant.step_index}/{self.steps} steps, {self.refusals.total} command(s) refused{extra}"
-        )
+        self.get_logger().info(report.complete_line(self.plant.step_index, self.steps, self.guard,
+                                                    self._summary_extra()))
         self._on_complete()
         self._finish(0)
 
@@ -283,64 +238,33 @@ class PlantNodeBase(Node):
             return
         self._watch(now)
 
-    def _foreign(self) -> str:
-        """What of the domain is not this exclusive graph ('' when all is ours or unchecked)."""
-        namespace = self.get_namespace()
-        own = {qualified(n.strip(), namespace) for n in self.node_config.graph_nodes.split(",") if n.strip()}
-        if not own:
-            return ""
-        names = sorted(
-            found for found in (qualified(name, ns) for name, ns in self.get_node_names_and_namespaces())
-            if found not in own
-        )
-        found = [f"foreign node(s) {', '.join(names)}"] if names else []
-        found += self._extra_foreign()
-        if not found:
-            return ""
-        return (f"{' and '.join(found)} on ROS_DOMAIN_ID {self.context.get_domain_id()}: another graph or a "
-                f"user's node shares this run's domain")
-
     def _check_graph(self, now: float, final: bool = False) -> bool:
-        """Abort an exclusive graph that a foreign participant joined; True when it did.
-
-        Checked at the start, every GRAPH_CHECK_PERIOD, and (``final``) before a run is
-        declared complete, so a polluted run never ends as a good one."""
-        if now < self._next_graph_check and not final:
+        """Abort an exclusive graph that a foreign participant joined; True when it did (startup.GraphCheck)."""
+        if not self._graph_check.due(now, final) or not self._own:
             return False
-        self._next_graph_check = now + GRAPH_CHECK_PERIOD
-        foreign = self._foreign()
-        if foreign:
-            self._abort(wire.EXIT_FOREIGN, foreign)
+        problem = foreign(self._own, self.get_node_names_and_namespaces(), self._extra_foreign(),
+                          self.context.get_domain_id())
+        if problem:
+            self._abort(wire.EXIT_FOREIGN, problem)
             return True
         return False
 
     def _try_start(self, now: float) -> None:
-        cfg = self.node_config
-        commanders = self._commanders()
-        blocker = self._start_blocker()
-        subscribers = self.state_pub.get_subscription_count()
-        if subscribers < cfg.expected_subscribers or commanders < 1 or blocker:
-            self._matched_at = None
-            if now - self._created > cfg.startup_timeout:
-                self._abort(
-                    wire.EXIT_TIMEOUT,
-                    f"no controller after {cfg.startup_timeout:g} s ({subscribers} subscriber(s) on "
-                    f"{self.state_pub.topic_name}, {commanders} publisher(s) on {self._command_topics()}"
-                    + (f", {blocker}" if blocker else "") + ")",
-                )
+        gate = self._startup.poll(now, self.state_pub.get_subscription_count(), self._commanders(),
+                                  self._start_blocker())
+        if gate == WAIT:
             return
-        if self._matched_at is None:
-            self._matched_at = now
+        if gate != START:
+            self._abort(wire.EXIT_TIMEOUT, gate)
             return
-        if now - self._matched_at >= MATCH_SETTLE:
-            self._next_graph_check = 0.0
-            if self._check_graph(now):
-                return
-            self.started = True
-            nodes = sorted(qualified(n, ns) for n, ns in self.get_node_names_and_namespaces())
-            self.get_logger().info(f"graph matched: starting the run (nodes on ROS_DOMAIN_ID "
-                                   f"{self.context.get_domain_id()}: {', '.join(nodes)})")
-            self._begin(now)
+        self._graph_check.now_due()
+        if self._check_graph(now):
+            return
+        self.started = True
+        nodes = sorted(qualified(n, ns) for n, ns in self.get_node_names_and_namespaces())
+        self.get_logger().info(f"graph matched: starting the run (nodes on ROS_DOMAIN_ID "
+                               f"{self.context.get_domain_id()}: {', '.join(nodes)})")
+        self._begin(now)
 
     def close(self) -> None:
         """Log where the run stopped and let reliable readers take the writers' last samples."""

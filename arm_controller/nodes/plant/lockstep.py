@@ -27,7 +27,7 @@ from arm_controller import wire
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant.common import PlantNodeBase
 from arm_controller.nodes.plant.config import LOCKSTEP, LockstepConfig
-from arm_controller.safety import check_command
+from arm_controller.nodes.plant.guard import lockstep_stamp
 from arm_controller.wire.cdr import CLOCK, encode
 from arm_controller.wire.qos import LOCKSTEP_QOS
 from arm_sim.plant import SimulationDiverged
@@ -70,23 +70,17 @@ class LockstepPlantNode(PlantNodeBase):
         self._last_send = time.monotonic()
 
     def _on_command_data(self, data: bytes) -> None:
-        msg = self._decode_command(data)
+        guard = self.guard
+        msg = guard.decode(data)
         if msg is None:
             return
-        stamp = msg["stamp"]
-        expected = self.plant.stamp_ns
-        if stamp != expected:
-            if stamp > expected:
-                reason = "future"
-            else:
-                reason = "repeated" if stamp == expected - self.config.dt_ns else "out_of_order"
-            self._refuse(reason, f"stamp {stamp} ns does not answer the current state ({expected} ns)")
-            return
-        refusal, checked = check_command(msg["name"], msg["effort"], self._names)
+        refusal = lockstep_stamp(msg["stamp"], self.plant.stamp_ns, self.config.dt_ns)
         if refusal is not None:
-            self._refuse(refusal, str(checked))
+            guard.refuse(*refusal)
             return
-        u = self._limit(checked)  # type: ignore[arg-type]
+        u = guard.check(msg["name"], msg["effort"])
+        if u is None:
+            return
         try:
             self.plant.step(u)
         except SimulationDiverged as exc:
@@ -107,8 +101,8 @@ class LockstepPlantNode(PlantNodeBase):
         self._publish_state()
 
     def _on_array_data(self, data: bytes) -> None:
-        self._refuse("unstamped", "Float64MultiArray commands need mode realtime (lockstep needs stamps: "
-                                  "use command_interface joint_state)")
+        self.guard.refuse("unstamped", "Float64MultiArray commands need mode realtime (lockstep needs stamps: "
+                                        "use command_interface joint_state)")
 
     def _on_recorder_progress(self, msg: UInt64) -> None:
         self.recorded = int(msg.data)

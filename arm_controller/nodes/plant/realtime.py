@@ -25,7 +25,7 @@ from arm_controller import wire
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant.common import PlantNodeBase
 from arm_controller.nodes.plant.config import REALTIME, RealtimeConfig
-from arm_controller.safety import check_command
+from arm_controller.nodes.plant.guard import realtime_stamp
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import CdrError, Float64MultiArrayCodec
 from arm_controller.wire.qos import COMMAND_QOS, RELIABLE_SENSOR_QOS, SENSOR_QOS
@@ -104,45 +104,34 @@ class RealtimePlantNode(PlantNodeBase):
     # -- commands ----------------------------------------------------------------------------------
 
     def _on_command_data(self, data: bytes) -> None:
-        msg = self._decode_command(data)
+        guard = self.guard
+        msg = guard.decode(data)
         if msg is None:
             return
         stamp = msg["stamp"]
-        newest = self._last_published
-        last = self._last_command_stamp
-        if newest is None or stamp > newest:
-            self._refuse("future", f"stamp {stamp} ns answers no published state (newest {newest} ns)")
-            return
-        if last is not None and stamp <= last:
-            reason = "repeated" if stamp == last else "out_of_order"
-            self._refuse(reason, f"stamp {stamp} ns is not after the last command applied ({last} ns)")
-            return
         now_stamp = self._stamp(self.free.due_step(time.monotonic_ns()))
-        age = now_stamp - stamp
-        max_age = self.realtime.command_max_age
-        if age > max_age * 1e9:
-            self._refuse("stale", f"stamp {stamp} ns is {age * 1e-6:.1f} ms old (command_max_age {max_age:g} s)")
-            return
-        refusal, checked = check_command(msg["name"], msg["effort"], self._names)
+        refusal = realtime_stamp(stamp, self._last_published, self._last_command_stamp, now_stamp,
+                                 self.realtime.command_max_age)
         if refusal is not None:
-            self._refuse(refusal, str(checked))
+            guard.refuse(*refusal)
+            return
+        effort = guard.check(msg["name"], msg["effort"])
+        if effort is None:
             return
         self._last_command_stamp = stamp
-        self._apply(self._limit(checked))  # type: ignore[arg-type]
+        self._apply(effort)
 
     def _on_array_data(self, data: bytes) -> None:
         try:
             msg = self._arrays.decode(data)
         except CdrError as exc:
-            self._refuse("undecodable", f"undecodable Float64MultiArray: {exc}")
+            self.guard.refuse("undecodable", f"undecodable Float64MultiArray: {exc}")
             return
-        reason, checked = check_command(self._array_joints, msg["data"], self._names)
-        if reason is not None:
-            self._refuse(reason, f"Float64MultiArray: {checked}")
-            return
-        self._apply(self._limit(checked))  # type: ignore[arg-type]
+        effort = self.guard.check(self._array_joints, msg["data"], "Float64MultiArray: ")
+        if effort is not None:
+            self._apply(effort)
 
-    def _apply(self, effort: tuple[float, float]) -> None:
+    def _apply(self, effort: tuple[float, ...]) -> None:
         try:
             self.free.command(effort, time.monotonic_ns())
         except SimulationDiverged as exc:

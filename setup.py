@@ -14,6 +14,7 @@ NODES = [
     "controller = arm_controller.nodes.controller_node:main",
     "recorder = arm_controller.nodes.recorder_node:main",
     "live = arm_controller.nodes.live_node:main",
+    "switcher = arm_controller.nodes.switcher_node:main",
     "pid = arm_controller.nodes.controller_node:main_pid",
     "nftsmc = arm_controller.nodes.controller_node:main_nftsmc",
     "nftsmc_tde = arm_controller.nodes.controller_node:main_nftsmc_tde",

@@ -83,7 +83,7 @@ class RealtimeConfig:
     joints: tuple[str, ...] = field(
         default=("joint1", "joint2"),
         metadata=param("Order of the efforts in a Float64MultiArray on /effort_controller/commands "
-                       "(JointGroupEffortController 'joints'); a permutation of joint_names", length=2),
+                       "(forward_command_controller's 'joints'); a permutation of joint_names", length=2),
     )
     publish_rate: float = field(
         default=1000.0, metadata=param("/joint_states rate [Hz] on the wall clock", minimum=0.0,

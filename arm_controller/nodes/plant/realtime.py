@@ -7,9 +7,10 @@ latest command (zero-order hold). Commands come as ``sensor_msgs/JointState`` on
 ``robot_joint_commands`` (stamp = the state answered; refused when it answers no
 published state, is not after the last one applied, or is older than
 ``command_max_age``) or as ``std_msgs/Float64MultiArray`` on ``effort_controller/commands``
-(ros2_control's JointGroupEffortController, ordered by ``joints``). The watchdog applies
-``safe_action`` (zero torque or a damping brake) from ``watchdog_timeout`` after the last
-good command, and reports it on /diagnostics, with a status every ``diagnostics_period``.
+(ros2_control's forward_command_controller with ``interface_name: effort``, ordered by
+``joints``). The watchdog applies ``safe_action`` (zero torque or a damping brake) from
+``watchdog_timeout`` after the last good command, and reports it on /diagnostics, with a
+status every ``diagnostics_period``.
 """
 
 from __future__ import annotations

@@ -190,7 +190,7 @@ class ControllerLifecycle:
     def on_command(self, data: bytes) -> None:
         """standby hot: a ``robot_joint_commands`` message another controller sent (ignored while this one commands)."""
         loop = self.loop
-        if (self.active and not self.taking_over) or loop is None:
+        if (self.active and not self.taking_over) or loop is None or loop.node_config.standby != "hot":
             return
         assert self.messages is not None
         try:

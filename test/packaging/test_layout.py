@@ -16,8 +16,14 @@ PACKAGES = ("arm_sim", "arm_controller")
 # Lowest first: a room imports only rooms before it in this list (and itself).
 ROOMS = ("arm_sim", "core", "controllers", "wire", "bags", "analysis", "engines", "nodes", "study", "tuning", "cli")
 # rclpy (and the ROS message packages) only in the adapters and the QoS profiles.
-ROS_MODULES = ("rclpy", "sensor_msgs", "std_msgs", "rosgraph_msgs", "diagnostic_msgs", "rcl_interfaces", "arm_msgs")
+ROS_MODULES = ("rclpy", "sensor_msgs", "std_msgs", "rosgraph_msgs", "diagnostic_msgs", "rcl_interfaces", "arm_msgs",
+               "trajectory_msgs", "lifecycle_msgs")
 ROS_ALLOWED = ("arm_controller.nodes", "arm_controller.wire.qos")
+# The nodes' own logic: no ROS in it nor in what it imports; the node modules beside it are the adapters.
+NODES_ROS_FREE = ("arm_controller.nodes.control_loop", "arm_controller.nodes.controller_lifecycle",
+                  "arm_controller.nodes.controller_messages", "arm_controller.nodes.plant.config",
+                  "arm_controller.nodes.plant.guard", "arm_controller.nodes.plant.report",
+                  "arm_controller.nodes.plant.startup")
 
 
 def module_name(path: Path) -> str:
@@ -115,16 +121,35 @@ def test_the_cycle_check_can_fail(tmp_path: Path) -> None:
     assert find_cycle(fake) is None
 
 
+def ros_imports(path: Path) -> list[str]:
+    """The ROS packages (ROS_MODULES) the module at ``path`` imports anywhere in its body."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                 [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
+        found += [n for n in names if n.split(".")[0] in ROS_MODULES]
+    return found
+
+
 def test_ros_only_in_the_adapters() -> None:
-    offenders = []
-    for m, path in modules().items():
-        if m.startswith(ROS_ALLOWED):
-            continue
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module] if isinstance(node, ast.ImportFrom) and node.module else [])
-            offenders += [f"{m} imports {n}" for n in names if n.split(".")[0] in ROS_MODULES]
+    offenders = [f"{m} imports {n}" for m, path in modules().items() if not m.startswith(ROS_ALLOWED)
+                 for n in ros_imports(path)]
     assert not offenders, "\n".join(offenders)
+
+
+def test_the_nodes_logic_is_ros_free(graph: dict[str, set[str]]) -> None:
+    # What the nodes do beyond moving messages lives in modules that reach no ROS, even indirectly.
+    mods = modules()
+    ros = {m for m, path in mods.items() if ros_imports(path)}
+    assert "arm_controller.nodes.controller_node" in ros and "arm_controller.nodes.plant.common" in ros
+    for start in NODES_ROS_FREE:
+        assert start in mods, start
+        seen, todo = {start}, [start]
+        while todo:
+            for t in graph[todo.pop()] - seen:
+                seen.add(t)
+                todo.append(t)
+        assert not seen & ros, f"{start} reaches ROS through {sorted(seen & ros)}"
 
 
 def test_cli_modules_hold_only_the_command_line() -> None:

@@ -11,10 +11,14 @@ import ast
 import contextlib
 import os
 import sys
+import time
 from pathlib import Path
 
 import pytest
-from ros2_run import PACKAGE, REPO, setup_py_entry_points, start_and_interrupt
+from ros2_run import NODE_TIMEOUT, PACKAGE, REPO, run, setup_py_entry_points, start_and_interrupt
+
+from arm_controller.engines.isolation import DomainLease
+from arm_controller.engines.processes import ManagedProcess
 
 VENV = Path(sys.prefix)
 LAUNCH_FILE = REPO / "launch" / "arm_experiment.launch.py"
@@ -41,6 +45,51 @@ def test_ros2_run_from_venv_prefix(tmp_path: Path, monkeypatch: pytest.MonkeyPat
     env["AMENT_PREFIX_PATH"] = str(VENV)
     env.pop("PYTHONPATH", None)
     start_and_interrupt(prefix / "lib" / PACKAGE / "nftsmc_arbnn", env, tmp_path / "node.log")
+
+
+def _ros2_run_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["AMENT_PREFIX_PATH"] = str(VENV)
+    env.pop("PYTHONPATH", None)
+    return env
+
+
+def test_ros2_run_switcher_refuses_a_bad_schedule_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    switcher = _ros2_run_prefix(str(VENV), monkeypatch) / "lib" / PACKAGE / "switcher"
+    with DomainLease() as lease:
+        done = run([str(switcher), "--ros-args", "-p", "schedule:=pid"], tmp_path, lease.env(_ros2_run_env()), 60.0)
+    lines = [line for line in done.stdout.splitlines() if line.strip()]
+    assert done.returncode == 2 and len(lines) == 1, done.stdout
+    assert "'schedule'" in lines[0] and "LAW:TIME" in lines[0], lines[0]
+
+
+@pytest.mark.slow
+def test_ros2_run_switcher_drives_the_laws_started_as_graph_md_says(tmp_path: Path,
+                                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """docs/graph.md's switching graph by hand: each law a lifecycle node, the switcher configures both and
+    activates the first (no plant: the switch itself is test/integration/test_switching.py)."""
+    lib = _ros2_run_prefix(str(VENV), monkeypatch) / "lib" / PACKAGE
+    commands = {law: [str(lib / law), "--ros-args", "-r", f"__node:=controller_{law}", "-p", "autostart:=false",
+                      "-p", "standby:=hot"] for law in ("pid", "nftsmc_arbnn")}
+    commands["switcher"] = [str(lib / "switcher"), "--ros-args", "-p", "schedule:=pid:0,nftsmc_arbnn:3.0"]
+    logs = {name: tmp_path / f"{name}.log" for name in commands}
+    with DomainLease() as lease, contextlib.ExitStack() as stack:
+        procs = {name: stack.enter_context(ManagedProcess(cmd, env=lease.env(_ros2_run_env()), stdout=logs[name],
+                                                          stderr=logs[name]))
+                 for name, cmd in commands.items()}
+        deadline = time.monotonic() + NODE_TIMEOUT
+        while "'pid' commands; switches: nftsmc_arbnn at 3 s" not in logs["switcher"].read_text(errors="replace"):
+            for name, proc in procs.items():
+                assert proc.running(), f"{name} exited with {proc.returncode}: {logs[name].read_text()}"
+            assert time.monotonic() < deadline, {n: log.read_text(errors="replace") for n, log in logs.items()}
+            time.sleep(0.1)
+        codes = {name: proc.stop() for name, proc in procs.items()}
+    text = {name: log.read_text(errors="replace") for name, log in logs.items()}
+    assert codes == {"pid": 0, "nftsmc_arbnn": 0, "switcher": 0}, text
+    assert "controller 'pid' ready: active, commanding" in text["pid"], text["pid"]
+    assert "controller 'nftsmc_arbnn' configured" in text["nftsmc_arbnn"], text["nftsmc_arbnn"]
+    assert "active" not in text["nftsmc_arbnn"].replace("inactive", ""), text["nftsmc_arbnn"]
+    assert not any("Traceback" in t for t in text.values()), text
 
 
 # -- launch file -------------------------------------------------------------------------------

@@ -14,7 +14,7 @@ free-running like a hardware driver at dt against the wall clock, publishing at
 Each node declares only its own parameters: one of the other mode's is refused with
 one line (exit 2) saying which mode takes it. Both refuse bad commands (counted per
 reason, logged, never integrated) and clamp efforts beyond ``effort_limit``
-(:mod:`arm_controller.nodes.plant.common`). The topics follow ``__ns`` and remaps;
+(:mod:`arm_controller.nodes.plant.guard`). The topics follow ``__ns`` and remaps;
 ``/clock`` and ``/diagnostics`` stay absolute. A real hardware driver replaces this node
 behind the same topics (docs/hardware.md).
 """

@@ -40,6 +40,7 @@ counters, :class:`~arm_controller.nodes.control_loop.ControlLoop`), all ROS-free
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -126,6 +127,7 @@ class ControllerNode(LifecycleNode):
 
     @property
     def exit_code(self) -> int:
+        """The node's exit status (7 when the law failed)."""
         return self.lifecycle.exit_code
 
     # -- lifecycle ------------------------------------------------------------------------------

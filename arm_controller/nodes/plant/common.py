@@ -41,7 +41,15 @@ from arm_controller.nodes.plant import report
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
 from arm_controller.nodes.plant.guard import CommandGuard
 from arm_controller.nodes.plant.startup import (
-    START, WAIT, GraphCheck, StartupGate, foreign, own_nodes, qualified, warmed_plant)
+    START,
+    WAIT,
+    GraphCheck,
+    StartupGate,
+    foreign,
+    own_nodes,
+    qualified,
+    warmed_plant,
+)
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import JointStateCodec
 from arm_controller.wire.qos import DIAGNOSTICS_QOS

@@ -94,9 +94,8 @@ def lockstep_stamp(stamp: int, expected: int, dt_ns: int) -> tuple[str, str] | N
     if stamp == expected:
         return None
     if stamp > expected:
-        reason = "future"
-    else:
-        reason = "repeated" if stamp == expected - dt_ns else "out_of_order"
+        return "future", f"stamp {stamp} ns does not answer the current state ({expected} ns)"
+    reason = "repeated" if stamp == expected - dt_ns else "out_of_order"
     return reason, f"stamp {stamp} ns does not answer the current state ({expected} ns)"
 
 

@@ -134,7 +134,7 @@ class RealtimePlantNode(PlantNodeBase):
 
     def _apply(self, effort: tuple[float, ...]) -> None:
         try:
-            self.free.command(effort, time.monotonic_ns())
+            self.free.command(effort, time.monotonic_ns())  # type: ignore[arg-type]  # the plant's joints
         except SimulationDiverged as exc:
             self._abort(wire.EXIT_DIVERGED, str(exc))
             return

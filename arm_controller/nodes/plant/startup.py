@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Collection, Iterable, Sequence
 
 from arm_sim.plant import ArmPlant, PlantConfig
+
 __all__ = ["GRAPH_CHECK_PERIOD", "MATCH_SETTLE", "START", "WAIT", "GraphCheck", "StartupGate", "foreign",
            "own_nodes", "qualified", "warmed_plant"]
 

@@ -1,4 +1,4 @@
-"""The controller node's codecs (arm_controller.nodes.controller_messages): the command and /controller_state of a step."""
+"""The controller node's codecs (arm_controller.nodes.controller_messages): a step's command and /controller_state."""
 
 from __future__ import annotations
 

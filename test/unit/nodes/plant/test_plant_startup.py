@@ -3,8 +3,17 @@
 from __future__ import annotations
 
 from arm_controller.nodes.plant.startup import (
-    GRAPH_CHECK_PERIOD, MATCH_SETTLE, START, WAIT, GraphCheck, StartupGate, foreign, own_nodes, qualified,
-    warmed_plant)
+    GRAPH_CHECK_PERIOD,
+    MATCH_SETTLE,
+    START,
+    WAIT,
+    GraphCheck,
+    StartupGate,
+    foreign,
+    own_nodes,
+    qualified,
+    warmed_plant,
+)
 from arm_sim.plant import ArmPlant, PlantConfig
 
 

@@ -56,6 +56,10 @@ class LawFailed(Exception):
     """The law raised (the exception is the cause) or returned what ``output_problem`` refuses:
     nothing is sent, the node ends (exit 7, arm_controller.wire.EXIT_LAW_FAILED)."""
 
+    def __init__(self, message: str, stamp_ns: int = 0) -> None:
+        super().__init__(message)
+        self.stamp_ns = stamp_ns  # the state the law failed on
+
 
 RESEND = "resend"  # ControlLoop.answer: the state was answered already; send the same command again
 
@@ -271,10 +275,11 @@ class ControlLoop:
         try:
             out = self.law.step(stamp, q, ref)  # type: ignore[arg-type]
         except Exception as exc:  # third-party code: the node logs the traceback and ends in one line
-            raise LawFailed(f"{law_raised(self.config.controller_type, stamp, exc)} {wire.TRACEBACK_HERE}") from exc
+            raise LawFailed(f"{law_raised(self.config.controller_type, stamp, exc)} {wire.TRACEBACK_HERE}",
+                            stamp) from exc
         problem = output_problem(out, self._term_count)
         if problem is not None:
-            raise LawFailed(law_failure(self.config.controller_type, stamp, problem))
+            raise LawFailed(law_failure(self.config.controller_type, stamp, problem), stamp)
         self.last_stamp = stamp
         return ref, out
 

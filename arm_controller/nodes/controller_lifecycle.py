@@ -38,6 +38,7 @@ from arm_controller.controllers.node_config import ControllerNodeConfig
 from arm_controller.joint_trajectory import TrajectoryError, parse_trajectory
 from arm_controller.nodes.control_loop import RESEND, ControlLoop, LawFailed, Log, Step
 from arm_controller.nodes.controller_messages import ControllerMessages
+from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import CdrError
 
 __all__ = ["TAKE_OVER_QUIET", "ControllerLifecycle", "Outgoing"]
@@ -61,8 +62,11 @@ class ControllerLifecycle:
     """
 
     def __init__(self, controller_type: str, term_names: Sequence[str], warn: Log, info: Log,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic, report: Callable[[bytes], None] | None = None,
+                 status_name: str = diagnostics.CONTROLLER) -> None:
         self.controller_type = controller_type
+        self.report = report  # publishes a /diagnostics DiagnosticArray (the law's failure)
+        self.status_name = status_name
         self.term_names = tuple(term_names)
         self.warn = warn
         self.info = info
@@ -253,4 +257,9 @@ class ControllerLifecycle:
         self.active = False
         self.done = True
         self.exit_code = wire.EXIT_LAW_FAILED
+        if self.report is not None:  # the recorder closes the bag as failed (arm_controller.wire.diagnostics)
+            values = diagnostics.abort_values({"controller_type": self.controller_type}, diagnostics.FAILED,
+                                              exc.stamp_ns * 1e-9)
+            self.report(diagnostics.encode(exc.stamp_ns, diagnostics.plant_status(
+                diagnostics.ERROR, f"law failed: {exc}", values, self.status_name)))
         print(f"{wire.LAW_FAILED}{exc}", file=sys.stderr, flush=True)

@@ -43,6 +43,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
@@ -61,7 +62,8 @@ from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, Con
 from arm_controller.nodes.controller_lifecycle import TAKE_OVER_QUIET, ControllerLifecycle, Outgoing
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
-from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
+from arm_controller.wire import diagnostics
+from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, DIAGNOSTICS_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
 from arm_sim import params
 from arm_sim.dynamics import ArmParameters
@@ -102,7 +104,11 @@ class ControllerNode(LifecycleNode):
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
         log = self.get_logger()
-        self.lifecycle = ControllerLifecycle(ctype, plugin.term_names, log.warning, log.info)
+        # /diagnostics (absolute, shared): a failed law says so, and the recorder closes the bag as failed.
+        self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
+        self.lifecycle = ControllerLifecycle(
+            ctype, plugin.term_names, log.warning, log.info, report=self.diag_pub.publish,
+            status_name=diagnostics.status_name(self.get_namespace(), diagnostics.CONTROLLER))
         self._topics: list[Any] = []
         self._take_over_timer: Timer | None = None
         self._autostarting = bool(self.get_parameter("autostart").value)

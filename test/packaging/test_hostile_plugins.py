@@ -24,6 +24,8 @@ from pathlib import Path
 
 import pytest
 
+from arm_controller.bags.runstatus import read_status
+
 BIN = Path(sys.executable).parent
 TIMEOUT = 240.0
 HERE_PATH = os.environ.get("PYTHONPATH", "")
@@ -230,6 +232,16 @@ def test_raising_law_is_one_line_and_the_others_are_scored(sites: dict[str, Path
                        f"RuntimeError: step exploded at t = 0.0100 s (traceback in {log})"), failure
     assert "Traceback" in log.read_text()
     assert [r["controller"] for r in json.loads(proc.stdout)["runs"]] == ["pid"]
+    # Its bag says the law failed (the controller's status on /diagnostics), not "interrupted".
+    status = read_status(out / "raising-periodic")
+    assert status is not None and status.status == "failed" and "step exploded" in status.detail, status
+    assert abs(status.time_s - 0.01) < 1e-9, status
+    composed = tmp_path / "composed"
+    proc = _tool(env, "experiment", "--engine", "composed", "--controllers", "raising", "--trajectories", "periodic",
+                 "--duration", "0.05", "--no-progress", "--output-dir", str(composed))
+    assert proc.returncode == 1, proc.stderr
+    status = read_status(composed / "raising-periodic")
+    assert status is not None and status.status == "failed" and "step exploded" in status.detail, status
 
     # arm-study: the failing runs in one line each, the others in the report, exit 1.
     study = tmp_path / "study"

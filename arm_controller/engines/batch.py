@@ -191,9 +191,8 @@ def _simulate(simulate: Callable[..., None], args: tuple[object, ...], threads: 
 
     def work() -> None:
         try:
-            numba.set_num_threads(threads)  # numba's settings are per thread: the caller's
-            with numba.parallel_chunksize(1):  # runs differ in cost: hand them out one at a time
-                simulate(*args)
+            numba.set_num_threads(threads)  # numba's settings are per thread: the caller's (engines.loop.in_threads)
+            simulate(*args)
         except BaseException as exc:  # re-raised in the caller's thread
             errors.append(exc)
         finally:

@@ -8,7 +8,6 @@ graph -> bag -> arm-score -> arm-replay (bitwise identity) -> arm-plot -> a shor
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -16,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from example_plugins import BIN, TIMEOUT, installed_example, run
 
 from arm_controller.bags.read import read_run
 from arm_controller.controllers import registry
@@ -30,34 +30,17 @@ REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = REPO / "examples" / "computed_torque"
 DIST = "arm-computed-torque"
 LAW = "computed_torque"
-BIN = Path(sys.executable).parent
-TIMEOUT = 180.0
-
-
-def _pip(*args: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "pip", *args], capture_output=True, text=True, timeout=TIMEOUT,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def _run(*cmd: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
-    proc = subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout, check=False)
-    assert proc.returncode == 0, f"{cmd}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
-    return proc
+    return run(*cmd, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """The example plugin installed from a copy (the source tree stays clean); always uninstalled."""
-    src = tmp_path_factory.mktemp("plugin") / "computed_torque"
-    shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-    try:
-        _pip("install", "-q", "--no-deps", "--no-build-isolation", "--no-index", str(src))
-        registry.refresh()
+    with installed_example("computed_torque", DIST, tmp_path_factory.mktemp("plugin")) as src:
         yield src
-    finally:
-        _pip("uninstall", "-y", "-q", DIST)
-        registry.refresh()
 
 
 def test_plugin_is_found_by_name_with_its_parameters(installed: Path) -> None:

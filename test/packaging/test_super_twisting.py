@@ -10,7 +10,6 @@ passes.
 from __future__ import annotations
 
 import json
-import shutil
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -18,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from example_plugins import BIN, TIMEOUT, installed_example, run
 
 from arm_controller.bags.read import read_run
 from arm_controller.controllers import registry
@@ -33,34 +33,17 @@ EXAMPLE = REPO / "examples" / "super_twisting"
 DIST = "arm-super-twisting"
 LAW = "super_twisting"
 TERMS = ("sliding_surface", "u_eq", "u_sta")
-BIN = Path(sys.executable).parent
-TIMEOUT = 180.0
-
-
-def _pip(*args: str) -> None:
-    proc = subprocess.run([sys.executable, "-m", "pip", *args], capture_output=True, text=True, timeout=TIMEOUT,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
 
 
 def _run(*cmd: str, timeout: float = TIMEOUT) -> subprocess.CompletedProcess[str]:
-    proc = subprocess.run(list(cmd), capture_output=True, text=True, timeout=timeout, check=False)
-    assert proc.returncode == 0, f"{cmd}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
-    return proc
+    return run(*cmd, timeout=timeout)
 
 
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """The example installed from a copy (the source tree stays clean); always uninstalled."""
-    src = tmp_path_factory.mktemp("plugin") / "super_twisting"
-    shutil.copytree(EXAMPLE, src, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
-    try:
-        _pip("install", "-q", "--no-deps", "--no-build-isolation", "--no-index", str(src))
-        registry.refresh()
+    with installed_example("super_twisting", DIST, tmp_path_factory.mktemp("plugin")) as src:
         yield src
-    finally:
-        _pip("uninstall", "-y", "-q", DIST)
-        registry.refresh()
 
 
 def _bits(x: np.ndarray) -> np.ndarray:

@@ -5,7 +5,7 @@ For each rate and law: the plant (``mode: realtime``, ``publish_rate`` = the rat
 stamps in system time, states reliable so that none is lost on the way) and the
 controller (``qos_profile: realtime``, ``reference_time: first_sample``,
 ``tde_delay_time`` = one sample period) as two processes on a leased domain, plus a
-probe node in this process that takes every command and ``/controller_state`` (raw,
+probe node in this process that takes the states and ``/controller_state`` (raw,
 kept for after the run) and the plant's final status on ``/diagnostics``. Reported:
 
 * latency from the state's stamp (when the plant sampled it) to the command's arrival at
@@ -19,8 +19,9 @@ kept for after the run) and the plant's final status on ``/diagnostics``. Report
 * position RMSE per joint from ``/controller_state`` (q - qd over the run), beside the
   lockstep run of the same law (in process: bitwise the graph's) at 10 kHz.
 
-The probe takes three messages per sample in this process; best effort, it may miss some
-under load, so the counts and latencies are the plant's, not the probe's. "State lag"
+The probe takes two messages per sample in this process (states, best effort, and the
+controller's state); the counts and latencies are the plant's, not the probe's, which
+would miss some under load. "State lag"
 (stamp -> the probe's receipt of the state) shows how late the probe itself runs.
 
     python bench/realtime.py [--rates 1000,2000,5000,10000] [--controllers pid,...] [--duration 20] [--json]
@@ -103,7 +104,6 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
             **to_parameters(controller), "qos_profile": "realtime", "reference_time": "first_sample",
             "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05}),
     }
-    commands: list[tuple[int, bytes]] = []
     arrivals: list[tuple[int, bytes]] = []  # states as the probe received them
     states: list[bytes] = []
     final: dict[str, str] = {}
@@ -118,8 +118,6 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
         node = rclpy.create_node("bench_probe", context=context, start_parameter_services=False)
         executor.add_node(node)
         fast = QoSProfile(history=QoSHistoryPolicy.KEEP_LAST, depth=1000, reliability=QoSReliabilityPolicy.BEST_EFFORT)
-        node.create_subscription(JointState, "robot_joint_commands",
-                                 lambda d: commands.append((time.time_ns(), d)), fast, raw=True)
         node.create_subscription(ControllerState, "controller_state", states.append, LOCKSTEP_QOS, raw=True)
         node.create_subscription(JointState, "joint_states", lambda d: arrivals.append((time.time_ns(), d)), fast,
                                  raw=True)
@@ -156,9 +154,7 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
     exit_code = procs["plant"].returncode
     # Latency and lateness as the plant measured them on its step grid (stamp -> the step the
     # command came in), for every command it applied; the probe's copies may miss some.
-    stamps = np.array([_stamp(d) for _, d in commands], dtype=np.int64)
-    applied = int(final.get("commands_applied", "0"))
-    answered = applied or len(set(stamps.tolist()))
+    answered = int(final.get("commands_applied", "0"))
     latency_ms = {k: float(final.get(f"latency_{key}_ms", "nan"))
                   for k, key in (("median", "median"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))}
     late = int(final.get("commands_late", "0"))

@@ -38,6 +38,7 @@ IMPORT_KEYS = {
     "rosgraph_msgs": "rosgraph_msgs",
     "sensor_msgs": "sensor_msgs",
     "std_msgs": "std_msgs",
+    "tf2_msgs": "tf2_msgs",
     "trajectory_msgs": "trajectory_msgs",
     "matplotlib": "python3-matplotlib",
     "numpy": "python3-numpy",

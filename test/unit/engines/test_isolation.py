@@ -137,8 +137,14 @@ def test_invalid_ids() -> None:
         isolated_env(-1)
 
 
+# ``sleep 60`` with SIGINT at its default (a background job of a non-interactive shell, as
+# CI may start the suite, inherits SIGINT ignored).
+SLEEP = [sys.executable, "-c", "import os, signal; signal.signal(signal.SIGINT, signal.SIG_DFL); "
+         "os.execvp('sleep', ['sleep', '60'])"]
+
+
 def test_managed_process_ends_sleep_by_pid() -> None:
-    with ManagedProcess(["sleep", "60"]) as proc:
+    with ManagedProcess(SLEEP) as proc:
         pid = proc.pid
         assert proc.running()
         assert os.getpgid(pid) == pid  # leads its own process group
@@ -152,7 +158,7 @@ def test_managed_process_ends_sleep_by_pid() -> None:
 
 def test_context_manager_ends_process_on_error() -> None:
     pid = -1
-    with pytest.raises(KeyError), ManagedProcess(["sleep", "60"]) as proc:
+    with pytest.raises(KeyError), ManagedProcess(SLEEP) as proc:
         pid = proc.pid
         raise KeyError("boom")
     assert proc.returncode == -signal.SIGINT

@@ -143,9 +143,18 @@ SLEEP = [sys.executable, "-c", "import os, signal; signal.signal(signal.SIGINT, 
          "os.execvp('sleep', ['sleep', '60'])"]
 
 
+def _sleeping(pid: int) -> None:
+    """Wait until ``pid`` runs ``sleep`` (SIGINT reset, exec'd)."""
+    deadline = time.monotonic() + 10.0
+    while Path(f"/proc/{pid}/comm").read_text().strip() != "sleep":
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+
+
 def test_managed_process_ends_sleep_by_pid() -> None:
     with ManagedProcess(SLEEP) as proc:
         pid = proc.pid
+        _sleeping(pid)
         assert proc.running()
         assert os.getpgid(pid) == pid  # leads its own process group
         start = time.monotonic()
@@ -160,6 +169,7 @@ def test_context_manager_ends_process_on_error() -> None:
     pid = -1
     with pytest.raises(KeyError), ManagedProcess(SLEEP) as proc:
         pid = proc.pid
+        _sleeping(pid)
         raise KeyError("boom")
     assert proc.returncode == -signal.SIGINT
     assert _group_gone(pid)

@@ -14,7 +14,8 @@ LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 
 
 def main() -> int:
-    """Run each paper law 10 ms in process and on the batch engine; print the time it took."""
+    """Run each paper law 10 ms in process and on the batch engine, and the shipped arms'
+    kinematics (the recorder's /tf); print the time it took."""
     started = time.perf_counter()
     from arm_controller.engines.batch import Job, run_batch
     from arm_controller.engines.experiment import load_controller, load_plant
@@ -26,6 +27,14 @@ def main() -> int:
     for job in jobs:
         run_inprocess(job.plant, job.controller)
     list(run_batch(jobs))
+    import numpy as np
+
+    from arm_controller import arms
+    from arm_sim.links import joint_transforms
+
+    for name in arms.shipped():  # what the plant and the recorder compile at start (the arm, its /tf)
+        arm = arms.load(name)
+        joint_transforms(arm.links, arm.chain, np.zeros(arm.chain.n_joints))
     print(f"compiled kernels ready ({time.perf_counter() - started:.1f} s)")
     return 0
 

@@ -34,7 +34,8 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any
 
 from arm_controller.engines import batch as batch_engine
@@ -48,18 +49,10 @@ SEEDS = 10
 CELLS = 8  # 4 controllers x 2 trajectories
 
 
-def _median(values: Sequence[float]) -> float:
-    return float(statistics.median(values))
-
-
-def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
-    """Steps/s on one thread, the compiled loop alone and the whole run_batch call, and the
-    in-process rate, repeats interleaved; per wall second and per CPU second of the process."""
-    directory = config_dir()
-    plant = load_plant(directory, {"duration": 10.0, "seed": 0})
-    control = load_controller(directory, "nftsmc_arbnn", {"trajectory": "periodic"})
-    jobs = [Job(plant, control)] * runs
-    loop, whole, local, loop_cpu, local_cpu = [], [], [], [], []
+@contextmanager
+def timed_loops() -> Iterator[list[tuple[float, float]]]:
+    """While open, every call of the batch engine's compiled loop appends its (wall, CPU) seconds
+    to the list it yields: the loop's own time, without the engine's set-up around it."""
     original = batch_engine._simulator
     spent: list[tuple[float, float]] = []
 
@@ -77,21 +70,36 @@ def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
 
     batch_engine._simulator = timed_simulator  # type: ignore[assignment]
     try:
-        with limited_threads(1):
-            list(run_batch(jobs[:1]))  # load the cached kernels
-            for _ in range(repeats):
-                spent.clear()
-                started = time.perf_counter()
-                list(run_batch(jobs))
-                whole.append(runs * plant.steps / (time.perf_counter() - started))
-                loop.append(runs * plant.steps / sum(w for w, _ in spent))
-                loop_cpu.append(runs * plant.steps / sum(c for _, c in spent))
-                cpu = time.process_time()
-                result = run_inprocess(plant, control)
-                local_cpu.append(plant.steps / (time.process_time() - cpu))
-                local.append(plant.steps / result.wall_s)
+        yield spent
     finally:
         batch_engine._simulator = original  # type: ignore[assignment]
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+def kernel_rates(runs: int, repeats: int) -> dict[str, Any]:
+    """Steps/s on one thread, the compiled loop alone and the whole run_batch call, and the
+    in-process rate, repeats interleaved; per wall second and per CPU second of the process."""
+    directory = config_dir()
+    plant = load_plant(directory, {"duration": 10.0, "seed": 0})
+    control = load_controller(directory, "nftsmc_arbnn", {"trajectory": "periodic"})
+    jobs = [Job(plant, control)] * runs
+    loop, whole, local, loop_cpu, local_cpu = [], [], [], [], []
+    with timed_loops() as spent, limited_threads(1):
+        list(run_batch(jobs[:1]))  # load the cached kernels
+        for _ in range(repeats):
+            spent.clear()
+            started = time.perf_counter()
+            list(run_batch(jobs))
+            whole.append(runs * plant.steps / (time.perf_counter() - started))
+            loop.append(runs * plant.steps / sum(w for w, _ in spent))
+            loop_cpu.append(runs * plant.steps / sum(c for _, c in spent))
+            cpu = time.process_time()
+            result = run_inprocess(plant, control)
+            local_cpu.append(plant.steps / (time.process_time() - cpu))
+            local.append(plant.steps / result.wall_s)
     return {"kernel_steps_per_s_per_core": _median(loop), "batch_call_steps_per_s_per_core": _median(whole),
             "inprocess_steps_per_s": _median(local), "kernel_steps_per_cpu_s": _median(loop_cpu),
             "inprocess_steps_per_cpu_s": _median(local_cpu), "runs_per_repeat": runs, "repeats": repeats}

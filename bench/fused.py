@@ -45,15 +45,18 @@ from typing import Any
 import numba
 import numpy as np
 
+if __package__ in (None, ""):  # run as a script: make `arm_controller` and `bench` importable
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
 from arm_controller.analysis.metrics import filter_coefficients, rmse, sample_spacing
 from arm_controller.controllers.config import NFTSMCTDEConfig
-from arm_controller.engines import batch as batch_engine
 from arm_controller.engines.batch import Job, limited_threads, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import reference_table, sample_times, start_on_reference
 from arm_controller.paths import config_dir
 from arm_sim.disturbance import UniformDisturbance
 from arm_sim.plant import PlantConfig
+from bench.batch import timed_loops
 
 LAW = "nftsmc_tde"
 
@@ -295,26 +298,8 @@ class Fused:
 
 def timed_batch(jobs: Sequence[Job]) -> tuple[float, float]:
     """Wall and CPU seconds of the batch engine's compiled loop, called once for ``jobs``."""
-    original = batch_engine._simulator
-    spent: list[tuple[float, float]] = []
-
-    def timed_simulator(*args: Any) -> Any:
-        simulate, reason = original(*args)
-        if simulate is None:
-            return simulate, reason
-
-        def timed(*loop_args: Any) -> None:
-            wall, cpu = time.perf_counter(), time.process_time()
-            simulate(*loop_args)
-            spent.append((time.perf_counter() - wall, time.process_time() - cpu))
-
-        return timed, reason
-
-    batch_engine._simulator = timed_simulator  # type: ignore[assignment]
-    try:
+    with timed_loops() as spent:
         list(run_batch(jobs))
-    finally:
-        batch_engine._simulator = original  # type: ignore[assignment]
     return sum(w for w, _ in spent), sum(c for _, c in spent)
 
 

@@ -122,8 +122,7 @@ def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray,
         bias[0], bias[1] = n1, n2
         return
     rotation, translation, axis, body, com, inertia, gravity = chain_arrays(m)
-    mass[:, :] = chains.mass_matrix(rotation, translation, axis, body, com, inertia, q)
-    bias[:] = chains.nonlinear_effects(rotation, translation, axis, body, com, inertia, gravity, q, v)
+    chains.mass_and_bias(rotation, translation, axis, body, com, inertia, gravity, q, v, mass, bias)
 
 
 @jit
@@ -132,7 +131,8 @@ def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray) -> No
     if m[0] == CLOSED_FORM:
         out[0], out[1] = solve2(mass[0, 0], mass[0, 1], mass[1, 1], r[0], r[1])
         return
-    out[:] = chains.cholesky_solve(mass, r)
+    n = r.shape[0]
+    chains.cholesky_solve_into(mass, r, np.empty((n, n)), out)
 
 
 @jit

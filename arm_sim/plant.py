@@ -237,20 +237,17 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
 
 
 @jit
-def chain_acceleration(p: FloatArray, q: FloatArray, v: FloatArray, f: FloatArray) -> FloatArray:
-    """q'' = M^-1 (f - C q' - G - friction) of any arm (arm_sim.model), f = V - d - Up known for the stage."""
+def chain_acceleration(p: FloatArray, q: FloatArray, v: FloatArray, f: FloatArray, mass: FloatArray,
+                       bias: FloatArray, out: FloatArray) -> None:
+    """``out`` = q'' = M^-1 (f - C q' - G - friction) of any arm (arm_sim.model), f = V - d - Up known for
+    the stage; ``mass`` (n x n) and ``bias`` (n) are scratch."""
     n = q.shape[0]
     m = p[P_PAYLOAD + payloads.parameter_count(n):]
     b, qc = p[P_VISCOUS], p[P_COULOMB]
-    mass = np.empty((n, n))
-    bias = np.empty(n)
     model.mass_and_bias(m, q, v, mass, bias)
-    r = np.empty(n)
     for j in range(n):
-        r[j] = f[j] - bias[j] - friction(v[j], b, qc)
-    a = np.empty(n)
-    model.solve(m, mass, r, a)
-    return a
+        bias[j] = f[j] - bias[j] - friction(v[j], b, qc)
+    model.solve(m, mass, bias, out)
 
 
 @jit
@@ -264,32 +261,44 @@ def _stage_force(p: FloatArray, tau: FloatArray, t: float, f: FloatArray) -> Non
 
 @jit
 def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> bool:
-    """:func:`integrate` for any arm: one RK4 step of ``x = [q, q']`` (n joints each) with ``tau = V - d`` held."""
+    """:func:`integrate` for any arm: one RK4 step of ``x = [q, q']`` (n joints each) with ``tau = V - d`` held.
+
+    One scratch array for the stages (the step allocates little: it is the hot path of every arm)."""
     n = tau.shape[0]
     h = p[P_DT]
     hh = 0.5 * h
     t = k * h
-    q, w = x[:n].copy(), x[n:].copy()
-    f = np.empty(n)
+    scratch = np.empty((n + 12, n))
+    mass, bias, f = scratch[:n], scratch[n], scratch[n + 1]
+    a1, b1, c1, e1 = scratch[n + 2], scratch[n + 3], scratch[n + 4], scratch[n + 5]
+    sq, x2w, x3w, x4w = scratch[n + 6], scratch[n + 7], scratch[n + 8], scratch[n + 9]
+    nq, nw = scratch[n + 10], scratch[n + 11]
+    q, w = x[:n], x[n:]  # read only until the step is taken
     _stage_force(p, tau, t, f)
-    a1 = chain_acceleration(p, q, w, f)
-    x2q, x2w = q + hh * w, w + hh * a1
-    _stage_force(p, tau, t + hh, f)
-    b1 = chain_acceleration(p, x2q, x2w, f)
-    x3q, x3w = q + hh * x2w, w + hh * b1
-    c1 = chain_acceleration(p, x3q, x3w, f)
-    x4q, x4w = q + h * x3w, w + h * c1
-    _stage_force(p, tau, t + h, f)
-    e1 = chain_acceleration(p, x4q, x4w, f)
-    s = h / 6.0
-    new = np.empty(2 * n)
+    chain_acceleration(p, q, w, f, mass, bias, a1)
     for j in range(n):
-        new[j] = q[j] + s * (w[j] + 2.0 * x2w[j] + 2.0 * x3w[j] + x4w[j])
-        new[n + j] = w[j] + s * (a1[j] + 2.0 * b1[j] + 2.0 * c1[j] + e1[j])
-    for j in range(2 * n):
-        if not math.isfinite(new[j]):
+        sq[j] = q[j] + hh * w[j]
+        x2w[j] = w[j] + hh * a1[j]
+    _stage_force(p, tau, t + hh, f)
+    chain_acceleration(p, sq, x2w, f, mass, bias, b1)
+    for j in range(n):
+        sq[j] = q[j] + hh * x2w[j]
+        x3w[j] = w[j] + hh * b1[j]
+    chain_acceleration(p, sq, x3w, f, mass, bias, c1)
+    for j in range(n):
+        sq[j] = q[j] + h * x3w[j]
+        x4w[j] = w[j] + h * c1[j]
+    _stage_force(p, tau, t + h, f)
+    chain_acceleration(p, sq, x4w, f, mass, bias, e1)
+    s = h / 6.0
+    for j in range(n):
+        nq[j] = q[j] + s * (w[j] + 2.0 * x2w[j] + 2.0 * x3w[j] + x4w[j])
+        nw[j] = w[j] + s * (a1[j] + 2.0 * b1[j] + 2.0 * c1[j] + e1[j])
+        if not (math.isfinite(nq[j]) and math.isfinite(nw[j])):
             return False
-    x[:] = new
+    for j in range(n):
+        x[j] = nq[j]
+        x[n + j] = nw[j]
     return True
 
 

@@ -28,6 +28,9 @@ LINKS = (
      (0.0016, 0.0016, 0.0009)),
     ("wrist_3_joint", "wrist_3_link", 0.0996, 0.0, "0", 0.365, (0.0, 0.0, -0.001159), (0.0001, 0.0001, 0.0001)),
 )
+# UR's published joint torque limits [N m] (UR5e technical specification: size 3 joints for the base,
+# shoulder and elbow, size 1 for the wrists), in LINKS' order.
+EFFORT = (150, 150, 150, 28, 28, 28)
 
 
 def urdf() -> str:
@@ -38,10 +41,10 @@ def urdf() -> str:
            '  <link name="base_link"><visual><origin xyz="0 0 0.04"/>'
            '<geometry><cylinder radius="0.075" length="0.08"/></geometry></visual></link>']
     parent, origin = "base_link", ("0 0 0", "0 0 0")
-    for joint, link, d, a, alpha, mass, com, inertia in LINKS:
+    for (joint, link, d, a, alpha, mass, com, inertia), effort in zip(LINKS, EFFORT, strict=True):
         out.append(f'  <joint name="{joint}" type="revolute"><parent link="{parent}"/><child link="{link}"/>'
                    f'<origin xyz="{origin[0]}" rpy="{origin[1]}"/><axis xyz="0 0 1"/>'
-                   '<limit lower="-6.283185307179586" upper="6.283185307179586" effort="150" velocity="3.14"/>'
+                   f'<limit lower="-6.283185307179586" upper="6.283185307179586" effort="{effort}" velocity="3.14"/>'
                    "</joint>")
         # DH frame i in link i's URDF frame: Tz(d) Tx(a) Rx(alpha); the centre of mass and the
         # inertia are given in DH frame i, so the inertial frame is that frame.

@@ -94,12 +94,15 @@ def build_parser() -> argparse.ArgumentParser:
                              + ", ".join(d.describe() for d in dimensions_of(ProposedConfig) if not d.default))
     parser.add_argument("--range", action="append", default=[], metavar="SYMBOL=LOW:HIGH",
                         help="the search range of a tuned gain (log scale), e.g. rho=0.01:10")
-    parser.add_argument("--max-torque-rms", type=float, default=DEFAULT_MAX_TORQUE_RMS,
-                        help="design: bound on each run's and joint's torque RMS [N m] "
-                             f"(default {DEFAULT_MAX_TORQUE_RMS:g})")
-    parser.add_argument("--max-chattering", type=float, default=DEFAULT_MAX_CHATTERING,
+    parser.add_argument("--max-torque-rms", default=str(DEFAULT_MAX_TORQUE_RMS), metavar="N[,...]",
+                        help="design: bound on each run's and joint's torque RMS [N m], one for every joint or "
+                             f"one per joint (default {DEFAULT_MAX_TORQUE_RMS:g})")
+    parser.add_argument("--max-chattering", default=str(DEFAULT_MAX_CHATTERING), metavar="N[,...]",
                         help="design: bound on each run's and joint's torque total variation per second "
-                             f"[N m/s] (default {DEFAULT_MAX_CHATTERING:g})")
+                             f"[N m/s], one for every joint or one per joint (default {DEFAULT_MAX_CHATTERING:g})")
+    parser.add_argument("--max-effort", default="", metavar="N,...",
+                        help="design: bound on each joint's peak |torque| [N m], one value per joint of the arm "
+                             "(its joint torque limits, e.g. 150,150,150,28,28,28 for the UR5e; default: none)")
     parser.add_argument("--cells", default="all",
                         help="calibration: the paper's cells compared: all, position or velocity (default all)")
     parser.add_argument("--paper-row", default=None, metavar="LAW",
@@ -128,6 +131,27 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def parse_bounds(text: str, option: str, what: str) -> tuple[float, ...]:
+    """``N[,...]``: numbers > 0 (``what`` names them in the error); empty: none."""
+    if not text.strip():
+        return ()
+    try:
+        values = tuple(float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(option, f"got {text!r}; expected a comma list of {what}") from None
+    for v in values:
+        check_positive(v, option, what)
+    return values
+
+
+def _one_or_per_joint(text: str, option: str, what: str) -> float | tuple[float, ...]:
+    """``N`` (every joint) or ``N,...`` (one per joint), numbers > 0."""
+    values = parse_bounds(text, option, what)
+    if not values:
+        raise ConfigError(option, f"got {text!r}; expected one of {what}, or one per joint")
+    return values[0] if len(values) == 1 else values
+
+
 def settings_from(args: argparse.Namespace) -> TuneSettings:
     """Validated settings from the parsed command line (ConfigError otherwise)."""
     controller = check_controller(args.controller)
@@ -148,8 +172,9 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
     if args.paper_row is not None and args.objective != "calibration":
         raise ConfigError("--paper-row", "is for --objective calibration only")
     if args.objective == "design":
-        objective = Design(check_positive(args.max_torque_rms, "--max-torque-rms", "a torque > 0 [N m]"),
-                           check_positive(args.max_chattering, "--max-chattering", "a rate > 0 [N m/s]"))
+        objective = Design(_one_or_per_joint(args.max_torque_rms, "--max-torque-rms", "torques > 0 [N m]"),
+                           _one_or_per_joint(args.max_chattering, "--max-chattering", "rates > 0 [N m/s]"),
+                           parse_bounds(args.max_effort, "--max-effort", "torques > 0 [N m]"))
     else:
         if args.cells not in CELL_METRICS:
             raise ConfigError("--cells", f"got {args.cells!r}; expected one of {', '.join(CELL_METRICS)}")
@@ -171,7 +196,14 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             heartbeat=check_positive(args.heartbeat, "--heartbeat", "a number of seconds > 0"),
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
-    settings.plant()  # validates the parameter files and --run-seed
+    joints = settings.plant().joints  # validates the parameter files and --run-seed
+    if isinstance(objective, Design):
+        for option, bound in (("--max-torque-rms", objective.max_torque_rms),
+                              ("--max-chattering", objective.max_chattering), ("--max-effort", objective.max_effort)):
+            if isinstance(bound, tuple) and bound and len(bound) != joints:
+                one = "" if option == "--max-effort" else "one value, or "
+                raise ConfigError(option, f"got {len(bound)} values; the arm has {joints} joints: give {one}one "
+                                          "per joint")
     # The arm (docs/arms.md): the runs are in process, so it is checked (runnable, the law's joint
     # names) and nothing else: an arm that passes is the model the runs compute.
     check_arm_files(args.arm, settings.config, [controller])

@@ -5,10 +5,11 @@ worker: the configs travel with the :class:`Job`) and keeps, per run and joint, 
 position and velocity RMSE (the paper's metrics), the torque RMS and the chattering:
 the total variation of the commanded torque per second, ``sum |u_k+1 - u_k| / T``.
 
-- **design** (:class:`Design`): the geometric mean of the four position RMSEs (two
-  trajectories x two joints; scale-free, so the aperiodic cells, ten times larger, do
+- **design** (:class:`Design`): the geometric mean of the position RMSEs (two
+  trajectories x n joints; scale-free, so the aperiodic cells, ten times larger, do
   not drown the periodic ones), subject to torque RMS <= ``max_torque_rms`` and
-  chattering <= ``max_chattering`` on every run and joint.
+  chattering <= ``max_chattering`` on every run and joint, and, when given, the peak
+  |torque| of joint j <= ``max_effort[j]`` (the arm's joint torque limits).
 - **calibration** (:class:`Calibration`): the mean over the paper's cells (Tables 2 and 3,
   :mod:`arm_controller.analysis.paper`) of ``ln(ours / paper)^2``; 0 is every cell equal.
 
@@ -65,14 +66,15 @@ ENGINES: dict[str, Callable[[PlantConfig, ControllerConfig], RunResult]] = {"bat
 @dataclass(frozen=True)
 class RunMetrics:
     """One run's numbers, per joint: RMSE (position rad, velocity rad/s), torque RMS [N m],
-    chattering [N m/s]; ``error`` says why a run gave none (it diverged)."""
+    chattering [N m/s], peak |torque| [N m]; ``error`` says why a run gave none (it diverged)."""
 
     trajectory: str
     position: tuple[float, ...] = (math.nan, math.nan)
     velocity: tuple[float, ...] = (math.nan, math.nan)
-    torque_rms: tuple[float, float] = (math.nan, math.nan)
-    chattering: tuple[float, float] = (math.nan, math.nan)
+    torque_rms: tuple[float, ...] = (math.nan, math.nan)
+    chattering: tuple[float, ...] = (math.nan, math.nan)
     error: str = ""
+    peak_torque: tuple[float, ...] = ()  # empty in the trials of studies made before it was recorded
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (an optuna user attribute)."""
@@ -81,12 +83,11 @@ class RunMetrics:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunMetrics:
         """The inverse of :meth:`as_dict`."""
-        def pair(key: str) -> tuple[float, float]:
-            a, b = data[key]
-            return float(a), float(b)
+        def joints(key: str) -> tuple[float, ...]:
+            return tuple(float(x) for x in data.get(key, ()))
 
-        return cls(str(data["trajectory"]), pair("position"), pair("velocity"), pair("torque_rms"),
-                   pair("chattering"), str(data.get("error", "")))
+        return cls(str(data["trajectory"]), joints("position"), joints("velocity"), joints("torque_rms"),
+                   joints("chattering"), str(data.get("error", "")), joints("peak_torque"))
 
 
 def metrics_of(result: RunResult) -> RunMetrics:
@@ -96,8 +97,9 @@ def metrics_of(result: RunResult) -> RunMetrics:
     span = max(float(result.time[-1] - result.time[0]) + result.dt, result.dt)
     rms = np.sqrt(np.mean(u * u, axis=0))
     tv = np.sum(np.abs(np.diff(u, axis=0)), axis=0) / span
-    return RunMetrics(result.trajectory, scores.position, scores.velocity, (float(rms[0]), float(rms[1])),
-                      (float(tv[0]), float(tv[1])))
+    peak = np.max(np.abs(u), axis=0)
+    return RunMetrics(result.trajectory, scores.position, scores.velocity, tuple(float(x) for x in rms),
+                      tuple(float(x) for x in tv), peak_torque=tuple(float(x) for x in peak))
 
 
 @dataclass(frozen=True)
@@ -160,10 +162,12 @@ class Objective:
 
 @dataclass(frozen=True)
 class Design(Objective):
-    """The lowest position RMSE over both trajectories, under torque and chattering bounds."""
+    """The lowest position RMSE over both trajectories, under torque and chattering bounds
+    (and, with ``max_effort``, the joints' torque limits: peak |u_j| <= max_effort[j])."""
 
-    max_torque_rms: float = DEFAULT_MAX_TORQUE_RMS
-    max_chattering: float = DEFAULT_MAX_CHATTERING
+    max_torque_rms: float | tuple[float, ...] = DEFAULT_MAX_TORQUE_RMS  # one for every joint, or one per joint
+    max_chattering: float | tuple[float, ...] = DEFAULT_MAX_CHATTERING  # the same
+    max_effort: tuple[float, ...] = ()  # per joint [N m]; empty: no bound on the peak
     name = "design"
 
     def value(self, controller: str, runs: Sequence[RunMetrics]) -> float:
@@ -172,14 +176,30 @@ class Design(Objective):
         return math.exp(sum(logs) / len(logs))
 
     def constraints(self, runs: Sequence[RunMetrics]) -> dict[str, float]:
-        """{torque_rms: worst torque RMS / bound - 1, chattering: worst chattering / bound - 1}."""
-        torque = max(x for r in runs for x in r.torque_rms)
-        chatter = max(x for r in runs for x in r.chattering)
-        return {"torque_rms": torque / self.max_torque_rms - 1.0, "chattering": chatter / self.max_chattering - 1.0}
+        """{torque_rms: worst torque RMS / bound - 1, chattering: worst chattering / bound - 1}, and with
+        ``max_effort`` {effort: the worst joint's peak |torque| / its limit - 1}."""
+        out = {"torque_rms": _worst(runs, "torque_rms", self.max_torque_rms),
+               "chattering": _worst(runs, "chattering", self.max_chattering)}
+        if self.max_effort:
+            out["effort"] = _worst(runs, "peak_torque", self.max_effort)
+        return out
 
     def settings(self) -> dict[str, Any]:
-        """Objective and bounds."""
-        return {"objective": self.name, "max_torque_rms": self.max_torque_rms, "max_chattering": self.max_chattering}
+        """Objective and bounds (``max_effort`` only when given: a study made without it matches as before)."""
+        def given(bound: float | tuple[float, ...]) -> float | list[float]:
+            return list(bound) if isinstance(bound, tuple) else bound
+
+        effort = {"max_effort": list(self.max_effort)} if self.max_effort else {}
+        return {"objective": self.name, "max_torque_rms": given(self.max_torque_rms),
+                "max_chattering": given(self.max_chattering), **effort}
+
+
+def _worst(runs: Sequence[RunMetrics], key: str, bound: float | tuple[float, ...]) -> float:
+    """max over runs and joints j of value_j / bound_j - 1 (``bound`` one number, or one per joint)."""
+    def limit(j: int) -> float:
+        return bound[j] if isinstance(bound, tuple) else bound
+
+    return max(x / limit(j) for r in runs for j, x in enumerate(getattr(r, key))) - 1.0
 
 
 @dataclass(frozen=True)

@@ -109,7 +109,7 @@ class TuneSettings:
     @property
     def dims(self) -> tuple[Dimension, ...]:
         """The tuned dimensions."""
-        return space_for(self.controller, self.extras, self.ranges)
+        return space_for(self.controller, self.extras, self.ranges, self.plant().joints)
 
     def plant(self) -> PlantConfig:
         """The plant config of every run."""
@@ -501,12 +501,20 @@ def render(data: Mapping[str, Any]) -> str:
         lines.append(f"  {key}: {_pair(value) if isinstance(value, list) else value}")
     if best["switching_gain"]:
         lines.append(f"  switching gain k: {_pair(best['switching_gain'])} rad/s^2")
-    lines.append(f"  {'run':10s} {'pos J1 [rad]':>13s} {'pos J2 [rad]':>13s} {'vel J1':>9s} {'vel J2':>9s} "
-                 f"{'torque RMS [N m]':>17s} {'chattering [N m/s]':>19s}")
-    for r in best["runs"]:
-        lines.append(f"  {r['trajectory']:10s} {r['position'][0]:13.4e} {r['position'][1]:13.4e} "
-                     f"{r['velocity'][0]:9.5f} {r['velocity'][1]:9.5f} {_pair(r['torque_rms']):>17s} "
-                     f"{_pair(r['chattering']):>19s}")
+    if len(best["runs"][0]["position"]) == 2:  # the paper's arm: its two joints in columns
+        lines.append(f"  {'run':10s} {'pos J1 [rad]':>13s} {'pos J2 [rad]':>13s} {'vel J1':>9s} {'vel J2':>9s} "
+                     f"{'torque RMS [N m]':>17s} {'chattering [N m/s]':>19s}")
+        for r in best["runs"]:
+            lines.append(f"  {r['trajectory']:10s} {r['position'][0]:13.4e} {r['position'][1]:13.4e} "
+                         f"{r['velocity'][0]:9.5f} {r['velocity'][1]:9.5f} {_pair(r['torque_rms']):>17s} "
+                         f"{_pair(r['chattering']):>19s}")
+    else:  # n joints: one line per run and quantity, the joints in order
+        for r in best["runs"]:
+            for key, label in (("position", "position RMSE [rad]"), ("velocity", "velocity RMSE [rad/s]"),
+                               ("torque_rms", "torque RMS [N m]"), ("peak_torque", "peak |torque| [N m]"),
+                               ("chattering", "chattering [N m/s]")):
+                if key in r:
+                    lines.append(f"  {r['trajectory']:10s} {label:22s} {_pair(r[key])}")
     for cell in best.get("cells", []):
         lines.append(f"  {cell['cell']:26s} ours {cell['ours']:.4e}  paper {cell['paper']:.4e}  "
                      f"ratio {cell['ratio']:.3f}")

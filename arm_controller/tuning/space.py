@@ -132,12 +132,15 @@ def parse_ranges(items: Sequence[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
-def space_for(controller: str, extras: Sequence[str] = (), ranges: Mapping[str, tuple[float, float]] | None = None
-              ) -> tuple[Dimension, ...]:
-    """The dimensions tuned for ``controller``: its default ones, then the ``extras`` asked for.
+def space_for(controller: str, extras: Sequence[str] = (), ranges: Mapping[str, tuple[float, float]] | None = None,
+              joints: int | None = None) -> tuple[Dimension, ...]:
+    """The dimensions tuned for ``controller``: its default ones, then the ``extras`` asked for;
+    a per-joint one with ``joints`` values (the arm's; None: the config's default length).
 
     An extra or a --range the law does not have is refused (ConfigError naming the option)."""
     every = dimensions_of(registry.config_class(check_controller(controller)))
+    if joints is not None:
+        every = tuple(replace(d, joints=joints) if d.per_joint else d for d in every)
     dims = [d for d in every if d.default]
     available = {d.symbol: d for d in every if not d.default}
     for name in extras:

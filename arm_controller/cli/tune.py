@@ -197,6 +197,9 @@ def settings_from(args: argparse.Namespace) -> TuneSettings:
                             extras=extras, ranges=parse_ranges(args.range), engine=args.engine)
     settings.dims  # noqa: B018 - validates --tune and --range against the law
     joints = settings.plant().joints  # validates the parameter files and --run-seed
+    if isinstance(objective, Calibration) and joints != 2:
+        raise ConfigError("--objective", f"calibration compares with the paper's tables of its two-joint arm; this arm "
+                                         f"has {joints} joints: use --objective design")
     if isinstance(objective, Design):
         for option, bound in (("--max-torque-rms", objective.max_torque_rms),
                               ("--max-chattering", objective.max_chattering), ("--max-effort", objective.max_effort)):

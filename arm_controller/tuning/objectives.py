@@ -199,7 +199,8 @@ def _worst(runs: Sequence[RunMetrics], key: str, bound: float | tuple[float, ...
     def limit(j: int) -> float:
         return bound[j] if isinstance(bound, tuple) else bound
 
-    return max(x / limit(j) for r in runs for j, x in enumerate(getattr(r, key))) - 1.0
+    values: list[tuple[float, ...]] = [getattr(r, key) for r in runs]
+    return max(x / limit(j) for v in values for j, x in enumerate(v)) - 1.0
 
 
 @dataclass(frozen=True)

@@ -34,6 +34,14 @@ def test_space_follows_each_law() -> None:
     assert overrides_from(params, space_for("nftsmc_tde")) == {"delta": (0.5, 0.25), "tde_error_bound": (1.0, 2.0)}
 
 
+def test_the_space_has_one_parameter_per_joint_of_the_arm() -> None:
+    rho = space_for("nftsmc_tde", joints=6)[1]
+    assert rho.names == tuple(f"rho_{j}" for j in range(1, 7))
+    assert rho.describe() == space_for("nftsmc_tde")[1].describe()  # a study's recorded space as before
+    ur5e = TuneSettings(controller="pid", objective=Design(), config=config_dir() / "arms" / "ur5e")
+    assert [len(d.names) for d in ur5e.dims] == [6, 6, 6]
+
+
 def test_the_space_is_what_the_config_declares() -> None:
     """The paper's laws declare their space in field metadata, as a plugin does: nothing else lists it."""
     from arm_controller.controllers.config import ProposedConfig
@@ -76,6 +84,27 @@ def test_design_value_and_constraints() -> None:
     assert c["torque_rms"] == pytest.approx(13.0 / 12.0 - 1.0) and c["torque_rms"] > 0
     assert c["chattering"] == pytest.approx(6000.0 / 5000.0 - 1.0)
     assert all(v <= 0 for v in Design(20.0, 10_000.0).constraints(_runs()).values())
+
+
+def test_design_bounds_per_joint_and_the_effort_limits() -> None:
+    # Three joints: bounds one per joint, and the peak |torque| against the arm's limits.
+    runs = [RunMetrics("periodic", (1e-5, 2e-5, 4e-5), (0.1, 0.1, 0.1), (50.0, 20.0, 2.0), (9e4, 1e4, 3e3),
+                       peak_torque=(120.0, 60.0, 30.0)),
+            RunMetrics("aperiodic", (1e-5, 2e-5, 4e-5), (0.1, 0.1, 0.1), (40.0, 25.0, 1.0), (8e4, 1e4, 2e3),
+                       peak_torque=(100.0, 70.0, 14.0))]
+    design = Design((150.0, 150.0, 28.0), (125_000.0, 125_000.0, 23_000.0), (150.0, 150.0, 28.0))
+    c = design.constraints(runs)
+    assert c["effort"] == pytest.approx(30.0 / 28.0 - 1.0) and c["effort"] > 0  # joint 3 over its 28 N m
+    assert c["torque_rms"] == pytest.approx(50.0 / 150.0 - 1.0)
+    assert c["chattering"] == pytest.approx(9e4 / 125_000.0 - 1.0)
+    assert design.value("nftsmc", runs) == pytest.approx((1e-5 * 2e-5 * 4e-5) ** (1 / 3))
+    assert "effort" not in Design().constraints(_runs())  # no limits given: no bound, the study settings as before
+    assert Design().settings() == {"objective": "design", "max_torque_rms": 12.0, "max_chattering": 10_000.0}
+    assert design.settings()["max_effort"] == [150.0, 150.0, 28.0]
+    # A trial recorded before the peak was (no peak_torque) reads back.
+    assert RunMetrics.from_dict(runs[0].as_dict()) == runs[0]
+    old = {k: v for k, v in runs[0].as_dict().items() if k != "peak_torque"}
+    assert RunMetrics.from_dict(old).peak_torque == ()
 
 
 def test_calibration_is_zero_on_the_paper_and_grows_off_it() -> None:
@@ -197,6 +226,12 @@ def test_cli_writes_params_and_summary(tmp_path: Path, capsys: pytest.CaptureFix
     (["--scheduler", "not an address"], "--scheduler"),
     (["--engine", "warp"], "--engine"),
     (["--seed", "-3"], "--seed"),
+    (["--max-effort", "150,150,28"], "--max-effort"),  # the paper's arm has 2 joints
+    (["--max-effort", "150,x"], "--max-effort"),
+    (["--max-torque-rms", "10,10,10"], "--max-torque-rms"),
+    (["--max-chattering", ""], "--max-chattering"),
+    (["--max-effort", "1,2,3", "--config-dir", str(config_dir() / "arms" / "ur5e")], "--max-effort"),
+    (["--objective", "calibration", "--config-dir", str(config_dir() / "arms" / "ur5e")], "--objective"),
 ])
 def test_bad_input_exits_2_with_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str],
                                          option: str) -> None:

@@ -1,0 +1,166 @@
+#!/usr/bin/env python3
+"""Any arm's speed (issue "Any arm", its "Numbers to reach"), both figures measured in one run.
+
+(a) **6-DOF**: the proposed law (nftsmc_arbnn, periodic) on the UR5e (``config/arms/ur5e``) in the
+    batch engine, one thread: steps/s of the compiled loop (plant with every disturbance, RK4 over
+    the chain's dynamics, and the law with its nominal model), beside a loop driven from Python
+    that calls Pinocchio's ``pin.aba`` four times a step (RK4) on the same URDF, same dt and number
+    of steps, with a trivial PD law: a lower bound of what a Pinocchio-based loop costs (no
+    disturbances, no model-based law). Target: >= 5x.
+(b) **The paper's arm through the URDF path**: the same law on the paper's arm with
+    ``model_urdf: two_link.urdf`` (the chain's dynamics) beside the closed form (``model_urdf``
+    empty), batch engine, one thread. Target: >= 0.9x.
+
+Steps/s per CPU second of the process (``time.process_time``: what the loop itself used, so
+another process on the machine does not count) and per wall second; medians of ``--repeats``,
+the cells interleaved in each repeat.
+
+Usage (from the repository root)::
+
+    python bench/anyarm.py [--repeats 5] [--duration 10] [--json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm_controller.engines.batch import Job, limited_threads, run_batch
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.paths import config_dir
+from arm_sim.model import urdf_path
+from bench.batch import timed_loops
+
+UR5E = Path(__file__).resolve().parents[1] / "config" / "arms" / "ur5e"
+LAW = "nftsmc_arbnn"
+
+
+def batch_rate(job: Job) -> tuple[float, float]:
+    """(steps per CPU second, steps per wall second) of the batch engine's compiled loop on ``job``."""
+    with timed_loops() as spent:
+        list(run_batch([job]))
+    (wall, cpu), = spent
+    return job.plant.steps / cpu, job.plant.steps / wall
+
+
+def pinocchio_loop(urdf: Path, dt: float, steps: int) -> Callable[[], tuple[float, float]]:
+    """A loop of ``steps`` RK4 steps of ``pin.aba`` on ``urdf`` with a PD law toward the periodic
+    reference of docs/arms.md (0.5 sin(t + j pi/2)), driven from Python; its rate when called."""
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(str(urdf))
+    data = model.createData()
+    n = model.nv
+    phase = np.arange(n) * (math.pi / 2)
+    # PD gains per joint scaled by M's diagonal at the start (the wrist's 1e-4 kg m^2 would make
+    # one set of gains too stiff for RK4 at this dt): closed-loop rates of about 10-20 rad/s
+    inertia = np.diag(pin.crba(model, data, 0.5 * np.sin(phase))).copy()
+    kp, kd = 100.0 * inertia, 20.0 * inertia
+
+    def run() -> tuple[float, float]:
+        q, v = 0.5 * np.sin(phase), 0.5 * np.cos(phase)
+        cpu, wall = time.process_time(), time.perf_counter()
+        for k in range(steps):
+            tau = kp * (0.5 * np.sin(k * dt + phase) - q) - kd * v  # the trivial law, held over the step
+            a1 = pin.aba(model, data, q, v, tau)
+            q2, v2 = q + 0.5 * dt * v, v + 0.5 * dt * a1
+            a2 = pin.aba(model, data, q2, v2, tau)
+            q3, v3 = q + 0.5 * dt * v2, v + 0.5 * dt * a2
+            a3 = pin.aba(model, data, q3, v3, tau)
+            q4, v4 = q + dt * v3, v + dt * a3
+            a4 = pin.aba(model, data, q4, v4, tau)
+            q = q + (dt / 6.0) * (v + 2.0 * v2 + 2.0 * v3 + v4)
+            v = v + (dt / 6.0) * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        if not np.all(np.isfinite(q)):
+            raise SystemExit("bench/anyarm.py: the Pinocchio loop diverged")
+        return steps / cpu, steps / wall
+
+    return run
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+def measure(repeats: int, duration: float) -> dict[str, Any]:
+    """Every cell's rates, medians of ``repeats`` interleaved repeats."""
+    ur5e_plant = load_plant(UR5E, {"duration": duration, "seed": 0})
+    ur5e = Job(ur5e_plant, load_controller(UR5E, LAW, {"trajectory": "periodic"}))
+    paper_plant = load_plant(config_dir(), {"duration": duration, "seed": 0})
+    paper_control = load_controller(config_dir(), LAW, {"trajectory": "periodic"})
+    closed = Job(paper_plant, paper_control)
+    urdf = Job(dataclasses.replace(paper_plant, model_urdf="two_link.urdf"),
+               dataclasses.replace(paper_control, model_urdf="two_link.urdf"))
+    pin_run = pinocchio_loop(urdf_path(ur5e_plant.model_urdf), ur5e_plant.dt, ur5e_plant.steps)
+    cells: dict[str, Callable[[], tuple[float, float]]] = {
+        "ur5e_batch": lambda: batch_rate(ur5e), "ur5e_pinocchio": pin_run,
+        "paper_closed_form": lambda: batch_rate(closed), "paper_urdf": lambda: batch_rate(urdf)}
+    rates: dict[str, list[tuple[float, float]]] = {name: [] for name in cells}
+    with limited_threads(1):
+        for job in (ur5e, closed, urdf):
+            list(run_batch([dataclasses.replace(job, plant=dataclasses.replace(job.plant, duration=0.01))]))  # load
+        for _ in range(repeats):
+            for name, cell in cells.items():
+                rates[name].append(cell())
+    out: dict[str, Any] = {name: {"steps_per_cpu_s": _median([r[0] for r in rs]),
+                                  "steps_per_wall_s": _median([r[1] for r in rs])} for name, rs in rates.items()}
+    for key in ("steps_per_cpu_s", "steps_per_wall_s"):
+        out.setdefault("ratio", {})[key] = {
+            "ur5e_batch_over_pinocchio": out["ur5e_batch"][key] / out["ur5e_pinocchio"][key],
+            "paper_urdf_over_closed_form": out["paper_urdf"][key] / out["paper_closed_form"][key]}
+    out.update(steps=ur5e_plant.steps, dt=ur5e_plant.dt, repeats=repeats, cpus=os.cpu_count(),
+               load_average=os.getloadavg()[0])
+    return out
+
+
+def render(r: dict[str, Any]) -> str:
+    """The table the run prints."""
+    cpu, wall = r["ratio"]["steps_per_cpu_s"], r["ratio"]["steps_per_wall_s"]
+    rows = [
+        ("(a) UR5e, nftsmc_arbnn, batch engine (one thread)", r["ur5e_batch"], ""),
+        ("    UR5e, Python loop of pin.aba, RK4, PD law", r["ur5e_pinocchio"], ""),
+        ("    ratio batch / Pinocchio (target >= 5x)", None,
+         f"{cpu['ur5e_batch_over_pinocchio']:>14.2f}x {wall['ur5e_batch_over_pinocchio']:>14.2f}x"),
+        ("(b) paper's arm, closed form, batch engine", r["paper_closed_form"], ""),
+        ("    paper's arm, model_urdf two_link.urdf", r["paper_urdf"], ""),
+        ("    ratio URDF / closed form (target >= 0.9x)", None,
+         f"{cpu['paper_urdf_over_closed_form']:>14.2f}x {wall['paper_urdf_over_closed_form']:>14.2f}x"),
+    ]
+    lines = [f"bench/anyarm.py: {r['steps']:,} steps of dt {r['dt']:g} s per cell, medians of {r['repeats']} "
+             f"interleaved repeats, {r['cpus']} CPUs, load average {r['load_average']:.2f}",
+             f"{'cell':52s} {'steps/CPU s':>15s} {'steps/wall s':>15s}"]
+    for label, cell, ratio in rows:
+        lines.append(f"{label:52s} {ratio}" if cell is None else
+                     f"{label:52s} {cell['steps_per_cpu_s']:>15,.0f} {cell['steps_per_wall_s']:>15,.0f}")
+    lines.append("The Pinocchio loop is a lower bound of a Pinocchio-based simulation's cost: a PD law, no "
+                 "disturbance, no model-based law; the batch cells run the whole plant and the proposed law.")
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
+    parser.add_argument("--repeats", type=int, default=5, help="repeats of every cell (median)")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per cell (dt 1e-4)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    if args.repeats < 1 or not args.duration > 0:
+        parser.error("--repeats must be >= 1 and --duration > 0")
+    result = measure(args.repeats, args.duration)
+    print(json.dumps(result, indent=2) if args.json else render(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,3 @@
+/**:
+  ros__parameters:
+    model_urdf: ur5e.urdf

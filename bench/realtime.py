@@ -53,6 +53,7 @@ from arm_controller.engines.isolation import DomainLease, apply_to_current_proce
 from arm_controller.engines.processes import ManagedProcess
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, decode, decode_diagnostic_array
+from arm_controller.wire.diagnostics import SIM_TIME
 from arm_sim.params import to_parameters
 
 _STAMP = struct.Struct("<iI")
@@ -72,6 +73,7 @@ class Row:
     never_share: float
     watchdog_trips: int
     plant_exit: int | None  # 0: run complete; 4: the state diverged
+    ended_s: float  # sim time the run ended at (its duration when complete)
     rmse: list[float]
     lockstep_rmse: list[float]
 
@@ -81,7 +83,7 @@ def _stamp(data: bytes) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
+def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 0, pin: bool = False) -> Row:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -99,10 +101,12 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
     files = {
         "plant": write_parameter_file(work / "plant.yaml", "plant", {
             **to_parameters(plant), "mode": "realtime", "publish_rate": rate, "stamp_clock": "system",
-            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05}),
+            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05,
+            "thread_priority": priority, "cpu_affinity": 0 if pin else -1}),
         "controller": write_parameter_file(work / "controller.yaml", "controller", {
             **to_parameters(controller), "qos_profile": "realtime", "reference_time": "first_sample",
-            "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05}),
+            "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05,
+            "thread_priority": priority, "cpu_affinity": 1 if pin else -1}),
     }
     arrivals: list[tuple[int, bytes]] = []  # states as the probe received them
     states: list[bytes] = []
@@ -124,8 +128,8 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
 
         def on_diagnostics(data: bytes) -> None:
             for status in decode_diagnostic_array(data)["status"]:
-                if status[2] == "run complete":
-                    final.update(dict(status[4]))
+                if status[2] == "run complete" or status[2].startswith("run aborted"):
+                    final.update(dict(status[4]), message=status[2])
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTICS_QOS, raw=True)
         env = lease.env()
@@ -171,21 +175,26 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
         never_share=max(0, published - answered) / published if published else math.nan,
         watchdog_trips=int(trips.group(1)) if trips else -1,
         plant_exit=exit_code,
+        ended_s=float(final.get(SIM_TIME, duration)),
         rmse=[float(x) for x in np.sqrt(np.mean(error ** 2, axis=0))],
         lockstep_rmse=[float(x) for x in np.sqrt(np.mean(lock_error ** 2, axis=0))],
     )
 
 
+def _exit(row: Row) -> str:
+    return f"{row.plant_exit} (t = {row.ended_s:.2f} s)" if row.plant_exit else f"{row.plant_exit}"
+
+
 def _table(rows: list[Row]) -> str:
     lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] "
-             "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",
+             "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",  # exit 4: diverged at t
              "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     for r in rows:
         lat = r.latency_ms
         lines.append(
             f"| {r.controller} | {r.rate_hz:g} | {lat['median']:.3f} | {lat['p99']:.3f} | {lat['p99.9']:.3f} "
             f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
-            f"| {r.watchdog_trips} | {r.plant_exit} "
+            f"| {r.watchdog_trips} | {_exit(r)} "
             f"| {r.rmse[0]:.3g}, {r.rmse[1]:.3g} | {r.lockstep_rmse[0]:.3g}, {r.lockstep_rmse[1]:.3g} |")
     return "\n".join(lines)
 
@@ -195,6 +204,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", default="1000,2000,5000,10000", help="wall-clock rates [Hz], comma list")
     parser.add_argument("--controllers", default=",".join(controller_types()[:4]), help="laws, comma list")
     parser.add_argument("--duration", type=float, default=20.0, help="wall seconds per run (default 20)")
+    parser.add_argument("--thread-priority", type=int, default=0,
+                        help="SCHED_FIFO priority of the plant's and the controller's executor thread "
+                             "(their thread_priority; 0: the normal scheduler, the default)")
+    parser.add_argument("--pin", action="store_true",
+                        help="pin the plant to CPU 0 and the controller to CPU 1 (their cpu_affinity)")
     parser.add_argument("--json", action="store_true", help="one JSON object instead of the table")
     args = parser.parse_args(argv)
     rates = [float(x) for x in args.rates.split(",")]
@@ -207,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="realtime-bench-") as tmp:
         for law in laws:
             for rate in rates:
-                row = run_one(law, rate, args.duration, Path(tmp) / f"{law}-{rate:g}")
+                row = run_one(law, rate, args.duration, Path(tmp) / f"{law}-{rate:g}", args.thread_priority,
+                              args.pin)
                 rows.append(row)
                 if not args.json:
                     print(f"{law} at {rate:g} Hz: median {row.latency_ms['median']:.3f} ms, late "

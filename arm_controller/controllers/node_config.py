@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
 
+from arm_controller.scheduling import SchedulingConfig
 from arm_sim.params import param
 
 # Declared by rclpy itself on every node (Node, TypeDescriptionService); QoS overriding options
@@ -87,9 +88,9 @@ class ControllerNodeConfig:
     )
 
 
-
 def node_parameters() -> dict[str, str]:
     """The parameters the controller node has besides its law's, each named with who declares it."""
-    own = {f.name: f"the controller node's parameter {f.name!r}" for f in fields(ControllerNodeConfig)}
+    own = {f.name: f"the controller node's parameter {f.name!r}"
+           for cls in (ControllerNodeConfig, SchedulingConfig) for f in fields(cls)}
     ros = {name: f"the parameter {name!r} rclpy declares on every node" for name in sorted(ROS_BUILTIN_PARAMETERS)}
     return {**own, **ros}

@@ -53,7 +53,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
 
-from arm_controller import wire
+from arm_controller import scheduling, wire
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
 from arm_controller.controllers.node_config import ControllerNodeConfig
@@ -62,6 +62,7 @@ from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, Con
 from arm_controller.nodes.controller_lifecycle import TAKE_OVER_QUIET, ControllerLifecycle, Outgoing
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
+from arm_controller.scheduling import SCHEDULING_FIELDS, SchedulingConfig
 from arm_controller.wire import diagnostics
 from arm_controller.wire.qos import COMMAND_PUBLISH_QOS, DIAGNOSTICS_QOS, LOCKSTEP_QOS, SENSOR_QOS, TRAJECTORY_QOS
 from arm_msgs.msg import ControllerState
@@ -101,9 +102,14 @@ class ControllerNode(LifecycleNode):
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
         ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
+        ros_params.declare(self, SchedulingConfig, defaults, read_only=SCHEDULING_FIELDS)
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
         log = self.get_logger()
+        sched = ros_params.read(self, SchedulingConfig)
+        scheduling.apply(sched)  # the executor's thread: this one
+        if sched != SchedulingConfig():
+            log.info(f"scheduling: {scheduling.describe()}")
         # /diagnostics (absolute, shared): a failed law says so, and the recorder closes the bag as failed.
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
         self.lifecycle = ControllerLifecycle(

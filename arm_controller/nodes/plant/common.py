@@ -35,7 +35,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from arm_controller import wire
+from arm_controller import scheduling, wire
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant import description, report
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
@@ -50,6 +50,7 @@ from arm_controller.nodes.plant.startup import (
     qualified,
     warmed_plant,
 )
+from arm_controller.scheduling import SchedulingConfig
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import JointStateCodec
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
@@ -90,9 +91,14 @@ class PlantNodeBase(Node):
         ros_params.declare(self, PlantConfig)
         ros_params.declare(self, PlantNodeConfig, {"mode": self.MODE})
         ros_params.declare(self, MODE_CONFIGS[self.MODE])
+        ros_params.declare(self, SchedulingConfig)
         description.declare(self)  # urdf, robot_description (arm_controller.nodes.plant.description)
         self.config = ros_params.read(self, PlantConfig)
         self.node_config = ros_params.read(self, PlantNodeConfig)
+        sched = ros_params.read(self, SchedulingConfig)
+        scheduling.apply(sched)  # the executor's thread: this one
+        if sched != SchedulingConfig():
+            self.get_logger().info(f"scheduling: {scheduling.describe()}")
         if self.node_config.mode != self.MODE:
             raise ConfigError("mode", f"got {self.node_config.mode!r}; this node is the {self.MODE} plant", source)
         # The arm (its joint names are the plant's) and its robot_description, latched.

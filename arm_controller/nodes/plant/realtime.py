@@ -102,6 +102,10 @@ class RealtimePlantNode(PlantNodeBase):
     def _summary_extra(self) -> str:
         return f", {self.free.trips} watchdog trip(s), {self.free.safe_steps} safe step(s)"
 
+    def _abort(self, code: int, message: str) -> None:
+        self._final = True  # an aborted run's status carries the latency percentiles too
+        super()._abort(code, message)
+
     def _on_complete(self) -> None:
         self._final = True  # the last status carries the latency percentiles
         self._publish_diagnostics(diagnostics.ERROR if self.free.tripped else diagnostics.OK, "run complete")

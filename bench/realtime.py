@@ -30,10 +30,12 @@ would miss some under load. "State lag"
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import re
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -199,6 +201,30 @@ def _table(rows: list[Row]) -> str:
     return "\n".join(lines)
 
 
+CELL_GRACE = 180.0  # s beyond the run's duration: set-up, the lockstep run and the probe's shutdown
+
+
+def _cell(law: str, rate: float, args: argparse.Namespace, work: Path) -> Row:
+    """One cell in a child process, so that a probe hung in the middleware's shutdown (Fast DDS
+    can block in a publisher's destructor after a node died) costs that cell, not the table."""
+    work.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, __file__, "--cell", str(work), "--controllers", law, "--rates", repr(rate),
+               "--duration", repr(args.duration), "--thread-priority", str(args.thread_priority),
+               *(["--pin"] if args.pin else [])]
+    child = ManagedProcess(command, stdout=work / "cell.json", stderr=work / "cell.log")
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        child.wait(args.duration + CELL_GRACE)
+    code = child.stop()  # at once when it has ended; else SIGINT, SIGTERM, SIGKILL
+    text = (work / "cell.json").read_text().strip()
+    if code == 0 and text:
+        return Row(**json.loads(text.splitlines()[-1]))
+    print(f"realtime.py: the {law} cell at {rate:g} Hz did not finish (exit {code}; "
+          f"{work / 'cell.log'})", file=sys.stderr)
+    nan = math.nan
+    return Row(law, rate, args.duration, 0, 0, dict.fromkeys(("median", "p99", "p99.9", "max"), nan), nan, nan,
+               nan, -1, None, nan, [nan], [nan])
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rates", default="1000,2000,5000,10000", help="wall-clock rates [Hz], comma list")
@@ -210,6 +236,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pin", action="store_true",
                         help="pin the plant to CPU 0 and the controller to CPU 1 (their cpu_affinity)")
     parser.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    parser.add_argument("--cell", default="", help=argparse.SUPPRESS)  # internal: run one cell in this directory
     args = parser.parse_args(argv)
     rates = [float(x) for x in args.rates.split(",")]
     laws = [x.strip() for x in args.controllers.split(",")]
@@ -217,12 +244,15 @@ def main(argv: list[str] | None = None) -> int:
     if unknown or not all(r > 0 for r in rates) or not args.duration > 0:
         print(f"realtime.py: bad --controllers {unknown} / --rates / --duration", file=sys.stderr)
         return 2
+    if args.cell:  # one cell, in a process of its own (see _cell)
+        row = run_one(laws[0], rates[0], args.duration, Path(args.cell), args.thread_priority, args.pin)
+        print(json.dumps(asdict(row)))
+        return 0
     rows = []
     with tempfile.TemporaryDirectory(prefix="realtime-bench-") as tmp:
         for law in laws:
             for rate in rates:
-                row = run_one(law, rate, args.duration, Path(tmp) / f"{law}-{rate:g}", args.thread_priority,
-                              args.pin)
+                row = _cell(law, rate, args, Path(tmp) / f"{law}-{rate:g}")
                 rows.append(row)
                 if not args.json:
                     print(f"{law} at {rate:g} Hz: median {row.latency_ms['median']:.3f} ms, late "

@@ -58,6 +58,7 @@ class Dimension:
     meaning: str = ""
     log: bool = True
     default: bool = True  # searched unless told otherwise (else only with --tune)
+    joint_ranges: tuple[tuple[int, float, float], ...] = ()  # (joint from 1, low, high): --range SYMBOL_J=...
 
     @property
     def per_joint(self) -> bool:
@@ -75,13 +76,19 @@ class Dimension:
             return f"{self.symbol} in {{{', '.join(self.choices)}}}"
         joint = " per joint" if self.per_joint else ""
         scale = ", log" if self.log else ""
-        return f"{self.symbol} ({self.field}){joint} in [{self.low:g}, {self.high:g}]{scale}"
+        own = "".join(f", {self.symbol}_{j} in [{lo:g}, {hi:g}]" for j, lo, hi in self.joint_ranges)
+        return f"{self.symbol} ({self.field}){joint} in [{self.low:g}, {self.high:g}]{own}{scale}"
+
+    def range_of(self, joint: int) -> tuple[float, float]:
+        """The search range of joint ``joint`` (from 1): its own (--range SYMBOL_J=...), else the symbol's."""
+        own = [(lo, hi) for j, lo, hi in self.joint_ranges if j == joint]
+        return own[-1] if own else (self.low, self.high)
 
     def suggest(self, trial: TrialLike) -> Any:
         """The config value for this dimension, asked of ``trial``."""
         if self.choices:
             return trial.suggest_categorical(self.symbol, list(self.choices))
-        values = [trial.suggest_float(n, self.low, self.high, log=self.log) for n in self.names]
+        values = [trial.suggest_float(n, *self.range_of(j + 1), log=self.log) for j, n in enumerate(self.names)]
         return tuple(values) if self.per_joint else values[0]
 
     def value_of(self, params: Mapping[str, Any]) -> Any:
@@ -151,10 +158,19 @@ def space_for(controller: str, extras: Sequence[str] = (), ranges: Mapping[str, 
                                         f"{', '.join(available) or 'nothing: it has no extras'}")
         dims.append(available[name])
     for symbol, (low, high) in (ranges or {}).items():
+        stem, _, joint = symbol.rpartition("_")
+        at = [i for i, d in enumerate(dims) if d.symbol == stem and d.per_joint and joint.isdigit()]
+        if at and symbol not in (d.symbol for d in dims):  # SYMBOL_J: one joint's range
+            d = dims[at[0]]
+            if not 1 <= int(joint) <= d.joints:
+                raise ConfigError("--range", f"{symbol}: {stem} has joints 1 to {d.joints}")
+            dims[at[0]] = replace(d, joint_ranges=(*d.joint_ranges, (int(joint), low, high)))
+            continue
         at = [i for i, d in enumerate(dims) if d.symbol == symbol]
         if not at or dims[at[0]].choices:
             raise ConfigError("--range", f"{symbol} is not tuned for {controller}; tuned: "
-                                         f"{', '.join(d.symbol for d in dims if not d.choices)}")
+                                         f"{', '.join(d.symbol for d in dims if not d.choices)} (SYMBOL_J: joint J's "
+                                         "range of a per-joint one)")
         dims[at[0]] = replace(dims[at[0]], low=low, high=high)
     return tuple(dims)
 

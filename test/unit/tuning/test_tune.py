@@ -38,6 +38,11 @@ def test_the_space_has_one_parameter_per_joint_of_the_arm() -> None:
     rho = space_for("nftsmc_tde", joints=6)[1]
     assert rho.names == tuple(f"rho_{j}" for j in range(1, 7))
     assert rho.describe() == space_for("nftsmc_tde")[1].describe()  # a study's recorded space as before
+    eta = space_for("nftsmc", (), parse_ranges(["eta=1:100", "eta_6=1000:30000"]), joints=6)[1]
+    assert [eta.range_of(j) for j in (1, 5, 6)] == [(1.0, 100.0), (1.0, 100.0), (1000.0, 30000.0)]
+    assert eta.describe() == "eta (lumped_bound) per joint in [1, 100], eta_6 in [1000, 30000], log"
+    with pytest.raises(ConfigError, match="eta_7: eta has joints 1 to 6"):
+        space_for("nftsmc", (), {"eta_7": (1.0, 2.0)}, joints=6)
     ur5e = TuneSettings(controller="pid", objective=Design(), config=config_dir() / "arms" / "ur5e")
     assert [len(d.names) for d in ur5e.dims] == [6, 6, 6]
 

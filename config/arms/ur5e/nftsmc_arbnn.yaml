@@ -1,7 +1,7 @@
 # The proposed NFTSMC + TDE + ARBNN on the UR5e (the network has 2 n = 12 inputs) (docs/arms.md, "The UR5e"). delta, tde_error_bound, nn_error_bound: found by arm-tune
 # (design objective, batch engine, 10 s runs on both references, seed 0, UR's torque limits as --max-effort):
 #   arm-tune --config-dir config/arms/ur5e --controller nftsmc_arbnn --objective design --trials 60 --workers 2 --duration 10 --max-torque-rms 150,150,150,28,28,28 --max-chattering 125000,125000,125000,23000,23000,23000 --max-effort 150,150,150,28,28,28 --out /tmp/ur5tune/nftsmc_arbnn
-# best: trial 26 of 60 complete (45 within bounds), value 1.03631e-05 rad (the geometric mean
+# best: trial 26 (60 complete of 60, 45 within the bounds), value 1.03631e-05 rad (the geometric mean
 # of the 12 position RMSEs); the other values are the paper's (c1, c2: joint 1's on joint 1, joint 2's on the others).
 controller:
   ros__parameters:

@@ -22,7 +22,7 @@ from arm_sim import model
 ARM = config_dir() / "arms" / "ur5e"
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 AMPLITUDE = {"periodic": (0.5,) * 6, "aperiodic": (0.5, 0.3) * 3}  # rad, per joint (docs/arms.md)
-DURATION = 0.5  # s: 5,000 steps, both engines, eight runs
+DURATION = 1.0  # s: 10,000 steps, both engines, eight runs (PID needs most of it to integrate the gravity away)
 
 
 def _effort_limits() -> np.ndarray:

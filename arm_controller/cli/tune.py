@@ -93,8 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the law's parameters tuned on request only, e.g. for nftsmc_arbnn: "
                              + ", ".join(d.describe() for d in dimensions_of(ProposedConfig) if not d.default))
     parser.add_argument("--range", action="append", default=[], metavar="SYMBOL=LOW:HIGH",
-                        help="the search range of a tuned gain (log scale), e.g. rho=0.01:10; SYMBOL_J: joint J's alone, "
-                             "e.g. eta_6=1000:30000")
+                        help="the search range of a tuned gain (log scale), e.g. rho=0.01:10; SYMBOL_J: joint J's "
+                             "alone, e.g. eta_6=1000:30000")
     parser.add_argument("--max-torque-rms", default=str(DEFAULT_MAX_TORQUE_RMS), metavar="N[,...]",
                         help="design: bound on each run's and joint's torque RMS [N m], one for every joint or "
                              f"one per joint (default {DEFAULT_MAX_TORQUE_RMS:g})")

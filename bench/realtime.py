@@ -78,6 +78,7 @@ class Row:
     ended_s: float  # sim time the run ended at (its duration when complete)
     rmse: list[float]
     lockstep_rmse: list[float]
+    steal_share: float = math.nan  # CPU time the hypervisor took from this VM during the cell (/proc/stat)
 
 
 def _stamp(data: bytes) -> int:
@@ -175,7 +176,7 @@ def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 
         state_lag_ms=float(np.median(state_lag)),
         late_share=late / published if published else math.nan,
         never_share=max(0, published - answered) / published if published else math.nan,
-        watchdog_trips=int(trips.group(1)) if trips else -1,
+        watchdog_trips=int(final.get("watchdog_trips", trips.group(1) if trips else -1)),
         plant_exit=exit_code,
         ended_s=float(final.get(SIM_TIME, duration)),
         rmse=[float(x) for x in np.sqrt(np.mean(error ** 2, axis=0))],
@@ -188,17 +189,25 @@ def _exit(row: Row) -> str:
 
 
 def _table(rows: list[Row]) -> str:
-    lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] "
+    lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] | steal "
              "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",  # exit 4: diverged at t
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     for r in rows:
         lat = r.latency_ms
         lines.append(
             f"| {r.controller} | {r.rate_hz:g} | {lat['median']:.3f} | {lat['p99']:.3f} | {lat['p99.9']:.3f} "
-            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
+            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.steal_share:.2f} % "
+            f"| {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
             f"| {r.watchdog_trips} | {_exit(r)} "
             f"| {r.rmse[0]:.3g}, {r.rmse[1]:.3g} | {r.lockstep_rmse[0]:.3g}, {r.lockstep_rmse[1]:.3g} |")
     return "\n".join(lines)
+
+
+def _cpu_times() -> tuple[int, int]:
+    """(all, steal) CPU ticks of the machine so far: a VM's vCPUs stall while the host runs others."""
+    with Path("/proc/stat").open() as stat:
+        ticks = [int(x) for x in stat.readline().split()[1:]]
+    return sum(ticks[:8]), ticks[7]
 
 
 CELL_GRACE = 180.0  # s beyond the run's duration: set-up, the lockstep run and the probe's shutdown
@@ -211,18 +220,21 @@ def _cell(law: str, rate: float, args: argparse.Namespace, work: Path) -> Row:
     command = [sys.executable, __file__, "--cell", str(work), "--controllers", law, "--rates", repr(rate),
                "--duration", repr(args.duration), "--thread-priority", str(args.thread_priority),
                *(["--pin"] if args.pin else [])]
+    before = _cpu_times()
     child = ManagedProcess(command, stdout=work / "cell.json", stderr=work / "cell.log")
     with contextlib.suppress(subprocess.TimeoutExpired):
         child.wait(args.duration + CELL_GRACE)
     code = child.stop()  # at once when it has ended; else SIGINT, SIGTERM, SIGKILL
     text = (work / "cell.json").read_text().strip()
+    after = _cpu_times()
+    steal = (after[1] - before[1]) / max(1, after[0] - before[0])
     if code == 0 and text:
-        return Row(**json.loads(text.splitlines()[-1]))
+        return Row(**{**json.loads(text.splitlines()[-1]), "steal_share": steal})
     print(f"realtime.py: the {law} cell at {rate:g} Hz did not finish (exit {code}; "
           f"{work / 'cell.log'})", file=sys.stderr)
     nan = math.nan
     return Row(law, rate, args.duration, 0, 0, dict.fromkeys(("median", "p99", "p99.9", "max"), nan), nan, nan,
-               nan, -1, None, nan, [nan], [nan])
+               nan, -1, None, nan, [nan], [nan], steal)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from arm_sim.params import ConfigError, param
 
@@ -84,7 +85,7 @@ def describe() -> str:
 def _threads() -> list[int]:
     """The process's threads: the executor's and the middleware's (DDS receive threads wake the executor)."""
     try:
-        return [int(t) for t in os.listdir("/proc/self/task")]
+        return [int(t.name) for t in Path("/proc/self/task").iterdir()]
     except OSError:
         return [0]
 

@@ -20,7 +20,8 @@ from arm_sim.params import ConfigError, schema
 
 
 def _child(code: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=60)
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True, timeout=60,
+                          check=False)
 
 
 def _fifo_allowed() -> bool:

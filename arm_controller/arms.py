@@ -26,7 +26,7 @@ given (``--arm``, ``urdf``): one line, exit status 2 in the tools.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,7 +41,7 @@ from arm_sim.links import LinkFrames, frames_from_model
 from arm_sim.params import ConfigError, param
 
 __all__ = ["DEFAULT_ARM", "LAW_JOINTS", "Arm", "ArmConfig", "check_joint_names", "check_runnable", "from_config",
-           "from_description", "load", "resolve", "shipped", "urdf_dir"]
+           "from_description", "load", "plant_arm", "resolve", "shipped", "urdf_dir"]
 
 PACKAGE = "arm_controller"
 DEFAULT_ARM = "two_link"  # the paper's arm (Table 1)
@@ -145,6 +145,22 @@ def from_config(config: ArmConfig) -> Arm:
     return load(config.urdf, "urdf")
 
 
+def plant_arm(config: ArmConfig, model: ArmParameters, given: Collection[str]) -> Arm:
+    """The arm a plant node simulates and shows, checked (:func:`check_runnable`).
+
+    ``given``: the parameters the node was given. Neither ``urdf`` nor ``robot_description``
+    given, the arm is the model's ``model_urdf`` when set (the arm the plant computes, any
+    number of joints), else the default (the paper's arm as the model parameters configure
+    it, not compared with the URDF); given, :func:`from_config`'s, which must be the model."""
+    explicit = "urdf" in given or "robot_description" in given
+    if not explicit and model.model_urdf:
+        return load(str(sim_model.urdf_path(model.model_urdf)), "model_urdf")
+    arm = from_config(config)
+    check_runnable(arm, model, "robot_description" if config.robot_description.strip() else "urdf",
+                   dynamics=explicit)
+    return arm
+
+
 def check_joint_names(arm: Arm, names: Sequence[str], key: str = "joint_names", source: str = "") -> None:
     """ConfigError unless ``names`` (a gains or parameter file's) are the arm's joints, in chain order."""
     if tuple(names) != arm.joint_names:
@@ -162,8 +178,13 @@ def check_runnable(arm: Arm, model: ArmParameters, key: str = "--arm", dynamics:
     only: for the default arm, which stands for the paper's arm as ``model.yaml`` (and
     ``--set plant.m1=...``) configures it. When the model is this very URDF (``model_urdf``,
     :mod:`arm_sim.model`), the plant and the laws compute its chain: any number of joints runs."""
-    if model.model_urdf and _same_file(sim_model.urdf_path(model.model_urdf), Path(arm.source)):
-        return
+    if model.model_urdf:
+        urdf = sim_model.urdf_path(model.model_urdf)
+        if _same_file(urdf, Path(arm.source)):
+            return
+        raise ConfigError(key, f"{arm.source}: the plant and the laws compute the model's arm, model_urdf "
+                               f"{model.model_urdf!r} ({urdf}, model.yaml): the arm must be that URDF (or leave "
+                               f"{key} unset to take it)")
     n = arm.chain.n_joints
     if n != LAW_JOINTS:
         raise ConfigError(key, f"{arm.source}: the arm has {n} joints; the plant and the control laws simulate "

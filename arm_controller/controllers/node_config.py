@@ -9,9 +9,11 @@ parameter, so the registry refuses such a plugin when it loads it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
+from typing import Any
 
-from arm_sim.params import param
+from arm_sim.params import ConfigError, param
 
 # Declared by rclpy itself on every node (Node, TypeDescriptionService); QoS overriding options
 # come under the prefix.
@@ -33,7 +35,7 @@ class ControllerNodeConfig:
     command_joints: tuple[str, ...] = field(
         default=("joint1", "joint2"),
         metadata=param("effort_controller: joint order of the Float64MultiArray (the driver's 'joints'); "
-                       "a permutation of joint_names", length=2),
+                       "a permutation of joint_names (default: joint_names' order)", per_joint=True),
     )
     qos_profile: str = field(
         default="lockstep",
@@ -44,7 +46,7 @@ class ControllerNodeConfig:
     effort_limit: tuple[float, float] = field(
         default=(0.0, 0.0),
         metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
-                       "(0: no limit)", minimum=0.0, length=2),
+                       "(0: no limit, the default for every joint)", minimum=0.0, per_joint=True),
     )
     tde_delay_time: float = field(
         default=0.0,
@@ -86,6 +88,22 @@ class ControllerNodeConfig:
                        "unconfigured for the lifecycle services (change_state), as a ros2_control controller"),
     )
 
+    def check_joints(self, joint_names: Sequence[str]) -> None:
+        """ConfigError unless ``command_joints`` is a permutation of the law's ``joint_names`` and
+        ``effort_limit`` has one value per joint."""
+        names = list(joint_names)
+        if sorted(self.command_joints) != sorted(names):
+            raise ConfigError("command_joints", f"got {list(self.command_joints)}; expected a permutation "
+                                                f"of joint_names {names}")
+        if len(self.effort_limit) != len(names):
+            raise ConfigError("effort_limit", f"got {len(self.effort_limit)} values {list(self.effort_limit)}; "
+                                              f"expected one per joint of joint_names {names}")
+
+
+def joint_defaults(joint_names: Sequence[str]) -> dict[str, tuple[Any, ...]]:
+    """The defaults of :class:`ControllerNodeConfig`'s per-joint fields for a law on ``joint_names``:
+    the commands in that order, no effort limit (the dataclass's own are the paper's two joints')."""
+    return {"command_joints": tuple(joint_names), "effort_limit": (0.0,) * len(joint_names)}
 
 
 def node_parameters() -> dict[str, str]:

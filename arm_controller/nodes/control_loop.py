@@ -72,9 +72,7 @@ class ControlLoop:
     """
 
     def __init__(self, config: ControllerConfig, node_config: ControllerNodeConfig, warn: Log, info: Log) -> None:
-        if sorted(node_config.command_joints) != sorted(config.joint_names):
-            raise ConfigError("command_joints", f"got {list(node_config.command_joints)}; expected a permutation "
-                                                f"of joint_names {list(config.joint_names)}")
+        node_config.check_joints(config.joint_names)
         if node_config.standby == "hot" and node_config.command_interface != "joint_state":
             raise ConfigError("standby", "hot needs command_interface joint_state (the stamped commands it follows)")
         self.warn = warn

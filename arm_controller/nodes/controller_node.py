@@ -56,7 +56,7 @@ from trajectory_msgs.msg import JointTrajectory
 from arm_controller import wire
 from arm_controller.controllers import registry
 from arm_controller.controllers.config import ControllerConfig
-from arm_controller.controllers.node_config import ControllerNodeConfig
+from arm_controller.controllers.node_config import ControllerNodeConfig, joint_defaults
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, ControlLoop
 from arm_controller.nodes.controller_lifecycle import TAKE_OVER_QUIET, ControllerLifecycle, Outgoing
@@ -100,9 +100,13 @@ class ControllerNode(LifecycleNode):
             defaults.pop("controller_type", None)
         defaults["controller_type"] = ctype
         ros_params.declare(self, self.config_class, defaults, read_only=LAW_READ_ONLY)
-        ros_params.declare(self, ControllerNodeConfig, defaults, read_only=NODE_READ_ONLY)
+        # The per-joint node parameters default to the law's joints (read-only: fixed for the node's life).
+        joint_names = tuple(self.get_parameter("joint_names").value)
+        ros_params.declare(self, ControllerNodeConfig, {**joint_defaults(joint_names), **defaults},
+                           read_only=NODE_READ_ONLY)
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
-        ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node)
+        ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node,
+                                   lambda node_config: node_config.check_joints(joint_names))
         log = self.get_logger()
         # /diagnostics (absolute, shared): a failed law says so, and the recorder closes the bag as failed.
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)

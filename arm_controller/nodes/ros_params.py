@@ -194,7 +194,8 @@ def changed_names(before: Any, after: Any, cls: type[Any]) -> frozenset[str]:
     return frozenset(p.name for p in params.schema(cls) if getattr(before, p.name) != getattr(after, p.name))
 
 
-def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]], None] | None = None) -> None:
+def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]], None] | None = None,
+                    check: Callable[[T], None] | None = None) -> None:
     """Refuse a set that makes ``cls``'s config invalid; after an accepted one, ``apply`` what changed.
 
     Two rclpy callbacks: the on-set callback only validates (a refused set changes
@@ -202,7 +203,8 @@ def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]
     values are stored, calls ``apply(config, changed)`` with the new config and the
     names of the fields whose value changed, and only when there is one (setting a
     parameter to its current value, or one that is not ``cls``'s such as
-    ``use_sim_time``, applies nothing).
+    ``use_sim_time``, applies nothing). ``check`` (ConfigError when refused) adds what the
+    config alone cannot tell, e.g. one value per joint of the law.
     """
     names = {p.name for p in params.schema(cls)}
     source = f"node '{node.get_name()}'"
@@ -216,7 +218,9 @@ def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]
         for change in mine:
             current[change.name] = _python_value(change.value)
         try:
-            params.parse(cls, current, source)
+            config = params.parse(cls, current, source)
+            if check is not None:
+                check(config)
         except params.ConfigError as exc:
             node.get_logger().warning(f"refused: {exc}")
             return SetParametersResult(successful=False, reason=str(exc))

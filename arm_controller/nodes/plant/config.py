@@ -8,10 +8,12 @@ mode's with a one-line error (:func:`other_mode_message`).
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+import dataclasses
+from collections.abc import Collection, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any, TypeVar
 
-from arm_sim.params import ConfigError, param, schema
+from arm_sim.params import ConfigError, check_joint_lengths, param, schema
 from arm_sim.realtime import SAFE_ACTIONS
 
 __all__ = ["LOCKSTEP", "MODES", "MODE_CONFIGS", "REALTIME", "LockstepConfig", "PlantNodeConfig", "RealtimeConfig",
@@ -20,6 +22,8 @@ __all__ = ["LOCKSTEP", "MODES", "MODE_CONFIGS", "REALTIME", "LockstepConfig", "P
 LOCKSTEP = "lockstep"
 REALTIME = "realtime"
 MODES = (LOCKSTEP, REALTIME)
+BRAKE_DAMPING = 5.0  # N m s/rad: the brake's default damping on every joint
+_C = TypeVar("_C")
 
 
 @dataclass(frozen=True)
@@ -31,7 +35,10 @@ class PlantNodeConfig:
         metadata=param("lockstep: advance one step per command (sim time); realtime: free-running at dt "
                        "against the wall clock, publishing at publish_rate", choices=MODES),
     )
-    joint_names: tuple[str, ...] = field(default=("joint1", "joint2"), metadata=param("Joint names", length=2))
+    joint_names: tuple[str, ...] = field(
+        default=("joint1", "joint2"),
+        metadata=param("Joint names: the arm's (its URDF's joints, base to tip); given, they must be those", per_joint=True),
+    )
     expected_subscribers: int = field(
         default=1, metadata=param("Start once /joint_states has this many subscribers", minimum=0)
     )
@@ -48,8 +55,15 @@ class PlantNodeConfig:
     effort_limit: tuple[float, float] = field(
         default=(0.0, 0.0),
         metadata=param("Largest |torque| per joint [N m]; a command beyond it is clamped and counted "
-                       "(0: no limit, the simulation default)", minimum=0.0, length=2),
+                       "(0: no limit, the simulation default for every joint)", minimum=0.0, per_joint=True),
     )
+
+    def for_arm(self, joint_names: Sequence[str], given: Collection[str]) -> PlantNodeConfig:
+        """This config on the arm's joints ``joint_names``: those names, and ``effort_limit`` one 0 (no
+        limit) per joint unless it was ``given``; ConfigError when a given one has not one value per joint."""
+        names = tuple(joint_names)
+        return _sized(dataclasses.replace(self, joint_names=names),
+                      {"effort_limit": (0.0,) * len(names)}, given, len(names), "joint_names")
 
 
 @dataclass(frozen=True)
@@ -83,7 +97,8 @@ class RealtimeConfig:
     joints: tuple[str, ...] = field(
         default=("joint1", "joint2"),
         metadata=param("Order of the efforts in a Float64MultiArray on /effort_controller/commands "
-                       "(forward_command_controller's 'joints'); a permutation of joint_names", length=2),
+                       "(forward_command_controller's 'joints'); a permutation of joint_names (default: "
+                       "joint_names' order)", per_joint=True),
     )
     publish_rate: float = field(
         default=1000.0, metadata=param("/joint_states rate [Hz] on the wall clock", minimum=0.0,
@@ -122,8 +137,9 @@ class RealtimeConfig:
                                        "(-brake_damping * q', limited by effort_limit)", choices=SAFE_ACTIONS)
     )
     brake_damping: tuple[float, float] = field(
-        default=(5.0, 5.0),
-        metadata=param("Damping of the brake per joint [N m s/rad]", minimum=0.0, length=2),
+        default=(BRAKE_DAMPING, BRAKE_DAMPING),
+        metadata=param("Damping of the brake per joint [N m s/rad] (default 5 for every joint)", minimum=0.0,
+                       per_joint=True),
     )
     command_max_age: float = field(
         default=0.02, metadata=param("Refuse a JointState command answering a state older than [s] "
@@ -144,10 +160,23 @@ class RealtimeConfig:
             raise ConfigError("command_max_age",
                               f"got {self.command_max_age!r}; expected >= 1 / publish_rate = {period:g} s")
 
-    def check_joints(self, joint_names: tuple[str, ...]) -> None:
-        """ConfigError unless ``joints`` is a permutation of the common ``joint_names``."""
-        if sorted(self.joints) != sorted(joint_names):
-            raise ConfigError("joints", f"got {list(self.joints)}; expected a permutation of {list(joint_names)}")
+    def for_arm(self, joint_names: Sequence[str], given: Collection[str]) -> RealtimeConfig:
+        """This config on the arm's joints ``joint_names``: ``joints`` in that order and ``brake_damping``
+        5 per joint unless ``given``; ConfigError when a given one does not fit the joints."""
+        names = tuple(joint_names)
+        sized = _sized(self, {"joints": names, "brake_damping": (BRAKE_DAMPING,) * len(names)}, given, len(names))
+        if sorted(sized.joints) != sorted(names):
+            raise ConfigError("joints", f"got {list(sized.joints)}; expected a permutation of {list(names)}")
+        return sized
+
+
+def _sized(config: _C, defaults: Mapping[str, tuple[Any, ...]], given: Collection[str], joints: int,
+           names: str = "") -> _C:
+    """``config`` with the per-joint ``defaults`` for the fields not ``given``, then every per-joint field
+    checked to hold ``joints`` values (arm_sim.params.check_joint_lengths; ``names``: the field naming them)."""
+    sized = dataclasses.replace(config, **{k: v for k, v in defaults.items() if k not in given})
+    check_joint_lengths(sized, joints, names=names)
+    return sized
 
 
 MODE_CONFIGS: dict[str, type[LockstepConfig] | type[RealtimeConfig]] = {

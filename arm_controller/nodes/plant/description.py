@@ -13,8 +13,6 @@ whenever they join). The topic is relative: it follows the node's namespace.
 
 from __future__ import annotations
 
-import dataclasses
-
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from std_msgs.msg import String
@@ -37,23 +35,22 @@ def declare(node: Node) -> None:
 
 def attach(node: Node, node_config: PlantNodeConfig, model: ArmParameters
            ) -> tuple[PlantNodeConfig, Arm, Publisher[String]]:
-    """The node config with the URDF's joint names, the arm, and the latched ``robot_description`` publisher.
+    """The node config on the URDF's joints, the arm, and the latched ``robot_description`` publisher.
 
-    ``model``: the closed-form model the plant simulates (its parameters m1, l1, ...)."""
+    ``model``: the model the plant simulates (its parameters m1, l1, ..., or its ``model_urdf``)."""
     config = ros_params.read(node, ArmConfig)
     source = f"node '{node.get_name()}'"
-    key = "robot_description" if config.robot_description.strip() else "urdf"
     given = ros_params.given(node)
     try:
-        arm = arms.from_config(config)
-        # The default arm is the paper's as the model parameters configure it: its dynamics are
-        # compared with the URDF only when an arm was given (arm_controller.arms.check_runnable).
-        arms.check_runnable(arm, model, key, dynamics="urdf" in given or "robot_description" in given)
+        # The model's URDF when set and no arm was given; the default arm is the paper's as the model
+        # parameters configure it: its dynamics are compared with the URDF only when an arm was given.
+        arm = arms.plant_arm(config, model, given)
+        if "joint_names" in given:
+            arms.check_joint_names(arm, node_config.joint_names, "joint_names")
+        # The per-joint parameters on the arm's joints (effort_limit: no limit on each unless given).
+        node_config = node_config.for_arm(arm.joint_names, given)
     except ConfigError as exc:
         raise ConfigError(exc.key, exc.message, source) from None
-    if "joint_names" in given:
-        arms.check_joint_names(arm, node_config.joint_names, "joint_names", source)
-    node_config = dataclasses.replace(node_config, joint_names=arm.joint_names)
     publisher = node.create_publisher(String, wire.node_topic(wire.ROBOT_DESCRIPTION), DESCRIPTION_QOS)
     publisher.publish(String(data=arm.description))
     return node_config, arm, publisher

@@ -62,8 +62,8 @@ class LockstepPlantNode(PlantNodeBase):
 
     def _publish_state(self) -> None:
         ns = self.plant.stamp_ns
-        q1, q2, v1, v2 = self.plant.state
-        self.state_pub.publish(self._states.encode(ns, (q1, q2), (v1, v2), self.plant.applied))
+        state, n = self.plant.state, self.plant.joints  # [q, q'], n joints each
+        self.state_pub.publish(self._states.encode(ns, state[:n], state[n:], self.plant.applied))
         period = self.lockstep.clock_period_steps
         if period and self.plant.step_index % period == 0:
             self.clock_pub.publish(encode(CLOCK, {"stamp": ns}))

@@ -70,9 +70,10 @@ class RealtimePlantNode(PlantNodeBase):
         self._announce()
 
     def _read_mode(self) -> tuple[QoSProfile, QoSProfile]:
-        self.realtime = cfg = ros_params.read(self, RealtimeConfig)
         try:
-            cfg.check_joints(self.node_config.joint_names)
+            # On the arm's joints: joints in joint_names' order, the brake on each, unless given.
+            self.realtime = cfg = ros_params.read(self, RealtimeConfig).for_arm(self.node_config.joint_names,
+                                                                              ros_params.given(self))
         except ConfigError as exc:
             raise ConfigError(exc.key, exc.message, f"node '{self.get_name()}'") from None
         return (SENSOR_QOS if cfg.state_reliability == "best_effort" else RELIABLE_SENSOR_QOS), COMMAND_QOS

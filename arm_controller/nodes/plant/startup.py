@@ -115,6 +115,7 @@ def warmed_plant(config: PlantConfig) -> ArmPlant:
     (tens of ms): at node start, not in the first steps of the run."""
     plant = ArmPlant(config)
     warm = ArmPlant(config)
-    for effort in ((0.0, 0.0), (1.0, -1.0), (-1.0, 1.0)):
-        warm.step(effort)
+    n = warm.joints
+    for sign in (0.0, 1.0, -1.0):
+        warm.step([sign * (-1.0) ** j for j in range(n)])  # (0, 0), (1, -1), (-1, 1) on two joints
     return plant

@@ -140,7 +140,7 @@ def _save(fig: Figure, out: Path, stem: str, pdf: bool) -> list[Path]:
 def _stem(kind: str, trajectory: str, joint: int | None = None) -> str:
     numbers = FIGURE_NUMBERS.get((kind, trajectory))
     name = f"{kind}-joint{joint + 1}-{trajectory}" if joint is not None else f"{kind}-{trajectory}"
-    return f"fig{numbers[joint]:02d}-{name}" if numbers and joint is not None else name
+    return f"fig{numbers[joint]:02d}-{name}" if numbers and joint is not None and joint < len(numbers) else name
 
 
 def _title(trajectory: str) -> str:
@@ -149,7 +149,12 @@ def _title(trajectory: str) -> str:
 
 def _fig_label(kind: str, trajectory: str, joint: int) -> str:
     numbers = FIGURE_NUMBERS.get((kind, trajectory))
-    return f"(cf. paper Fig. {numbers[joint]}) " if numbers else ""
+    return f"(cf. paper Fig. {numbers[joint]}) " if numbers and joint < len(numbers) else ""
+
+
+def joints_of(runs: Sequence[Run]) -> int:
+    """The joints the runs share (a figure of several arms draws the joints they all have)."""
+    return min((r.result["position"].shape[1] for r in runs), default=2)
 
 
 def plot_reference(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path]:
@@ -161,17 +166,20 @@ def plot_reference(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Pa
             continue
         seen.add(run.trajectory)
         r = run.result
-        fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True, layout="constrained")
+        joints = joints_of([run])
+        fig, grid = plt.subplots(joints, 1, figsize=(8, 3 * joints), sharex=True, squeeze=False,
+                                 layout="constrained")
+        axes = grid[:, 0]
         for joint, ax in enumerate(axes):
             ax.plot(r.time, finite(r["reference_position"][:, joint]), color="#1f77b4", label="position $q_d$ [rad]")
             ax.plot(r.time, finite(r["reference_velocity"][:, joint]), color="#d62728", ls="--",
                     label="velocity $\\dot q_d$ [rad/s]")
             ax.set_ylabel(f"joint {joint + 1}\n[rad], [rad/s]")
-            ax.set_title(f"({'ab'[joint]}) joint {joint + 1}", loc="left", fontsize=10)
+            ax.set_title(f"({chr(ord('a') + joint)}) joint {joint + 1}", loc="left", fontsize=10)
             ax.grid(alpha=0.3)
             ax.legend(loc="upper right", fontsize=8)
         axes[-1].set_xlabel("time t [s]")
-        number = "Fig. 8 " if run.trajectory in ("periodic", "aperiodic") else ""
+        number = "Fig. 8 " if run.trajectory in ("periodic", "aperiodic") and joints == 2 else ""
         fig.suptitle(f"{number}reference trajectory: {_title(run.trajectory)}")
         paths += _save(fig, out, f"fig08-reference-{run.trajectory}"
                        if number else f"reference-{run.trajectory}", pdf)
@@ -287,19 +295,22 @@ def plot_tracking(kind: str, trajectory: str, runs: Sequence[Run], joint: int, o
         a.set_ylabel(f"joint {joint + 1} {what} [{unit}]")
     ax.set_xlim(float(first.time[0]), float(first.time[-1]))
     ax.grid(alpha=0.3)
-    window = _window(first.time, ZOOM_CENTRE[joint], ZOOM_HALF_WIDTH[kind])
+    centre = ZOOM_CENTRE[joint % len(ZOOM_CENTRE)]  # a joint beyond the paper's two: its paper joint's (j mod 2)
+    window = _window(first.time, centre, ZOOM_HALF_WIDTH[kind])
     _enlargement(zoom, ax, curves, window)
     # Outside the axes: over the curves, a legend hides what the figure is for.
     fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", fontsize=8)
     ax.set_title("(a)", loc="left", fontsize=10)
-    zoom.set_title(zoom_title(window, ZOOM_CENTRE[joint], float(first.time[-1])), loc="left", fontsize=10)
+    zoom.set_title(zoom_title(window, centre, float(first.time[-1])), loc="left", fontsize=10)
     fig.suptitle(f"{_fig_label(kind, trajectory, joint)}{kind} tracking of joint {joint + 1}, "
                  f"{_title(trajectory)} trajectory")
     return _save(fig, out, _stem(kind, trajectory, joint), pdf)
 
 
 def _grid(runs: Sequence[Run]) -> tuple[Figure, np.ndarray[Any, Any]]:
-    fig, axes = plt.subplots(len(runs), 2, figsize=(10, 1.9 * len(runs) + 1.0), sharex=True,
+    """One row per run, one column per joint."""
+    joints = joints_of(runs)
+    fig, axes = plt.subplots(len(runs), joints, figsize=(5 * joints, 1.9 * len(runs) + 1.0), sharex=True,
                              squeeze=False, layout="constrained")
     return fig, axes
 
@@ -313,7 +324,7 @@ def plot_error(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fals
         r = run.result
         with np.errstate(all="ignore"):
             e = r["position"] - r["reference_position"]
-        for joint in range(2):
+        for joint in range(axes.shape[1]):
             ax = axes[row, joint]
             ax.plot(r.time, finite(e[:, joint]), color=colour(run.controller), lw=0.7, rasterized=True)
             ax.axhline(0.0, color="0.5", lw=0.6)
@@ -324,7 +335,7 @@ def plot_error(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fals
             ax.set_ylabel("e [rad]")
             ax.ticklabel_format(axis="y", style="sci", scilimits=(-2, 2))
             ax.grid(alpha=0.3)
-    for joint in range(2):
+    for joint in range(axes.shape[1]):
         axes[-1, joint].set_xlabel("time t [s]")
     fig.suptitle(f"position tracking error e = q - q_d, {_title(trajectory)} trajectory")
     return _save(fig, out, f"error-{trajectory}", pdf)
@@ -348,7 +359,7 @@ def plot_effort(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fal
     for row, run in enumerate(runs):
         r = run.result
         n = max(1, round(EFFORT_AVERAGE_S / r.dt)) if r.dt > 0 else 1
-        for joint in range(2):
+        for joint in range(axes.shape[1]):
             ax = axes[row, joint]
             u = finite(r["effort"][:, joint])
             ax.plot(r.time, u, color=colour(run.controller), lw=0.5, alpha=0.35, label="U, every sample",
@@ -360,7 +371,7 @@ def plot_effort(trajectory: str, runs: Sequence[Run], out: Path, pdf: bool = Fal
             ax.grid(alpha=0.3)
             if row == 0:
                 ax.legend(loc="upper right", fontsize=7)
-    for joint in range(2):
+    for joint in range(axes.shape[1]):
         axes[-1, joint].set_xlabel("time t [s]")
     fig.suptitle(f"commanded torque U (before backlash), {_title(trajectory)} trajectory")
     return _save(fig, out, f"effort-{trajectory}", pdf)
@@ -413,7 +424,7 @@ def make_figures(runs: Sequence[Run], out: Path, pdf: bool = False) -> list[Path
     for trajectory in trajectories:
         group = [r for r in runs if r.trajectory == trajectory]
         for kind in ("position", "velocity"):
-            for joint in range(2):
+            for joint in range(joints_of(group)):
                 paths += plot_tracking(kind, trajectory, group, joint, out, pdf=pdf)
         paths += plot_error(trajectory, group, out, pdf)
         paths += plot_effort(trajectory, group, out, pdf)

@@ -77,7 +77,12 @@ class RunSummary:
 # a mean with its interval, a diverged run's note).
 LABEL_WIDTH = 12
 FIELD_WIDTHS = (9, 9, 7)  # ours, paper, ratio
-CELLS = ("J1 position", "J1 velocity", "J2 position", "J2 velocity")
+CELLS = ("J1 position", "J1 velocity", "J2 position", "J2 velocity")  # the paper's two joints
+
+
+def cell_names(joints: int) -> tuple[str, ...]:
+    """The headings of a table of ``joints`` joints: position and velocity per joint (:data:`CELLS` for two)."""
+    return tuple(f"J{j + 1} {metric}" for j in range(joints) for metric in ("position", "velocity"))
 
 
 @dataclass(frozen=True)
@@ -105,21 +110,24 @@ def _cell(ours: float, paper: float | None, unit: float, mark: str = "", spread:
 
 
 def render_table(title: str, rows: Sequence[tuple[str, Sequence[Cell]]], notes: Sequence[str] = ()) -> list[str]:
-    """A table of controllers x the four cells, every column as wide as its longest entry."""
+    """A table of controllers x the cells (position and velocity per joint: four for the paper's arm),
+    every column as wide as its longest entry."""
+    headings = cell_names(max((len(row) for _, row in rows), default=len(CELLS)) // 2)
     cells = [c for _, row in rows for c in row]
     fields = [c for c in cells if c.note is None]
     wo, wp, wr = (max([w, *(len(getattr(c, name)) for c in fields)])
                   for w, name in zip(FIELD_WIDTHS, ("ours", "paper", "ratio"), strict=True))
-    width = max([wo + wp + wr + 2, *(len(c.note) for c in cells if c.note is not None), *(len(h) for h in CELLS)])
+    width = max([wo + wp + wr + 2, *(len(c.note) for c in cells if c.note is not None), *(len(h) for h in headings)])
     wo = width - wp - wr - 2  # a wider note or heading widens "ours"
     label = max([LABEL_WIDTH, *(len(name) for name, _ in rows)])
-    lines = [title, f"{'':{label}s}" + "".join(f" | {h:^{width}s}" for h in CELLS)]
-    lines.append(f"{'Controller':{label}s}" + f" | {'ours':>{wo}s} {'paper':>{wp}s} {'ratio':>{wr}s}" * len(CELLS))
-    lines.append("-" * (label + (width + 3) * len(CELLS)))
+    lines = [title, f"{'':{label}s}" + "".join(f" | {h:^{width}s}" for h in headings)]
+    lines.append(f"{'Controller':{label}s}" + f" | {'ours':>{wo}s} {'paper':>{wp}s} {'ratio':>{wr}s}" * len(headings))
+    lines.append("-" * (label + (width + 3) * len(headings)))
     for name, row in rows:
+        padded = [*row, *[Cell(note="-")] * (len(headings) - len(row))]  # a run of an arm with fewer joints
         lines.append(f"{name:{label}s}" + "".join(
             f" | {c.note:>{width}s}" if c.note is not None else f" | {c.ours:>{wo}s} {c.paper:>{wp}s} {c.ratio:>{wr}s}"
-            for c in row))
+            for c in padded))
     return [*lines, *notes, ""]
 
 
@@ -135,15 +143,19 @@ def paper_law(r: RunSummary) -> bool:
         return False
 
 
-def _paper_cells(trajectory: str, controller: str, paper_values: bool = True) -> Iterable[float | None]:
+def _paper_cells(trajectory: str, controller: str, paper_values: bool = True, joints: int = 2
+                 ) -> Iterable[float | None]:
+    """The paper's values of the cells, joint by joint; the paper has none beyond its two joints."""
     paper = paper_rmse(trajectory, controller) if paper_values else None
+    extra = (None,) * (2 * max(0, joints - 2))
     if not paper:
-        return (None,) * 4
-    return paper["position"][0], paper["velocity"][0], paper["position"][1], paper["velocity"][1]
+        return (None,) * (2 * min(joints, 2)) + extra
+    return tuple(paper[metric][j] for j in range(min(joints, 2)) for metric in ("position", "velocity")) + extra
 
 
-def _ours(scores: Scores) -> tuple[float, float, float, float]:
-    return scores.position[0], scores.velocity[0], scores.position[1], scores.velocity[1]
+def _ours(scores: Scores) -> tuple[float, ...]:
+    """Position and velocity RMSE, joint by joint."""
+    return tuple(x for pair in zip(scores.position, scores.velocity, strict=True) for x in pair)
 
 
 def format_tables(runs: Sequence[RunSummary]) -> str:
@@ -161,11 +173,13 @@ def format_tables(runs: Sequence[RunSummary]) -> str:
         table = []
         for r in rows:
             mark = "*" if r.marked else ""
+            joints = len(r.scores.position)
             if r.status is not None and r.status.status == DIVERGED:
-                cells = [Cell(note=r.status.describe())] * 4
+                cells = [Cell(note=r.status.describe())] * (2 * joints)
             else:
                 cells = [_cell(o, p, unit, mark) for o, p in
-                         zip(_ours(r.scores), _paper_cells(trajectory, r.controller, paper_law(r)), strict=True)]
+                         zip(_ours(r.scores), _paper_cells(trajectory, r.controller, paper_law(r), joints),
+                             strict=True)]
             table.append((r.label or registry.label(r.controller), cells))
         notes = [f"* {r.label or registry.label(r.controller)}: {r.status.summary()} ({r.bag})"
                  for r in rows if r.marked and r.status is not None]
@@ -196,7 +210,8 @@ def format_seed_tables(runs: Sequence[RunSummary], level: float = 0.95) -> str:
             if mark:
                 notes.append(f"* {label}: {len(mine)} of {len(seeds)} seeds (the other runs failed)")
             cells = []
-            for i, paper in enumerate(_paper_cells(trajectory, controller, paper_law(mine[0]))):
+            joints = len(mine[0].scores.position)
+            for i, paper in enumerate(_paper_cells(trajectory, controller, paper_law(mine[0]), joints)):
                 iv = mean_interval([_ours(r.scores)[i] for r in mine], level)
                 cells.append(_cell(iv.mean, paper, unit, mark, iv.high - iv.mean))
             table.append((label, cells))

@@ -136,9 +136,10 @@ def match_trajectory(time: np.ndarray[Any, Any], reference_position: np.ndarray[
     if n == 0:
         return None
     idx = np.unique(np.linspace(0, len(time) - 1, n).astype(int))
+    joints = reference_position.shape[1]  # the run's arm: the paper's formulas extended per joint
     found = []
     for name in TRAJECTORIES:
-        ref = make_reference(name)
+        ref = make_reference(name, joints)
         sampled = np.array([ref.sample(float(time[i])).position for i in idx])
         if np.all(np.abs(sampled - reference_position[idx]) <= _MATCH_TOLERANCE):
             found.append(name)

@@ -42,6 +42,7 @@ class Recorded:
     command_source: str | None  # the topic the recorded commands came from
     controller: str  # recorded controller type ("" if unknown)
     reference: tuple[np.ndarray[Any, Any], np.ndarray[Any, Any]] | None  # (t, qd) recorded
+    described: bool = False  # the bag records the arm (/robot_description): its /joint_states name its joints
 
 
 def read_recorded(bag: Path) -> Recorded:
@@ -64,6 +65,7 @@ def read_recorded(bag: Path) -> Recorded:
         with AnyReader([bag]) as reader:
             topics = run_topic_names((c.topic for c in reader.connections), bag)  # any one namespace
             conns = [c for c in reader.connections if topics.get(c.topic) in wire.LOCKSTEP_TOPICS]
+            described = any(c.topic.endswith(wire.ROBOT_DESCRIPTION) for c in reader.connections)  # any namespace
             for conn in conns:
                 if topics[conn.topic] == wire.JOINT_STATES:
                     qos = list(getattr(conn.ext, "offered_qos_profiles", []) or [])
@@ -91,16 +93,18 @@ def read_recorded(bag: Path) -> Recorded:
         raise BagError(f"{bag}: no {wire.JOINT_STATES} messages (nothing to replay)")
     source = wire.COMMANDS if commands else (wire.CONTROLLER_STATE if state_efforts else None)
     reference = None
-    if ref_q and all(len(r) >= 2 for r in ref_q):
-        reference = (np.array(ref_t), np.array([r[:2] for r in ref_q]))
-    return Recorded(joints, names, positions, qos, commands or state_efforts, source, controller, reference)
+    if ref_q and len(ref_q[0]) >= 2 and all(len(r) == len(ref_q[0]) for r in ref_q):  # one value per joint
+        reference = (np.array(ref_t), np.array(ref_q))
+    return Recorded(joints, names, positions, qos, commands or state_efforts, source, controller, reference,
+                    described)
 
 
-def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_file: Path | None) -> ControllerConfig:
-    """The configuration of the replayed controller (see the module docstring)."""
+def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_file: Path | None
+                  ) -> tuple[ControllerConfig, str]:
+    """The configuration of the replayed controller (see the module docstring) and where it came from."""
     config_class = registry.get(controller_type, "--controller").config_class
-    if config_file is not None:
-        values = params.read_parameter_file(config_file, "controller")
+    if config_file is not None:  # with the shared model.yaml beside it, as --config-dir reads a directory
+        values = params.read_node_file(config_file, "controller", config_class, ArmParameters)
         source = str(config_file)
     elif info.controller_params is not None and info.controller_params.get("controller_type") == controller_type:
         values = dict(info.controller_params)
@@ -111,7 +115,7 @@ def replay_config(controller_type: str, info: RunInfo, trajectory: str, config_f
         source = str(path)
     values.setdefault("controller_type", controller_type)
     values["trajectory"] = trajectory
-    return params.parse(config_class, values, source)
+    return params.parse(config_class, values, source), source
 
 
 @dataclass
@@ -133,7 +137,7 @@ class ReplayReport:
     replayed: int
     skipped: int
     compared: int  # states with a recorded command at the same stamp
-    identical: int  # of those, commands bitwise equal on both joints
+    identical: int  # of those, commands bitwise equal on every joint
     differences: list[JointDifference]
     command_source: str | None
     recorded_controller: str
@@ -196,7 +200,8 @@ def replay(bag: Path, controller_type: str, output: Path | None = None, config_f
     _result, info = load_run(bag, partial=partial)
     recorded = read_recorded(bag)
     trajectory = _trajectory(bag, info, recorded, trajectory)
-    config = replay_config(controller_type, info, trajectory, config_file)
+    config, source = replay_config(controller_type, info, trajectory, config_file)
+    _check_joints(bag, config, recorded, source)
     output = _output(bag, controller_type, output)
 
     try:
@@ -214,6 +219,17 @@ def replay(bag: Path, controller_type: str, output: Path | None = None, config_f
         shutil.rmtree(output, ignore_errors=True)  # it did not exist: leave nothing half-written
         raise
     return _compare(bag, output, config, recorded, efforts=efforts, skipped=skipped)
+
+
+def _check_joints(bag: Path, config: ControllerConfig, recorded: Recorded, source: str) -> None:
+    """ConfigError unless the law runs on the bag's arm: a bag that records its arm names its joints in
+    /joint_states, and the law must have those (a bag from elsewhere may carry more, e.g. a gripper's)."""
+    arm = next((n for n in recorded.joint_names if n), None)
+    if not recorded.described or arm is None or sorted(arm) == sorted(config.joint_names):
+        return
+    raise ConfigError("joint_names", f"got {list(config.joint_names)}; the arm of {bag} has the joints {arm} "
+                                     "(its /joint_states): give --config a parameter file for that arm "
+                                     "(e.g. config/arms/<arm>/<law>.yaml)", source)
 
 
 def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
@@ -272,16 +288,17 @@ def _write_replay(writer: RunBagWriter, bag: Path, config: ControllerConfig,
 
 def _compare(bag: Path, output: Path, config: ControllerConfig, recorded: Recorded, *,
              efforts: dict[int, tuple[float, ...]], skipped: int) -> ReplayReport:
-    common = [s for s in efforts if s in recorded.commands and len(recorded.commands[s]) >= 2]
+    n = len(config.joint_names)  # the law's joints, in its order (the recorded commands': the same law's)
+    common = [s for s in efforts if s in recorded.commands and len(recorded.commands[s]) >= n]
     differences: list[JointDifference] = []
     identical = 0
     if common:
         ours = np.array([efforts[s] for s in common], dtype=np.float64)
-        theirs = np.array([recorded.commands[s][:2] for s in common], dtype=np.float64)
+        theirs = np.array([recorded.commands[s][:n] for s in common], dtype=np.float64)
         diff = ours - theirs
         differences = [
             JointDifference(float(np.max(np.abs(diff[:, j]))), float(np.sqrt(np.mean(diff[:, j] ** 2))))
-            for j in range(2)
+            for j in range(n)
         ]
         identical = int(np.count_nonzero(np.all(ours.view(np.int64) == theirs.view(np.int64), axis=1)))
     return ReplayReport(

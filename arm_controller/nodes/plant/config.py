@@ -62,8 +62,8 @@ class PlantNodeConfig:
         """This config on the arm's joints ``joint_names``: those names, and ``effort_limit`` one 0 (no
         limit) per joint unless it was ``given``; ConfigError when a given one has not one value per joint."""
         names = tuple(joint_names)
-        return _sized(dataclasses.replace(self, joint_names=names),
-                      {"effort_limit": (0.0,) * len(names)}, given, len(names), "joint_names")
+        return _sized(dataclasses.replace(self, joint_names=names), {"effort_limit": (0.0,) * len(names)}, given,
+                      len(names))
 
 
 @dataclass(frozen=True)
@@ -170,12 +170,11 @@ class RealtimeConfig:
         return sized
 
 
-def _sized(config: _C, defaults: Mapping[str, tuple[Any, ...]], given: Collection[str], joints: int,
-           names: str = "") -> _C:
+def _sized(config: _C, defaults: Mapping[str, tuple[Any, ...]], given: Collection[str], joints: int) -> _C:
     """``config`` with the per-joint ``defaults`` for the fields not ``given``, then every per-joint field
-    checked to hold ``joints`` values (arm_sim.params.check_joint_lengths; ``names``: the field naming them)."""
+    checked to hold ``joints`` values (the arm's: arm_sim.params.check_joint_lengths)."""
     sized = dataclasses.replace(config, **{k: v for k, v in defaults.items() if k not in given})
-    check_joint_lengths(sized, joints, names=names)
+    check_joint_lengths(sized, joints)
     return sized
 
 

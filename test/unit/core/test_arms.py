@@ -151,3 +151,17 @@ def test_study_and_tune_take_the_same_arm_and_refuse_the_same_bad_one(
     else:
         settings = tune.settings_from(tune.build_parser().parse_args(["--arm", "two_link", *extra]))
         assert settings.controller == "nftsmc_arbnn"
+
+
+def test_the_plants_arm_is_the_models_urdf_unless_one_is_given() -> None:
+    """arms.plant_arm: with model_urdf set and no arm given, the arm is that URDF, whatever its joint
+    count (the graph engines' plant); an arm given must be that very URDF."""
+    for urdf, joints in (("three_link.urdf", 3), ("ur5e.urdf", 6)):
+        model = PlantConfig(model_urdf=urdf)
+        arm = arms.plant_arm(arms.ArmConfig(), model, given=())
+        assert arm.chain.n_joints == joints and Path(arm.source).name == urdf
+        assert arms.plant_arm(arms.ArmConfig(urdf=urdf.removesuffix(".urdf")), model, given=("urdf",)).name == arm.name
+        with pytest.raises(ConfigError, match=rf"parameter 'urdf': .*two_link.urdf: the plant and the laws compute "
+                                              rf"the model's arm, model_urdf '{urdf}'"):
+            arms.plant_arm(arms.ArmConfig(urdf="two_link"), model, given=("urdf",))
+    assert arms.plant_arm(arms.ArmConfig(), PlantConfig(), given=()).name == "two_link"  # the paper's

@@ -8,8 +8,8 @@ import math
 import pytest
 
 from arm_controller.controllers import registry
-from arm_controller.controllers.node_config import ControllerNodeConfig, node_parameters
-from arm_controller.engines.experiment import load_controller
+from arm_controller.controllers.node_config import ControllerNodeConfig, joint_defaults, node_parameters
+from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.inprocess import run_inprocess
 from arm_controller.joint_trajectory import parse_trajectory
 from arm_controller.nodes.control_loop import RESEND, ControlLoop, Step
@@ -173,3 +173,27 @@ def test_a_hot_take_over_is_bumpless_a_cold_one_is_not() -> None:
     # Measured: 0.008 N m hot (about twice the largest one-step change before), 2.8 N m cold.
     assert jump_hot <= 5.0 * before, (jump_hot, before)
     assert jump_cold > 100.0 * jump_hot, (jump_cold, jump_hot)
+
+
+def test_on_three_joints_the_node_parameters_default_to_the_laws_joints() -> None:
+    """A law of the three-link arm: command_joints and effort_limit default to its joints, the states of
+    three joints are answered as in process, and a state of two joints is refused, counted and logged."""
+    arm = config_dir() / "arms" / "three_link"
+    config = load_controller(arm, "nftsmc", {})
+    names = config.joint_names
+    assert len(names) == 3
+    with pytest.raises(ConfigError, match=r"parameter 'command_joints': got \['joint1', 'joint2'\]"):
+        ControlLoop(config, ControllerNodeConfig(), print, print)
+    node = ControllerNodeConfig(**joint_defaults(names))  # type: ignore[arg-type]
+    assert node.command_joints == names and node.effort_limit == (0.0, 0.0, 0.0)
+    with pytest.raises(ConfigError, match=r"parameter 'effort_limit': got 2 values \[5.0, 5.0\]; expected one per "
+                                          r"joint of joint_names \['joint1', 'joint2', 'joint3'\]"):
+        dataclasses.replace(node, effort_limit=(5.0, 5.0)).check_joints(names)
+    lines = Lines()
+    loop = ControlLoop(config, node, lines.warnings.append, lines.infos.append)
+    run = run_inprocess(load_plant(arm, {"duration": 0.005}), config)
+    for k in range(run.steps):
+        step = loop.answer(k * DT, names, tuple(run.signals["position"][k]))
+        assert isinstance(step, Step) and step.effort == tuple(run.signals["effort"][k]), k
+    assert loop.answer(run.steps * DT, names, (0.0, 0.0)) is None  # the paper's two joints' state
+    assert loop.refusals.counts == {"wrong_length": 1} and "2 positions for 3 joints" in lines.warnings[-1]

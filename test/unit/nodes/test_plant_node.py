@@ -154,3 +154,51 @@ def test_the_default_arm_takes_the_model_parameters_an_explicit_urdf_must_agree(
         node.destroy_node()
     with pytest.raises(ConfigError, match=r"parameter 'urdf': .*its dynamics differ"):
         _plant(context, m1=3.0, urdf="two_link")
+
+
+def _per_joint_plant(joints: int) -> dict[str, Any]:
+    """The plant's per-joint parameters for an arm of ``joints`` joints (each the paper's first value)."""
+    defaults = PlantConfig()
+    return {p.name: [float(getattr(defaults, p.name)[0])] * joints for p in schema(PlantConfig)
+            if p.spec.per_joint and p.name not in ("initial_position", "initial_velocity")}
+
+
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+@pytest.mark.parametrize(("urdf", "joints"), [("three_link.urdf", 3), ("ur5e.urdf", 6)])
+def test_the_models_urdf_is_the_plants_arm_with_its_joints(context: Context, mode: str, urdf: str,
+                                                           joints: int) -> None:
+    """model_urdf set and no urdf given: the plant simulates and shows that arm, on its n joints; the
+    per-joint node parameters default to n values, and a command of another size is refused and counted."""
+    node = _plant(context, mode=mode, model_urdf=urdf, **_per_joint_plant(joints))
+    try:
+        names = node.arm.joint_names
+        assert len(names) == joints == node.plant.joints and node.node_config.joint_names == names
+        assert node.node_config.effort_limit == (0.0,) * joints
+        if mode == "realtime":
+            assert node.realtime.joints == names and node.realtime.brake_damping == (5.0,) * joints
+        effort = tuple(float(j) for j in range(joints))
+        assert node.guard.check(names, effort) == effort
+        assert node.guard.check(names[:2], effort[:2]) is None
+        assert node.guard.check(names, (*effort, 1.0)) is None
+        assert node.refusals.counts == {"wrong_length": 2}
+        reversed_order = node.guard.check(names[::-1], effort[::-1])
+        assert reversed_order == effort  # by name, into the plant's order
+    finally:
+        node.destroy_node()
+
+
+@pytest.mark.parametrize(("values", "message"), [
+    ({"effort_limit": [1.0, 1.0]}, "parameter 'effort_limit': got 2 values [1.0, 1.0]; expected a list of 3 floats"),
+    ({"mode": "realtime", "brake_damping": [5.0, 5.0]}, "parameter 'brake_damping': got 2 values [5.0, 5.0]; "
+                                                        "expected a list of 3 floats"),
+    ({"mode": "realtime", "joints": ["joint1", "joint2"]}, "parameter 'joints': got 2 values"),
+    ({"urdf": "two_link"}, "parameter 'urdf': "),
+])
+def test_on_three_joints_a_parameter_for_another_arm_is_one_line(context: Context, values: dict[str, Any],
+                                                                 message: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        _plant(context, model_urdf="three_link.urdf", **_per_joint_plant(3), **values)
+    text = str(caught.value)
+    assert text.startswith("node 'plant': ") and message in text and "\n" not in text, text
+    if "urdf" in values:
+        assert "the arm must be that URDF" in text and "model_urdf 'three_link.urdf'" in text, text

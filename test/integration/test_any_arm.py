@@ -1,0 +1,62 @@
+"""The graph and the composed engines on another arm: the three-link toy arm, every law, bitwise as in process.
+
+``config/arms/three_link/`` (docs/arms.md): the plant node simulates the model's URDF (its
+``model_urdf``) on three joints, the controller node runs the law on them, the recorder
+writes three-joint messages and the arm's /tf. Each run is compared with the in-process
+engine sample by sample, to the bit (every signal, three columns each, and the NN weight
+norm), and its bag scores to the in-process RMSE of every joint. The composed engine runs
+1 s of simulated time (the very node code, in one process); the multi-process graph,
+whose difference is only the processes between the nodes, 0.3 s (CI's budget). Every
+run takes a ROS domain of its own (run_graph's DomainLease).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosbags.highlevel import AnyReader
+
+from arm_controller.analysis.metrics import score_run
+from arm_controller.analysis.score import score_bag
+from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import run_graph
+from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.paths import config_dir
+from arm_controller.wire import JOINT_STATES, TF
+
+ARM = config_dir() / "arms" / "three_link"
+PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
+DURATION = {"composed": 1.0, "graph": 0.3}  # s of simulated time (10,000 and 3,000 lockstep steps)
+JOINTS = ("joint1", "joint2", "joint3")
+
+
+@pytest.mark.parametrize("engine", ["composed", "graph"])
+@pytest.mark.parametrize("law", PAPER_LAWS)
+def test_three_joints_through_the_graph_are_bitwise_the_in_process_run(law: str, engine: str,
+                                                                       tmp_path: Path) -> None:
+    plant = load_plant(ARM, {"duration": DURATION[engine], "seed": 3})
+    control = load_controller(ARM, law, {"trajectory": "periodic"})
+    assert plant.joints == control.joints == 3
+    local = run_inprocess(plant, control)
+    result, bag = run_graph(plant, control, tmp_path, composed=engine == "composed")
+    assert result.engine == engine and result.steps == local.steps == plant.steps
+    assert np.array_equal(result.time, local.time)
+    assert set(result.signals) == set(local.signals)
+    for name, values in local.signals.items():
+        assert result.signals[name].shape == values.shape == (plant.steps, 3), name
+        assert np.array_equal(result.signals[name].view(np.int64), values.view(np.int64)), f"{law}: {name} differs"
+    assert np.array_equal(result.nn_weight_norm.view(np.int64), local.nn_weight_norm.view(np.int64))
+    assert (local.nn_weight_norm.max() > 0) == (law == "nftsmc_arbnn")
+    summary, note = score_bag(bag)
+    assert note is None and summary.trajectory == "periodic"  # matched on the bag's three joints
+    assert summary.scores == score_run(local) and len(summary.scores.position) == 3
+    # The bag is the arm's: three-joint states, and /tf with a transform per URDF joint.
+    with AnyReader([bag]) as reader:
+        states = [c for c in reader.connections if c.topic == JOINT_STATES]
+        first = next(reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=states))
+        tfs = [c for c in reader.connections if c.topic == TF]
+        frames = next(reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=tfs))
+    assert tuple(first.name) == JOINTS and len(first.position) == len(first.effort) == 3
+    assert {"link1", "link2", "link3"} <= {t.child_frame_id for t in frames.transforms}

@@ -21,6 +21,7 @@ from arm_controller.bags.read import read_run
 from arm_controller.controllers import registry
 from arm_controller.engines.batch import Job, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import run_graph
 from arm_controller.engines.inprocess import run_inprocess
 from arm_controller.paths import config_dir
 from arm_sim import params
@@ -134,6 +135,23 @@ def test_plugin_runs_on_the_three_link_arm_bitwise_in_both_engines(installed: Pa
         assert values.shape == (plant.steps, 3)
         assert np.array_equal(outcome.result[name].view(np.int64), values.view(np.int64)), name
     assert np.abs(local["position"] - local["reference_position"]).max() < 0.05
+
+
+@pytest.mark.parametrize("engine", ["graph", "composed"])
+def test_plugin_runs_on_the_three_link_arm_through_the_graph_bitwise_as_in_process(
+        installed: Path, tmp_path: Path, engine: str) -> None:
+    """The plugin's law as a controller node on three joints (0.1 s), its bag replayed to the same commands."""
+    arm = config_dir() / "arms" / "three_link"
+    plant = load_plant(arm, {"duration": 0.1, "seed": 2})
+    control = load_controller(arm, LAW, {"trajectory": "aperiodic"})
+    local = run_inprocess(plant, control)
+    result, bag = run_graph(plant, control, tmp_path / "runs", composed=engine == "composed")
+    assert set(result.signals) == set(local.signals)
+    for name, values in local.signals.items():
+        assert result[name].shape == values.shape == (plant.steps, 3), name
+        assert np.array_equal(result[name].view(np.int64), values.view(np.int64)), name
+    replay = _run(str(BIN / "arm-replay"), str(bag), "--controller", LAW).stdout
+    assert "joint3: max |diff| = 0," in replay and "identical (bitwise): yes" in replay, replay
 
 
 def test_the_plugin_template_test_passes_on_the_example(installed: Path) -> None:

@@ -23,7 +23,7 @@ LOCKSTEP = "lockstep"
 REALTIME = "realtime"
 MODES = (LOCKSTEP, REALTIME)
 BRAKE_DAMPING = 5.0  # N m s/rad: the brake's default damping on every joint
-_C = TypeVar("_C")
+_C = TypeVar("_C", "PlantNodeConfig", "RealtimeConfig")  # the node configs with per-joint fields
 
 
 @dataclass(frozen=True)
@@ -37,7 +37,8 @@ class PlantNodeConfig:
     )
     joint_names: tuple[str, ...] = field(
         default=("joint1", "joint2"),
-        metadata=param("Joint names: the arm's (its URDF's joints, base to tip); given, they must be those", per_joint=True),
+        metadata=param("Joint names: the arm's (its URDF's joints, base to tip); given, they must be those",
+                       per_joint=True),
     )
     expected_subscribers: int = field(
         default=1, metadata=param("Start once /joint_states has this many subscribers", minimum=0)
@@ -59,7 +60,7 @@ class PlantNodeConfig:
     )
 
     def for_arm(self, joint_names: Sequence[str], given: Collection[str]) -> PlantNodeConfig:
-        """This config on the arm's joints ``joint_names``: those names, and ``effort_limit`` one 0 (no
+        """The config on the arm's joints ``joint_names``: those names, and ``effort_limit`` one 0 (no
         limit) per joint unless it was ``given``; ConfigError when a given one has not one value per joint."""
         names = tuple(joint_names)
         return _sized(dataclasses.replace(self, joint_names=names), {"effort_limit": (0.0,) * len(names)}, given,
@@ -161,7 +162,7 @@ class RealtimeConfig:
                               f"got {self.command_max_age!r}; expected >= 1 / publish_rate = {period:g} s")
 
     def for_arm(self, joint_names: Sequence[str], given: Collection[str]) -> RealtimeConfig:
-        """This config on the arm's joints ``joint_names``: ``joints`` in that order and ``brake_damping``
+        """The config on the arm's joints ``joint_names``: ``joints`` in that order and ``brake_damping``
         5 per joint unless ``given``; ConfigError when a given one does not fit the joints."""
         names = tuple(joint_names)
         sized = _sized(self, {"joints": names, "brake_damping": (BRAKE_DAMPING,) * len(names)}, given, len(names))
@@ -170,7 +171,7 @@ class RealtimeConfig:
         return sized
 
 
-def _sized(config: _C, defaults: Mapping[str, tuple[Any, ...]], given: Collection[str], joints: int) -> _C:
+def _sized(config: _C, defaults: Mapping[str, Any], given: Collection[str], joints: int) -> _C:
     """``config`` with the per-joint ``defaults`` for the fields not ``given``, then every per-joint field
     checked to hold ``joints`` values (the arm's: arm_sim.params.check_joint_lengths)."""
     sized = dataclasses.replace(config, **{k: v for k, v in defaults.items() if k not in given})

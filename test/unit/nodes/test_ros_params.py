@@ -354,3 +354,31 @@ def test_a_p_rule_beaten_by_the_nodes_file_section_is_refused_naming_the_rule_th
         assert ros_params.read(node, Sample).gain == 2.0
     finally:
         node.destroy_node()
+
+
+def test_a_controller_of_three_joints_takes_its_joints_for_the_node_parameters(context: Context) -> None:
+    """The three-link arm's law as a node: command_joints and effort_limit default to its three joints; an
+    effort_limit for another number of joints is refused, at start and when set at run time."""
+    from arm_controller.controllers import registry
+    from arm_sim import params
+    from arm_sim.dynamics import ArmParameters
+
+    path = config_dir() / "arms" / "three_link" / "nftsmc.yaml"
+    values = params.read_node_file(path, "controller", registry.config_class("nftsmc"), ArmParameters)
+    overrides = [Parameter(k, value=list(v) if isinstance(v, tuple) else v) for k, v in values.items()]
+    node = ControllerNode("nftsmc", context=context, start_parameter_services=False, parameter_overrides=overrides)
+    try:
+        names = ["joint1", "joint2", "joint3"]
+        assert list(node.get_parameter("command_joints").value) == names
+        assert list(node.get_parameter("effort_limit").value) == [0.0, 0.0, 0.0]
+        assert node.loop is not None and node.loop.n == 3
+        (refused,) = node.set_parameters([Parameter("effort_limit", value=[5.0, 5.0])])
+        assert not refused.successful and "parameter 'effort_limit': got 2 values" in refused.reason
+        (taken,) = node.set_parameters([Parameter("effort_limit", value=[5.0, 5.0, 1.0])])
+        assert taken.successful and node.loop.limiter.limits == (5.0, 5.0, 1.0)
+    finally:
+        node.destroy_node()
+    with pytest.raises(ConfigError, match=r"parameter 'effort_limit': got 2 values \[5.0, 5.0\]; expected one per "
+                                          "joint"):
+        ControllerNode("nftsmc", context=context, start_parameter_services=False,
+                       parameter_overrides=[*overrides, Parameter("effort_limit", value=[5.0, 5.0])]).destroy_node()

@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from arm_controller.scheduling import SchedulingConfig
 from arm_sim.params import ConfigError, param
 
 # Declared by rclpy itself on every node (Node, TypeDescriptionService); QoS overriding options
@@ -108,6 +109,7 @@ def joint_defaults(joint_names: Sequence[str]) -> dict[str, tuple[Any, ...]]:
 
 def node_parameters() -> dict[str, str]:
     """The parameters the controller node has besides its law's, each named with who declares it."""
-    own = {f.name: f"the controller node's parameter {f.name!r}" for f in fields(ControllerNodeConfig)}
+    own = {f.name: f"the controller node's parameter {f.name!r}"
+           for cls in (ControllerNodeConfig, SchedulingConfig) for f in fields(cls)}
     ros = {name: f"the parameter {name!r} rclpy declares on every node" for name in sorted(ROS_BUILTIN_PARAMETERS)}
     return {**own, **ros}

@@ -7,7 +7,9 @@ engine sample by sample, to the bit (every signal, three columns each, and the N
 norm), and its bag scores to the in-process RMSE of every joint. The composed engine runs
 1 s of simulated time (the very node code, in one process); the multi-process graph,
 whose difference is only the processes between the nodes, 0.3 s (CI's budget). Every
-run takes a ROS domain of its own (run_graph's DomainLease).
+run takes a ROS domain of its own (run_graph's DomainLease). Each graph bag is also replayed
+(arm-replay's engine): by its own law to identical commands on every joint, and by another
+law only with that arm's parameter file.
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ from arm_controller.analysis.score import score_bag
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.engines.graph import run_graph
 from arm_controller.engines.inprocess import run_inprocess
+from arm_controller.engines.replay import replay
 from arm_controller.paths import config_dir
 from arm_controller.wire import JOINT_STATES, TF
+from arm_sim.params import ConfigError
 
 ARM = config_dir() / "arms" / "three_link"
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
@@ -60,3 +64,12 @@ def test_three_joints_through_the_graph_are_bitwise_the_in_process_run(law: str,
         frames = next(reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=tfs))
     assert tuple(first.name) == JOINTS and len(first.position) == len(first.effort) == 3
     assert {"link1", "link2", "link3"} <= {t.child_frame_id for t in frames.transforms}
+    if engine == "graph":  # arm-replay of the three-joint bag: the run's own law and parameters, every joint
+        report = replay(bag, law)
+        assert report.compared == report.identical == plant.steps and len(report.differences) == 3
+        other = "pid" if law != "pid" else "nftsmc"
+        with pytest.raises(ConfigError, match=rf"config/{other}.yaml: parameter 'joint_names': got \['joint1', "
+                                              r"'joint2'\]; the arm of .* has the joints \['joint1', 'joint2', "
+                                              r"'joint3'\]"):
+            replay(bag, other)  # the package's law file is the paper's arm's
+        assert replay(bag, other, tmp_path / "other", ARM / f"{other}.yaml").replayed == plant.steps

@@ -131,3 +131,19 @@ def test_a_short_run_says_its_enlargement_moved(run_dir: Path, tmp_path: Path,
     title = figures[0].axes[1].get_title(loc="left")
     assert "near t = 0.05 s" in title and "before the paper's t = 6.59 s" in title
     assert plots.zoom_title((6.588, 6.592), 6.59, 10.0) == "(b) partial enlargement near t = 6.59 s"
+
+
+def test_a_bag_of_three_joints_draws_every_joint(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """The three-link arm (config/arms/three_link): a tracking figure per joint, the paper's numbers on
+    joints 1 and 2 only; the reference, error and effort figures have a panel per joint."""
+    arm = config_dir() / "arms" / "three_link"
+    result = run_inprocess(load_plant(arm, {"duration": 0.05}), load_controller(arm, "pid", {"trajectory": "periodic"}))
+    write_result_bag(tmp_path / "pid-periodic", result)
+    out = tmp_path / "figures"
+    assert plot_cli.main([str(tmp_path / "pid-periodic"), "--out", str(out)]) == 0
+    printed = {Path(p).stem for p in capsys.readouterr().out.split()}
+    assert printed == {"reference-periodic", "fig09-position-joint1-periodic", "fig10-position-joint2-periodic",
+                       "position-joint3-periodic", "fig11-velocity-joint1-periodic", "fig12-velocity-joint2-periodic",
+                       "velocity-joint3-periodic", "error-periodic", "effort-periodic"}
+    error = matplotlib.image.imread(out / "error-periodic.png")
+    assert error.shape[1] / error.shape[0] > 4.5  # three panels of 5 in side by side (two: 10 in x 2.9 in)

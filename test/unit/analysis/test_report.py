@@ -142,3 +142,25 @@ def test_several_seeds_give_one_pair_of_tables_with_mean_and_interval() -> None:
     # A seed whose run failed is said, not hidden.
     text = format_seed_tables(runs[1:])
     assert "* PID: 3 of 4 seeds (the other runs failed)" in text
+
+
+@pytest.mark.parametrize("seeds", [1, 3])
+def test_an_arm_of_three_joints_has_a_column_pair_per_joint_the_paper_beside_the_first_two(seeds: int) -> None:
+    paper = paper_rmse("periodic", "pid")
+    assert paper is not None
+    scores = Scores((*paper["position"], 2e-4), (*paper["velocity"], 3e-4))
+    runs = [RunSummary("pid", "periodic", "graph", seed, 1.0, 10_000, scores, 0.1) for seed in range(seeds)]
+    lines = (format_tables(runs) if seeds == 1 else format_seed_tables(runs)).splitlines()
+    assert [h.strip() for h in lines[1].split(" | ")[1:]] == [
+        "J1 position", "J1 velocity", "J2 position", "J2 velocity", "J3 position", "J3 velocity"]
+    (row,) = [line for line in lines if line.startswith(registry.label("pid"))]
+    cells = [c.split() for c in row.split(" | ")[1:]]
+    assert len(cells) == 6 and all(c[-1] == "1.00" for c in cells[:4])  # ours equals the paper's on joints 1, 2
+    assert cells[4][0] == "2.000" and cells[4][-2:] == ["-", "-"]  # joint 3: ours (1e-4 rad), no paper value
+    assert len({len(line) for line in lines[1:4]}) == 1  # headings, sub-headings and rule aligned
+
+
+def test_the_papers_arm_keeps_the_papers_four_columns() -> None:
+    lines = format_tables([summary("pid")]).splitlines()
+    assert [h.strip() for h in lines[1].split(" | ")[1:]] == ["J1 position", "J1 velocity", "J2 position",
+                                                              "J2 velocity"]

@@ -44,7 +44,7 @@ class ControllerNodeConfig:
                        "newest only (matches best-effort and reliable drivers), commands reliable, newest only",
                        choices=("lockstep", "realtime")),
     )
-    effort_limit: tuple[float, float] = field(
+    effort_limit: tuple[float, ...] = field(
         default=(0.0, 0.0),
         metadata=param("Largest |torque| sent per joint [N m]; larger commands are clamped and counted "
                        "(0: no limit, the default for every joint)", minimum=0.0, per_joint=True),

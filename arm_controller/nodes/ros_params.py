@@ -239,6 +239,15 @@ def validate_on_set(node: Node, cls: type[T], apply: Callable[[T, frozenset[str]
     node.add_post_set_parameters_callback(post_set)
 
 
+def store(node: Node, values: Mapping[str, Any]) -> None:
+    """Set ``node``'s declared parameters to ``values``, what the node made of them (e.g. sized to its
+    arm's joints), so that they read back as the node runs them; before any on-set callback refuses."""
+    results = node.set_parameters([RosParameter(name, value=_ros_value(v)) for name, v in values.items()])
+    for name, result in zip(values, results, strict=True):
+        if not result.successful:
+            raise params.ConfigError(name, f"could not be stored: {result.reason}", f"node '{node.get_name()}'")
+
+
 def refuse_changes(node: Node, why: str) -> None:
     """Refuse every parameter set on ``node`` at run time (its parameters are read once, at start-up)."""
 

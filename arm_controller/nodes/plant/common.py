@@ -104,8 +104,6 @@ class PlantNodeBase(Node):
         # The arm (its joint names are the plant's) and its robot_description, latched.
         self.node_config, self.arm, self.description_pub = description.attach(self, self.node_config, self.config)
         cfg = self.node_config
-        # The physics is fixed for a run: refuse changes instead of applying them half-way.
-        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         self.plant = warmed_plant(self.config)
         self.steps = self.config.steps
         self.done = False
@@ -123,6 +121,11 @@ class PlantNodeBase(Node):
         self._states = JointStateCodec(self._names)
         self.status_name = diagnostics.status_name(self.get_namespace())  # /diagnostics is shared by every arm
         state_qos, command_qos = self._read_mode()
+        # The parameters read back as the node runs them: the arm's joints, the per-joint values sized to them.
+        ros_params.store(self, {"joint_names": cfg.joint_names, "effort_limit": cfg.effort_limit,
+                                **self._joint_parameters()})
+        # The physics is fixed for a run: refuse changes instead of applying them half-way.
+        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
         self.state_pub = self.create_publisher(JointState, wire.node_topic(wire.JOINT_STATES), state_qos)
         self.acked: list[Publisher[Any]] = [self.state_pub, self.diag_pub]  # close() waits for their readers
@@ -170,6 +173,10 @@ class PlantNodeBase(Node):
     def _begin(self, now: float) -> None:
         """Start the run (the graph has matched)."""
         raise NotImplementedError
+
+    def _joint_parameters(self) -> dict[str, Any]:
+        """The mode's per-joint parameters as the node runs them (sized to the arm's joints)."""
+        return {}
 
     def _commanders(self) -> int:
         """Publishers of commands the mode takes."""

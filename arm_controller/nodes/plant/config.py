@@ -53,7 +53,7 @@ class PlantNodeConfig:
                        "fully qualified /ns/name: any other node on the domain, or a second publisher of "
                        "commands, aborts the run (exit 5) naming it and the domain ('': no check)"),
     )
-    effort_limit: tuple[float, float] = field(
+    effort_limit: tuple[float, ...] = field(
         default=(0.0, 0.0),
         metadata=param("Largest |torque| per joint [N m]; a command beyond it is clamped and counted "
                        "(0: no limit, the simulation default for every joint)", minimum=0.0, per_joint=True),
@@ -137,7 +137,7 @@ class RealtimeConfig:
         default="zero", metadata=param("What the watchdog applies: zero torque, or brake "
                                        "(-brake_damping * q', limited by effort_limit)", choices=SAFE_ACTIONS)
     )
-    brake_damping: tuple[float, float] = field(
+    brake_damping: tuple[float, ...] = field(
         default=(BRAKE_DAMPING, BRAKE_DAMPING),
         metadata=param("Damping of the brake per joint [N m s/rad] (default 5 for every joint)", minimum=0.0,
                        per_joint=True),

@@ -78,6 +78,9 @@ class RealtimePlantNode(PlantNodeBase):
             raise ConfigError(exc.key, exc.message, f"node '{self.get_name()}'") from None
         return (SENSOR_QOS if cfg.state_reliability == "best_effort" else RELIABLE_SENSOR_QOS), COMMAND_QOS
 
+    def _joint_parameters(self) -> dict[str, Any]:
+        return {"joints": self.realtime.joints, "brake_damping": self.realtime.brake_damping}
+
     def _stamp(self, step: int) -> int:
         return self._stamp_offset + step * self.config.dt_ns
 

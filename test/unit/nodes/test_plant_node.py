@@ -176,6 +176,12 @@ def test_the_models_urdf_is_the_plants_arm_with_its_joints(context: Context, mod
         assert node.node_config.effort_limit == (0.0,) * joints
         if mode == "realtime":
             assert node.realtime.joints == names and node.realtime.brake_damping == (5.0,) * joints
+            assert list(node.get_parameter("brake_damping").value) == [5.0] * joints
+        # The parameters read back as the node runs them (ros2 param get), and stay fixed.
+        assert list(node.get_parameter("joint_names").value) == list(names)
+        assert list(node.get_parameter("effort_limit").value) == [0.0] * joints
+        (refused,) = node.set_parameters([Parameter("effort_limit", value=[1.0] * joints)])
+        assert not refused.successful and "fixed during a run" in refused.reason
         effort = tuple(float(j) for j in range(joints))
         assert node.guard.check(names, effort) == effort
         assert node.guard.check(names[:2], effort[:2]) is None

@@ -73,3 +73,31 @@ def test_three_joints_through_the_graph_are_bitwise_the_in_process_run(law: str,
                                               r"'joint3'\]"):
             replay(bag, other)  # the package's law file is the paper's arm's
         assert replay(bag, other, tmp_path / "other", ARM / f"{other}.yaml").replayed == plant.steps
+
+
+UR5E = config_dir() / "arms" / "ur5e"
+UR5E_RUNS = [("composed", law, 0.2) for law in PAPER_LAWS] + [("graph", "nftsmc_arbnn", 0.1)]
+
+
+@pytest.mark.parametrize(("engine", "law", "duration"), UR5E_RUNS)
+def test_the_ur5e_through_the_graph_is_bitwise_the_in_process_run(engine: str, law: str, duration: float,
+                                                                  tmp_path: Path) -> None:
+    """The 6-DOF arm with the gains arm-tune found (config/arms/ur5e/): every law composed, the proposed
+    one through the multi-process graph too (short runs: CI's budget; test_ur5e.py runs 1 s in process
+    and batch, and bounds the tracking error)."""
+    plant = load_plant(UR5E, {"duration": duration})
+    control = load_controller(UR5E, law, {"trajectory": "aperiodic"})
+    assert plant.joints == control.joints == 6
+    local = run_inprocess(plant, control)
+    result, bag = run_graph(plant, control, tmp_path, composed=engine == "composed")
+    assert result.engine == engine and result.steps == local.steps == plant.steps
+    for name, values in local.signals.items():
+        assert result.signals[name].shape == values.shape == (plant.steps, 6), name
+        assert np.array_equal(result.signals[name].view(np.int64), values.view(np.int64)), f"{law}: {name} differs"
+    assert np.array_equal(result.nn_weight_norm.view(np.int64), local.nn_weight_norm.view(np.int64))
+    summary, note = score_bag(bag)
+    assert note is None and summary.trajectory == "aperiodic" and summary.scores == score_run(local)
+    with AnyReader([bag]) as reader:
+        tfs = [c for c in reader.connections if c.topic == TF]
+        frames = next(reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=tfs))
+    assert {"shoulder_link", "wrist_3_link"} <= {t.child_frame_id for t in frames.transforms}

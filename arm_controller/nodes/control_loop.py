@@ -114,6 +114,7 @@ class ControlLoop:
         self.last_stamp: int | None = None
         self._origin: int | None = None
         self._index: list[int] | None = None
+        self._in_order = False  # whether _index is 0, 1, ..., n-1
         self._sent = False  # whether the last state answered got a command
         if self.node_config.reference == "topic":
             self.planned = TrajectoryFollower(self.n)
@@ -235,11 +236,14 @@ class ControlLoop:
             if self._index is None:
                 self.refuse("unknown_joint", f"joint names {list(names)} do not contain {list(joints)}")
                 return None
+            self._in_order = self._index == list(range(self.n))
         if len(position) < self.n:
             self.refuse("wrong_length", f"{len(position)} positions for {self.n} joints")
             return None
-        q = tuple([position[i] for i in self._index])
-        if not all(math.isfinite(x) for x in q):
+        # The common case, the law's joints in its order, needs no copy (a tuple stays itself).
+        in_order = self._in_order and len(position) == self.n
+        q = tuple(position) if in_order else tuple([position[i] for i in self._index])
+        if not all(map(math.isfinite, q)):
             self.refuse("non_finite", f"non-finite position {list(q)}")
             return None
         return q

@@ -11,6 +11,7 @@ step's ``arm_msgs/ControllerState``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import sub
 from typing import Any
 
 from arm_controller.controllers import Controller
@@ -59,8 +60,8 @@ class ControllerMessages:
             "joint_names": self.joint_names, "position": q, "velocity": v,
             "reference_position": ref.position, "reference_velocity": ref.velocity,
             "reference_acceleration": ref.acceleration,
-            "error": tuple([a - b for a, b in zip(q, ref.position, strict=True)]),
-            "velocity_error": tuple([a - b for a, b in zip(v, ref.velocity, strict=True)]),
+            "error": tuple(map(sub, q, ref.position)),
+            "velocity_error": tuple(map(sub, v, ref.velocity)),
             "effort": step.effort, "term_names": self.term_names, "terms": out.terms,
             "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
         })

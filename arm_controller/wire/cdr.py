@@ -173,6 +173,12 @@ def _time_word(stamp_ns: int) -> int:
     return (nsec << 32) | (sec & 0xFFFFFFFF)
 
 
+def _stamp_ns(word: int) -> int:
+    """The stamp (ns) of a builtin_interfaces/Time read as one little-endian uint64 (int32 sec)."""
+    sec = word & 0xFFFFFFFF
+    return (sec - (1 << 32) if sec >= 1 << 31 else sec) * 1_000_000_000 + (word >> 32)
+
+
 class FixedLayout:
     """A precompiled ``struct`` layout of one message shape, for the per-step hot path.
 
@@ -258,6 +264,7 @@ class FixedLayout:
             self._slots.append((name, kind, n, i))
             i += n
         self._encode = self._compile_encoder()
+        self._decode = self._compile_decoder(shape)
 
     def encode(self, values: dict[str, Any]) -> bytes:
         """CDR bytes of ``values`` (one struct.pack; the same bytes as :func:`encode`)."""
@@ -288,24 +295,37 @@ class FixedLayout:
         return eval(f"lambda v: _header + _pack({', '.join(args)})", names)
 
     def decode(self, data: bytes) -> dict[str, Any] | None:
-        """The fields of ``data`` if it has this shape, else None."""
-        if len(data) != self.size or data[1] != 1:
-            return None
-        row = self.struct.unpack_from(data, 4)
-        for i, value in self._checks:
-            if row[i] != value:
-                return None
-        out: dict[str, Any] = {}
-        for name, kind, n, i in self._slots:
+        """The fields of ``data`` if it has this shape (every field, as :func:`decode` gives them), else None."""
+        fields: dict[str, Any] | None = self._decode(data)
+        return fields
+
+    def _compile_decoder(self, shape: dict[str, Any]) -> Any:
+        """One ``struct.unpack``, one comparison of the constants and one dict, as generated code
+        (like the encoder); the fields the shape fixes (strings, empty arrays) come from the shape."""
+        names: dict[str, Any] = {"_unpack": self.struct.unpack_from, "_size": self.size, "_stamp": _stamp_ns,
+                                 "_expected": tuple(value for _, value in self._checks)}
+        got = "".join(f"row[{i}], " for i, _ in self._checks)
+        slots = {name: (kind, n, i) for name, kind, n, i in self._slots}
+        fields = []
+        for name, kind in self.schema:
+            if name not in slots:  # fixed by the shape
+                names[f"_fixed_{name}"] = (shape.get(name, "") if kind == "string" else
+                                     tuple(shape.get(name, ())) if kind == "string[]" else ())
+                fields.append(f"{name!r}: _fixed_{name}")
+                continue
+            _, n, i = slots[name]
             if kind == "time":
-                word = row[i]
-                sec = word & 0xFFFFFFFF
-                out[name] = (sec - (1 << 32) if sec >= 1 << 31 else sec) * 1_000_000_000 + (word >> 32)
+                fields.append(f"{name!r}: _stamp(row[{i}])")
             elif n == 1 and kind != "float64[]":
-                out[name] = row[i]
+                fields.append(f"{name!r}: row[{i}]")
             else:
-                out[name] = row[i:i + n]
-        return out
+                fields.append(f"{name!r}: row[{i}:{i + n}]")
+        exec("def decode(data):\n"
+             "    if len(data) != _size or data[1] != 1:\n        return None\n"
+             "    row = _unpack(data, 4)\n"
+             f"    if ({got}) != _expected:\n        return None\n"
+             f"    return {{{', '.join(fields)}}}\n", names)
+        return names["decode"]
 
 
 def decode_columns(layout: FixedLayout, messages: Sequence[bytes]) -> dict[str, Any] | None:
@@ -393,10 +413,6 @@ class JointStateCodec:
         for layout in self._decoders:
             fast = layout.decode(data)
             if fast is not None:
-                fast.setdefault("position", ())
-                fast.setdefault("velocity", ())
-                fast["name"] = self.names
-                fast["frame_id"] = ""
                 return fast
         return decode(JOINT_STATE, data)
 

@@ -161,6 +161,23 @@ def test_fixed_layout_refuses_other_shapes() -> None:
     assert layout.decode(bag_joint_state(1, ("jointA", "joint2"), [1.0, 1.0], [2.0, 2.0], [3.0, 3.0])) is None
 
 
+@pytest.mark.parametrize("stamp", (*STAMPS, -3_000_000_001))
+def test_fixed_layout_decodes_every_field_as_decode_does(stamp: int) -> None:
+    """The generated decoder gives what the general one gives, the fields the shape fixes included."""
+    for pos, vel, eff in (([1.0, 2.0], [3.0, 4.0], [5.0, 6.0]), ([], [], [5.0, -6.0])):
+        layout = FixedLayout(JOINT_STATE, {"name": NAMES, "position": len(pos), "velocity": len(vel), "effort": 2})
+        data = bag_joint_state(stamp, NAMES, pos, vel, eff) if stamp >= 0 else encode(
+            JOINT_STATE, {"stamp": stamp, "name": NAMES, "position": pos, "velocity": vel, "effort": eff})
+        assert layout.decode(data) == decode(JOINT_STATE, data)
+    values = controller_values(random.Random(2), 7)
+    layout = ControllerStateCodec("nftsmc_arbnn", NAMES, TERMS).layout(7)
+    data = layout.encode(values)
+    assert layout.decode(data) == decode(CONTROLLER_STATE, data)
+    other = bytearray(data)
+    other[data.index(b"nftsmc_arbnn")] ^= 1  # another controller type: not this shape
+    assert layout.decode(bytes(other)) is None
+
+
 @pytest.mark.parametrize("cut", [0, 3, 10, 30, 60])
 def test_truncated_bytes_raise(cut: int) -> None:
     data = bag_joint_state(5, NAMES, [1.0, 2.0], [3.0, 4.0], [5.0, 6.0])[:cut]

@@ -94,12 +94,14 @@ def check_command(names: Sequence[str], effort: Sequence[float],
     if names:
         if len(names) != len(effort):
             return "wrong_length", f"{len(names)} names for {len(effort)} efforts"
-        order = joint_order(names, joints)
-        if order is None:
-            return "unknown_joint", f"joint names {list(names)} are not {list(joints)}"
-        effort = [effort[i] for i in order]
-    values = tuple(float(u) for u in effort)
-    if not all(math.isfinite(u) for u in values):
+        in_order = tuple(names) == tuple(joints) and len(set(joints)) == n  # the common case: nothing to reorder
+        if not in_order:
+            order = joint_order(names, joints)
+            if order is None:
+                return "unknown_joint", f"joint names {list(names)} are not {list(joints)}"
+            effort = [effort[i] for i in order]
+    values = tuple(map(float, effort))
+    if not all(map(math.isfinite, values)):
         return "non_finite", f"non-finite effort {list(values)}"
     return None, values
 

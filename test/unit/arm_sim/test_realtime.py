@@ -151,6 +151,15 @@ def test_check_command_reorders_by_name() -> None:
     assert check_command((), (1.0, 2.0), ("joint1", "joint2")) == (None, (1.0, 2.0))
 
 
+def test_check_command_in_order_takes_the_same_checks() -> None:
+    """Names already in the joints' order skip the reordering, not the checks."""
+    joints = ("joint1", "joint2")
+    assert check_command(joints, (1.0, 2.0), joints) == (None, (1.0, 2.0))
+    assert check_command(["joint1", "joint2"], (1.0, 2.0), joints) == (None, (1.0, 2.0))
+    assert check_command(joints, (1.0, math.nan), joints)[0] == "non_finite"
+    assert check_command(("joint1", "joint1"), (1.0, 2.0), ("joint1", "joint1"))[0] == "unknown_joint"
+
+
 def test_refusals_and_rate_limited_log() -> None:
     refusals = Refusals()
     for reason in ("stale", "stale", "future"):

@@ -32,6 +32,7 @@ class ControllerMessages:
         self.joint_names = names
         self.term_names = tuple(term_names)
         self._joint_states = JointStateCodec(names)
+        self._command = self._joint_states.layout(0, 0, len(names))  # a stamped command: efforts only
         self._controller_states = ControllerStateCodec(controller_type, names, self.term_names)
         # joint_state: stamped commands; otherwise ros2_control's unstamped array, in command_joints order.
         self.arrays = node_config.command_interface != "joint_state"
@@ -48,7 +49,7 @@ class ControllerMessages:
         """The command that answers ``step`` (its stamp, or none for the array)."""
         effort = step.effort
         if self._array is None:
-            return self._joint_states.encode(step.stamp, (), (), effort)
+            return self._command.encode({"stamp": step.stamp, "effort": effort})
         return self._array.encode([effort[k] for k in self._order])
 
     def controller_state(self, step: Step, law: Controller) -> bytes:

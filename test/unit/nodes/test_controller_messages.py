@@ -9,7 +9,15 @@ from arm_controller.engines.experiment import load_controller
 from arm_controller.nodes.control_loop import ControlLoop, Step
 from arm_controller.nodes.controller_messages import ControllerMessages
 from arm_controller.paths import config_dir
-from arm_controller.wire.cdr import CONTROLLER_STATE, CdrError, Float64MultiArrayCodec, JointStateCodec, decode
+from arm_controller.wire.cdr import (
+    CONTROLLER_STATE,
+    JOINT_STATE,
+    CdrError,
+    Float64MultiArrayCodec,
+    JointStateCodec,
+    decode,
+    encode,
+)
 
 NAMES = ("joint1", "joint2")
 
@@ -29,6 +37,8 @@ def test_the_command_is_a_joint_state_stamped_with_the_state_answered() -> None:
     assert not messages.arrays
     msg = JointStateCodec(NAMES).decode(messages.command(step))
     assert msg["stamp"] == 100_000 and tuple(msg["effort"]) == step.effort and tuple(msg["name"]) == NAMES
+    # The precompiled layout gives the general encoder's bytes.
+    assert messages.command(step) == encode(JOINT_STATE, {"stamp": 100_000, "name": NAMES, "effort": step.effort})
 
 
 def test_the_effort_controller_command_is_an_array_in_command_joints_order() -> None:

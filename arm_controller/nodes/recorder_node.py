@@ -99,7 +99,7 @@ _STAMP = struct.Struct("<iI")  # builtin_interfaces/Time right after the 4-byte 
 def stamp_of(cdr: bytes) -> int:
     """Header stamp (ns) of a CDR message whose first field is a Header or a Time."""
     sec, nsec = _STAMP.unpack_from(cdr, 4)
-    return int(sec) * 1_000_000_000 + int(nsec)
+    return sec * 1_000_000_000 + nsec  # type: ignore[no-any-return]
 
 
 def _to_bag_qos(profile: object) -> Qos:
@@ -330,9 +330,10 @@ class RecorderNode(Node):
             if last == stamp:
                 self.skipped += 1
                 return
-            if last is not None and stamp < last:
+            if last is None or stamp > last:
+                self.last_stamp[topic] = stamp  # the newest so far
+            else:
                 self.disordered += 1
-            self.last_stamp[topic] = max(stamp, last if last is not None else stamp)
         if self._held_description is not None:  # the run's first stamp: the description goes there
             held, self._held_description = self._held_description, None
             self._write_arm(wire.ROBOT_DESCRIPTION, stamp, held)

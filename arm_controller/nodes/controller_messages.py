@@ -11,6 +11,7 @@ step's ``arm_msgs/ControllerState``.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from operator import sub
 from typing import Any
 
 from arm_controller.controllers import Controller
@@ -31,6 +32,7 @@ class ControllerMessages:
         self.joint_names = names
         self.term_names = tuple(term_names)
         self._joint_states = JointStateCodec(names)
+        self._command = self._joint_states.layout(0, 0, len(names))  # a stamped command: efforts only
         self._controller_states = ControllerStateCodec(controller_type, names, self.term_names)
         # joint_state: stamped commands; otherwise ros2_control's unstamped array, in command_joints order.
         self.arrays = node_config.command_interface != "joint_state"
@@ -47,7 +49,7 @@ class ControllerMessages:
         """The command that answers ``step`` (its stamp, or none for the array)."""
         effort = step.effort
         if self._array is None:
-            return self._joint_states.encode(step.stamp, (), (), effort)
+            return self._command.encode({"stamp": step.stamp, "effort": effort})
         return self._array.encode([effort[k] for k in self._order])
 
     def controller_state(self, step: Step, law: Controller) -> bytes:
@@ -59,8 +61,8 @@ class ControllerMessages:
             "joint_names": self.joint_names, "position": q, "velocity": v,
             "reference_position": ref.position, "reference_velocity": ref.velocity,
             "reference_acceleration": ref.acceleration,
-            "error": tuple([a - b for a, b in zip(q, ref.position, strict=True)]),
-            "velocity_error": tuple([a - b for a, b in zip(v, ref.velocity, strict=True)]),
+            "error": tuple(map(sub, q, ref.position)),
+            "velocity_error": tuple(map(sub, v, ref.velocity)),
             "effort": step.effort, "term_names": self.term_names, "terms": out.terms,
             "nn_weight_norm": law.weight_norm(), "nn_weights": law.weights(),
         })

@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit
+from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 
 
-@inline_jit
+@jit
 def play(command: float, half_width: float, previous: float) -> float:
     """One joint, one sample: ``max(U - b/2, min(U + b/2, V_prev))`` (Python's min/max choices on ties and NaN)."""
     hi = command + half_width
@@ -25,7 +25,7 @@ def play(command: float, half_width: float, previous: float) -> float:
     return inner if inner > lo else lo
 
 
-@inline_jit
+@jit
 def play_joints(command: FloatArray, half_width: float, output: FloatArray) -> None:
     """Every joint: ``output`` (V_{k-1}) becomes V_k for ``command`` (U_k)."""
     for j in range(output.shape[0]):

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit
+from arm_sim.jit import jit
 from arm_sim.params import param
 
 FloatArray = npt.NDArray[np.float64]
@@ -83,7 +83,7 @@ class ScaledModel:
         self, q1: float, q2: float, v1: float, v2: float
     ) -> tuple[float, float, float, float, float]:
         """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)`` (:func:`model_terms`)."""
-        return model_terms(self.coefficients, 0, q1, q2, v1, v2)  # type: ignore[no-any-return]
+        return model_terms(self.coefficients, q1, q2, v1, v2)  # type: ignore[no-any-return]
 
     def potential_energy(self, q1: float, q2: float) -> float:
         """P(q) with G = dP/dq (heights measured from the shoulder)."""
@@ -93,12 +93,11 @@ class ScaledModel:
 N_COEFFICIENTS = 5  # a, b, d, g1, g2
 
 
-@inline_jit
-def model_terms(m: FloatArray, at: int, q1: float, q2: float, v1: float, v2: float
+@jit
+def model_terms(m: FloatArray, q1: float, q2: float, v1: float, v2: float
                 ) -> tuple[float, float, float, float, float]:
-    """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)``, coefficients ``m[at:at + 5] = [a, b, d, g1, g2]``
-    (read in place: no array view in the hot path)."""
-    a, b, d, g1, g2 = m[at], m[at + 1], m[at + 2], m[at + 3], m[at + 4]
+    """``(M11, M12, M22, n1, n2)`` with ``n = C(q, q') q' + G(q)``, coefficients ``m = [a, b, d, g1, g2]``."""
+    a, b, d, g1, g2 = m[0], m[1], m[2], m[3], m[4]
     c2 = math.cos(q2)
     h = b * math.sin(q2)
     m12 = d + b * c2
@@ -109,7 +108,7 @@ def model_terms(m: FloatArray, at: int, q1: float, q2: float, v1: float, v2: flo
     return a + 2.0 * b * c2, m12, d, n1, n2
 
 
-@inline_jit
+@jit
 def solve2(m11: float, m12: float, m22: float, r1: float, r2: float) -> tuple[float, float]:
     """``M^-1 r`` for a symmetric 2x2 ``M`` (Cramer's rule)."""
     inv_det = 1.0 / (m11 * m22 - m12 * m12)

@@ -5,10 +5,10 @@ sign(0) = 0 (the paper's Qc = 0 at q' = 0), so a joint at rest feels no Coulomb 
 
 from __future__ import annotations
 
-from arm_sim.jit import inline_jit
+from arm_sim.jit import jit
 
 
-@inline_jit
+@jit
 def friction(velocity: float, viscous: float, coulomb: float) -> float:
     """Friction torque on one joint [N m] opposing ``velocity`` [rad/s]."""
     if velocity > 0.0:

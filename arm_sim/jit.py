@@ -73,20 +73,7 @@ compile_cache.configure(cache_dir() / source_digest())
 
 def jit(fn: F) -> F:
     """``numba.njit`` with the on-disk cache, no fastmath (IEEE order kept), typed for mypy."""
-    # forceinline given: a callee otherwise inherits an inlined caller's (numba's flags)
-    return cast(F, numba.njit(cache=True, nogil=True, forceinline=False)(fn))
-
-
-def inline_jit(fn: F) -> F:
-    """:func:`jit` for a small function of the per-step hot path, inlined into its compiled callers.
-
-    Inlined (LLVM's ``alwaysinline``), the reference counts of the arrays and array views
-    it is passed cancel out in the caller (numba's reference-count pruning sees both
-    ends); called across a function boundary, each costs an atomic increment and
-    decrement, which made half of the batch loop's time (docs/benchmarks.md, issue 17).
-    Python callers get the function compiled on its own, as with :func:`jit`.
-    """
-    return cast(F, numba.njit(cache=True, nogil=True, forceinline=True)(fn))
+    return cast(F, numba.njit(cache=True, nogil=True)(fn))
 
 
 def parallel_jit(fn: F) -> F:

@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from arm_sim import chain as chains
 from arm_sim.dynamics import ArmParameters, model_terms, solve2
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 from arm_sim.params import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
@@ -114,40 +114,28 @@ def chain_arrays(m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Flo
 
 
 @jit
-def chain_mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
-    """:func:`mass_and_bias` of a CHAIN model vector (recursive Newton-Euler, :mod:`arm_sim.chain`)."""
+def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
+    """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``."""
+    if m[0] == CLOSED_FORM:
+        m11, m12, m22, n1, n2 = model_terms(m[HEADER:], q[0], q[1], v[0], v[1])
+        mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
+        bias[0], bias[1] = n1, n2
+        return
     rotation, translation, axis, body, com, inertia, gravity = chain_arrays(m)
     mass[:, :] = chains.mass_matrix(rotation, translation, axis, body, com, inertia, q)
     bias[:] = chains.nonlinear_effects(rotation, translation, axis, body, com, inertia, gravity, q, v)
 
 
-@inline_jit
-def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
-    """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``."""
-    if m[0] == CLOSED_FORM:  # one exit (arm_sim.jit.inline_jit)
-        m11, m12, m22, n1, n2 = model_terms(m, HEADER, q[0], q[1], v[0], v[1])
-        mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
-        bias[0], bias[1] = n1, n2
-    else:
-        chain_mass_and_bias(m, q, v, mass, bias)
-
-
 @jit
-def chain_solve(mass: FloatArray, r: FloatArray, out: FloatArray) -> None:
-    """``out`` = M^-1 r by a Cholesky factorisation (:func:`arm_sim.chain.cholesky_solve`)."""
-    out[:] = chains.cholesky_solve(mass, r)
-
-
-@inline_jit
 def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray) -> None:
     """``out`` = M^-1 r for the M of :func:`mass_and_bias` (Cramer's rule for the closed form, else Cholesky)."""
     if m[0] == CLOSED_FORM:
         out[0], out[1] = solve2(mass[0, 0], mass[0, 1], mass[1, 1], r[0], r[1])
-    else:
-        chain_solve(mass, r, out)
+        return
+    out[:] = chains.cholesky_solve(mass, r)
 
 
-@inline_jit
+@jit
 def multiply(mass: FloatArray, u: FloatArray, out: FloatArray, sign: float) -> None:
     """``out`` = sign * M u, each row summed left to right (for two joints: m_i1 u_1 + m_i2 u_2)."""
     n = u.shape[0]

@@ -15,7 +15,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -31,18 +31,15 @@ def parameter_count(joints: int) -> int:
     return joints + 2
 
 
-@inline_jit
-def payload_torque(kind: int, p: FloatArray, at: int, t: float) -> tuple[float, float]:
-    """Up(t) of two joints: ``a sin(frequency t)``, or the constant pair while ``grasp <= t < release``, or zero.
-
-    The payload's four numbers are ``p[at:at + 4]`` (read in place: no view in the plant's hot path)."""
-    u1 = u2 = 0.0  # one exit (arm_sim.jit.inline_jit)
+@jit
+def payload_torque(kind: int, p: FloatArray, t: float) -> tuple[float, float]:
+    """Up(t) of two joints: ``a sin(frequency t)``, or the constant pair while ``grasp <= t < release``, or zero."""
     if kind == SINUSOIDAL:
-        s = math.sin(p[at + 2] * t)
-        u1, u2 = p[at] * s, p[at + 1] * s
-    elif kind == SWITCHED and p[at + 2] <= t < p[at + 3]:
-        u1, u2 = p[at], p[at + 1]
-    return u1, u2
+        s = math.sin(p[2] * t)
+        return p[0] * s, p[1] * s
+    if kind == SWITCHED and p[2] <= t < p[3]:
+        return p[0], p[1]
+    return 0.0, 0.0
 
 
 @jit
@@ -67,7 +64,7 @@ class Payload:
     def torque(self, t: float) -> tuple[float, ...]:
         """Up at time ``t`` [N m], one value per joint."""
         if self.joints == 2:
-            return payload_torque(self.kind, self.parameters, 0, t)  # type: ignore[no-any-return]
+            return payload_torque(self.kind, self.parameters, t)  # type: ignore[no-any-return]
         return tuple(payload_joint(self.kind, self.parameters, t, j, self.joints) for j in range(self.joints))
 
 

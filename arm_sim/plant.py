@@ -30,7 +30,7 @@ from arm_sim.disturbance import UniformDisturbance
 from arm_sim.dynamics import N_COEFFICIENTS, ArmParameters, ScaledModel, model_terms
 from arm_sim.errors import ArmControllerError
 from arm_sim.friction import friction
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 from arm_sim.params import ConfigError, check_joint_lengths, param
 from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_joint, payload_torque
 
@@ -190,11 +190,11 @@ def pack(config: PlantConfig) -> FloatArray:
     return p
 
 
-@inline_jit
+@jit
 def acceleration(p: FloatArray, q1: float, q2: float, v1: float, v2: float, f1: float, f2: float
                  ) -> tuple[float, float]:
     """q'' = M^-1 (f - C q' - G - friction) with f = V - d - Up known for the stage (2x2 Cramer)."""
-    m11, m12, m22, n1, n2 = model_terms(p, P_MODEL, q1, q2, v1, v2)
+    m11, m12, m22, n1, n2 = model_terms(p[P_MODEL:P_MODEL + N_COEFFICIENTS], q1, q2, v1, v2)
     b, qc = p[P_VISCOUS], p[P_COULOMB]
     r1 = f1 - n1 - friction(v1, b, qc)
     r2 = f2 - n2 - friction(v2, b, qc)
@@ -202,7 +202,7 @@ def acceleration(p: FloatArray, q1: float, q2: float, v1: float, v2: float, f1: 
     return (m22 * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
 
 
-@inline_jit
+@jit
 def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) -> bool:
     """One RK4 step over [t_k, t_k+1] of ``x = [q1, q2, q1', q2']`` with ``tau = V - d`` held.
 
@@ -213,9 +213,10 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
     hh = 0.5 * h
     t = k * h
     kind = int(p[P_PAYLOAD_KIND])
-    p00, p01 = payload_torque(kind, p, P_PAYLOAD, t)
-    pm0, pm1 = payload_torque(kind, p, P_PAYLOAD, t + hh)
-    p10, p11 = payload_torque(kind, p, P_PAYLOAD, t + h)
+    load = p[P_PAYLOAD:P_PAYLOAD + 4]
+    p00, p01 = payload_torque(kind, load, t)
+    pm0, pm1 = payload_torque(kind, load, t + hh)
+    p10, p11 = payload_torque(kind, load, t + h)
     q1, q2, w1, w2 = x[0], x[1], x[2], x[3]
     a1, a2 = acceleration(p, q1, q2, w1, w2, tau1 - p00, tau2 - p01)
     x2q1, x2q2, x2w1, x2w2 = q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2
@@ -229,10 +230,10 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
     n1 = q2 + s * (w2 + 2.0 * x2w2 + 2.0 * x3w2 + x4w2)
     n2 = w1 + s * (a1 + 2.0 * b1 + 2.0 * c1 + e1)
     n3 = w2 + s * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
-    finite = math.isfinite(n0) and math.isfinite(n1) and math.isfinite(n2) and math.isfinite(n3)
-    if finite:  # one exit (arm_sim.jit.inline_jit)
-        x[0], x[1], x[2], x[3] = n0, n1, n2, n3
-    return finite
+    if not (math.isfinite(n0) and math.isfinite(n1) and math.isfinite(n2) and math.isfinite(n3)):
+        return False
+    x[0], x[1], x[2], x[3] = n0, n1, n2, n3
+    return True
 
 
 @jit
@@ -292,22 +293,15 @@ def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> b
     return True
 
 
-@inline_jit
+@jit
 def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: FloatArray,
             d: FloatArray) -> bool:
     """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held.
 
     The paper's arm (closed form) integrates by :func:`integrate`, any other by :func:`integrate_joints`."""
     play_joints(command, p[P_HALF_WIDTH], applied)
-    if int(p[P_JOINTS]) == model.PAPER_JOINTS and p[P_ARM] == model.CLOSED_FORM:  # one exit (inline_jit)
-        ok = integrate(p, k, x, applied[0] - d[0], applied[1] - d[1])
-    else:
-        ok = _advance_joints(p, k, x, applied, d)
-    return ok
-
-
-@jit
-def _advance_joints(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, d: FloatArray) -> bool:
+    if int(p[P_JOINTS]) == model.PAPER_JOINTS and p[P_ARM] == model.CLOSED_FORM:
+        return integrate(p, k, x, applied[0] - d[0], applied[1] - d[1])
     n = applied.shape[0]
     tau = np.empty(n)
     for j in range(n):

@@ -35,7 +35,7 @@ from arm_controller.controllers.config import ControllerConfig
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
 from arm_controller.trajectories import ReferenceSample, make_reference
-from arm_sim.jit import inline_jit
+from arm_sim.jit import jit
 from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
@@ -70,7 +70,7 @@ def sample_times(steps: int, dt_ns: int) -> FloatArray:
     return (np.arange(steps, dtype=np.int64) * dt_ns * 1e-9).astype(np.float64)
 
 
-@inline_jit
+@jit
 def record_sample(row: FloatArray, x: FloatArray, reference: FloatArray, out: FloatArray, applied: FloatArray) -> bool:
     """One table row (signals x joints) in SIGNALS order, then the terms, from the plant state ``x``
     (q, q'), the reference rows, the law's ``out`` rows (effort, velocity, terms) and V.

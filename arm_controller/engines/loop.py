@@ -62,11 +62,6 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
     applied = np.zeros(n)
     q = np.zeros(n)
     y = np.zeros(n)
-    # Copies, not views (ref[k], out[0], noise[k]): a view living across the step costs an
-    # atomic reference count per step.
-    reference = np.zeros((3, n))
-    command = np.zeros(n)
-    d = np.zeros(n)
     full = record.shape[0] > 0
     for k in range(steps):
         if k % {poll} == 0:
@@ -75,21 +70,17 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
                 return {stopped}
         for j in range(n):
             q[j] = x[j]
-            d[j] = noise[k, j]
-            for i in range(3):
-                reference[i, j] = ref[k, i, j]
-        law_step(lp, state, k * dt_ns, q, reference, out)
+        law_step(lp, state, k * dt_ns, q, ref[k], out)
         for j in range(n):
             v = out[1, j]
             y[j] = v if k == 0 else keep * y[j] + gain * v
-            pos_err[k, j] = q[j] - reference[0, j]
-            vel_err[k, j] = y[j] - reference[1, j]
+            pos_err[k, j] = q[j] - ref[k, 0, j]
+            vel_err[k, j] = y[j] - ref[k, 1, j]
             effort[k, j] = out[0, j]
-            command[j] = out[0, j]
         wnorm[k] = {weight_norm}
         if full:
-            record_sample(record[k], x, reference, out, applied)
-        if not advance(pp, k, x, applied, command, d):
+            record_sample(record[k], x, ref[k], out, applied)
+        if not advance(pp, k, x, applied, out[0], noise[k]):
             done[r] = k + 1
             return k
     done[r] = steps

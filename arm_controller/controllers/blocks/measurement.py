@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -36,7 +36,7 @@ def forget(counts: IntArray) -> None:
     counts[1] = 0
 
 
-@inline_jit
+@jit
 def difference(counts: IntArray, last: FloatArray, stamp_ns: int, q: FloatArray, guess: FloatArray,
                use_guess: bool, v: FloatArray, a: FloatArray) -> tuple[float, bool]:
     """Take sample ``q`` at ``stamp_ns``: v_k into ``v``, a_k into ``a``; return ``(dt, a_k known)``.
@@ -44,17 +44,16 @@ def difference(counts: IntArray, last: FloatArray, stamp_ns: int, q: FloatArray,
     dt is 0 for the first sample (v = ``guess`` if ``use_guess``, else 0). A stamp not
     after the previous one returns dt = -1 and changes nothing (the caller raises).
     """
-    # One exit (here and in every inlined function of the hot path): the reference counts of
-    # the arguments then cancel out in the caller (arm_sim.jit.inline_jit).
     n = q.shape[0]
     count = counts[0]
     known = False
-    dt = -1.0
     if count == 0:
         dt = 0.0
         for j in range(n):
             v[j] = guess[j] if use_guess else 0.0
-    elif stamp_ns > counts[1]:
+    else:
+        if stamp_ns <= counts[1]:
+            return -1.0, False
         dt = (stamp_ns - counts[1]) * 1e-9
         inv = 1.0 / dt
         for j in range(n):
@@ -63,12 +62,11 @@ def difference(counts: IntArray, last: FloatArray, stamp_ns: int, q: FloatArray,
             known = True
             for j in range(n):
                 a[j] = (v[j] - last[n + j]) * inv
-    if dt >= 0.0:
-        counts[0] = count + 1
-        counts[1] = stamp_ns
-        for j in range(n):
-            last[j] = q[j]
-            last[n + j] = v[j]
+    counts[0] = count + 1
+    counts[1] = stamp_ns
+    for j in range(n):
+        last[j] = q[j]
+        last[n + j] = v[j]
     return dt, known
 
 

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -35,7 +35,7 @@ def diagonal_table(levels: Sequence[float] | FloatArray, inputs: int, width: flo
     return np.array([(-2.0 * c * scale, inputs * c * c * scale) for c in levels], dtype=float).reshape(-1, 2)
 
 
-@inline_jit
+@jit
 def hidden(table: FloatArray, scale: float, x: FloatArray, mu: FloatArray) -> None:
     """mu(x) of Eq. 18 into ``mu``, centres on the diagonal (``table`` of :func:`diagonal_table`)."""
     sx = 0.0
@@ -58,7 +58,7 @@ def hidden_general(centres: FloatArray, scale: float, x: FloatArray, mu: FloatAr
         mu[j] = math.exp(scale * d2)
 
 
-@inline_jit
+@jit
 def output(weights: FloatArray, mu: FloatArray, out: FloatArray) -> None:
     """N_hat = W_hat^T mu (Eq. 35) into ``out``; ``weights`` is nodes x joints."""
     for i in range(out.shape[0]):
@@ -68,7 +68,7 @@ def output(weights: FloatArray, mu: FloatArray, out: FloatArray) -> None:
             out[i] += weights[j, i] * mu[j]
 
 
-@inline_jit
+@jit
 def adapt(weights: FloatArray, mu: FloatArray, o2s: FloatArray, learning_rate: float, leakage: float,
           dt: float) -> None:
     """One Euler step of Eq. 52 with ``o2s`` = O2 . s (element-wise): W += dt (lambda mu (O2 s)^T - phi W)."""

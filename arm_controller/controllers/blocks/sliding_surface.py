@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 
-from arm_sim.jit import inline_jit
+from arm_sim.jit import jit
 
 
 def sig(x: float, a: float) -> float:
@@ -41,7 +41,7 @@ def o2_inverse_times(ed: float, c2: float, ratio: float) -> float:
     return sig(ed, 2.0 - ratio) / (ratio * c2)
 
 
-@inline_jit
+@jit
 def surface_terms(
     e: float, ed: float, c1: float, c2: float, alpha: float, ratio: float
 ) -> tuple[float, float, float]:

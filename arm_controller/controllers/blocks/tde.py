@@ -37,7 +37,7 @@ import math
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 FloatArray = npt.NDArray[np.float64]
 IntArray = npt.NDArray[np.int64]
@@ -66,7 +66,7 @@ def full(ring: IntArray, flags: IntArray) -> bool:
     return bool(ring[1] == flags.shape[0])
 
 
-@inline_jit
+@jit
 def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: FloatArray, known: bool) -> None:
     """Sample k: a_k is the central a of entry k-1; a new entry k with a_k as its backward a.
 
@@ -93,7 +93,7 @@ def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: 
     ring[0], ring[1] = head, size + 1
 
 
-@inline_jit
+@jit
 def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, delay: int, delay_ns: int,
              max_age_ns: int, central: bool, out: FloatArray) -> None:
     """Delta_hat_k = a(t_{k-L}) - g_{k-L} into ``out`` (Eq. 42), zero while the history is short.
@@ -107,7 +107,6 @@ def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int,
     head, size = ring[0], ring[1]
     for j in range(n):
         out[j] = 0.0
-    usable = size > delay
     if delay_ns:
         target = stamp_ns - delay_ns
         while size > 1 and flags[(head + 1) % capacity, R_STAMP] <= target:
@@ -115,23 +114,28 @@ def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int,
             size -= 1
         ring[0], ring[1] = head, size
         t_j = flags[head, R_STAMP]
-        usable = not (t_j > target or (max_age_ns and target - t_j > max_age_ns))
+        if t_j > target or (max_age_ns and target - t_j > max_age_ns):
+            return
+    elif size <= delay:
+        return
     column = R_CENTRAL if central else R_BACKWARD
-    if usable and flags[head, column] and flags[head, R_MODEL]:  # one exit (measurement.difference)
-        offset = 0 if central else n
-        for j in range(n):
-            out[j] = values[head, offset + j] - values[head, 2 * n + j]
+    if not (flags[head, column] and flags[head, R_MODEL]):
+        return
+    offset = 0 if central else n
+    for j in range(n):
+        out[j] = values[head, offset + j] - values[head, 2 * n + j]
 
 
-@inline_jit
+@jit
 def record(ring: IntArray, flags: IntArray, values: FloatArray, g: FloatArray) -> None:
     """g_k = M0^-1 U_k + F_k + N_hat_k of the newest entry, once U_k is known."""
     n = g.shape[0]
-    if ring[1] != 0:  # one exit (measurement.difference)
-        newest = (ring[0] + ring[1] - 1) % flags.shape[0]
-        flags[newest, R_MODEL] = 1
-        for j in range(n):
-            values[newest, 2 * n + j] = g[j]
+    if ring[1] == 0:
+        return
+    newest = (ring[0] + ring[1] - 1) % flags.shape[0]
+    flags[newest, R_MODEL] = 1
+    for j in range(n):
+        values[newest, 2 * n + j] = g[j]
 
 
 @jit

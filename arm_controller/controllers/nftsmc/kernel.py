@@ -32,7 +32,7 @@ from arm_controller.controllers.blocks import measurement, rbf, tde
 from arm_controller.controllers.blocks.sliding_surface import surface_terms
 from arm_controller.controllers.nftsmc.config import NFTSMCTDEConfig, ProposedConfig, SlidingModeConfig
 from arm_sim import model
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 # Fields whose change needs a new law: they size or switch its parts (TDE, network).
 STRUCTURE = frozenset({"joint_names", "model_urdf", "tde_delay", "tde_alignment", "enable_nn", "nn_centres", "nn_width",
@@ -45,8 +45,9 @@ STRUCTURE = frozenset({"joint_names", "model_urdf", "tde_delay", "tde_alignment"
  P_MODEL_AT) = range(19)
 P_JOINT = 19  # c1, c2, k, varpi: joints values each
 J_C1, J_C2, J_GAIN, J_VARPI = range(4)
-# Rows of the work array: s, O2^-1 (1 + O1) e', O2.
-W_S, W_T, W_O2 = range(3)
+# Rows of the work array: s, O2^-1 (1 + O1) e', O2, equivalent control, N_hat, Delta_hat, u_r, u,
+# F = -M0^-1 (C0 q' + G0), -(C0 q' + G0), NN input x2 (last: the input is rows W_X, W_X + 1 in a row).
+W_S, W_T, W_O2, W_EQ, W_NN, W_DELTA, W_R, W_U, W_F, W_BIAS, W_X = range(11)
 T_S, T_EQ, T_NN, T_TDE, T_R, T_DELTA, T_NN_OUT = (OUT_TERMS + i for i in range(7))  # PAPER_TERMS rows of out
 
 
@@ -81,28 +82,20 @@ def pack(config: SlidingModeConfig, joints: int) -> FloatArray:
                            model.pack(config, 1.0)])
 
 
-State = tuple[np.ndarray, ...]
-# The state's arrays after the ten the wrapper knows (counts, last, a, TDE ring x 3, W_hat, mu,
-# work rows, M0): 1-D scratch the blocks write into (no array view lives across a step: each
-# would cost an atomic reference count per step), the NN table and the nominal model (copies of
-# the params'), and the measured velocity.
-(S_V, S_GUESS, S_BIAS, S_F, S_NN, S_DELTA, S_U, S_X, S_TABLE, S_MODEL, S_PRODUCT, S_O2S, S_EQ, S_R) = range(10, 24)
+State = tuple[np.ndarray, FloatArray, FloatArray, np.ndarray, np.ndarray, FloatArray, FloatArray, FloatArray,
+              FloatArray, FloatArray]
 
 
 @jit
 def initial(p: FloatArray) -> State:
-    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows, M0 (n x n), scratch."""
+    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows, M0 (n x n)."""
     n = int(p[P_JOINTS])
     nodes = int(p[P_NN_NODES])
-    at = int(p[P_MODEL_AT])
     ring = np.zeros(2, dtype=np.int64)
     flags = np.zeros((int(p[P_TDE_CAPACITY]), 4), dtype=np.int64)
     values = np.zeros((int(p[P_TDE_CAPACITY]), 3 * n))
-    table = p[P_JOINT + 4 * n:at].copy().reshape((nodes, 2))
     return (np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), ring, flags, values, np.zeros((nodes, n)),
-            np.zeros(nodes), np.zeros((3, n)), np.zeros((n, n)),
-            np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
-            np.zeros(2 * n), table, p[at:].copy(), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+            np.zeros(nodes), np.zeros((W_X + 2, n)), np.zeros((n, n)))
 
 
 @jit
@@ -118,7 +111,7 @@ def weights(p: FloatArray, state: State) -> FloatArray:
     return state[6]
 
 
-@inline_jit
+@jit
 def switch(saturate: bool, inv_layer: float, s: float) -> float:
     """sign(s), or sat(s / boundary_layer) (Python's min/max choices)."""
     if saturate:
@@ -128,91 +121,75 @@ def switch(saturate: bool, inv_layer: float, s: float) -> float:
     return 1.0 if s > 0.0 else (-1.0 if s < 0.0 else 0.0)
 
 
-@inline_jit
-def _into_row(values: FloatArray, out: FloatArray, row: int) -> None:
-    for j in range(values.shape[0]):
-        out[row, j] = values[j]
-
-
-@inline_jit
+@jit
 def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
-    """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order.
-
-    Indices, not views: rows of ``work``, ``reference`` and ``out`` and the per-joint
-    params are read in place, and the blocks write into the state's 1-D scratch.
-    """
-    counts, last, a, ring, flags, values, w_hat, mu, work, mass = state[:10]
-    v, guess, bias, f, nn, delta, u, x = state[S_V], state[S_GUESS], state[S_BIAS], state[S_F], state[S_NN], \
-        state[S_DELTA], state[S_U], state[S_X]
-    table, m0, product, o2s = state[S_TABLE], state[S_MODEL], state[S_PRODUCT], state[S_O2S]
-    eq, r = state[S_EQ], state[S_R]
+    """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order."""
+    counts, last, a, ring, flags, values, w_hat, mu, work, mass = state
     n = q.shape[0]
+    v = out[OUT_VELOCITY]
+    dt, known = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
+    if dt < 0.0:
+        return dt
+    qd, qd_dot, qdd = reference[0], reference[1], reference[2]
+    alpha, ratio = p[P_ALPHA], p[P_RATIO]
+    c1, c2 = p[P_JOINT + J_C1 * n:], p[P_JOINT + J_C2 * n:]
+    gain, varpi = p[P_JOINT + J_GAIN * n:], p[P_JOINT + J_VARPI * n:]
+    s, t, o2, eq = work[W_S], work[W_T], work[W_O2], work[W_EQ]
+    nn, delta, r, u, x = work[W_NN], work[W_DELTA], work[W_R], work[W_U], work[W_X:].ravel()
+    f, bias = work[W_F], work[W_BIAS]
+    # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
     for j in range(n):
-        guess[j] = reference[1, j]
-    dt, known = measurement.difference(counts, last, stamp_ns, q, guess, p[P_GUESS] != 0.0, v, a)
-    if dt >= 0.0:  # else a stamp not after the last: nothing changed (one exit: arm_sim.jit.inline_jit)
-        alpha, ratio = p[P_ALPHA], p[P_RATIO]
-        c1, c2, gain, varpi = P_JOINT + J_C1 * n, P_JOINT + J_C2 * n, P_JOINT + J_GAIN * n, P_JOINT + J_VARPI * n
-        # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
+        s[j], t[j], o2[j] = surface_terms(q[j] - qd[j], v[j] - qd_dot[j], c1[j], c2[j], alpha, ratio)
+    m0 = p[int(p[P_MODEL_AT]):]
+    model.mass_and_bias(m0, q, v, mass, bias)
+    for j in range(n):
+        bias[j] = -bias[j]
+    model.solve(m0, mass, bias, f)  # F = -M0^-1 (C0 q' + G0)
+    # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
+    for j in range(n):
+        eq[j] = qdd[j] - f[j] - t[j] - varpi[j] * s[j]
+    use_nn = p[P_NN] != 0.0
+    if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35
         for j in range(n):
-            work[W_S, j], work[W_T, j], work[W_O2, j] = surface_terms(
-                q[j] - reference[0, j], v[j] - reference[1, j], p[c1 + j], p[c2 + j], alpha, ratio)
-        model.mass_and_bias(m0, q, v, mass, bias)
+            if p[P_NN_STATE] != 0.0:
+                x[j], x[n + j] = q[j], v[j]
+            else:
+                x[j], x[n + j] = q[j] - qd[j], v[j] - qd_dot[j]
+        table = p[P_JOINT + 4 * n:int(p[P_MODEL_AT])].reshape((-1, 2))
+        rbf.hidden(table, p[P_NN_SCALE], x, mu)
+        rbf.output(w_hat, mu, nn)
+    else:
+        nn[:] = 0.0
+    use_tde = p[P_TDE] != 0.0
+    if use_tde:  # Delta_hat, Eq. 42
+        tde.push(ring, flags, values, stamp_ns, a, known)
+        tde.estimate(ring, flags, values, stamp_ns, int(p[P_TDE_DELAY]), int(p[P_TDE_DELAY_NS]),
+                     int(p[P_TDE_MAX_AGE_NS]), p[P_TDE_CENTRAL] != 0.0, delta)
+    else:
+        delta[:] = 0.0
+    for j in range(n):
+        r[j] = -gain[j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], s[j])
+        u[j] = eq[j] - nn[j] - delta[j] + r[j]
+    model.multiply(mass, u, out[OUT_EFFORT], 1.0)  # U = M0 u
+    if use_tde:
+        # g_k = M0^-1 U_k + F_k + N_hat_k = u_k + F_k + N_hat_k (Eq. 41), for later estimates.
         for j in range(n):
-            bias[j] = -bias[j]
-        model.solve(m0, mass, bias, f)  # F = -M0^-1 (C0 q' + G0)
-        # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
+            u[j] = u[j] + f[j] + nn[j]
+        tde.record(ring, flags, values, u)
+    if use_nn:
+        # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
         for j in range(n):
-            eq[j] = reference[2, j] - f[j] - work[W_T, j] - p[varpi + j] * work[W_S, j]
-        use_nn = p[P_NN] != 0.0
-        if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35
-            for j in range(n):
-                if p[P_NN_STATE] != 0.0:
-                    x[j], x[n + j] = q[j], v[j]
-                else:
-                    x[j], x[n + j] = q[j] - reference[0, j], v[j] - reference[1, j]
-            rbf.hidden(table, p[P_NN_SCALE], x, mu)
-            rbf.output(w_hat, mu, nn)
-        else:
-            for j in range(n):
-                nn[j] = 0.0
-        use_tde = p[P_TDE] != 0.0
-        if use_tde:  # Delta_hat, Eq. 42
-            tde.push(ring, flags, values, stamp_ns, a, known)
-            tde.estimate(ring, flags, values, stamp_ns, int(p[P_TDE_DELAY]), int(p[P_TDE_DELAY_NS]),
-                         int(p[P_TDE_MAX_AGE_NS]), p[P_TDE_CENTRAL] != 0.0, delta)
-        else:
-            for j in range(n):
-                delta[j] = 0.0
-        for j in range(n):
-            r[j] = -p[gain + j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], work[W_S, j])
-            u[j] = eq[j] - nn[j] - delta[j] + r[j]
-        model.multiply(mass, u, product, 1.0)  # U = M0 u
-        _into_row(product, out, OUT_EFFORT)
-        _into_row(v, out, OUT_VELOCITY)
-        if use_tde:
-            # g_k = M0^-1 U_k + F_k + N_hat_k = u_k + F_k + N_hat_k (Eq. 41), for later estimates.
-            for j in range(n):
-                u[j] = u[j] + f[j] + nn[j]
-            tde.record(ring, flags, values, u)
-        if use_nn:
-            # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
-            for j in range(n):
-                o2s[j] = work[W_O2, j] * work[W_S, j]
-            rbf.adapt(w_hat, mu, o2s, p[P_NN_RATE], p[P_NN_LEAKAGE], dt)
-        # PAPER_TERMS, term-major.
-        for j in range(n):
-            out[T_S, j] = work[W_S, j]
-            out[T_DELTA, j] = delta[j]
-            out[T_NN_OUT, j] = nn[j]
-        model.multiply(mass, eq, product, 1.0)
-        _into_row(product, out, T_EQ)
-        model.multiply(mass, nn, product, -1.0)
-        _into_row(product, out, T_NN)
-        model.multiply(mass, delta, product, -1.0)
-        _into_row(product, out, T_TDE)
-        model.multiply(mass, r, product, 1.0)
-        _into_row(product, out, T_R)
+            o2[j] = o2[j] * s[j]
+        rbf.adapt(w_hat, mu, o2, p[P_NN_RATE], p[P_NN_LEAKAGE], dt)
+    # PAPER_TERMS, term-major.
+    for j in range(n):
+        out[T_S, j] = s[j]
+        out[T_DELTA, j] = delta[j]
+        out[T_NN_OUT, j] = nn[j]
+    model.multiply(mass, eq, out[T_EQ], 1.0)
+    model.multiply(mass, nn, out[T_NN], -1.0)
+    model.multiply(mass, delta, out[T_TDE], -1.0)
+    model.multiply(mass, r, out[T_R], 1.0)
     return dt
 
 

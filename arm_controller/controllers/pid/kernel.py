@@ -20,7 +20,7 @@ from arm_controller.controllers.base import (
 )
 from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.pid.config import PIDConfig
-from arm_sim.jit import inline_jit, jit
+from arm_sim.jit import jit
 
 # Params: [joints, initial velocity is the reference's, kp (joints), ki (joints), kd (joints)].
 P_JOINTS, P_GUESS, P_GAINS = 0, 1, 2
@@ -33,43 +33,37 @@ def pack(config: PIDConfig, joints: int) -> FloatArray:
                     dtype=float)
 
 
-State = tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
-
-
 @jit
-def initial(p: FloatArray) -> State:
-    """Differentiator state, the integral of e, the acceleration, velocity and initial-guess scratch."""
+def initial(p: FloatArray) -> tuple[np.ndarray, FloatArray, FloatArray, FloatArray]:
+    """Differentiator state, the integral of e, the acceleration scratch."""
     n = int(p[P_JOINTS])
-    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n)
 
 
 @jit
-def sample_gap(p: FloatArray, state: State) -> None:
+def sample_gap(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray]) -> None:
     """Forget the sample history; the integral stays."""
     measurement.forget(state[0])
 
 
-@inline_jit
-def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
-    """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order (indices, no array views)."""
-    counts, last, integral, a, v, guess = state
+@jit
+def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatArray], stamp_ns: int,
+         q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
+    """U for the state measured at ``stamp_ns``; terms in PAPER_TERMS order."""
+    counts, last, integral, a = state
     n = q.shape[0]
+    dt, _ = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, out[OUT_VELOCITY], a)
+    if dt < 0.0:
+        return dt
+    out[OUT_TERMS:] = 0.0
     for j in range(n):
-        guess[j] = reference[1, j]
-    dt, _ = measurement.difference(counts, last, stamp_ns, q, guess, p[P_GUESS] != 0.0, v, a)
-    if dt >= 0.0:  # else a stamp not after the last: nothing changed (one exit: arm_sim.jit.inline_jit)
-        for i in range(OUT_TERMS, out.shape[0]):
-            for j in range(n):
-                out[i, j] = 0.0
-        for j in range(n):
-            out[OUT_VELOCITY, j] = v[j]
-            e = q[j] - reference[0, j]
-            ed = v[j] - reference[1, j]
-            integral[j] = integral[j] + e * dt
-            kp, ki, kd = p[P_GAINS + j], p[P_GAINS + n + j], p[P_GAINS + 2 * n + j]
-            u = -(kp * e + ki * integral[j] + kd * ed)
-            out[OUT_EFFORT, j] = u
-            out[U_EQ, j] = u
+        e = q[j] - reference[0, j]
+        ed = out[OUT_VELOCITY, j] - reference[1, j]
+        integral[j] = integral[j] + e * dt
+        kp, ki, kd = p[P_GAINS + j], p[P_GAINS + n + j], p[P_GAINS + 2 * n + j]
+        u = -(kp * e + ki * integral[j] + kd * ed)
+        out[OUT_EFFORT, j] = u
+        out[U_EQ, j] = u
     return dt
 
 

@@ -41,7 +41,7 @@ from arm_controller.controllers.base import (
 )
 from arm_controller.controllers.blocks import measurement
 from arm_controller.controllers.config import ModelBasedConfig, controller_type_field
-from arm_sim.dynamics import model_terms
+from arm_sim.dynamics import N_COEFFICIENTS, model_terms
 from arm_sim.jit import jit
 from arm_sim.params import Tune, param
 
@@ -114,7 +114,8 @@ def step(p: FloatArray, state: tuple[np.ndarray, FloatArray, FloatArray, FloatAr
         acc_eq[j] = qdd[j] - lam[j] * e_dot
         acc_sta[j] = -k1[j] * math.sqrt(abs(s)) * sign_s + z[j]
         out[SURFACE, j] = s
-    m11, m12, m22, n1, n2 = model_terms(p, P_GAINS + 3 * n, q[0], q[1], v[0], v[1])  # the model's coefficients
+    model = p[P_GAINS + 3 * n:P_GAINS + 3 * n + N_COEFFICIENTS]
+    m11, m12, m22, n1, n2 = model_terms(model, q[0], q[1], v[0], v[1])
     out[U_EQ, 0], out[U_EQ, 1] = m11 * acc_eq[0] + m12 * acc_eq[1] + n1, m12 * acc_eq[0] + m22 * acc_eq[1] + n2
     out[U_STA, 0], out[U_STA, 1] = m11 * acc_sta[0] + m12 * acc_sta[1], m12 * acc_sta[0] + m22 * acc_sta[1]
     for j in range(n):

@@ -30,10 +30,12 @@ would miss some under load. "State lag"
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import re
 import struct
+import subprocess
 import sys
 import tempfile
 import time
@@ -53,6 +55,7 @@ from arm_controller.engines.isolation import DomainLease, apply_to_current_proce
 from arm_controller.engines.processes import ManagedProcess
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import CONTROLLER_STATE, decode, decode_diagnostic_array
+from arm_controller.wire.diagnostics import SIM_TIME
 from arm_sim.params import to_parameters
 
 _STAMP = struct.Struct("<iI")
@@ -72,8 +75,10 @@ class Row:
     never_share: float
     watchdog_trips: int
     plant_exit: int | None  # 0: run complete; 4: the state diverged
+    ended_s: float  # sim time the run ended at (its duration when complete)
     rmse: list[float]
     lockstep_rmse: list[float]
+    steal_share: float = math.nan  # CPU time the hypervisor took from this VM during the cell (/proc/stat)
 
 
 def _stamp(data: bytes) -> int:
@@ -81,7 +86,7 @@ def _stamp(data: bytes) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
-def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
+def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 0, pin: bool = False) -> Row:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.context import Context
@@ -99,10 +104,12 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
     files = {
         "plant": write_parameter_file(work / "plant.yaml", "plant", {
             **to_parameters(plant), "mode": "realtime", "publish_rate": rate, "stamp_clock": "system",
-            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05}),
+            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05,
+            "thread_priority": priority, "cpu_affinity": 0 if pin else -1}),
         "controller": write_parameter_file(work / "controller.yaml", "controller", {
             **to_parameters(controller), "qos_profile": "realtime", "reference_time": "first_sample",
-            "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05}),
+            "tde_delay_time": period_ns * 1e-9, "max_sample_gap": 0.05,
+            "thread_priority": priority, "cpu_affinity": 1 if pin else -1}),
     }
     arrivals: list[tuple[int, bytes]] = []  # states as the probe received them
     states: list[bytes] = []
@@ -124,8 +131,8 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
 
         def on_diagnostics(data: bytes) -> None:
             for status in decode_diagnostic_array(data)["status"]:
-                if status[2] == "run complete":
-                    final.update(dict(status[4]))
+                if status[2] == "run complete" or status[2].startswith("run aborted"):
+                    final.update(dict(status[4]), message=status[2])
 
         node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, DIAGNOSTICS_QOS, raw=True)
         env = lease.env()
@@ -169,25 +176,65 @@ def run_one(law: str, rate: float, duration: float, work: Path) -> Row:
         state_lag_ms=float(np.median(state_lag)),
         late_share=late / published if published else math.nan,
         never_share=max(0, published - answered) / published if published else math.nan,
-        watchdog_trips=int(trips.group(1)) if trips else -1,
+        watchdog_trips=int(final.get("watchdog_trips", trips.group(1) if trips else -1)),
         plant_exit=exit_code,
+        ended_s=float(final.get(SIM_TIME, duration)),
         rmse=[float(x) for x in np.sqrt(np.mean(error ** 2, axis=0))],
         lockstep_rmse=[float(x) for x in np.sqrt(np.mean(lock_error ** 2, axis=0))],
     )
 
 
+def _exit(row: Row) -> str:
+    return f"{row.plant_exit} (t = {row.ended_s:.2f} s)" if row.plant_exit else f"{row.plant_exit}"
+
+
 def _table(rows: list[Row]) -> str:
-    lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] "
-             "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
+    lines = ["| law | rate [Hz] | median [ms] | p99 [ms] | p99.9 [ms] | max [ms] | state lag [ms] | steal "
+             "| late | never | trips | plant exit | RMSE q1, q2 [rad] | lockstep RMSE [rad] |",  # exit 4: diverged at t
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: | --- | --- |"]
     for r in rows:
         lat = r.latency_ms
         lines.append(
             f"| {r.controller} | {r.rate_hz:g} | {lat['median']:.3f} | {lat['p99']:.3f} | {lat['p99.9']:.3f} "
-            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
-            f"| {r.watchdog_trips} | {r.plant_exit} "
+            f"| {lat['max']:.1f} | {r.state_lag_ms:.3f} | {100 * r.steal_share:.2f} % "
+            f"| {100 * r.late_share:.2f} % | {100 * r.never_share:.2f} % "
+            f"| {r.watchdog_trips} | {_exit(r)} "
             f"| {r.rmse[0]:.3g}, {r.rmse[1]:.3g} | {r.lockstep_rmse[0]:.3g}, {r.lockstep_rmse[1]:.3g} |")
     return "\n".join(lines)
+
+
+def _cpu_times() -> tuple[int, int]:
+    """(all, steal) CPU ticks of the machine so far: a VM's vCPUs stall while the host runs others."""
+    with Path("/proc/stat").open() as stat:
+        ticks = [int(x) for x in stat.readline().split()[1:]]
+    return sum(ticks[:8]), ticks[7]
+
+
+CELL_GRACE = 180.0  # s beyond the run's duration: set-up, the lockstep run and the probe's shutdown
+
+
+def _cell(law: str, rate: float, args: argparse.Namespace, work: Path) -> Row:
+    """One cell in a child process, so that a probe hung in the middleware's shutdown (Fast DDS
+    can block in a publisher's destructor after a node died) costs that cell, not the table."""
+    work.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, __file__, "--cell", str(work), "--controllers", law, "--rates", repr(rate),
+               "--duration", repr(args.duration), "--thread-priority", str(args.thread_priority),
+               *(["--pin"] if args.pin else [])]
+    before = _cpu_times()
+    child = ManagedProcess(command, stdout=work / "cell.json", stderr=work / "cell.log")
+    with contextlib.suppress(subprocess.TimeoutExpired):
+        child.wait(args.duration + CELL_GRACE)
+    code = child.stop()  # at once when it has ended; else SIGINT, SIGTERM, SIGKILL
+    text = (work / "cell.json").read_text().strip()
+    after = _cpu_times()
+    steal = (after[1] - before[1]) / max(1, after[0] - before[0])
+    if code == 0 and text:
+        return Row(**{**json.loads(text.splitlines()[-1]), "steal_share": steal})
+    print(f"realtime.py: the {law} cell at {rate:g} Hz did not finish (exit {code}; "
+          f"{work / 'cell.log'})", file=sys.stderr)
+    nan = math.nan
+    return Row(law, rate, args.duration, 0, 0, dict.fromkeys(("median", "p99", "p99.9", "max"), nan), nan, nan,
+               nan, -1, None, nan, [nan], [nan], steal)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,7 +242,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--rates", default="1000,2000,5000,10000", help="wall-clock rates [Hz], comma list")
     parser.add_argument("--controllers", default=",".join(controller_types()[:4]), help="laws, comma list")
     parser.add_argument("--duration", type=float, default=20.0, help="wall seconds per run (default 20)")
+    parser.add_argument("--thread-priority", type=int, default=0,
+                        help="SCHED_FIFO priority of the plant's and the controller's executor thread "
+                             "(their thread_priority; 0: the normal scheduler, the default)")
+    parser.add_argument("--pin", action="store_true",
+                        help="pin the plant to CPU 0 and the controller to CPU 1 (their cpu_affinity)")
     parser.add_argument("--json", action="store_true", help="one JSON object instead of the table")
+    parser.add_argument("--cell", default="", help=argparse.SUPPRESS)  # internal: run one cell in this directory
     args = parser.parse_args(argv)
     rates = [float(x) for x in args.rates.split(",")]
     laws = [x.strip() for x in args.controllers.split(",")]
@@ -203,11 +256,15 @@ def main(argv: list[str] | None = None) -> int:
     if unknown or not all(r > 0 for r in rates) or not args.duration > 0:
         print(f"realtime.py: bad --controllers {unknown} / --rates / --duration", file=sys.stderr)
         return 2
+    if args.cell:  # one cell, in a process of its own (see _cell)
+        row = run_one(laws[0], rates[0], args.duration, Path(args.cell), args.thread_priority, args.pin)
+        print(json.dumps(asdict(row)))
+        return 0
     rows = []
     with tempfile.TemporaryDirectory(prefix="realtime-bench-") as tmp:
         for law in laws:
             for rate in rates:
-                row = run_one(law, rate, args.duration, Path(tmp) / f"{law}-{rate:g}")
+                row = _cell(law, rate, args, Path(tmp) / f"{law}-{rate:g}")
                 rows.append(row)
                 if not args.json:
                     print(f"{law} at {rate:g} Hz: median {row.latency_ms['median']:.3f} ms, late "

@@ -35,7 +35,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from arm_controller import wire
+from arm_controller import scheduling, wire
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.plant import description, report
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
@@ -50,6 +50,7 @@ from arm_controller.nodes.plant.startup import (
     qualified,
     warmed_plant,
 )
+from arm_controller.scheduling import SchedulingConfig
 from arm_controller.wire import diagnostics
 from arm_controller.wire.cdr import JointStateCodec
 from arm_controller.wire.qos import DIAGNOSTICS_QOS
@@ -90,16 +91,19 @@ class PlantNodeBase(Node):
         ros_params.declare(self, PlantConfig)
         ros_params.declare(self, PlantNodeConfig, {"mode": self.MODE})
         ros_params.declare(self, MODE_CONFIGS[self.MODE])
+        ros_params.declare(self, SchedulingConfig)
         description.declare(self)  # urdf, robot_description (arm_controller.nodes.plant.description)
         self.config = ros_params.read(self, PlantConfig)
         self.node_config = ros_params.read(self, PlantNodeConfig)
+        sched = ros_params.read(self, SchedulingConfig)
+        scheduling.apply(sched)  # the executor's thread: this one
+        if sched != SchedulingConfig():
+            self.get_logger().info(f"scheduling: {scheduling.describe()}")
         if self.node_config.mode != self.MODE:
             raise ConfigError("mode", f"got {self.node_config.mode!r}; this node is the {self.MODE} plant", source)
         # The arm (its joint names are the plant's) and its robot_description, latched.
         self.node_config, self.arm, self.description_pub = description.attach(self, self.node_config, self.config)
         cfg = self.node_config
-        # The physics is fixed for a run: refuse changes instead of applying them half-way.
-        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         self.plant = warmed_plant(self.config)
         self.steps = self.config.steps
         self.done = False
@@ -117,6 +121,11 @@ class PlantNodeBase(Node):
         self._states = JointStateCodec(self._names)
         self.status_name = diagnostics.status_name(self.get_namespace())  # /diagnostics is shared by every arm
         state_qos, command_qos = self._read_mode()
+        # The parameters read back as the node runs them: the arm's joints, the per-joint values sized to them.
+        ros_params.store(self, {"joint_names": cfg.joint_names, "effort_limit": cfg.effort_limit,
+                                **self._joint_parameters()})
+        # The physics is fixed for a run: refuse changes instead of applying them half-way.
+        ros_params.refuse_changes(self, "plant parameters are fixed during a run")
         self.diag_pub = self.create_publisher(DiagnosticArray, wire.node_topic(wire.DIAGNOSTICS), DIAGNOSTICS_QOS)
         self.state_pub = self.create_publisher(JointState, wire.node_topic(wire.JOINT_STATES), state_qos)
         self.acked: list[Publisher[Any]] = [self.state_pub, self.diag_pub]  # close() waits for their readers
@@ -164,6 +173,10 @@ class PlantNodeBase(Node):
     def _begin(self, now: float) -> None:
         """Start the run (the graph has matched)."""
         raise NotImplementedError
+
+    def _joint_parameters(self) -> dict[str, Any]:
+        """The mode's per-joint parameters as the node runs them (sized to the arm's joints)."""
+        return {}
 
     def _commanders(self) -> int:
         """Publishers of commands the mode takes."""

@@ -70,12 +70,16 @@ class RealtimePlantNode(PlantNodeBase):
         self._announce()
 
     def _read_mode(self) -> tuple[QoSProfile, QoSProfile]:
-        self.realtime = cfg = ros_params.read(self, RealtimeConfig)
         try:
-            cfg.check_joints(self.node_config.joint_names)
+            # On the arm's joints: joints in joint_names' order, the brake on each, unless given.
+            self.realtime = cfg = ros_params.read(self, RealtimeConfig).for_arm(self.node_config.joint_names,
+                                                                              ros_params.given(self))
         except ConfigError as exc:
             raise ConfigError(exc.key, exc.message, f"node '{self.get_name()}'") from None
         return (SENSOR_QOS if cfg.state_reliability == "best_effort" else RELIABLE_SENSOR_QOS), COMMAND_QOS
+
+    def _joint_parameters(self) -> dict[str, Any]:
+        return {"joints": self.realtime.joints, "brake_damping": self.realtime.brake_damping}
 
     def _stamp(self, step: int) -> int:
         return self._stamp_offset + step * self.config.dt_ns
@@ -101,6 +105,10 @@ class RealtimePlantNode(PlantNodeBase):
 
     def _summary_extra(self) -> str:
         return f", {self.free.trips} watchdog trip(s), {self.free.safe_steps} safe step(s)"
+
+    def _abort(self, code: int, message: str) -> None:
+        self._final = True  # an aborted run's status carries the latency percentiles too
+        super()._abort(code, message)
 
     def _on_complete(self) -> None:
         self._final = True  # the last status carries the latency percentiles

@@ -289,6 +289,11 @@ class CompiledController(ControllerBase):
         self._w = None
         return True
 
+    def compiled_loop(self) -> bool:
+        """Whether an engine may run this law's steps in its compiled loop (the kernel's ``step`` on
+        ``params`` and ``state``, no Python per step): the wrapper's ``step`` and ``advance`` are these."""
+        return type(self).step is CompiledController.step and type(self).advance is CompiledController.advance
+
     def advance(self, stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
         """One sample on arrays (q: joints, reference: 3 x joints); returns ``out`` (reused next call)."""
         self._w = None

@@ -20,6 +20,7 @@ from array import array
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 import numpy.typing as npt
 
@@ -32,10 +33,11 @@ from arm_controller.controllers.base import (
     output_problem,
 )
 from arm_controller.controllers.config import ControllerConfig
+from arm_controller.engines import loop
 from arm_controller.errors import ArmControllerError
 from arm_controller.result import SIGNALS, RunResult
 from arm_controller.trajectories import ReferenceSample, make_reference
-from arm_sim.jit import jit
+from arm_sim.jit import cache_dir, jit
 from arm_sim.params import ConfigError
 from arm_sim.plant import ArmPlant, PlantConfig, SimulationDiverged
 
@@ -166,6 +168,10 @@ def run_inprocess(
     ctype = controller_config.controller_type
     label = run_label(ctype, controller_config.trajectory, plant_config.seed)
 
+    compiled = _compiled_run(plant, controller, controller_config, record_weights, progress)
+    if compiled is not None:
+        return compiled
+
     # The law on arrays (its compiled step, or its Python step through an adapter), the
     # reference as the registered one's samples, one table row per step in SIGNALS order.
     advance = array_step(controller)
@@ -216,3 +222,63 @@ def run_inprocess(
         wall_s=wall,
         records_weights=norm_of is not None,
     )
+
+
+def _compiled_run(plant: ArmPlant, controller: Controller, config: ControllerConfig, record_weights: bool,
+                  progress: ProgressCallback | None) -> RunResult | None:
+    """:func:`run_inprocess` in the law's compiled loop (:func:`arm_controller.engines.loop.module`'s
+    ``run_span``: the same law step, record and plant functions, called in compiled code, about
+    one call per percent of the run), or None when the law cannot run there (a Python law, a
+    wrapper whose step is its own, ``NUMBA_DISABLE_JIT``, a kernel numba does not compile)."""
+    disabled = bool(numba.config.DISABLE_JIT)  # type: ignore[attr-defined]
+    if disabled or not isinstance(controller, CompiledController) or not controller.compiled_loop():
+        return None
+    found = loop.module(controller.kernel, cache_dir() / "loops")
+    if found is None:
+        return None
+    c = plant.config
+    joints, steps, dt_ns = plant.joints, c.steps, c.dt_ns
+    ctype, trajectory = config.controller_type, config.trajectory
+    label = run_label(ctype, trajectory, c.seed)
+    row = (*SIGNALS, *controller.term_names)
+    weighted = record_weights and bool(controller.weights())
+    chunk = max(1, steps // 100)
+    started = _time.perf_counter()
+    refs = reference_table(trajectory, steps, dt_ns, joints)
+    noise = plant.disturbance.draw(steps)
+    table = np.empty((steps, len(row), joints))
+    scratch = np.empty((3, steps, joints))  # position error, filtered velocity error, effort (unused here)
+    wnorm = np.zeros(steps)
+    x, applied, out = plant.x, plant.backlash.output, controller.out
+    q, y, failure = np.zeros(joints), np.zeros(joints), np.zeros(1, dtype=np.int64)
+    # Progress after steps 0, chunk, 2 chunk, ... as the Python loop reports it.
+    ends = sorted({*range(1, steps + 1, chunk), steps})
+    first = 0
+    for end in ends:
+        try:
+            k = found.run_span(plant.parameters, x, applied, controller.params, controller.state, out, q, y, refs,
+                               noise, first, end, dt_ns, 0.0, 1.0, scratch[0], scratch[1], scratch[2], wnorm, table,
+                               True, failure)
+        except numba.core.errors.NumbaError:
+            if first == 0:  # numba cannot compile this kernel: nothing ran, the Python loop runs it
+                return None
+            raise
+        if k >= 0 and failure[0] == 1:
+            stamp = k * dt_ns
+            found_output = ControlOutput(tuple(out[0].tolist()), 0.0, tuple(out[1].tolist()),
+                                         tuple(out[2:].ravel().tolist()))
+            problem = output_problem(found_output, joints * len(controller.term_names), joints)
+            raise RunFailed(f"{label}: {law_failure(ctype, stamp, str(problem))}")
+        if k >= 0:
+            raise RunFailed(f"{ctype} on {trajectory}: the plant state became non-finite at "
+                            f"t = {(k + 1) * plant.dt:.4f} s")
+        if progress is not None and end > 0 and (end - 1) % chunk == 0:
+            progress(end - 1, steps)
+        first = end
+    wall = _time.perf_counter() - started
+    if progress is not None:
+        progress(steps, steps)
+    return RunResult(
+        controller=ctype, trajectory=trajectory, seed=c.seed, dt=c.dt, time=sample_times(steps, dt_ns),
+        signals={name: table[:, i, :] for i, name in enumerate(row)},
+        nn_weight_norm=wnorm.copy() if weighted else np.zeros(steps), wall_s=wall, records_weights=weighted)

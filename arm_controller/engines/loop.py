@@ -53,21 +53,16 @@ from {initial_module} import {initial_name} as law_initial
 {weights_import}
 
 @jit
-def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record,
-            done, r, stop):
-    n = pos_err.shape[1]
-    state = law_initial(lp)
-    out = np.zeros((2 + terms, n))
-    x = x0.copy()
-    applied = np.zeros(n)
-    q = np.zeros(n)
-    y = np.zeros(n)
+def run_span(pp, x, applied, lp, state, out, q, y, ref, noise, first, last, dt_ns, gain, keep, pos_err, vel_err,
+             effort, wnorm, record, check, failure):
+    """Steps first .. last - 1 of one run, on its state (plant x and V, the law's state and out, the filter's y).
+
+    -1, or the step k where the run failed: failure[0] = 1 when ``check`` and the law's
+    effort or velocity was not finite (out holds it; record[k] must exist), 2 when the
+    plant state became non-finite."""
+    n = q.shape[0]
     full = record.shape[0] > 0
-    for k in range(steps):
-        if k % {poll} == 0:
-            done[r] = k
-            if stop[0] != 0:
-                return {stopped}
+    for k in range(first, last):
         for j in range(n):
             q[j] = x[j]
         law_step(lp, state, k * dt_ns, q, ref[k], out)
@@ -79,8 +74,34 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
             effort[k, j] = out[0, j]
         wnorm[k] = {weight_norm}
         if full:
-            record_sample(record[k], x, ref[k], out, applied)
+            finite = record_sample(record[k], x, ref[k], out, applied)
+            if check and not finite:
+                failure[0] = 1
+                return k
         if not advance(pp, k, x, applied, out[0], noise[k]):
+            failure[0] = 2
+            return k
+    return -1
+
+
+@jit
+def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, vel_err, effort, wnorm, record,
+            done, r, stop):
+    n = pos_err.shape[1]
+    state = law_initial(lp)
+    out = np.zeros((2 + terms, n))
+    x = x0.copy()
+    applied = np.zeros(n)
+    q = np.zeros(n)
+    y = np.zeros(n)
+    failure = np.zeros(1, dtype=np.int64)
+    for first in range(0, steps, {poll}):
+        done[r] = first
+        if stop[0] != 0:
+            return {stopped}
+        k = run_span(pp, x, applied, lp, state, out, q, y, ref, noise, first, min(first + {poll}, steps), dt_ns,
+                     gain, keep, pos_err, vel_err, effort, wnorm, record, False, failure)
+        if k >= 0:
             done[r] = k + 1
             return k
     done[r] = steps
@@ -151,6 +172,12 @@ def in_threads(simulate_runs: Callable[..., None]) -> Callable[..., None]:
 
 def simulator(kernel: LawKernel, directory: Path) -> Callable[..., None] | None:
     """The ``simulate`` of ``kernel``'s loop (compiled module written under ``directory``), or None."""
+    found = module(kernel, directory)
+    return None if found is None else in_threads(found.simulate_runs)
+
+
+def module(kernel: LawKernel, directory: Path) -> ModuleType | None:
+    """``kernel``'s loop module (``run_span``, ``run_one``, ``simulate_runs``), written under ``directory``, or None."""
     text = source_of(kernel)
     if text is None:
         return None
@@ -165,8 +192,8 @@ def simulator(kernel: LawKernel, directory: Path) -> Callable[..., None] | None:
         spec = importlib.util.spec_from_file_location(name, path)
         if spec is None or spec.loader is None:
             return None
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module  # numba's cache names the module of what it loads
-        spec.loader.exec_module(module)
-        _LOADED[name] = module
-    return in_threads(_LOADED[name].simulate_runs)
+        loaded = importlib.util.module_from_spec(spec)
+        sys.modules[name] = loaded  # numba's cache names the module of what it loads
+        spec.loader.exec_module(loaded)
+        _LOADED[name] = loaded
+    return _LOADED[name]

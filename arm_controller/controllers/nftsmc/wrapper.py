@@ -60,6 +60,11 @@ class SlidingModeController(CompiledController):
         self.state = (*self.state[:3], *fresh[3:6], *self.state[6:])
         return True
 
+    def compiled_loop(self) -> bool:
+        """As the base's, while the TDE delay is in samples (a delay in time grows the history here)."""
+        return (not self._delay_ns and type(self).step is CompiledController.step
+                and type(self).advance is SlidingModeController.advance)
+
     def advance(self, stamp_ns: int, q: FloatArray, reference: FloatArray) -> FloatArray:
         """One sample; with the TDE delay in time, a full history first grows."""
         if self._delay_ns and tde.full(self.state[3], self.state[4]):

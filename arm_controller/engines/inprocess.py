@@ -261,6 +261,7 @@ def _compiled_run(plant: ArmPlant, controller: Controller, config: ControllerCon
                                True, failure)
         except numba.core.errors.NumbaError:
             if first == 0:  # numba cannot compile this kernel: nothing ran, the Python loop runs it
+                plant.disturbance.reset()  # from its first sample again (drawn above)
                 return None
             raise
         if k >= 0 and failure[0] == 1:

@@ -11,6 +11,7 @@ it; the plant then integrates over [t_k, t_k+1] with that command held.
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 import os
 import tempfile
@@ -128,7 +129,14 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
 def reference_table(trajectory: str, steps: int, dt_ns: int, joints: int = 2) -> FloatArray:
     """qd, qd', qd'' of ``steps`` samples (steps x 3 x joints), from the registered reference at the stamps."""
     sample = make_reference(trajectory, joints).sample
-    return np.array([sample(k * dt_ns * 1e-9) for k in range(steps)], dtype=float)
+    samples = [sample(k * dt_ns * 1e-9) for k in range(steps)]
+    # One flat pass over the floats (np.array of nested tuples takes longer than the sampling itself).
+    flat = itertools.chain.from_iterable
+    values = np.fromiter(flat(flat(samples)), dtype=float)
+    first = samples[0] if samples else ((0.0,) * joints,) * 3
+    if len(first) != 3 or any(len(x) != joints for x in first) or values.size != steps * 3 * joints:
+        raise ValueError(f"reference {trajectory!r}: its samples are not (qd, qd', qd'') of {joints} joints each")
+    return values.reshape(steps, 3, joints)
 
 
 def start_on_reference(plant: PlantConfig, trajectory: str) -> PlantConfig:

@@ -104,7 +104,9 @@ def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 
     files = {
         "plant": write_parameter_file(work / "plant.yaml", "plant", {
             **to_parameters(plant), "mode": "realtime", "publish_rate": rate, "stamp_clock": "system",
-            "state_reliability": "reliable", "expected_subscribers": 1, "command_max_age": 0.05,
+            # Start once the controller *and* the probe take the states (the probe alone would start
+            # the run before the controller is ready: the first states unanswered, the watchdog tripping).
+            "state_reliability": "reliable", "expected_subscribers": 2, "command_max_age": 0.05,
             "thread_priority": priority, "cpu_affinity": 0 if pin else -1}),
         "controller": write_parameter_file(work / "controller.yaml", "controller", {
             **to_parameters(controller), "qos_profile": "realtime", "reference_time": "first_sample",

@@ -65,14 +65,25 @@ class Watched:
         self.connections = 0
 
 
-async def _watch(log: Path, done: threading.Event, seen: Watched) -> None:
-    """Wait for the port in ``log``, connect once, subscribe to every channel, record until ``done``."""
-    while not (match := _PORT.search(log.read_text(errors="replace")) if log.exists() else None):
-        if done.is_set():
-            return
-        await asyncio.sleep(0.05)
-    async with websockets.connect(f"ws://127.0.0.1:{match.group(1)}", subprotocols=SUBPROTOCOLS,
-                                  max_size=None) as ws:
+async def _connect(port: int, done: threading.Event) -> Any:
+    """A connection to the live view on ``port`` as soon as it serves (tried every 5 ms), None if ``done`` first.
+
+    Connecting before the server has announced the first run is what lets a test see it:
+    the server tells each run's start only to the clients connected then."""
+    while not done.is_set():
+        try:
+            return await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=SUBPROTOCOLS, max_size=None)
+        except OSError:
+            await asyncio.sleep(0.005)
+    return None
+
+
+async def _watch(port: int, done: threading.Event, seen: Watched) -> None:
+    """Connect once to ``port``, subscribe to every channel, record until ``done``."""
+    ws = await _connect(port, done)
+    if ws is None:
+        return
+    async with ws:
         seen.connections += 1
         assert ws.subprotocol == "foxglove.sdk.v1"
         subscribed = False
@@ -101,17 +112,24 @@ async def _watch(log: Path, done: threading.Event, seen: Watched) -> None:
                     subscribed = True
 
 
+def _free_port() -> int:
+    with socket.socket() as probe_socket:
+        probe_socket.bind(("127.0.0.1", 0))
+        return int(probe_socket.getsockname()[1])
+
+
 def test_one_live_view_serves_every_run_of_an_invocation(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """arm-experiment --live with two runs: one server, one client connection for both; each run
     announced; /joint_states forwarded by default; each run's messages decimated."""
     out = tmp_path / "runs"
     done = threading.Event()
     seen = Watched()
-    client = threading.Thread(target=lambda: asyncio.run(_watch(out / "logs" / "live.log", done, seen)), daemon=True)
+    port = _free_port()
+    client = threading.Thread(target=lambda: asyncio.run(_watch(port, done, seen)), daemon=True)
     client.start()
     try:
         code = experiment.main(["--engine", "graph", "--controllers", "pid", "--trajectories", "periodic,aperiodic",
-                                "--duration", "0.5", "--live", "--live-port", "0", "--live-rate", str(RATE),
+                                "--duration", "0.5", "--live", "--live-port", str(port), "--live-rate", str(RATE),
                                 "--output-dir", str(out), "--no-progress", "--format", "json"])
     finally:
         done.set()

@@ -22,14 +22,14 @@ NODES = [
 ]
 # Command-line tools.
 TOOLS = [
-    "arm-experiment = arm_controller.cli.experiment:main",
-    "arm-gains = arm_controller.cli.gains:main",
-    "arm-score = arm_controller.cli.score:main",
-    "arm-plot = arm_controller.cli.plot:main",
-    "arm-replay = arm_controller.cli.replay:main",
-    "arm-study = arm_controller.cli.study:main",
-    "arm-bag-recover = arm_controller.cli.recover:main",
-    "arm-tune = arm_controller.cli.tune:main",
+    "arm-experiment = arm_controller.cli.launch:main",
+    "arm-gains = arm_controller.cli.launch:main",
+    "arm-score = arm_controller.cli.launch:main",
+    "arm-plot = arm_controller.cli.launch:main",
+    "arm-replay = arm_controller.cli.launch:main",
+    "arm-study = arm_controller.cli.launch:main",
+    "arm-bag-recover = arm_controller.cli.launch:main",
+    "arm-tune = arm_controller.cli.launch:main",
 ]
 TOOL_NAMES = [spec.split("=", 1)[0].strip() for spec in TOOLS]
 

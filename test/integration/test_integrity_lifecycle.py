@@ -207,20 +207,54 @@ def test_composed_engine_stops_on_sigterm(tmp_path: Path, record_property: objec
     assert status is not None and status.status == "interrupted"
 
 
-def test_inprocess_engine_sigint_is_one_line(tmp_path: Path) -> None:
-    with _tool(_experiment("inprocess", None, duration=30.0)) as proc:
-        time.sleep(2.0)  # imports done, simulating
-        assert proc.poll() is None
+def test_inprocess_engine_sigint_is_one_line() -> None:
+    # stderr on a terminal, as at Ctrl-C: the progress bar shows once the run has lasted a second,
+    # so the signal lands in the run (a fixed sleep raced the imports on a loaded machine).
+    import pty
+    import select
+
+    master, slave = pty.openpty()
+    cmd = [*_experiment("inprocess", None, duration=120.0)]
+    cmd.remove("--no-progress")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=slave, stdin=subprocess.DEVNULL,
+                            start_new_session=True)
+    os.close(slave)
+    shown = b""
+
+    def read(timeout: float) -> bool:
+        nonlocal shown
+        ready, _, _ = select.select([master], [], [], timeout)
+        if not ready:
+            return False
+        try:
+            chunk = os.read(master, 4096)
+        except OSError:  # the tool ended: the terminal's other side is closed
+            return False
+        shown += chunk
+        return bool(chunk)
+
+    try:
+        deadline = time.monotonic() + WAIT
+        while b" s sim," not in shown:
+            assert time.monotonic() < deadline and proc.poll() is None, shown
+            read(0.1)
         t0 = time.monotonic()
         proc.send_signal(signal.SIGINT)
         code = proc.wait(timeout=10)
         stop_s = time.monotonic() - t0
-        _, err = proc.communicate(timeout=5)
-    stderr = err.decode(errors="replace")
+        while read(0.5):
+            pass
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.communicate(timeout=10)
+        os.close(master)
     print(f"inprocess SIGINT: exit {code} {stop_s:.2f} s after the signal")
-    assert code == 130
+    assert code == 130, shown
     assert stop_s <= TOOL_STOP_S
-    line = _one_line(stderr)
+    text = shown.decode(errors="replace")
+    assert "\r\033[K" in text, text  # the bar cleared before the line
+    line = _one_line(text.rsplit("\033[K", 1)[1].replace("\r", ""))
     assert line.startswith("arm-experiment: pid/periodic interrupted by SIGINT at sim t = "), line
     assert "finished 0 of 1 run(s)" in line
 

@@ -113,213 +113,228 @@ def _joint_rotation(fixed: FloatArray, axis: FloatArray, angle: float) -> FloatA
 
 
 @jit
-def joint_rotations(rotation: FloatArray, axis: FloatArray, q: FloatArray, out: FloatArray) -> None:
-    """``out[i]`` = R_i = ``rotation[i] @ Rot(axis[i], q[i])`` (Rodrigues), the orientation of joint
-    frame i in frame i - 1 at angle ``q[i]``: :func:`_joint_rotation` without its two arrays."""
+def joint_rotations(chain: FloatArray, at: int, q: FloatArray, scratch: FloatArray) -> None:
+    """R_i = ``rotation[i] @ Rot(axis[i], q[i])`` (Rodrigues), the orientation of joint frame i in
+    frame i - 1 at angle ``q[i]``, into ``scratch[9 i:9 i + 9]``: :func:`_joint_rotation` without
+    its two arrays. ``chain[at:]`` is the chain's vector (:func:`chain_vector`)."""
+    R, _, A, _, _, _, _ = vector_layout(q.shape[0], at)
     for i in range(q.shape[0]):
         c, s = math.cos(q[i]), math.sin(q[i])
-        x, y, z = axis[i, 0], axis[i, 1], axis[i, 2]
+        x, y, z = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
         t = 1.0 - c
         r00, r01, r02 = c + x * x * t, x * y * t - z * s, x * z * t + y * s
         r10, r11, r12 = y * x * t + z * s, c + y * y * t, y * z * t - x * s
         r20, r21, r22 = z * x * t - y * s, z * y * t + x * s, c + z * z * t
-        f = rotation[i]
+        o = 9 * i
         for a in range(3):
-            f0, f1, f2 = f[a, 0], f[a, 1], f[a, 2]
-            out[i, a, 0] = f0 * r00 + f1 * r10 + f2 * r20
-            out[i, a, 1] = f0 * r01 + f1 * r11 + f2 * r21
-            out[i, a, 2] = f0 * r02 + f1 * r12 + f2 * r22
+            f0, f1, f2 = chain[R + o + 3 * a], chain[R + o + 3 * a + 1], chain[R + o + 3 * a + 2]
+            scratch[o + 3 * a] = f0 * r00 + f1 * r10 + f2 * r20
+            scratch[o + 3 * a + 1] = f0 * r01 + f1 * r11 + f2 * r21
+            scratch[o + 3 * a + 2] = f0 * r02 + f1 * r12 + f2 * r22
 
 
 @jit
-def rnea(rot: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray, com: FloatArray,
-         inertia: FloatArray, gravity: FloatArray, qd: FloatArray, qdd: FloatArray, tau: FloatArray) -> None:
-    """``tau`` = M q'' + C q' + G by recursive Newton-Euler, the joint rotations ``rot`` given (:func:`_rnea`)."""
-    _rnea(rot, translation, axis, mass, com, inertia, gravity, qd, qdd, tau, np.empty((qd.shape[0], 6)))
-
-
-@jit
-def _rnea(rot: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray, com: FloatArray,
-          inertia: FloatArray, gravity: FloatArray, qd: FloatArray, qdd: FloatArray, tau: FloatArray,
-          work: FloatArray) -> None:
+def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerated: bool, tau: FloatArray,
+          scratch: FloatArray) -> None:
     """``tau`` = M q'' + C q' + G by recursive Newton-Euler, the joint rotations ``rot`` given
-    (:func:`joint_rotations`). Scalar arithmetic on a few work arrays: the hot path of every arm.
+    (:func:`joint_rotations`, in ``scratch``). Scalar arithmetic: the hot path of every arm.
+    ``chain[at:]`` is the chain's vector (:func:`chain_vector`), ``scratch`` (:data:`SCRATCH` n + 9)
+    holds the joint rotations (``scratch[9 i + 3 a + b]`` is R_i[a, b]) and the work: one array and
+    offsets, as every view (a slice, a ``reshape``) costs numba 25-50 ns, more than a body's
+    arithmetic. Without ``accelerated``, q'' = 0 (``qdd`` not read).
 
     Forward, in frame i: w_i = R_i^T w_i-1 + z_i q'_i, w'_i = R_i^T w'_i-1 + z_i q''_i + (R_i^T w_i-1) x z_i q'_i,
     a_i = R_i^T (a_i-1 + w'_i-1 x p_i + w_i-1 x (w_i-1 x p_i)), a_0 = -g; the body's force
     f_i = m_i (a_i + w'_i x c_i + w_i x (w_i x c_i)) and moment I_i w'_i + w_i x I_i w_i.
     Backward: the moments about frame i's origin, tau_i = z_i . n_i, carried to frame i - 1."""
     n = qd.shape[0]
-    # work (n x 6), per body: its force and its moment about its frame's origin
+    _, T, A, MS, CM, IN, G = vector_layout(n, at)
+    WK = 22 * n  # work (6 per body): its force and its moment about its frame's origin
     w0, w1, w2 = 0.0, 0.0, 0.0
     d0, d1, d2 = 0.0, 0.0, 0.0
-    a0, a1, a2 = -gravity[0], -gravity[1], -gravity[2]
+    a0, a1, a2 = -chain[G], -chain[G + 1], -chain[G + 2]
     for i in range(n):
-        r = rot[i]
-        p0, p1, p2 = translation[i, 0], translation[i, 1], translation[i, 2]
+        o = 9 * i
+        p0, p1, p2 = chain[T + 3 * i], chain[T + 3 * i + 1], chain[T + 3 * i + 2]
         # the origin's acceleration, in frame i - 1: a + w' x p + w x (w x p)
         u0, u1, u2 = w1 * p2 - w2 * p1, w2 * p0 - w0 * p2, w0 * p1 - w1 * p0
         b0 = a0 + (d1 * p2 - d2 * p1) + (w1 * u2 - w2 * u1)
         b1 = a1 + (d2 * p0 - d0 * p2) + (w2 * u0 - w0 * u2)
         b2 = a2 + (d0 * p1 - d1 * p0) + (w0 * u1 - w1 * u0)
-        a0 = r[0, 0] * b0 + r[1, 0] * b1 + r[2, 0] * b2
-        a1 = r[0, 1] * b0 + r[1, 1] * b1 + r[2, 1] * b2
-        a2 = r[0, 2] * b0 + r[1, 2] * b1 + r[2, 2] * b2
+        a0 = scratch[o] * b0 + scratch[o + 3] * b1 + scratch[o + 6] * b2
+        a1 = scratch[o + 1] * b0 + scratch[o + 4] * b1 + scratch[o + 7] * b2
+        a2 = scratch[o + 2] * b0 + scratch[o + 5] * b1 + scratch[o + 8] * b2
         # angular velocity and acceleration into frame i
-        v0 = r[0, 0] * w0 + r[1, 0] * w1 + r[2, 0] * w2
-        v1 = r[0, 1] * w0 + r[1, 1] * w1 + r[2, 1] * w2
-        v2 = r[0, 2] * w0 + r[1, 2] * w1 + r[2, 2] * w2
-        e0 = r[0, 0] * d0 + r[1, 0] * d1 + r[2, 0] * d2
-        e1 = r[0, 1] * d0 + r[1, 1] * d1 + r[2, 1] * d2
-        e2 = r[0, 2] * d0 + r[1, 2] * d1 + r[2, 2] * d2
-        z0, z1, z2 = axis[i, 0], axis[i, 1], axis[i, 2]
+        v0 = scratch[o] * w0 + scratch[o + 3] * w1 + scratch[o + 6] * w2
+        v1 = scratch[o + 1] * w0 + scratch[o + 4] * w1 + scratch[o + 7] * w2
+        v2 = scratch[o + 2] * w0 + scratch[o + 5] * w1 + scratch[o + 8] * w2
+        e0 = scratch[o] * d0 + scratch[o + 3] * d1 + scratch[o + 6] * d2
+        e1 = scratch[o + 1] * d0 + scratch[o + 4] * d1 + scratch[o + 7] * d2
+        e2 = scratch[o + 2] * d0 + scratch[o + 5] * d1 + scratch[o + 8] * d2
+        z0, z1, z2 = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
+        qdd_i = qdd[i] if accelerated else 0.0
         s0, s1, s2 = z0 * qd[i], z1 * qd[i], z2 * qd[i]
         w0, w1, w2 = v0 + s0, v1 + s1, v2 + s2
-        d0 = e0 + z0 * qdd[i] + (v1 * s2 - v2 * s1)
-        d1 = e1 + z1 * qdd[i] + (v2 * s0 - v0 * s2)
-        d2 = e2 + z2 * qdd[i] + (v0 * s1 - v1 * s0)
+        d0 = e0 + z0 * qdd_i + (v1 * s2 - v2 * s1)
+        d1 = e1 + z1 * qdd_i + (v2 * s0 - v0 * s2)
+        d2 = e2 + z2 * qdd_i + (v0 * s1 - v1 * s0)
         # the centre of mass's acceleration and the body's force and moment
-        c0, c1, c2 = com[i, 0], com[i, 1], com[i, 2]
+        c0, c1, c2 = chain[CM + 3 * i], chain[CM + 3 * i + 1], chain[CM + 3 * i + 2]
         u0, u1, u2 = w1 * c2 - w2 * c1, w2 * c0 - w0 * c2, w0 * c1 - w1 * c0
-        m = mass[i]
+        m = chain[MS + i]
         f0 = m * (a0 + (d1 * c2 - d2 * c1) + (w1 * u2 - w2 * u1))
         f1 = m * (a1 + (d2 * c0 - d0 * c2) + (w2 * u0 - w0 * u2))
         f2 = m * (a2 + (d0 * c1 - d1 * c0) + (w0 * u1 - w1 * u0))
-        j = inertia[i]
-        h0 = j[0, 0] * w0 + j[0, 1] * w1 + j[0, 2] * w2
-        h1 = j[1, 0] * w0 + j[1, 1] * w1 + j[1, 2] * w2
-        h2 = j[2, 0] * w0 + j[2, 1] * w1 + j[2, 2] * w2
-        work[i, 0], work[i, 1], work[i, 2] = f0, f1, f2
+        j00, j01, j02 = chain[IN + o], chain[IN + o + 1], chain[IN + o + 2]
+        j10, j11, j12 = chain[IN + o + 3], chain[IN + o + 4], chain[IN + o + 5]
+        j20, j21, j22 = chain[IN + o + 6], chain[IN + o + 7], chain[IN + o + 8]
+        h0 = j00 * w0 + j01 * w1 + j02 * w2
+        h1 = j10 * w0 + j11 * w1 + j12 * w2
+        h2 = j20 * w0 + j21 * w1 + j22 * w2
+        scratch[WK + 6 * i], scratch[WK + 6 * i + 1], scratch[WK + 6 * i + 2] = f0, f1, f2
         # moment about frame i's origin: I w' + w x I w + c x f
-        work[i, 3] = (j[0, 0] * d0 + j[0, 1] * d1 + j[0, 2] * d2) + (w1 * h2 - w2 * h1) + (c1 * f2 - c2 * f1)
-        work[i, 4] = (j[1, 0] * d0 + j[1, 1] * d1 + j[1, 2] * d2) + (w2 * h0 - w0 * h2) + (c2 * f0 - c0 * f2)
-        work[i, 5] = (j[2, 0] * d0 + j[2, 1] * d1 + j[2, 2] * d2) + (w0 * h1 - w1 * h0) + (c0 * f1 - c1 * f0)
+        scratch[WK + 6 * i + 3] = (j00 * d0 + j01 * d1 + j02 * d2) + (w1 * h2 - w2 * h1) + (c1 * f2 - c2 * f1)
+        scratch[WK + 6 * i + 4] = (j10 * d0 + j11 * d1 + j12 * d2) + (w2 * h0 - w0 * h2) + (c2 * f0 - c0 * f2)
+        scratch[WK + 6 * i + 5] = (j20 * d0 + j21 * d1 + j22 * d2) + (w0 * h1 - w1 * h0) + (c0 * f1 - c1 * f0)
     g0, g1, g2 = 0.0, 0.0, 0.0  # force of body i + 1 on body i, in frame i
     k0, k1, k2 = 0.0, 0.0, 0.0  # its moment about frame i's origin
     for i in range(n - 1, -1, -1):
-        f0, f1, f2 = work[i, 0] + g0, work[i, 1] + g1, work[i, 2] + g2
-        m0, m1, m2 = work[i, 3] + k0, work[i, 4] + k1, work[i, 5] + k2
-        tau[i] = m0 * axis[i, 0] + m1 * axis[i, 1] + m2 * axis[i, 2]
-        r = rot[i]
-        p0, p1, p2 = translation[i, 0], translation[i, 1], translation[i, 2]
-        g0 = r[0, 0] * f0 + r[0, 1] * f1 + r[0, 2] * f2
-        g1 = r[1, 0] * f0 + r[1, 1] * f1 + r[1, 2] * f2
-        g2 = r[2, 0] * f0 + r[2, 1] * f1 + r[2, 2] * f2
-        k0 = (r[0, 0] * m0 + r[0, 1] * m1 + r[0, 2] * m2) + (p1 * g2 - p2 * g1)
-        k1 = (r[1, 0] * m0 + r[1, 1] * m1 + r[1, 2] * m2) + (p2 * g0 - p0 * g2)
-        k2 = (r[2, 0] * m0 + r[2, 1] * m1 + r[2, 2] * m2) + (p0 * g1 - p1 * g0)
+        f0, f1, f2 = scratch[WK + 6 * i] + g0, scratch[WK + 6 * i + 1] + g1, scratch[WK + 6 * i + 2] + g2
+        m0, m1, m2 = scratch[WK + 6 * i + 3] + k0, scratch[WK + 6 * i + 4] + k1, scratch[WK + 6 * i + 5] + k2
+        tau[i] = m0 * chain[A + 3 * i] + m1 * chain[A + 3 * i + 1] + m2 * chain[A + 3 * i + 2]
+        o = 9 * i
+        p0, p1, p2 = chain[T + 3 * i], chain[T + 3 * i + 1], chain[T + 3 * i + 2]
+        g0 = scratch[o] * f0 + scratch[o + 1] * f1 + scratch[o + 2] * f2
+        g1 = scratch[o + 3] * f0 + scratch[o + 4] * f1 + scratch[o + 5] * f2
+        g2 = scratch[o + 6] * f0 + scratch[o + 7] * f1 + scratch[o + 8] * f2
+        k0 = (scratch[o] * m0 + scratch[o + 1] * m1 + scratch[o + 2] * m2) + (p1 * g2 - p2 * g1)
+        k1 = (scratch[o + 3] * m0 + scratch[o + 4] * m1 + scratch[o + 5] * m2) + (p2 * g0 - p0 * g2)
+        k2 = (scratch[o + 6] * m0 + scratch[o + 7] * m1 + scratch[o + 8] * m2) + (p0 * g1 - p1 * g0)
 
 
 @jit
-def crba(rot: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray, com: FloatArray,
-         inertia: FloatArray, out: FloatArray) -> None:
-    """``out`` = M(q) by the composite-rigid-body algorithm, the joint rotations ``rot`` given (:func:`_crba`)."""
-    n = axis.shape[0]
-    _crba(rot, translation, axis, mass, com, inertia, out, np.empty((n, 4)), np.empty((n, 3, 3)), np.empty((3, 3)))
-
-
-@jit
-def _crba(rot: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray, com: FloatArray,
-          inertia: FloatArray, out: FloatArray, hm: FloatArray, jm: FloatArray, rj: FloatArray) -> None:
+def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArray) -> None:
     """``out`` = M(q) by the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics
-    Algorithms*, Sec. 6.2), the joint rotations ``rot`` given: exactly symmetric.
+    Algorithms*, Sec. 6.2), the joint rotations given in ``scratch``: exactly symmetric.
 
     Body i and all after it, as one rigid body in frame i: mass m, first moment h = m c and
     inertia J about the frame's origin, J = I_c + m (|c|^2 E - c c^T); carried to frame i - 1
     (rotation R, origin p): h' = R h + m p, J' = R J R^T + m (|p|^2 E - p p^T)
     + 2 (p . R h) E - p (R h)^T - (R h) p^T. A unit q''_i gives, about frame i's origin, the
-    force z_i x h and the moment J z_i; M_ji is z_j . (that moment carried to frame j)."""
-    n = axis.shape[0]
-    # scratch: hm (n x 4) the composite mass and first moment, jm (n x 3 x 3) its inertia about
-    # the frame's origin, rj (3 x 3) R J of the body carried
+    force z_i x h and the moment J z_i; M_ji is z_j . (that moment carried to frame j).
+    ``chain``, ``at`` and ``scratch`` as for :func:`_rnea`; ``out`` (n x n) is M."""
+    _, T, A, MS, CM, IN, _ = vector_layout(n, at)
+    # scratch after the rotations: HM (4 per body) the composite mass and first moment, JM (9 per
+    # body) its inertia about the frame's origin, RJ (9) R J of the body carried
+    HM, JM, RJ = 9 * n, 13 * n, 28 * n
     for i in range(n):
-        m = mass[i]
-        c0, c1, c2 = com[i, 0], com[i, 1], com[i, 2]
+        m = chain[MS + i]
+        ci, hi, ji, ii = CM + 3 * i, HM + 4 * i, JM + 9 * i, IN + 9 * i
+        c0, c1, c2 = chain[ci], chain[ci + 1], chain[ci + 2]
         cc = c0 * c0 + c1 * c1 + c2 * c2
-        hm[i, 0], hm[i, 1], hm[i, 2], hm[i, 3] = m, m * c0, m * c1, m * c2
+        scratch[hi], scratch[hi + 1], scratch[hi + 2], scratch[hi + 3] = m, m * c0, m * c1, m * c2
         for a in range(3):
             for b in range(3):
-                jm[i, a, b] = inertia[i, a, b] - m * com[i, a] * com[i, b]
-            jm[i, a, a] += m * cc
+                scratch[ji + 3 * a + b] = chain[ii + 3 * a + b] - m * chain[ci + a] * chain[ci + b]
+            scratch[ji + 3 * a + a] += m * cc
     for i in range(n - 1, 0, -1):  # add body i's composite to body i - 1's, in frame i - 1
-        r = rot[i]
-        m = hm[i, 0]
-        p0, p1, p2 = translation[i, 0], translation[i, 1], translation[i, 2]
-        h0 = r[0, 0] * hm[i, 1] + r[0, 1] * hm[i, 2] + r[0, 2] * hm[i, 3]
-        h1 = r[1, 0] * hm[i, 1] + r[1, 1] * hm[i, 2] + r[1, 2] * hm[i, 3]
-        h2 = r[2, 0] * hm[i, 1] + r[2, 1] * hm[i, 2] + r[2, 2] * hm[i, 3]
-        hm[i - 1, 0] += m
-        hm[i - 1, 1] += h0 + m * p0
-        hm[i - 1, 2] += h1 + m * p1
-        hm[i - 1, 3] += h2 + m * p2
+        o, hi, ji, hp, jp = 9 * i, HM + 4 * i, JM + 9 * i, HM + 4 * (i - 1), JM + 9 * (i - 1)
+        m = scratch[hi]
+        p0, p1, p2 = chain[T + 3 * i], chain[T + 3 * i + 1], chain[T + 3 * i + 2]
+        x0, x1, x2 = scratch[hi + 1], scratch[hi + 2], scratch[hi + 3]
+        h0 = scratch[o] * x0 + scratch[o + 1] * x1 + scratch[o + 2] * x2
+        h1 = scratch[o + 3] * x0 + scratch[o + 4] * x1 + scratch[o + 5] * x2
+        h2 = scratch[o + 6] * x0 + scratch[o + 7] * x1 + scratch[o + 8] * x2
+        scratch[hp] += m
+        scratch[hp + 1] += h0 + m * p0
+        scratch[hp + 2] += h1 + m * p1
+        scratch[hp + 3] += h2 + m * p2
         pp = p0 * p0 + p1 * p1 + p2 * p2
         ph = p0 * h0 + p1 * h1 + p2 * h2
         p = (p0, p1, p2)
         h = (h0, h1, h2)
         for a in range(3):
+            ra = o + 3 * a
             for b in range(3):
-                rj[a, b] = r[a, 0] * jm[i, 0, b] + r[a, 1] * jm[i, 1, b] + r[a, 2] * jm[i, 2, b]
+                scratch[RJ + 3 * a + b] = (scratch[ra] * scratch[ji + b] + scratch[ra + 1] * scratch[ji + 3 + b]
+                                           + scratch[ra + 2] * scratch[ji + 6 + b])
         for a in range(3):
             for b in range(3):
-                jm[i - 1, a, b] += (rj[a, 0] * r[b, 0] + rj[a, 1] * r[b, 1] + rj[a, 2] * r[b, 2]
-                                    - m * p[a] * p[b] - p[a] * h[b] - h[a] * p[b])
-            jm[i - 1, a, a] += m * pp + 2.0 * ph
+                rb, ja = o + 3 * b, RJ + 3 * a
+                scratch[jp + 3 * a + b] += (scratch[ja] * scratch[rb] + scratch[ja + 1] * scratch[rb + 1]
+                                            + scratch[ja + 2] * scratch[rb + 2]
+                                            - m * p[a] * p[b] - p[a] * h[b] - h[a] * p[b])
+            scratch[jp + 3 * a + a] += m * pp + 2.0 * ph
     for i in range(n):
-        z0, z1, z2 = axis[i, 0], axis[i, 1], axis[i, 2]
-        j = jm[i]
+        z0, z1, z2 = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
+        hi, ji = HM + 4 * i, JM + 9 * i
         # force z x h and moment J z of a unit q''_i, in frame i
-        f0 = z1 * hm[i, 3] - z2 * hm[i, 2]
-        f1 = z2 * hm[i, 1] - z0 * hm[i, 3]
-        f2 = z0 * hm[i, 2] - z1 * hm[i, 1]
-        m0 = j[0, 0] * z0 + j[0, 1] * z1 + j[0, 2] * z2
-        m1 = j[1, 0] * z0 + j[1, 1] * z1 + j[1, 2] * z2
-        m2 = j[2, 0] * z0 + j[2, 1] * z1 + j[2, 2] * z2
+        f0 = z1 * scratch[hi + 3] - z2 * scratch[hi + 2]
+        f1 = z2 * scratch[hi + 1] - z0 * scratch[hi + 3]
+        f2 = z0 * scratch[hi + 2] - z1 * scratch[hi + 1]
+        m0 = scratch[ji] * z0 + scratch[ji + 1] * z1 + scratch[ji + 2] * z2
+        m1 = scratch[ji + 3] * z0 + scratch[ji + 4] * z1 + scratch[ji + 5] * z2
+        m2 = scratch[ji + 6] * z0 + scratch[ji + 7] * z1 + scratch[ji + 8] * z2
         out[i, i] = m0 * z0 + m1 * z1 + m2 * z2
         for k in range(i, 0, -1):  # into frame k - 1
-            r = rot[k]
-            p0, p1, p2 = translation[k, 0], translation[k, 1], translation[k, 2]
-            g0 = r[0, 0] * f0 + r[0, 1] * f1 + r[0, 2] * f2
-            g1 = r[1, 0] * f0 + r[1, 1] * f1 + r[1, 2] * f2
-            g2 = r[2, 0] * f0 + r[2, 1] * f1 + r[2, 2] * f2
-            n0 = (r[0, 0] * m0 + r[0, 1] * m1 + r[0, 2] * m2) + (p1 * g2 - p2 * g1)
-            n1 = (r[1, 0] * m0 + r[1, 1] * m1 + r[1, 2] * m2) + (p2 * g0 - p0 * g2)
-            n2 = (r[2, 0] * m0 + r[2, 1] * m1 + r[2, 2] * m2) + (p0 * g1 - p1 * g0)
+            o = 9 * k
+            p0, p1, p2 = chain[T + 3 * k], chain[T + 3 * k + 1], chain[T + 3 * k + 2]
+            g0 = scratch[o] * f0 + scratch[o + 1] * f1 + scratch[o + 2] * f2
+            g1 = scratch[o + 3] * f0 + scratch[o + 4] * f1 + scratch[o + 5] * f2
+            g2 = scratch[o + 6] * f0 + scratch[o + 7] * f1 + scratch[o + 8] * f2
+            n0 = (scratch[o] * m0 + scratch[o + 1] * m1 + scratch[o + 2] * m2) + (p1 * g2 - p2 * g1)
+            n1 = (scratch[o + 3] * m0 + scratch[o + 4] * m1 + scratch[o + 5] * m2) + (p2 * g0 - p0 * g2)
+            n2 = (scratch[o + 6] * m0 + scratch[o + 7] * m1 + scratch[o + 8] * m2) + (p0 * g1 - p1 * g0)
             f0, f1, f2, m0, m1, m2 = g0, g1, g2, n0, n1, n2
-            value = m0 * axis[k - 1, 0] + m1 * axis[k - 1, 1] + m2 * axis[k - 1, 2]
+            ak = A + 3 * (k - 1)
+            value = m0 * chain[ak] + m1 * chain[ak + 1] + m2 * chain[ak + 2]
             out[i, k - 1] = value
             out[k - 1, i] = value
 
 
 @jit
-def mass_and_bias(rotation: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray,
-                  com: FloatArray, inertia: FloatArray, gravity: FloatArray, q: FloatArray, qd: FloatArray,
-                  out_mass: FloatArray, out_bias: FloatArray) -> None:
-    """``out_mass`` = M(q) (:func:`crba`) and ``out_bias`` = C(q, q') q' + G(q) (:func:`rnea`, q'' = 0),
-    the joint rotations computed once for both."""
+def vector_layout(n: int, at: int) -> tuple[int, int, int, int, int, int, int]:
+    """Where a chain's arrays start in its vector (:func:`chain_vector`) placed at ``chain[at:]``:
+    rotation (9 n), translation (3 n), axis (3 n), mass (n), com (3 n), inertia (9 n), gravity (3)."""
+    return at, at + 9 * n, at + 12 * n, at + 15 * n, at + 16 * n, at + 19 * n, at + 28 * n
+
+
+@jit
+def chain_vector(rotation: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray,
+                 com: FloatArray, inertia: FloatArray, gravity: FloatArray) -> FloatArray:
+    """The chain's arrays in one vector, flat in C order (:func:`vector_layout`): what the model
+    vector of :mod:`arm_sim.model` holds, and what the compiled functions read."""
+    return np.concatenate((rotation.ravel(), translation.ravel(), axis.ravel(), mass.ravel(), com.ravel(),
+                           inertia.ravel(), gravity.ravel()))
+
+
+SCRATCH = 28  # scratch floats per joint (+ 9) that mass_and_bias's kernels use
+
+
+@jit
+def mass_and_bias(chain: FloatArray, at: int, q: FloatArray, qd: FloatArray, out_mass: FloatArray,
+                  out_bias: FloatArray) -> None:
+    """``out_mass`` = M(q) (:func:`_crba`) and ``out_bias`` = C(q, q') q' + G(q) (:func:`_rnea`, q'' = 0),
+    the joint rotations computed once for both; ``chain[at:]`` is the chain's vector (the model
+    vector holds it: :func:`arm_sim.model.mass_and_bias`)."""
     n = q.shape[0]
-    buf = np.empty(29 * n + 9)  # one allocation for every scratch array (the hot path)
-    rot = buf[:9 * n].reshape((n, 3, 3))
-    hm = buf[9 * n:13 * n].reshape((n, 4))
-    jm = buf[13 * n:22 * n].reshape((n, 3, 3))
-    work = buf[22 * n:28 * n].reshape((n, 6))
-    zero = buf[28 * n:29 * n]
-    rj = buf[29 * n:].reshape((3, 3))
-    zero[:] = 0.0
-    joint_rotations(rotation, axis, q, rot)
-    _crba(rot, translation, axis, mass, com, inertia, out_mass, hm, jm, rj)
-    _rnea(rot, translation, axis, mass, com, inertia, gravity, qd, zero, out_bias, work)
+    scratch = np.empty(SCRATCH * n + 9)  # one allocation, no view (the hot path)
+    joint_rotations(chain, at, q, scratch)
+    _crba(chain, at, n, out_mass, scratch)
+    _rnea(chain, at, qd, qd, False, out_bias, scratch)
 
 
 @jit
 def inverse_dynamics(rotation: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray,
                      com: FloatArray, inertia: FloatArray, gravity: FloatArray,
                      q: FloatArray, qd: FloatArray, qdd: FloatArray) -> FloatArray:
-    """tau = M(q) q'' + C(q, q') q' + G(q), recursive Newton-Euler over the chain (:func:`rnea`)."""
+    """tau = M(q) q'' + C(q, q') q' + G(q), recursive Newton-Euler over the chain (:func:`_rnea`)."""
     n = q.shape[0]
-    rot = np.empty((n, 3, 3))
-    joint_rotations(rotation, axis, q, rot)
+    chain = chain_vector(rotation, translation, axis, mass, com, inertia, gravity)
+    scratch = np.empty(SCRATCH * n + 9)
+    joint_rotations(chain, 0, q, scratch)
     tau = np.empty(n)
-    rnea(rot, translation, axis, mass, com, inertia, gravity, qd, qdd, tau)
+    _rnea(chain, 0, qd, qdd, True, tau, scratch)
     return tau
 
 
@@ -342,12 +357,13 @@ def gravity_torque(rotation: FloatArray, translation: FloatArray, axis: FloatArr
 @jit
 def mass_matrix(rotation: FloatArray, translation: FloatArray, axis: FloatArray, mass: FloatArray,
                 com: FloatArray, inertia: FloatArray, q: FloatArray) -> FloatArray:
-    """M(q), by the composite-rigid-body algorithm (:func:`crba`)."""
+    """M(q), by the composite-rigid-body algorithm (:func:`_crba`)."""
     n = q.shape[0]
-    rot = np.empty((n, 3, 3))
-    joint_rotations(rotation, axis, q, rot)
+    chain = chain_vector(rotation, translation, axis, mass, com, inertia, np.zeros(3))
+    scratch = np.empty(SCRATCH * n + 9)
+    joint_rotations(chain, 0, q, scratch)
     out = np.empty((n, n))
-    crba(rot, translation, axis, mass, com, inertia, out)
+    _crba(chain, 0, n, out, scratch)
     return out
 
 

@@ -47,6 +47,10 @@ class ArmParameters:
     model_urdf: str = field(default="", metadata=param(
         "URDF of the arm's rigid-body model (a path, or a file name in the package's urdf/); empty: the paper's "
         "two-link arm in closed form from the fields above"))
+    model_closed_form: bool = field(default=True, metadata=param(
+        "With a URDF of two revolute joints whose M, C and G are the closed form's (checked at load, to 1e-12 "
+        "relative at 64 states), evaluate that closed form with the URDF's coefficients (5x faster than the "
+        "chain); false: always the chain's algorithms (arm_sim.model)"))
 
     def scaled(self, factor: float) -> ScaledModel:
         """The model with M, C and G all multiplied by ``factor`` (Delta M = 0.2 M, ...)."""

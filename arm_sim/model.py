@@ -10,6 +10,11 @@ plant, the model-based laws and the batch engine use one nominal-model code path
     [kind, joints, a, b, d, g1, g2]                         kind CLOSED_FORM (joints 2)
     [kind, joints, rotation, translation, axis, mass, com, inertia, gravity]   kind CHAIN
 
+A URDF of two joints whose M, C and G are of the closed form's shape (the paper's arm as
+``urdf/two_link.urdf``, any planar two-link arm so drawn) is packed as the closed form with
+the URDF's coefficients, checked at load against the chain (:func:`closed_form_of`;
+``model_closed_form: false`` keeps the chain).
+
 The chain's masses and inertias are multiplied by the factor: M, C and G are linear in
 them, so the scaled chain is ``factor * (M0, C0, G0)``, as :class:`~arm_sim.dynamics.ScaledModel`
 is for the closed form.
@@ -74,15 +79,64 @@ def joint_names(arm: ArmParameters) -> tuple[str, ...] | None:
     return None if found is None else found.joint_names
 
 
+CLOSED_FORM_STATES = 64  # states at which a URDF's chain must equal the closed form to use it
+CLOSED_FORM_TOLERANCE = 1e-12  # relative to the largest |M| or |C q' + G| met
+
+
+@functools.lru_cache(maxsize=16)
+def _closed_form_of(text: str) -> FloatArray | None:
+    """The closed form's coefficients ``[a, b, d, g1, g2]`` (:func:`arm_sim.dynamics.model_terms`) of
+    the URDF ``text`` names, or None when its M, C and G are not of that form.
+
+    Two revolute joints about parallel axes, gravity across them, each link's centre of mass on
+    the line the closed form assumes: then d = M22, b = M12(q2 = 0) - d, a = M11(q2 = 0) - 2 b,
+    g2 = G2(0) and g1 = G1(0) - g2. Not assumed but checked: M and C q' + G of the chain and
+    of the closed form agree at :data:`CLOSED_FORM_STATES` states (seeded, |q| <= pi,
+    |q'| <= 10 rad/s) to :data:`CLOSED_FORM_TOLERANCE` of the largest value met."""
+    found = _load(text)
+    if found.n_joints != PAPER_JOINTS:
+        return None
+    rot, trans, axis, mass, com, inertia, gravity = found.arrays
+    zero = np.zeros(PAPER_JOINTS)
+    m0 = chains.mass_matrix(rot, trans, axis, mass, com, inertia, zero)
+    g0 = chains.gravity_torque(rot, trans, axis, mass, com, inertia, gravity, zero)
+    d = m0[1, 1]
+    b = m0[0, 1] - d
+    coefficients = np.array([m0[0, 0] - 2.0 * b, b, d, g0[0] - g0[1], g0[1]])
+    rng = np.random.default_rng(0)
+    worst, scale = 0.0, 0.0
+    for _ in range(CLOSED_FORM_STATES):
+        q, v = rng.uniform(-np.pi, np.pi, 2), rng.uniform(-10.0, 10.0, 2)
+        m11, m12, m22, n1, n2 = model_terms(coefficients, q[0], q[1], v[0], v[1])
+        chain_m = chains.mass_matrix(rot, trans, axis, mass, com, inertia, q)
+        chain_n = chains.nonlinear_effects(rot, trans, axis, mass, com, inertia, gravity, q, v)
+        closed = np.array([m11, m12, m12, m22, n1, n2])
+        exact = np.concatenate([chain_m.ravel(), chain_n])
+        worst = max(worst, float(np.max(np.abs(closed - exact))))
+        scale = max(scale, float(np.max(np.abs(exact))))
+    return coefficients if worst <= CLOSED_FORM_TOLERANCE * scale else None
+
+
+def closed_form_of(arm: ArmParameters) -> FloatArray | None:
+    """The closed form's coefficients of the arm's URDF when it uses them (``model_closed_form``
+    and a URDF of that form: :func:`_closed_form_of`), else None (no URDF, or the chain)."""
+    if not arm.model_urdf or not arm.model_closed_form:
+        return None
+    return _closed_form_of(arm.model_urdf)
+
+
 def pack(arm: ArmParameters, factor: float = 1.0) -> FloatArray:
     """The model vector of ``factor`` times the arm's M, C and G (layout in the module docstring)."""
     found = chain_of(arm)
     if found is None:
         return np.concatenate([[CLOSED_FORM, PAPER_JOINTS], arm.scaled(factor).coefficients])
+    closed = closed_form_of(arm)
+    if closed is not None:  # the URDF's chain is the closed form's: its coefficients, scaled
+        return np.concatenate([[CLOSED_FORM, PAPER_JOINTS], factor * closed])
     n = found.n_joints
-    return np.concatenate([
-        [CHAIN, n], found.rotation.ravel(), found.translation.ravel(), found.axis.ravel(),
-        factor * found.mass, found.com.ravel(), (factor * found.inertia).ravel(), found.gravity])
+    arrays = (found.rotation, found.translation, found.axis, factor * found.mass, found.com,
+              factor * found.inertia, found.gravity)
+    return np.concatenate([[CHAIN, n], chains.chain_vector(*arrays)])
 
 
 @jit
@@ -121,8 +175,7 @@ def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray,
         mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
         bias[0], bias[1] = n1, n2
         return
-    rotation, translation, axis, body, com, inertia, gravity = chain_arrays(m)
-    chains.mass_and_bias(rotation, translation, axis, body, com, inertia, gravity, q, v, mass, bias)
+    chains.mass_and_bias(m, HEADER, q, v, mass, bias)  # the chain's vector at m[HEADER:]
 
 
 @jit

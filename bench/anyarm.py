@@ -8,8 +8,10 @@
     of steps, with a trivial PD law: a lower bound of what a Pinocchio-based loop costs (no
     disturbances, no model-based law). Target: >= 5x.
 (b) **The paper's arm through the URDF path**: the same law on the paper's arm with
-    ``model_urdf: two_link.urdf`` (the chain's dynamics) beside the closed form (``model_urdf``
-    empty), batch engine, one thread. Target: >= 0.9x.
+    ``model_urdf: two_link.urdf`` beside the closed form (``model_urdf`` empty), batch engine, one
+    thread. Target: >= 0.9x. The URDF is recognised as the closed form's shape and evaluated so
+    (``model_closed_form``, :func:`arm_sim.model.closed_form_of`); the row below it keeps the
+    chain's algorithms (``model_closed_form: false``), the figure of any other arm's URDF path.
 
 Steps/s per CPU second of the process (``time.process_time``: what the loop itself used, so
 another process on the machine does not count) and per wall second; medians of ``--repeats``,
@@ -103,13 +105,16 @@ def measure(repeats: int, duration: float) -> dict[str, Any]:
     closed = Job(paper_plant, paper_control)
     urdf = Job(dataclasses.replace(paper_plant, model_urdf="two_link.urdf"),
                dataclasses.replace(paper_control, model_urdf="two_link.urdf"))
+    chain = Job(dataclasses.replace(urdf.plant, model_closed_form=False),
+                dataclasses.replace(urdf.controller, model_closed_form=False))
     pin_run = pinocchio_loop(urdf_path(ur5e_plant.model_urdf), ur5e_plant.dt, ur5e_plant.steps)
     cells: dict[str, Callable[[], tuple[float, float]]] = {
         "ur5e_batch": lambda: batch_rate(ur5e), "ur5e_pinocchio": pin_run,
-        "paper_closed_form": lambda: batch_rate(closed), "paper_urdf": lambda: batch_rate(urdf)}
+        "paper_closed_form": lambda: batch_rate(closed), "paper_urdf": lambda: batch_rate(urdf),
+        "paper_urdf_chain": lambda: batch_rate(chain)}
     rates: dict[str, list[tuple[float, float]]] = {name: [] for name in cells}
     with limited_threads(1):
-        for job in (ur5e, closed, urdf):
+        for job in (ur5e, closed, urdf, chain):
             list(run_batch([dataclasses.replace(job, plant=dataclasses.replace(job.plant, duration=0.01))]))  # load
         for _ in range(repeats):
             for name, cell in cells.items():
@@ -119,7 +124,8 @@ def measure(repeats: int, duration: float) -> dict[str, Any]:
     for key in ("steps_per_cpu_s", "steps_per_wall_s"):
         out.setdefault("ratio", {})[key] = {
             "ur5e_batch_over_pinocchio": out["ur5e_batch"][key] / out["ur5e_pinocchio"][key],
-            "paper_urdf_over_closed_form": out["paper_urdf"][key] / out["paper_closed_form"][key]}
+            "paper_urdf_over_closed_form": out["paper_urdf"][key] / out["paper_closed_form"][key],
+            "paper_chain_over_closed_form": out["paper_urdf_chain"][key] / out["paper_closed_form"][key]}
     out.update(steps=ur5e_plant.steps, dt=ur5e_plant.dt, repeats=repeats, cpus=os.cpu_count(),
                load_average=os.getloadavg()[0])
     return out
@@ -137,6 +143,9 @@ def render(r: dict[str, Any]) -> str:
         ("    paper's arm, model_urdf two_link.urdf", r["paper_urdf"], ""),
         ("    ratio URDF / closed form (target >= 0.9x)", None,
          f"{cpu['paper_urdf_over_closed_form']:>14.2f}x {wall['paper_urdf_over_closed_form']:>14.2f}x"),
+        ("    the same URDF, model_closed_form false (chain)", r["paper_urdf_chain"], ""),
+        ("    ratio chain / closed form", None,
+         f"{cpu['paper_chain_over_closed_form']:>14.2f}x {wall['paper_chain_over_closed_form']:>14.2f}x"),
     ]
     lines = [f"bench/anyarm.py: {r['steps']:,} steps of dt {r['dt']:g} s per cell, medians of {r['repeats']} "
              f"interleaved repeats, {r['cpus']} CPUs, load average {r['load_average']:.2f}",

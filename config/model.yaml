@@ -17,3 +17,4 @@
     i2: 0.02042  # Inertia of link 2 about its CoM [kg m^2]
     g: 9.81  # Gravity [m/s^2]
     model_urdf: ""  # URDF of the arm's rigid-body model (a path, or a file name in the package's urdf/); empty: the paper's two-link arm in closed form from the fields above
+    model_closed_form: true  # With a URDF of two revolute joints whose M, C and G are the closed form's (checked at load), evaluate that closed form with the URDF's coefficients; false: always the chain's algorithms

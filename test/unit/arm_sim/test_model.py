@@ -2,6 +2,8 @@
 
 * the paper's arm read from ``urdf/two_link.urdf`` (the chain path) gives the closed form's
   M, C q' + G and the closed-form plant's run (to rounding);
+* such a URDF is recognised as the closed form (its coefficients, the chain's numbers to 1e-12),
+  one that is not (a centre of mass off the line, three joints) keeps the chain;
 * the three-link toy arm's plant conserves energy unforced and is driven joint by joint;
 * the chain's scaling by 1 + e is the model error of the closed form.
 """
@@ -22,7 +24,7 @@ QUIET = {"enable_friction": False, "enable_disturbance": False, "enable_payload"
 
 
 def test_the_two_link_urdf_is_the_closed_form() -> None:
-    closed, chain = PlantConfig(), PlantConfig(model_urdf="two_link.urdf")
+    closed, chain = PlantConfig(), PlantConfig(model_urdf="two_link.urdf", model_closed_form=False)
     assert model.joints(closed) == model.joints(chain) == 2
     rng = np.random.default_rng(1)
     for factor in (1.0, 1.2):
@@ -44,13 +46,39 @@ def test_the_two_link_urdf_is_the_closed_form() -> None:
 def test_the_chain_plant_runs_the_paper_arm_as_the_closed_form_does() -> None:
     start = {"initial_position": (0.3, -0.2), "initial_velocity": (0.1, 0.4)}
     closed = ArmPlant(PlantConfig(**start))
-    chain = ArmPlant(PlantConfig(model_urdf="two_link.urdf", **start))
+    chain = ArmPlant(PlantConfig(model_urdf="two_link.urdf", model_closed_form=False, **start))
     assert chain.parameters.shape != closed.parameters.shape
     for k in range(2000):
         u = (2.0 * np.sin(k * 1e-3), -1.0 + np.cos(k * 2e-3))
         a, b = closed.step(u), chain.step(u)
     np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-12)
     assert chain.applied == closed.applied
+
+
+def test_a_urdf_of_the_closed_forms_shape_is_packed_as_it() -> None:
+    table1 = PlantConfig().scaled(1.0).coefficients  # a, b, d, g1, g2 from the paper's Table 1
+    urdf = PlantConfig(model_urdf="two_link.urdf")
+    found = model.closed_form_of(urdf)
+    assert found is not None
+    np.testing.assert_allclose(found, table1, rtol=1e-12)
+    packed = model.pack(urdf, 1.2)
+    assert packed[0] == model.CLOSED_FORM and packed[1] == 2
+    np.testing.assert_allclose(packed[model.HEADER:], 1.2 * found, rtol=0, atol=0)
+    assert ArmPlant(urdf).parameters.shape == ArmPlant(PlantConfig()).parameters.shape
+    assert model.closed_form_of(dataclasses.replace(urdf, model_closed_form=False)) is None
+    assert model.closed_form_of(PlantConfig(model_urdf="three_link.urdf")) is None
+    assert model.closed_form_of(PlantConfig()) is None  # no URDF: the closed form of the fields
+
+
+def test_a_centre_of_mass_off_the_line_keeps_the_chain(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    # Link 2's centre of mass 2 cm off its axis: M12 = d + b cos(q2 + phi), not the closed form's.
+    text = (model.urdf_path("two_link.urdf")).read_text()
+    assert text.count('<origin xyz="0.155 0 0"') >= 1
+    moved = tmp_path / "offset.urdf"
+    moved.write_text(text.replace('<origin xyz="0.155 0 0"', '<origin xyz="0.155 0 0.02"', 1))
+    arm = PlantConfig(model_urdf=str(moved))
+    assert model.closed_form_of(arm) is None
+    assert model.pack(arm)[0] == model.CHAIN
 
 
 def test_the_three_link_plant_conserves_energy_unforced() -> None:

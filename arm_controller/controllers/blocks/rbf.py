@@ -37,15 +37,17 @@ def diagonal_table(levels: Sequence[float] | FloatArray, inputs: int, width: flo
 
 @jit
 def hidden(table: FloatArray, scale: float, x: FloatArray, mu: FloatArray) -> None:
-    """mu(x) of Eq. 18 into ``mu``, centres on the diagonal (``table`` of :func:`diagonal_table`)."""
+    """mu(x) of Eq. 18 into ``mu``, centres on the diagonal: ``table`` is :func:`diagonal_table`'s
+    rows one after the other (flat: no view made per call), ``x`` the input in C order (a vector,
+    or the law's two work rows [e or q; e' or q'] as they are)."""
     sx = 0.0
     sxx = 0.0
-    for i in range(x.shape[0]):
-        sx += x[i]
-        sxx += x[i] * x[i]
+    for value in x.flat:
+        sx += value
+        sxx += value * value
     base = scale * sxx
-    for j in range(table.shape[0]):
-        mu[j] = math.exp(base + table[j, 0] * sx + table[j, 1])
+    for j in range(mu.shape[0]):
+        mu[j] = math.exp(base + table[2 * j] * sx + table[2 * j + 1])
 
 
 @jit
@@ -194,7 +196,7 @@ class RadialBasisNetwork:
         """mu(x), Eq. 18."""
         mu = np.empty(self.nodes)
         if self._table is not None:
-            hidden(self._table, self._scale, np.asarray(x, dtype=float), mu)
+            hidden(self._table.ravel(), self._scale, np.asarray(x, dtype=float), mu)
         else:
             hidden_general(self.centres, self._scale, np.asarray(x, dtype=float), mu)
         return mu.tolist()  # type: ignore[no-any-return]

@@ -130,16 +130,17 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     dt, known = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
     if dt < 0.0:
         return dt
-    qd, qd_dot, qdd = reference[0], reference[1], reference[2]
+    # Views only where a block takes an array (each view costs numba a reference-count pair);
+    # the reference, the per-joint gains and the rows used here alone are read by index.
     alpha, ratio = p[P_ALPHA], p[P_RATIO]
-    c1, c2 = p[P_JOINT + J_C1 * n:], p[P_JOINT + J_C2 * n:]
-    gain, varpi = p[P_JOINT + J_GAIN * n:], p[P_JOINT + J_VARPI * n:]
-    s, t, o2, eq = work[W_S], work[W_T], work[W_O2], work[W_EQ]
-    nn, delta, r, u, x = work[W_NN], work[W_DELTA], work[W_R], work[W_U], work[W_X:].ravel()
+    o2, eq = work[W_O2], work[W_EQ]
+    nn, delta, r, u = work[W_NN], work[W_DELTA], work[W_R], work[W_U]
     f, bias = work[W_F], work[W_BIAS]
     # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
     for j in range(n):
-        s[j], t[j], o2[j] = surface_terms(q[j] - qd[j], v[j] - qd_dot[j], c1[j], c2[j], alpha, ratio)
+        work[W_S, j], work[W_T, j], o2[j] = surface_terms(
+            q[j] - reference[0, j], v[j] - reference[1, j], p[P_JOINT + J_C1 * n + j], p[P_JOINT + J_C2 * n + j],
+            alpha, ratio)
     m0 = p[int(p[P_MODEL_AT]):]
     model.mass_and_bias(m0, q, v, mass, bias)
     for j in range(n):
@@ -147,16 +148,15 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     model.solve(m0, mass, bias, f)  # F = -M0^-1 (C0 q' + G0)
     # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
     for j in range(n):
-        eq[j] = qdd[j] - f[j] - t[j] - varpi[j] * s[j]
+        eq[j] = reference[2, j] - f[j] - work[W_T, j] - p[P_JOINT + J_VARPI * n + j] * work[W_S, j]
     use_nn = p[P_NN] != 0.0
-    if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35
+    if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35; x = rows W_X, W_X + 1
         for j in range(n):
             if p[P_NN_STATE] != 0.0:
-                x[j], x[n + j] = q[j], v[j]
+                work[W_X, j], work[W_X + 1, j] = q[j], v[j]
             else:
-                x[j], x[n + j] = q[j] - qd[j], v[j] - qd_dot[j]
-        table = p[P_JOINT + 4 * n:int(p[P_MODEL_AT])].reshape((-1, 2))
-        rbf.hidden(table, p[P_NN_SCALE], x, mu)
+                work[W_X, j], work[W_X + 1, j] = q[j] - reference[0, j], v[j] - reference[1, j]
+        rbf.hidden(p[P_JOINT + 4 * n:int(p[P_MODEL_AT])], p[P_NN_SCALE], work[W_X:], mu)
         rbf.output(w_hat, mu, nn)
     else:
         nn[:] = 0.0
@@ -168,7 +168,7 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     else:
         delta[:] = 0.0
     for j in range(n):
-        r[j] = -gain[j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], s[j])
+        r[j] = -p[P_JOINT + J_GAIN * n + j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], work[W_S, j])
         u[j] = eq[j] - nn[j] - delta[j] + r[j]
     model.multiply(mass, u, out[OUT_EFFORT], 1.0)  # U = M0 u
     if use_tde:
@@ -179,11 +179,11 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     if use_nn:
         # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
         for j in range(n):
-            o2[j] = o2[j] * s[j]
+            o2[j] = o2[j] * work[W_S, j]
         rbf.adapt(w_hat, mu, o2, p[P_NN_RATE], p[P_NN_LEAKAGE], dt)
     # PAPER_TERMS, term-major.
     for j in range(n):
-        out[T_S, j] = s[j]
+        out[T_S, j] = work[W_S, j]
         out[T_DELTA, j] = delta[j]
         out[T_NN_OUT, j] = nn[j]
     model.multiply(mass, eq, out[T_EQ], 1.0)

@@ -95,12 +95,13 @@ def run_one(pp, x0, lp, ref, noise, steps, dt_ns, gain, keep, terms, pos_err, ve
     q = np.zeros(n)
     y = np.zeros(n)
     failure = np.zeros(1, dtype=np.int64)
+    check = steps < 0  # False, but typed bool: the literal False would compile run_span a second time (~5 s)
     for first in range(0, steps, {poll}):
         done[r] = first
         if stop[0] != 0:
             return {stopped}
         k = run_span(pp, x, applied, lp, state, out, q, y, ref, noise, first, min(first + {poll}, steps), dt_ns,
-                     gain, keep, pos_err, vel_err, effort, wnorm, record, False, failure)
+                     gain, keep, pos_err, vel_err, effort, wnorm, record, check, failure)
         if k >= 0:
             done[r] = k + 1
             return k

@@ -345,7 +345,7 @@ def test_the_loop_and_the_laws_are_cached_on_disk() -> None:
             "from arm_controller.engines.experiment import load_controller, load_plant; "
             "from arm_controller.paths import config_dir as d; "
             "list(run_batch([Job(load_plant(d(), {'duration': 0.01}), load_controller(d(), 'pid', {}))])); "
-            "(module,) = loop._LOADED.values(); stats = module.simulate_runs.stats; "
+            "(module,) = loop._LOADED.values(); stats = module.run_span.stats; "
             "print(sum(stats.cache_hits.values()), sum(stats.cache_misses.values()))")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=False,
                           cwd=Path(__file__).resolve().parents[3])

@@ -6,7 +6,10 @@
     the chain's dynamics, and the law with its nominal model), beside a loop driven from Python
     that calls Pinocchio's ``pin.aba`` four times a step (RK4) on the same URDF, same dt and number
     of steps, with a trivial PD law: a lower bound of what a Pinocchio-based loop costs (no
-    disturbances, no model-based law). Target: >= 5x.
+    disturbances, no model-based law). Target: >= 5x. Beside them the plant alone (``advance``:
+    backlash and RK4 over the chain, the command held at the UR5e's gravity torque at the start,
+    no noise) in a compiled loop, and the time per step 5x the Pinocchio loop leaves: the plant
+    alone already needs more than that budget.
 (b) **The paper's arm through the URDF path**: the same law on the paper's arm with
     ``model_urdf: two_link.urdf`` beside the closed form (``model_urdf`` empty), batch engine, one
     thread. Target: >= 0.9x. The URDF is recognised as the closed form's shape and evaluated so
@@ -41,6 +44,7 @@ import numpy as np
 from arm_controller.engines.batch import Job, limited_threads, run_batch
 from arm_controller.engines.experiment import load_controller, load_plant
 from arm_controller.paths import config_dir
+from arm_sim import plant as arm_plant
 from arm_sim.model import urdf_path
 from bench.batch import timed_loops
 
@@ -92,6 +96,40 @@ def pinocchio_loop(urdf: Path, dt: float, steps: int) -> Callable[[], tuple[floa
     return run
 
 
+def plant_loop(config: Any) -> Callable[[], tuple[float, float]]:
+    """The plant alone on ``config``'s arm: ``config.steps`` calls of the compiled ``advance`` from a
+    compiled loop (the command held at G(q0), no noise); its rate when called."""
+    import numba
+
+    from arm_sim import model
+
+    @numba.njit(nogil=True)
+    def steps_of(p: Any, x: Any, command: Any, steps: int) -> bool:
+        applied, noise = np.zeros(command.shape[0]), np.zeros(command.shape[0])
+        k = 0
+        while k < steps and arm_plant.advance(p, k, x, applied, command, noise):  # (numba: no generator)
+            k += 1
+        return k == steps
+
+    p = arm_plant.pack(config)
+    n = model.joints(config)
+    x0 = np.concatenate([np.asarray(config.start()[0], dtype=float), np.zeros(n)])
+    mass, gravity = np.empty((n, n)), np.empty(n)
+    model.mass_and_bias(model.pack(config, arm_plant.model_factor(config)), x0[:n], np.zeros(n), mass, gravity)
+    steps_of(p, x0.copy(), gravity, 10)  # compile
+
+    def run() -> tuple[float, float]:
+        x = x0.copy()
+        cpu, wall = time.process_time(), time.perf_counter()
+        finite = steps_of(p, x, gravity, config.steps)
+        cpu, wall = time.process_time() - cpu, time.perf_counter() - wall
+        if not finite:
+            raise SystemExit("bench/anyarm.py: the plant-alone loop diverged")
+        return config.steps / cpu, config.steps / wall
+
+    return run
+
+
 def _median(values: Sequence[float]) -> float:
     return float(statistics.median(values))
 
@@ -108,8 +146,9 @@ def measure(repeats: int, duration: float) -> dict[str, Any]:
     chain = Job(dataclasses.replace(urdf.plant, model_closed_form=False),
                 dataclasses.replace(urdf.controller, model_closed_form=False))
     pin_run = pinocchio_loop(urdf_path(ur5e_plant.model_urdf), ur5e_plant.dt, ur5e_plant.steps)
+    quiet = dataclasses.replace(ur5e_plant, enable_disturbance=False, enable_payload=False)
     cells: dict[str, Callable[[], tuple[float, float]]] = {
-        "ur5e_batch": lambda: batch_rate(ur5e), "ur5e_pinocchio": pin_run,
+        "ur5e_batch": lambda: batch_rate(ur5e), "ur5e_pinocchio": pin_run, "ur5e_plant": plant_loop(quiet),
         "paper_closed_form": lambda: batch_rate(closed), "paper_urdf": lambda: batch_rate(urdf),
         "paper_urdf_chain": lambda: batch_rate(chain)}
     rates: dict[str, list[tuple[float, float]]] = {name: [] for name in cells}
@@ -139,6 +178,10 @@ def render(r: dict[str, Any]) -> str:
         ("    UR5e, Python loop of pin.aba, RK4, PD law", r["ur5e_pinocchio"], ""),
         ("    ratio batch / Pinocchio (target >= 5x)", None,
          f"{cpu['ur5e_batch_over_pinocchio']:>14.2f}x {wall['ur5e_batch_over_pinocchio']:>14.2f}x"),
+        ("    UR5e plant alone (advance, compiled loop)", r["ur5e_plant"], ""),
+        ("    us per step: batch / plant alone / 5x budget", None,
+         f"{1e6 / r['ur5e_batch']['steps_per_cpu_s']:>8.2f} / {1e6 / r['ur5e_plant']['steps_per_cpu_s']:.2f} / "
+         f"{1e6 / (5 * r['ur5e_pinocchio']['steps_per_cpu_s']):.2f} (CPU)"),
         ("(b) paper's arm, closed form, batch engine", r["paper_closed_form"], ""),
         ("    paper's arm, model_urdf two_link.urdf", r["paper_urdf"], ""),
         ("    ratio URDF / closed form (target >= 0.9x)", None,

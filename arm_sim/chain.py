@@ -134,6 +134,22 @@ def joint_rotations(chain: FloatArray, at: int, q: FloatArray, scratch: FloatArr
 
 
 @jit
+def carried(chain: FloatArray, T: int, scratch: FloatArray, i: int, f0: float, f1: float, f2: float,
+            m0: float, m1: float, m2: float) -> tuple[float, float, float, float, float, float]:
+    """A force f and a moment m about frame i's origin, in frame i, carried into frame i - 1:
+    R_i f and R_i m + p_i x R_i f (R_i in ``scratch[9 i:]``, p_i at ``chain[T + 3 i]``)."""
+    o = 9 * i
+    p0, p1, p2 = chain[T + 3 * i], chain[T + 3 * i + 1], chain[T + 3 * i + 2]
+    g0 = scratch[o] * f0 + scratch[o + 1] * f1 + scratch[o + 2] * f2
+    g1 = scratch[o + 3] * f0 + scratch[o + 4] * f1 + scratch[o + 5] * f2
+    g2 = scratch[o + 6] * f0 + scratch[o + 7] * f1 + scratch[o + 8] * f2
+    n0 = (scratch[o] * m0 + scratch[o + 1] * m1 + scratch[o + 2] * m2) + (p1 * g2 - p2 * g1)
+    n1 = (scratch[o + 3] * m0 + scratch[o + 4] * m1 + scratch[o + 5] * m2) + (p2 * g0 - p0 * g2)
+    n2 = (scratch[o + 6] * m0 + scratch[o + 7] * m1 + scratch[o + 8] * m2) + (p0 * g1 - p1 * g0)
+    return g0, g1, g2, n0, n1, n2
+
+
+@jit
 def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerated: bool, tau: FloatArray,
           scratch: FloatArray) -> None:
     """``tau`` = M q'' + C q' + G by recursive Newton-Euler, the joint rotations ``rot`` given
@@ -202,14 +218,7 @@ def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerat
         f0, f1, f2 = scratch[WK + 6 * i] + g0, scratch[WK + 6 * i + 1] + g1, scratch[WK + 6 * i + 2] + g2
         m0, m1, m2 = scratch[WK + 6 * i + 3] + k0, scratch[WK + 6 * i + 4] + k1, scratch[WK + 6 * i + 5] + k2
         tau[i] = m0 * chain[A + 3 * i] + m1 * chain[A + 3 * i + 1] + m2 * chain[A + 3 * i + 2]
-        o = 9 * i
-        p0, p1, p2 = chain[T + 3 * i], chain[T + 3 * i + 1], chain[T + 3 * i + 2]
-        g0 = scratch[o] * f0 + scratch[o + 1] * f1 + scratch[o + 2] * f2
-        g1 = scratch[o + 3] * f0 + scratch[o + 4] * f1 + scratch[o + 5] * f2
-        g2 = scratch[o + 6] * f0 + scratch[o + 7] * f1 + scratch[o + 8] * f2
-        k0 = (scratch[o] * m0 + scratch[o + 1] * m1 + scratch[o + 2] * m2) + (p1 * g2 - p2 * g1)
-        k1 = (scratch[o + 3] * m0 + scratch[o + 4] * m1 + scratch[o + 5] * m2) + (p2 * g0 - p0 * g2)
-        k2 = (scratch[o + 6] * m0 + scratch[o + 7] * m1 + scratch[o + 8] * m2) + (p0 * g1 - p1 * g0)
+        g0, g1, g2, k0, k1, k2 = carried(chain, T, scratch, i, f0, f1, f2, m0, m1, m2)
 
 
 @jit
@@ -277,15 +286,7 @@ def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArr
         m2 = scratch[ji + 6] * z0 + scratch[ji + 7] * z1 + scratch[ji + 8] * z2
         out[i, i] = m0 * z0 + m1 * z1 + m2 * z2
         for k in range(i, 0, -1):  # into frame k - 1
-            o = 9 * k
-            p0, p1, p2 = chain[T + 3 * k], chain[T + 3 * k + 1], chain[T + 3 * k + 2]
-            g0 = scratch[o] * f0 + scratch[o + 1] * f1 + scratch[o + 2] * f2
-            g1 = scratch[o + 3] * f0 + scratch[o + 4] * f1 + scratch[o + 5] * f2
-            g2 = scratch[o + 6] * f0 + scratch[o + 7] * f1 + scratch[o + 8] * f2
-            n0 = (scratch[o] * m0 + scratch[o + 1] * m1 + scratch[o + 2] * m2) + (p1 * g2 - p2 * g1)
-            n1 = (scratch[o + 3] * m0 + scratch[o + 4] * m1 + scratch[o + 5] * m2) + (p2 * g0 - p0 * g2)
-            n2 = (scratch[o + 6] * m0 + scratch[o + 7] * m1 + scratch[o + 8] * m2) + (p0 * g1 - p1 * g0)
-            f0, f1, f2, m0, m1, m2 = g0, g1, g2, n0, n1, n2
+            f0, f1, f2, m0, m1, m2 = carried(chain, T, scratch, k, f0, f1, f2, m0, m1, m2)
             ak = A + 3 * (k - 1)
             value = m0 * chain[ak] + m1 * chain[ak + 1] + m2 * chain[ak + 2]
             out[i, k - 1] = value

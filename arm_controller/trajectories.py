@@ -2,6 +2,10 @@
 
 A reference is a class with ``sample(t) -> ReferenceSample``; register a new one with
 ``@register("name")`` and it is selectable by name everywhere (CLI, nodes, config).
+It may also have ``table(steps, dt_ns)``: every sample at ``t = k dt_ns 1e-9`` at once, as a
+(steps, 3, joints) array holding exactly what ``sample`` gives (the engines that run a
+whole run at once take it: the periodic and aperiodic references compute it compiled,
+100,000 samples in milliseconds instead of half a second).
 The class is built with no argument for the paper's two joints and with the number of
 joints for another arm (``cls(joints)``). The paper gives two joints' formulas; joint j
 of a longer arm takes paper joint ``j mod 2``'s (the periodic reference with the sign
@@ -13,6 +17,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from typing import NamedTuple, Protocol
+
+import numpy as np
+import numpy.typing as npt
+
+from arm_sim.jit import jit
+
+FloatArray = npt.NDArray[np.float64]
 
 
 class ReferenceSample(NamedTuple):
@@ -79,7 +90,28 @@ class PeriodicReference:
             return ReferenceSample((s, c), (c, -s), (-s, -c))
         return ReferenceSample(_extended((s, c), n, True), _extended((c, -s), n, True), _extended((-s, -c), n, True))
 
+    def table(self, steps: int, dt_ns: int) -> FloatArray:
+        """Every sample of ``steps`` at ``k dt_ns`` ns, bit for bit :meth:`sample`'s (:func:`periodic_table`)."""
+        return periodic_table(steps, dt_ns, self.joints)  # type: ignore[no-any-return]
 
+
+@jit
+def periodic_table(steps: int, dt_ns: int, joints: int) -> FloatArray:
+    """:meth:`PeriodicReference.sample` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
+    out = np.empty((steps, 3, joints))
+    for k in range(steps):
+        t = k * dt_ns * 1e-9
+        s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
+        for j in range(joints):
+            even = j % 2 == 0
+            q, v, a = (s, c, -s) if even else (c, -s, -c)
+            if (j // 2) % 2:  # _extended's sign for joint j of a longer arm
+                q, v, a = -q, -v, -a
+            out[k, 0, j], out[k, 1, j], out[k, 2, j] = q, v, a
+    return out
+
+
+@jit
 def sinc_derivatives(x: float) -> tuple[float, float, float]:
     """f(x) = sin(x)/x and its first two derivatives, exact at and near x = 0.
 
@@ -117,6 +149,24 @@ class AperiodicReference:
         w, w2 = math.pi, math.pi * math.pi  # chain rule: d/dt = pi d/dx
         a = self.amplitudes
         return ReferenceSample(tuple(x * f for x in a), tuple(x * w * d1 for x in a), tuple(x * w2 * d2 for x in a))
+
+    def table(self, steps: int, dt_ns: int) -> FloatArray:
+        """Every sample of ``steps`` at ``k dt_ns`` ns, bit for bit :meth:`sample`'s (:func:`aperiodic_table`)."""
+        return aperiodic_table(steps, dt_ns, np.array(self.amplitudes, dtype=float))  # type: ignore[no-any-return]
+
+
+@jit
+def aperiodic_table(steps: int, dt_ns: int, amplitudes: FloatArray) -> FloatArray:
+    """:meth:`AperiodicReference.sample` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
+    joints = amplitudes.shape[0]
+    out = np.empty((steps, 3, joints))
+    w, w2 = math.pi, math.pi * math.pi
+    for k in range(steps):
+        f, d1, d2 = sinc_derivatives(math.pi * (k * dt_ns * 1e-9))
+        for j in range(joints):
+            x = amplitudes[j]
+            out[k, 0, j], out[k, 1, j], out[k, 2, j] = x * f, x * w * d1, x * w2 * d2
+    return out
 
 
 def minimum_jerk(t: float, t0: float, t1: float, a: float, b: float) -> tuple[float, float, float]:

@@ -128,7 +128,15 @@ def array_step(controller: Controller) -> Callable[[int, FloatArray, FloatArray]
 
 def reference_table(trajectory: str, steps: int, dt_ns: int, joints: int = 2) -> FloatArray:
     """qd, qd', qd'' of ``steps`` samples (steps x 3 x joints), from the registered reference at the stamps."""
-    sample = make_reference(trajectory, joints).sample
+    reference = make_reference(trajectory, joints)
+    table = getattr(reference, "table", None)
+    if table is not None:  # every sample at once (docs: arm_controller.trajectories)
+        values = np.asarray(table(steps, dt_ns), dtype=float)
+        if values.shape != (steps, 3, joints):
+            raise ValueError(f"reference {trajectory!r}: its table is {values.shape}, not (steps, 3, joints) = "
+                             f"{(steps, 3, joints)}")
+        return values
+    sample = reference.sample
     samples = [sample(k * dt_ns * 1e-9) for k in range(steps)]
     # One flat pass over the floats (np.array of nested tuples takes longer than the sampling itself).
     flat = itertools.chain.from_iterable

@@ -15,7 +15,7 @@ from arm_controller.trajectories import ReferenceSample, make_reference
 
 
 @pytest.mark.parametrize("joints", [2, 3, 6])
-@pytest.mark.parametrize("name", ["periodic", "aperiodic"])
+@pytest.mark.parametrize("name", ["periodic", "aperiodic", "pick_and_place"])
 def test_the_table_is_the_samples_bit_for_bit(name: str, joints: int) -> None:
     steps, dt_ns = 2_000, 100_000
     sample = make_reference(name, joints).sample
@@ -36,3 +36,19 @@ def test_a_reference_of_the_wrong_shape_is_refused_naming_it(monkeypatch: pytest
     monkeypatch.setitem(trajectories.TRAJECTORIES, "ragged", _Ragged)
     with pytest.raises(ValueError, match=r"reference 'ragged': its samples are not \(qd, qd', qd''\) of 2 joints"):
         reference_table("ragged", 10, 100_000, 2)
+
+
+class _WrongTable:
+    """A reference whose table lacks a sample."""
+
+    def sample(self, t: float) -> ReferenceSample:
+        return ReferenceSample((t, t), (t, t), (t, t))
+
+    def table(self, steps: int, dt_ns: int) -> np.ndarray:
+        return np.zeros((steps - 1, 3, 2))
+
+
+def test_a_table_of_the_wrong_shape_is_refused_naming_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(trajectories.TRAJECTORIES, "short", _WrongTable)
+    with pytest.raises(ValueError, match=r"reference 'short': its table is \(9, 3, 2\), not \(steps, 3, joints\)"):
+        reference_table("short", 10, 100_000, 2)

@@ -68,11 +68,12 @@ def make_reference(name: str, joints: int = PAPER_JOINTS) -> Reference:
     return cls() if joints == PAPER_JOINTS else cls(joints)  # type: ignore[call-arg]
 
 
-def _extended(pair: tuple[float, float], joints: int, signs: bool = False) -> tuple[float, ...]:
-    """Joint j takes ``pair[j % 2]`` (times ``(-1)^(j // 2)`` with ``signs``): the paper's two joints, extended."""
+def _extended(pair: tuple[float, float], joints: int) -> tuple[float, ...]:
+    """Joint j takes ``pair[j % 2]``: the paper's two joints, extended (the periodic reference
+    also flips the sign of every other pair: :func:`periodic_at`)."""
     if joints == PAPER_JOINTS:
         return pair
-    return tuple(-pair[j % 2] if signs and (j // 2) % 2 else pair[j % 2] for j in range(joints))
+    return tuple(pair[j % 2] for j in range(joints))
 
 
 @register("periodic")
@@ -83,31 +84,40 @@ class PeriodicReference:
         self.joints = joints
 
     def sample(self, t: float) -> ReferenceSample:
-        """qd, qd', qd'' at time ``t`` [s]."""
-        s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
-        n = self.joints
-        if n == PAPER_JOINTS:
-            return ReferenceSample((s, c), (c, -s), (-s, -c))
-        return ReferenceSample(_extended((s, c), n, True), _extended((c, -s), n, True), _extended((-s, -c), n, True))
+        """qd, qd', qd'' at time ``t`` [s] (:func:`periodic_at`)."""
+        out = np.empty((3, self.joints))
+        periodic_at(t, out)
+        return _sample(out)
 
     def table(self, steps: int, dt_ns: int) -> FloatArray:
-        """Every sample of ``steps`` at ``k dt_ns`` ns, bit for bit :meth:`sample`'s (:func:`periodic_table`)."""
+        """Every sample of ``steps`` at ``k dt_ns`` ns, as :meth:`sample` gives them (:func:`periodic_table`)."""
         return periodic_table(steps, dt_ns, self.joints)  # type: ignore[no-any-return]
+
+
+def _sample(rows: FloatArray) -> ReferenceSample:
+    """The ReferenceSample of rows qd, qd', qd'' (3 x joints)."""
+    q, v, a = rows.tolist()
+    return ReferenceSample(tuple(q), tuple(v), tuple(a))
+
+
+@jit
+def periodic_at(t: float, out: FloatArray) -> None:
+    """qd = 0.5 sin t, 0.5 cos t (joint j of a longer arm: paper joint j mod 2, the sign (-1)^(j // 2)),
+    qd' and qd'' into ``out`` (3 x joints)."""
+    s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
+    for j in range(out.shape[1]):
+        q, v, a = (s, c, -s) if j % 2 == 0 else (c, -s, -c)
+        if (j // 2) % 2:
+            q, v, a = -q, -v, -a
+        out[0, j], out[1, j], out[2, j] = q, v, a
 
 
 @jit
 def periodic_table(steps: int, dt_ns: int, joints: int) -> FloatArray:
-    """:meth:`PeriodicReference.sample` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
+    """:func:`periodic_at` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
     out = np.empty((steps, 3, joints))
     for k in range(steps):
-        t = k * dt_ns * 1e-9
-        s, c = 0.5 * math.sin(t), 0.5 * math.cos(t)
-        for j in range(joints):
-            even = j % 2 == 0
-            q, v, a = (s, c, -s) if even else (c, -s, -c)
-            if (j // 2) % 2:  # _extended's sign for joint j of a longer arm
-                q, v, a = -q, -v, -a
-            out[k, 0, j], out[k, 1, j], out[k, 2, j] = q, v, a
+        periodic_at(k * dt_ns * 1e-9, out[k])
     return out
 
 
@@ -142,30 +152,35 @@ class AperiodicReference:
 
     def __init__(self, joints: int = PAPER_JOINTS) -> None:
         self.amplitudes = _extended(self.amplitude, joints)
+        self._amplitudes = np.array(self.amplitudes, dtype=float)
 
     def sample(self, t: float) -> ReferenceSample:
-        """qd, qd', qd'' at time ``t`` [s] (the sinc's derivatives exact at t = 0)."""
-        f, d1, d2 = sinc_derivatives(math.pi * t)
-        w, w2 = math.pi, math.pi * math.pi  # chain rule: d/dt = pi d/dx
-        a = self.amplitudes
-        return ReferenceSample(tuple(x * f for x in a), tuple(x * w * d1 for x in a), tuple(x * w2 * d2 for x in a))
+        """qd, qd', qd'' at time ``t`` [s] (:func:`aperiodic_at`; the sinc's derivatives exact at t = 0)."""
+        out = np.empty((3, len(self.amplitudes)))
+        aperiodic_at(t, self._amplitudes, out)
+        return _sample(out)
 
     def table(self, steps: int, dt_ns: int) -> FloatArray:
-        """Every sample of ``steps`` at ``k dt_ns`` ns, bit for bit :meth:`sample`'s (:func:`aperiodic_table`)."""
-        return aperiodic_table(steps, dt_ns, np.array(self.amplitudes, dtype=float))  # type: ignore[no-any-return]
+        """Every sample of ``steps`` at ``k dt_ns`` ns, as :meth:`sample` gives them (:func:`aperiodic_table`)."""
+        return aperiodic_table(steps, dt_ns, self._amplitudes)  # type: ignore[no-any-return]
+
+
+@jit
+def aperiodic_at(t: float, amplitudes: FloatArray, out: FloatArray) -> None:
+    """qd = amplitude sin(pi t)/(pi t) per joint, qd' and qd'' (chain rule: d/dt = pi d/dx) into ``out``."""
+    f, d1, d2 = sinc_derivatives(math.pi * t)
+    w, w2 = math.pi, math.pi * math.pi
+    for j in range(amplitudes.shape[0]):
+        x = amplitudes[j]
+        out[0, j], out[1, j], out[2, j] = x * f, x * w * d1, x * w2 * d2
 
 
 @jit
 def aperiodic_table(steps: int, dt_ns: int, amplitudes: FloatArray) -> FloatArray:
-    """:meth:`AperiodicReference.sample` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
-    joints = amplitudes.shape[0]
-    out = np.empty((steps, 3, joints))
-    w, w2 = math.pi, math.pi * math.pi
+    """:func:`aperiodic_at` at ``t = k dt_ns 1e-9`` for k < ``steps``, (steps, 3, joints)."""
+    out = np.empty((steps, 3, amplitudes.shape[0]))
     for k in range(steps):
-        f, d1, d2 = sinc_derivatives(math.pi * (k * dt_ns * 1e-9))
-        for j in range(joints):
-            x = amplitudes[j]
-            out[k, 0, j], out[k, 1, j], out[k, 2, j] = x * f, x * w * d1, x * w2 * d2
+        aperiodic_at(k * dt_ns * 1e-9, amplitudes, out[k])
     return out
 
 

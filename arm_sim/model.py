@@ -40,7 +40,6 @@ CLOSED_FORM, CHAIN = 0, 1
 HEADER = 2  # kind, joints
 PAPER_JOINTS = 2
 URDF_KEY = "model_urdf"  # the parameter (ArmParameters.model_urdf) errors name
-PER_JOINT = 9 + 3 + 3 + 1 + 3 + 9  # rotation, translation, axis, mass, com, inertia of one joint
 
 
 def urdf_path(text: str) -> Path:
@@ -150,20 +149,9 @@ def chain_arrays(m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Flo
                                         FloatArray]:
     """The :class:`~arm_sim.chain.Chain` arrays of a CHAIN model vector (views, no copy)."""
     n = int(m[1])
-    at = HEADER
-    rotation = m[at:at + 9 * n].reshape((n, 3, 3))
-    at += 9 * n
-    translation = m[at:at + 3 * n].reshape((n, 3))
-    at += 3 * n
-    axis = m[at:at + 3 * n].reshape((n, 3))
-    at += 3 * n
-    mass = m[at:at + n]
-    at += n
-    com = m[at:at + 3 * n].reshape((n, 3))
-    at += 3 * n
-    inertia = m[at:at + 9 * n].reshape((n, 3, 3))
-    at += 9 * n
-    gravity = m[at:at + 3]
+    r, t, a, ms, c, i, g = chains.vector_layout(n, HEADER)
+    rotation, translation, axis = m[r:t].reshape((n, 3, 3)), m[t:a].reshape((n, 3)), m[a:ms].reshape((n, 3))
+    mass, com, inertia, gravity = m[ms:c], m[c:i].reshape((n, 3)), m[i:g].reshape((n, 3, 3)), m[g:g + 3]
     return rotation, translation, axis, mass, com, inertia, gravity
 
 

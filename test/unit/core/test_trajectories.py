@@ -37,10 +37,11 @@ def test_derivatives_match_central_differences(name, t):
 
 @pytest.mark.parametrize("t", TIMES)
 def test_periodic_closed_form(t):
+    # Exactly: the compiled formula calls the libm CPython's math.sin and math.cos call.
     s = PeriodicReference().sample(t)
-    assert s.position == pytest.approx((0.5 * math.sin(t), 0.5 * math.cos(t)), abs=1e-15)
-    assert s.velocity == pytest.approx((0.5 * math.cos(t), -0.5 * math.sin(t)), abs=1e-15)
-    assert s.acceleration == pytest.approx((-0.5 * math.sin(t), -0.5 * math.cos(t)), abs=1e-15)
+    assert s.position == (0.5 * math.sin(t), 0.5 * math.cos(t))
+    assert s.velocity == (0.5 * math.cos(t), -0.5 * math.sin(t))
+    assert s.acceleration == (-0.5 * math.sin(t), -0.5 * math.cos(t))
 
 
 def sinc_reference(x: float) -> tuple[float, float, float]:

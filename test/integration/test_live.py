@@ -129,7 +129,7 @@ def test_one_live_view_serves_every_run_of_an_invocation(tmp_path: Path, capsys:
     client.start()
     try:
         code = experiment.main(["--engine", "graph", "--controllers", "pid", "--trajectories", "periodic,aperiodic",
-                                "--duration", "0.5", "--live", "--live-port", str(port), "--live-rate", str(RATE),
+                                "--duration", "1.5", "--live", "--live-port", str(port), "--live-rate", str(RATE),
                                 "--output-dir", str(out), "--no-progress", "--format", "json"])
     finally:
         done.set()

@@ -15,6 +15,14 @@ function compiles once per machine, never once per run. numba checks only the so
 file of the function it loads, not those of the functions it calls (compiled into it),
 so the code goes to a subdirectory named by a digest of the compiled sources
 (:func:`source_digest`): an edit of any of them compiles everything afresh.
+
+Speed in a compiled loop (docs/benchmarks.md, issue 17): numba keeps a reference count
+on every array, and each array variable, view or tuple element costs a pair of atomic
+operations. The batch loop borrows its arrays (:func:`borrowed`: views that own no
+reference, so the counts are no-ops) and :func:`jit` functions are inlined into their
+callers (LLVM's ``alwaysinline``), so the law's step and its blocks compile into the loop
+as one function; :func:`jit_boundary` keeps a large function (the plant's step) a call of
+its own, compiled once rather than once per caller.
 """
 
 from __future__ import annotations
@@ -28,7 +36,9 @@ from pathlib import Path
 from typing import Any, TypeVar, cast
 
 import numba
+from numba.core import cgutils, types
 from numba.core.dispatcher import Dispatcher
+from numba.extending import intrinsic
 
 from arm_sim import compile_cache
 
@@ -72,7 +82,12 @@ compile_cache.configure(cache_dir() / source_digest())
 
 
 def jit(fn: F) -> F:
-    """``numba.njit`` with the on-disk cache, no fastmath (IEEE order kept), typed for mypy."""
+    """``numba.njit`` with the on-disk cache, no fastmath (IEEE order kept), inlined where it is called."""
+    return cast(F, numba.njit(cache=True, nogil=True, forceinline=True)(fn))
+
+
+def jit_boundary(fn: F) -> F:
+    """:func:`jit`, but a call of its own where it is called (compiled once, not into every caller)."""
     return cast(F, numba.njit(cache=True, nogil=True)(fn))
 
 
@@ -90,3 +105,45 @@ def preload(fn: Callable[..., Any], *args: Any) -> None:
     """
     if isinstance(fn, Dispatcher):
         fn.compile(tuple(numba.typeof(a) for a in args))  # type: ignore[no-untyped-call]
+
+
+def _borrow(context: Any, builder: Any, ty: Any, value: Any) -> Any:
+    """``value`` of numba type ``ty`` with every array in it made a view with no meminfo (no owner)."""
+    if isinstance(ty, types.Array):
+        source = context.make_array(ty)(context, builder, value=value)
+        view = context.make_array(ty)(context, builder)
+        for field in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(view, field, getattr(source, field))
+        view.meminfo = cgutils.get_null_value(view.meminfo.type)  # type: ignore[no-untyped-call]
+        view.parent = cgutils.get_null_value(view.parent.type)  # type: ignore[no-untyped-call]
+        return view._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        items = [_borrow(context, builder, t, builder.extract_value(value, i))
+                 for i, t in enumerate(ty.types)]  # type: ignore[attr-defined]
+        return context.make_tuple(builder, ty, items)
+    context.nrt.incref(builder, ty, value)  # anything else is returned as it is: a new reference
+    return value
+
+
+@intrinsic  # type: ignore[misc]
+def _borrowed(typingctx: Any, value: Any) -> Any:
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return _borrow(context, builder, value, args[0])
+
+    return value(value), codegen
+
+
+T = TypeVar("T")
+
+
+def _identity(value: T) -> T:
+    return value
+
+
+# ``borrowed(value)``: in compiled code, ``value`` (an array, or a tuple of arrays and other
+# values, nested) with each array a view that owns no reference: its reference counting
+# becomes a test for null, not an atomic operation. Safe only while the owner of the arrays
+# outlives the view and the view never leaves compiled code (is neither returned nor
+# stored): the batch loop borrows the arguments its caller holds, for the call. In Python
+# (``NUMBA_DISABLE_JIT=1``) it is the identity.
+borrowed = cast(Callable[[T], T], _identity if numba.config.DISABLE_JIT else _borrowed)  # type: ignore[attr-defined]

@@ -30,7 +30,7 @@ from arm_sim.disturbance import UniformDisturbance
 from arm_sim.dynamics import N_COEFFICIENTS, ArmParameters, ScaledModel, model_terms
 from arm_sim.errors import ArmControllerError
 from arm_sim.friction import friction
-from arm_sim.jit import jit
+from arm_sim.jit import jit, jit_boundary
 from arm_sim.params import ConfigError, check_joint_lengths, param
 from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_joint, payload_torque
 
@@ -302,7 +302,7 @@ def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> b
     return True
 
 
-@jit
+@jit_boundary
 def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: FloatArray,
             d: FloatArray) -> bool:
     """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held.

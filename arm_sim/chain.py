@@ -37,7 +37,7 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from arm_sim.jit import jit
+from arm_sim.jit import jit, jit_boundary
 from arm_sim.params import ConfigError
 
 FloatArray = npt.NDArray[np.float64]
@@ -112,7 +112,7 @@ def _joint_rotation(fixed: FloatArray, axis: FloatArray, angle: float) -> FloatA
     return out
 
 
-@jit
+@jit_boundary
 def joint_rotations(chain: FloatArray, at: int, q: FloatArray, scratch: FloatArray) -> None:
     """R_i = ``rotation[i] @ Rot(axis[i], q[i])`` (Rodrigues), the orientation of joint frame i in
     frame i - 1 at angle ``q[i]``, into ``scratch[9 i:9 i + 9]``: :func:`_joint_rotation` without
@@ -149,7 +149,7 @@ def carried(chain: FloatArray, T: int, scratch: FloatArray, i: int, f0: float, f
     return g0, g1, g2, n0, n1, n2
 
 
-@jit
+@jit_boundary
 def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerated: bool, tau: FloatArray,
           scratch: FloatArray) -> None:
     """``tau`` = M q'' + C q' + G by recursive Newton-Euler, the joint rotations ``rot`` given
@@ -221,7 +221,7 @@ def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerat
         g0, g1, g2, k0, k1, k2 = carried(chain, T, scratch, i, f0, f1, f2, m0, m1, m2)
 
 
-@jit
+@jit_boundary
 def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArray) -> None:
     """``out`` = M(q) by the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics
     Algorithms*, Sec. 6.2), the joint rotations given in ``scratch``: exactly symmetric.
@@ -312,7 +312,7 @@ def chain_vector(rotation: FloatArray, translation: FloatArray, axis: FloatArray
 SCRATCH = 28  # scratch floats per joint (+ 9) that mass_and_bias's kernels use
 
 
-@jit
+@jit_boundary
 def mass_and_bias(chain: FloatArray, at: int, q: FloatArray, qd: FloatArray, out_mass: FloatArray,
                   out_bias: FloatArray) -> None:
     """``out_mass`` = M(q) (:func:`_crba`) and ``out_bias`` = C(q, q') q' + G(q) (:func:`_rnea`, q'' = 0),
@@ -368,7 +368,7 @@ def mass_matrix(rotation: FloatArray, translation: FloatArray, axis: FloatArray,
     return out
 
 
-@jit
+@jit_boundary
 def cholesky_solve_into(m: FloatArray, b: FloatArray, low: FloatArray, out: FloatArray) -> None:
     """``out`` = x with m x = b for a symmetric positive definite m (Cholesky m = L L^T, no pivoting;
     ``low`` (n x n) is scratch for L). ``out`` holds L^-1 b, then x."""

@@ -236,7 +236,7 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
     return True
 
 
-@jit
+@jit_boundary
 def chain_acceleration(p: FloatArray, q: FloatArray, v: FloatArray, f: FloatArray, mass: FloatArray,
                        bias: FloatArray, out: FloatArray) -> None:
     """``out`` = q'' = M^-1 (f - C q' - G - friction) of any arm (arm_sim.model), f = V - d - Up known for
@@ -259,7 +259,7 @@ def _stage_force(p: FloatArray, tau: FloatArray, t: float, f: FloatArray) -> Non
         f[j] = tau[j] - payload_joint(kind, load, t, j, n)
 
 
-@jit
+@jit_boundary
 def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> bool:
     """:func:`integrate` for any arm: one RK4 step of ``x = [q, q']`` (n joints each) with ``tau = V - d`` held.
 

@@ -104,12 +104,11 @@ def frobenius(values: FloatArray) -> float:
     """``math.hypot(*values)`` (row-major for a matrix), computed as CPython 3.11 does
     (``vector_norm``: scaling by a power of two, exact squares, compensated sums, one
     correction step), so compiled and Python callers agree bit for bit."""
-    flat = values.ravel()
-    count = flat.shape[0]
+    count = values.size
     top = 0.0
     nan = False
-    for i in range(count):
-        x = abs(flat[i])
+    for value in values.flat:  # row-major for any layout, no copy (ravel copies: 11 ns even when empty)
+        x = abs(value)
         nan = nan or math.isnan(x)
         if x > top:  # noqa: PLR1730 - CPython's comparison (max() differs on NaN)
             top = x
@@ -127,8 +126,8 @@ def frobenius(values: FloatArray) -> float:
         _, exponent = math.frexp(top)
     scale = math.ldexp(1.0, -exponent)
     total, frac1, frac2 = 1.0, 0.0, 0.0
-    for i in range(count):
-        x = abs(flat[i]) / pre * scale
+    for value in values.flat:
+        x = abs(value) / pre * scale
         hi, lo = _product(x, x)
         s = total + hi
         frac2 += hi - (s - total)

@@ -54,6 +54,12 @@ def initial(joints: int, capacity: int) -> tuple[IntArray, IntArray, FloatArray]
 
 
 @jit
+def wrap(i: int, capacity: int) -> int:
+    """``i % capacity`` for 0 <= i < 2 capacity, every index of the ring (a compare, not a division)."""
+    return i - capacity if i >= capacity else i
+
+
+@jit
 def forget(ring: IntArray) -> None:
     """Forget the history of a and g: Delta_hat is zero until enough of it exists again."""
     ring[0] = 0
@@ -76,14 +82,14 @@ def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: 
     capacity = flags.shape[0]
     head, size = ring[0], ring[1]
     if size > 0:
-        newest = (head + size - 1) % capacity
+        newest = wrap(head + size - 1, capacity)
         flags[newest, R_CENTRAL] = 1 if known else 0
         for j in range(n):
             values[newest, j] = a[j]
     if size == capacity:
-        head = (head + 1) % capacity
+        head = wrap(head + 1, capacity)
         size -= 1
-    row = (head + size) % capacity
+    row = wrap(head + size, capacity)
     flags[row, R_STAMP] = stamp_ns
     flags[row, R_CENTRAL] = 0
     flags[row, R_BACKWARD] = 1 if known else 0
@@ -109,8 +115,8 @@ def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int,
         out[j] = 0.0
     if delay_ns:
         target = stamp_ns - delay_ns
-        while size > 1 and flags[(head + 1) % capacity, R_STAMP] <= target:
-            head = (head + 1) % capacity
+        while size > 1 and flags[wrap(head + 1, capacity), R_STAMP] <= target:
+            head = wrap(head + 1, capacity)
             size -= 1
         ring[0], ring[1] = head, size
         t_j = flags[head, R_STAMP]
@@ -132,7 +138,7 @@ def record(ring: IntArray, flags: IntArray, values: FloatArray, g: FloatArray) -
     n = g.shape[0]
     if ring[1] == 0:
         return
-    newest = (ring[0] + ring[1] - 1) % flags.shape[0]
+    newest = wrap(ring[0] + ring[1] - 1, flags.shape[0])
     flags[newest, R_MODEL] = 1
     for j in range(n):
         values[newest, 2 * n + j] = g[j]
@@ -144,7 +150,7 @@ def amend(ring: IntArray, flags: IntArray, values: FloatArray, change: FloatArra
     n = change.shape[0]
     if ring[1] == 0:
         return
-    newest = (ring[0] + ring[1] - 1) % flags.shape[0]
+    newest = wrap(ring[0] + ring[1] - 1, flags.shape[0])
     if flags[newest, R_MODEL]:
         for j in range(n):
             values[newest, 2 * n + j] = values[newest, 2 * n + j] + change[j]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from arm_controller.controllers.blocks import tde
 from arm_controller.controllers.blocks.tde import ALIGNMENTS, TimeDelayEstimator
 
 STEPS = 30
@@ -74,3 +75,10 @@ def test_rejects_bad_arguments():
         TimeDelayEstimator(0)
     with pytest.raises(ValueError, match="alignment"):
         TimeDelayEstimator(1, "forward")
+
+
+def test_wrap_is_the_ring_modulo() -> None:
+    """The ring's index arithmetic (a compare, not a division) is i % capacity over every index it takes."""
+    for capacity in range(1, 7):
+        for i in range(2 * capacity):
+            assert tde.wrap(i, capacity) == i % capacity

@@ -87,8 +87,11 @@ def jit(fn: F) -> F:
 
 
 def jit_boundary(fn: F) -> F:
-    """:func:`jit`, but a call of its own where it is called (compiled once, not into every caller)."""
-    return cast(F, numba.njit(cache=True, nogil=True)(fn))
+    """:func:`jit`, but a call of its own where it is called (compiled once, not into every caller).
+
+    ``forceinline=False`` is said, not left out: numba's callees inherit an unset flag from
+    the caller that compiles them (``Flags.inherit_if_not_set``)."""
+    return cast(F, numba.njit(cache=True, nogil=True, forceinline=False)(fn))
 
 
 def parallel_jit(fn: F) -> F:

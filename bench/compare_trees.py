@@ -5,7 +5,8 @@ Each round runs ``bench/graph.py --repeats 1`` of every tree in turn (the order
 rotates from round to round), each with its own interpreter, so that machine noise hits
 every tree alike. Every invocation also measures the bare rclpy ping-pong; the ratios are
 taken to the median ping-pong of the whole run (all trees: it does not depend on the tree),
-and the per-tree ping-pong median is printed beside it as a check.
+and the per-tree ping-pong median is printed beside it as a check. Each tree after the
+first is also compared with the first round by round (the median of the per-round ratios).
 
 A tree is a checkout of this repository (``git worktree add DIR COMMIT``); its interpreter
 is ``DIR/.venv/bin/python`` (``make setup`` in that tree) unless ``--python`` names one.
@@ -75,6 +76,12 @@ def run_once(tree: TreeRuns, duration: float, controller: str | None, pingpong_s
     tree.pingpong.append(figures["pingpong"])
 
 
+def paired(figures: list[float], first: list[float]) -> float:
+    """The median over rounds of ``figures[r] / first[r]``: the machine's drift from round to round
+    (tens of per cent here) cancels, as it does not between the trees' medians."""
+    return statistics.median(a / b for a, b in zip(figures, first, strict=True))
+
+
 def main(argv: list[str] | None = None) -> int:
     """Measure the trees alternately and print one table of medians."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0] if __doc__ else None)
@@ -114,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         "composed_ratio": statistics.median(t.composed) / pingpong,
         "graph_ratio": statistics.median(t.graph) / pingpong,
         "runs": {"composed": t.composed, "graph": t.graph, "pingpong": t.pingpong},
+        "paired": {"composed": paired(t.composed, trees[0].composed), "graph": paired(t.graph, trees[0].graph)},
     } for t in trees]
     if args.json:
         print(json.dumps({"rounds": args.rounds, "duration_s": args.duration, "pingpong_median": pingpong,
@@ -127,6 +135,9 @@ def main(argv: list[str] | None = None) -> int:
     for row in rows:
         print(f"| {row['commit']:<14} | {row['composed']:>9,.0f} | {row['composed_ratio']:>5.2f} | "
               f"{row['graph']:>7,.0f} | {row['graph_ratio']:>5.2f} | {row['pingpong']:>15,.0f} | {row['tree']}")
+    for row in rows[1:]:
+        print(f"{row['commit']} / {rows[0]['commit']}, median of the rounds' ratios (each round's runs are "
+              f"minutes apart at most): composed {row['paired']['composed']:.2f}, graph {row['paired']['graph']:.2f}")
     return 0
 
 

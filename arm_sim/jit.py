@@ -94,11 +94,6 @@ def jit_boundary(fn: F) -> F:
     return cast(F, numba.njit(cache=True, nogil=True, forceinline=False)(fn))
 
 
-def parallel_jit(fn: F) -> F:
-    """:func:`jit` for a loop with ``numba.prange`` (the batch engine's)."""
-    return cast(F, numba.njit(cache=True, nogil=True, parallel=True)(fn))
-
-
 def preload(fn: Callable[..., Any], *args: Any) -> None:
     """Load ``fn``'s machine code for the types of ``args`` (from the cache, else compiled) without running it.
 

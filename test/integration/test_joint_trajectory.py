@@ -17,6 +17,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from arm_controller.bags.read import read_run
 from arm_controller.engines.experiment import load_controller, load_plant
+from arm_controller.engines.graph import MAX_LEAD_STEPS
 from arm_controller.engines.inprocess import run_inprocess, start_on_reference
 from arm_controller.engines.isolation import DomainLease
 from arm_controller.paths import config_dir
@@ -69,7 +70,9 @@ def test_a_published_trajectory_sampling_the_periodic_one_gives_the_periodic_run
         bad = periodic_trajectory(1.0, joints=("joint1", "elbow"))
         pub.publish(bad)
         g.wait_log("controller", r"refused trajectory #1 \(unknown_joint\): joint_names \['joint1', 'elbow'\]")
-        proc = g.start("plant", plant_values(plant, expected_subscribers=2))
+        # Flow control: the run starts once the recorder has a publisher on every lockstep topic, so it
+        # records the first steps' /controller_state too (without it, 34 of 5000 were lost once in CI).
+        proc = g.start("plant", plant_values(plant, expected_subscribers=2, max_lead_steps=MAX_LEAD_STEPS))
         node.spin_until(lambda: not proc.running(), timeout=120.0, what="the plant to finish")
         assert g.wait_exit("plant") == 0, g.log("plant")
         assert g.stop("recorder") == 0

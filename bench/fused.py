@@ -125,13 +125,44 @@ def _accel(pp: np.ndarray, q1: float, q2: float, v1: float, v2: float, f1: float
     return (d * r1 - m12 * r2) * inv_det, (m11 * r2 - m12 * r1) * inv_det
 
 
+@numba.njit(cache=True, nogil=True, forceinline=True)
+def fused_plant_step(pp: np.ndarray, k: int, q1: float, q2: float, w1: float, w2: float, bv1: float, bv2: float,
+                     big1: float, big2: float, d1: float, d2: float) -> tuple[float, float, float, float, float, float]:
+    """The fused loop's plant, step k: backlash (Eq. 12) of the command (big1, big2) from V = (bv1, bv2), then
+    RK4 with V - d held, Up at the stage times; the new q, q' and V (inlined into the loop: scalars only)."""
+    h, half, w_up = pp[0], pp[8], pp[11]
+    hh = 0.5 * h
+    hi = big1 + half
+    inner = bv1 if bv1 < hi else hi
+    lo = big1 - half
+    bv1 = inner if inner > lo else lo
+    hi = big2 + half
+    inner = bv2 if bv2 < hi else hi
+    lo = big2 - half
+    bv2 = inner if inner > lo else lo
+    tau1, tau2 = bv1 - d1, bv2 - d2
+    t = k * h
+    s0, sm, se = math.sin(w_up * t), math.sin(w_up * (t + hh)), math.sin(w_up * (t + h))
+    a1, a2 = _accel(pp, q1, q2, w1, w2, tau1 - pp[9] * s0, tau2 - pp[10] * s0)
+    x2q1, x2q2, x2w1, x2w2 = q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2
+    b1, b2 = _accel(pp, x2q1, x2q2, x2w1, x2w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
+    x3q1, x3q2, x3w1, x3w2 = q1 + hh * x2w1, q2 + hh * x2w2, w1 + hh * b1, w2 + hh * b2
+    cc1, cc2 = _accel(pp, x3q1, x3q2, x3w1, x3w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
+    x4q1, x4q2, x4w1, x4w2 = q1 + h * x3w1, q2 + h * x3w2, w1 + h * cc1, w2 + h * cc2
+    e1, e2 = _accel(pp, x4q1, x4q2, x4w1, x4w2, tau1 - pp[9] * se, tau2 - pp[10] * se)
+    sixth = h / 6.0
+    nq1 = q1 + sixth * (w1 + 2.0 * x2w1 + 2.0 * x3w1 + x4w1)
+    nq2 = q2 + sixth * (w2 + 2.0 * x2w2 + 2.0 * x3w2 + x4w2)
+    nw1 = w1 + sixth * (a1 + 2.0 * b1 + 2.0 * cc1 + e1)
+    nw2 = w2 + sixth * (a2 + 2.0 * b2 + 2.0 * cc2 + e2)
+    return nq1, nq2, nw1, nw2, bv1, bv2
+
+
 @numba.njit(cache=True, nogil=True)
 def fused_run(pp: np.ndarray, lp: np.ndarray, x0: np.ndarray, ref: np.ndarray, noise: np.ndarray, steps: int,
               dt_ns: int, gain: float, keep: float, pos_err: np.ndarray, vel_err: np.ndarray, effort: np.ndarray,
               wnorm: np.ndarray, final: np.ndarray) -> int:
     """One run of the arm under NFTSMC + TDE; the step where the state became non-finite, or -1."""
-    h, half, w_up = pp[0], pp[8], pp[11]
-    hh = 0.5 * h
     na, nb, nd, ng1, ng2 = lp[0], lp[1], lp[2], lp[3], lp[4]
     alpha, ratio = lp[5], lp[6]
     c11, c12, c21, c22, k1, k2, varpi1, varpi2 = lp[7], lp[8], lp[9], lp[10], lp[11], lp[12], lp[13], lp[14]
@@ -203,30 +234,8 @@ def fused_run(pp: np.ndarray, lp: np.ndarray, x0: np.ndarray, ref: np.ndarray, n
         vel_err[k, 0], vel_err[k, 1] = y1 - qv1, y2 - qv2
         effort[k, 0], effort[k, 1] = big1, big2
         wnorm[k] = 0.0
-        # The plant: backlash (Eq. 12), then RK4 with V - d held, Up at the stage times.
-        hi = big1 + half
-        inner = bv1 if bv1 < hi else hi
-        lo = big1 - half
-        bv1 = inner if inner > lo else lo
-        hi = big2 + half
-        inner = bv2 if bv2 < hi else hi
-        lo = big2 - half
-        bv2 = inner if inner > lo else lo
-        tau1, tau2 = bv1 - noise[k, 0], bv2 - noise[k, 1]
-        t = k * h
-        s0, sm, se = math.sin(w_up * t), math.sin(w_up * (t + hh)), math.sin(w_up * (t + h))
-        a1, a2 = _accel(pp, q1, q2, w1, w2, tau1 - pp[9] * s0, tau2 - pp[10] * s0)
-        x2q1, x2q2, x2w1, x2w2 = q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2
-        b1, b2 = _accel(pp, x2q1, x2q2, x2w1, x2w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
-        x3q1, x3q2, x3w1, x3w2 = q1 + hh * x2w1, q2 + hh * x2w2, w1 + hh * b1, w2 + hh * b2
-        cc1, cc2 = _accel(pp, x3q1, x3q2, x3w1, x3w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
-        x4q1, x4q2, x4w1, x4w2 = q1 + h * x3w1, q2 + h * x3w2, w1 + h * cc1, w2 + h * cc2
-        e1, e2 = _accel(pp, x4q1, x4q2, x4w1, x4w2, tau1 - pp[9] * se, tau2 - pp[10] * se)
-        sixth = h / 6.0
-        nq1 = q1 + sixth * (w1 + 2.0 * x2w1 + 2.0 * x3w1 + x4w1)
-        nq2 = q2 + sixth * (w2 + 2.0 * x2w2 + 2.0 * x3w2 + x4w2)
-        nw1 = w1 + sixth * (a1 + 2.0 * b1 + 2.0 * cc1 + e1)
-        nw2 = w2 + sixth * (a2 + 2.0 * b2 + 2.0 * cc2 + e2)
+        nq1, nq2, nw1, nw2, bv1, bv2 = fused_plant_step(pp, k, q1, q2, w1, w2, bv1, bv2, big1, big2, noise[k, 0],
+                                                        noise[k, 1])
         if not (math.isfinite(nq1) and math.isfinite(nq2) and math.isfinite(nw1) and math.isfinite(nw2)):
             return k
         q1, q2, w1, w2 = nq1, nq2, nw1, nw2

@@ -49,7 +49,7 @@ from arm_controller.engines.inprocess import reference_table, start_on_reference
 from arm_controller.paths import config_dir
 from arm_sim import jit, plant
 from arm_sim.disturbance import UniformDisturbance
-from bench.fused import LAW, Fused, _accel, fused_run
+from bench.fused import LAW, Fused, fused_plant_step, fused_run
 
 borrowed = jit.borrowed
 
@@ -81,32 +81,12 @@ def plant_loop(pp: Any, x: Any, applied: Any, command: Any, noise: Any, steps: i
 
 @numba.njit(nogil=True)
 def fused_plant(pp: Any, x0: Any, noise: Any, steps: int) -> float:
-    """The fused loop's plant part alone (bench/fused.py's fused_run), under the same fixed command."""
-    h, half, w_up = pp[0], pp[8], pp[11]
-    hh = 0.5 * h
+    """The fused loop's plant alone (:func:`bench.fused.fused_plant_step`), under the same fixed command."""
     q1, q2, w1, w2 = x0[0], x0[1], x0[2], x0[3]
     bv1 = bv2 = 0.0
     for k in range(steps):
-        big1, big2 = 0.1 * math.sin(k * 1e-3), 0.05
-        hi = big1 + half
-        inner = bv1 if bv1 < hi else hi
-        bv1 = inner if inner > big1 - half else big1 - half
-        hi = big2 + half
-        inner = bv2 if bv2 < hi else hi
-        bv2 = inner if inner > big2 - half else big2 - half
-        tau1, tau2 = bv1 - noise[k, 0], bv2 - noise[k, 1]
-        t = k * h
-        s0, sm, se = math.sin(w_up * t), math.sin(w_up * (t + hh)), math.sin(w_up * (t + h))
-        a1, a2 = _accel(pp, q1, q2, w1, w2, tau1 - pp[9] * s0, tau2 - pp[10] * s0)
-        x2q1, x2q2, x2w1, x2w2 = q1 + hh * w1, q2 + hh * w2, w1 + hh * a1, w2 + hh * a2
-        b1, b2 = _accel(pp, x2q1, x2q2, x2w1, x2w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
-        x3q1, x3q2, x3w1, x3w2 = q1 + hh * x2w1, q2 + hh * x2w2, w1 + hh * b1, w2 + hh * b2
-        c1, c2 = _accel(pp, x3q1, x3q2, x3w1, x3w2, tau1 - pp[9] * sm, tau2 - pp[10] * sm)
-        x4q1, x4q2, x4w1, x4w2 = q1 + h * x3w1, q2 + h * x3w2, w1 + h * c1, w2 + h * c2
-        e1, e2 = _accel(pp, x4q1, x4q2, x4w1, x4w2, tau1 - pp[9] * se, tau2 - pp[10] * se)
-        sixth = h / 6.0
-        q1, q2 = q1 + sixth * (w1 + 2.0 * x2w1 + 2.0 * x3w1 + x4w1), q2 + sixth * (w2 + 2.0 * x2w2 + 2.0 * x3w2 + x4w2)
-        w1, w2 = w1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + e1), w2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + e2)
+        q1, q2, w1, w2, bv1, bv2 = fused_plant_step(pp, k, q1, q2, w1, w2, bv1, bv2, 0.1 * math.sin(k * 1e-3), 0.05,
+                                                    noise[k, 0], noise[k, 1])
     return q1
 
 

@@ -156,12 +156,20 @@ def chain_arrays(m: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, Flo
 
 
 @jit
+def _closed_form(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray,
+                 bias: FloatArray) -> tuple[float, float, float, float, float]:
+    """The closed form's M and bias into ``mass`` and ``bias``, and returned as (M11, M12, M22, n1, n2)."""
+    m11, m12, m22, n1, n2 = model_terms(m[HEADER:], q[0], q[1], v[0], v[1])
+    mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
+    bias[0], bias[1] = n1, n2
+    return m11, m12, m22, n1, n2
+
+
+@jit
 def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
     """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``."""
     if m[0] == CLOSED_FORM:
-        m11, m12, m22, n1, n2 = model_terms(m[HEADER:], q[0], q[1], v[0], v[1])
-        mass[0, 0], mass[0, 1], mass[1, 0], mass[1, 1] = m11, m12, m12, m22
-        bias[0], bias[1] = n1, n2
+        _closed_form(m, q, v, mass, bias)
         return
     chains.mass_and_bias(m, HEADER, q, v, mass, bias)  # the chain's vector at m[HEADER:]
 
@@ -174,6 +182,20 @@ def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray) -> No
         return
     n = r.shape[0]
     chains.cholesky_solve_into(mass, r, np.empty((n, n)), out)
+
+
+@jit
+def mass_bias_solved(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray,
+                     solved: FloatArray) -> None:
+    """:func:`mass_and_bias` and then ``solved`` = M^-1 bias (:func:`solve`), the same numbers in one
+    call: the closed form solves from the values it just computed, not from ``mass`` and ``bias``."""
+    if m[0] == CLOSED_FORM:
+        m11, m12, m22, n1, n2 = _closed_form(m, q, v, mass, bias)
+        solved[0], solved[1] = solve2(m11, m12, m22, n1, n2)
+        return
+    chains.mass_and_bias(m, HEADER, q, v, mass, bias)
+    n = q.shape[0]
+    chains.cholesky_solve_into(mass, bias, np.empty((n, n)), solved)
 
 
 @jit

@@ -302,7 +302,7 @@ def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> b
     return True
 
 
-@jit_boundary
+@jit
 def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: FloatArray,
             d: FloatArray) -> bool:
     """Step k of the plant: backlash V from the command U (``applied`` holds V), then RK4 with V - d held.

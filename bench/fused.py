@@ -426,6 +426,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         if "old" in m:
             line += f", batch / old {m['batch'][kind] / m['old'][kind]:.2f} (target >= 1)"
         print(line + (" per wall s" if kind == "wall" else " per CPU s"))
+    rounds = out["rounds_figures"]
+    for other, target in (("fused", 0.8), ("old", 1.0)):
+        if rounds[other]["cpu"]:
+            paired = statistics.median(b / o for b, o in zip(rounds["batch"]["cpu"], rounds[other]["cpu"], strict=True))
+            print(f"   batch / {other} {paired:.2f} per CPU s, the median of the rounds' own ratios "
+                  f"(target >= {target:g}; a round's loops run within seconds of each other)")
     if out["old_scores"] is not None:
         new = c["scores"]
         diff = max(abs(a - b) / abs(b) for a, b in zip([*out["old_scores"][0], *out["old_scores"][1]],

@@ -23,8 +23,8 @@ estimate is zero until fresh history exists (the controller node also resets the
 estimator after a gap in the samples).
 
 The math is compiled functions over a ring buffer of entries ``j`` (stamp, a centred on
-t_j, a backward at t_j, g_j): :func:`push`, :func:`estimate`, :func:`record` and
-:func:`amend`, on the state :func:`initial` makes. With the delay in samples the ring
+t_j, a backward at t_j, g_j): :func:`estimate` (sample k in, Delta_hat_k out), :func:`record`
+and :func:`amend`, on the state :func:`initial` makes. With the delay in samples the ring
 holds L + 1 entries and the estimate reads the oldest once it is full; with a delay in
 time it holds every entry back to the newest one at or before ``t_k - delay`` and grows
 when full (:class:`TimeDelayEstimator` grows it; :func:`full` says when).
@@ -73,17 +73,25 @@ def full(ring: IntArray, flags: IntArray) -> bool:
 
 
 @jit
-def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: FloatArray, known: bool) -> None:
-    """Sample k: a_k is the central a of entry k-1; a new entry k with a_k as its backward a.
+def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: FloatArray, known: bool,
+             delay: int, delay_ns: int, max_age_ns: int, central: bool, out: FloatArray) -> None:
+    """Take sample k, then Delta_hat_k = a(t_{k-L}) - g_{k-L} into ``out`` (Eq. 42), zero while the history is short.
 
-    A full ring drops its oldest entry (the L + 1 entries of a delay in samples).
+    Sample k: a_k (``known``: whether it exists yet) is the central a of entry k-1 and
+    the backward a of a new entry k; a full ring drops its oldest entry (the L + 1 entries
+    of a delay in samples). ``delay_ns`` > 0: the delay is a time, the entry the newest one
+    at or before ``t_k - delay_ns`` (older ones are dropped), not older than ``max_age_ns``
+    past it (0: no limit); else the delay is ``delay`` samples. One pass, the ring's head
+    and size in locals: this sits between the measurement and the command.
     """
     n = a.shape[0]
     capacity = flags.shape[0]
     head, size = ring[0], ring[1]
+    mark = 1 if known else 0
+    newest = -1  # the entry whose central a is a_k
     if size > 0:
         newest = wrap(head + size - 1, capacity)
-        flags[newest, R_CENTRAL] = 1 if known else 0
+        flags[newest, R_CENTRAL] = mark
         for j in range(n):
             values[newest, j] = a[j]
     if size == capacity:
@@ -92,44 +100,35 @@ def push(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, a: 
     row = wrap(head + size, capacity)
     flags[row, R_STAMP] = stamp_ns
     flags[row, R_CENTRAL] = 0
-    flags[row, R_BACKWARD] = 1 if known else 0
+    flags[row, R_BACKWARD] = mark
     flags[row, R_MODEL] = 0
     for j in range(n):
         values[row, n + j] = a[j]
-    ring[0], ring[1] = head, size + 1
-
-
-@jit
-def estimate(ring: IntArray, flags: IntArray, values: FloatArray, stamp_ns: int, delay: int, delay_ns: int,
-             max_age_ns: int, central: bool, out: FloatArray) -> None:
-    """Delta_hat_k = a(t_{k-L}) - g_{k-L} into ``out`` (Eq. 42), zero while the history is short.
-
-    After :func:`push` of sample k. ``delay_ns`` > 0: the delay is a time, the entry the
-    newest one at or before ``t_k - delay_ns`` (older ones are dropped), not older than
-    ``max_age_ns`` past it (0: no limit); else the delay is ``delay`` samples.
-    """
-    n = out.shape[0]
-    capacity = flags.shape[0]
-    head, size = ring[0], ring[1]
-    for j in range(n):
-        out[j] = 0.0
+    size += 1
     if delay_ns:
         target = stamp_ns - delay_ns
         while size > 1 and flags[wrap(head + 1, capacity), R_STAMP] <= target:
             head = wrap(head + 1, capacity)
             size -= 1
-        ring[0], ring[1] = head, size
         t_j = flags[head, R_STAMP]
-        if t_j > target or (max_age_ns and target - t_j > max_age_ns):
-            return
-    elif size <= delay:
-        return
-    column = R_CENTRAL if central else R_BACKWARD
-    if not (flags[head, column] and flags[head, R_MODEL]):
-        return
-    offset = 0 if central else n
-    for j in range(n):
-        out[j] = values[head, offset + j] - values[head, 2 * n + j]
+        usable = not (t_j > target or (max_age_ns and target - t_j > max_age_ns))
+    else:
+        usable = size > delay
+    ring[0], ring[1] = head, size
+    # a_k itself when the entry is the one it completes (L = 1, central): read from ``a``, not back
+    # from the ring (the same number, one store and load fewer between the measurement and U).
+    fresh = central and head == newest
+    if central:
+        usable = usable and (known if fresh else flags[head, R_CENTRAL] != 0)
+    else:
+        usable = usable and flags[head, R_BACKWARD] != 0
+    if usable and flags[head, R_MODEL]:
+        for j in range(n):
+            taken = a[j] if fresh else values[head, (0 if central else n) + j]
+            out[j] = taken - values[head, 2 * n + j]
+    else:
+        for j in range(n):
+            out[j] = 0.0
 
 
 @jit
@@ -219,9 +218,9 @@ class TimeDelayEstimator:
         if self.delay_ns and full(self._state[0], self._state[1]):
             self._state = grown(self._state)
         a = np.zeros(self.joints) if measured is None else np.asarray(measured, dtype=float)
-        push(*self._state, stamp_ns, a, measured is not None)
         out = np.empty(self.joints)
-        estimate(*self._state, stamp_ns, self.delay, self.delay_ns, self.max_age_ns, self._central, out)
+        estimate(*self._state, stamp_ns, a, measured is not None, self.delay, self.delay_ns, self.max_age_ns,
+                 self._central, out)
         return tuple(out.tolist())  # type: ignore[return-value]
 
     def record(self, model_acceleration: JointValues) -> None:

@@ -45,9 +45,9 @@ STRUCTURE = frozenset({"joint_names", "model_urdf", "tde_delay", "tde_alignment"
  P_MODEL_AT) = range(19)
 P_JOINT = 19  # c1, c2, k, varpi: joints values each
 J_C1, J_C2, J_GAIN, J_VARPI = range(4)
-# Rows of the work array: s, O2^-1 (1 + O1) e', O2, equivalent control, N_hat, Delta_hat, u_r, u,
-# F = -M0^-1 (C0 q' + G0), -(C0 q' + G0), NN input x2 (last: the input is rows W_X, W_X + 1 in a row).
-W_S, W_T, W_O2, W_EQ, W_NN, W_DELTA, W_R, W_U, W_F, W_BIAS, W_X = range(11)
+# Rows of the work array: O2 s, equivalent control, N_hat, Delta_hat, u_r, u, M0^-1 (C0 q' + G0) = -F,
+# C0 q' + G0, NN input x2 (last: the input is rows W_X, W_X + 1 in a row).
+W_O2, W_EQ, W_NN, W_DELTA, W_R, W_U, W_F, W_BIAS, W_X = range(9)
 T_S, T_EQ, T_NN, T_TDE, T_R, T_DELTA, T_NN_OUT = (OUT_TERMS + i for i in range(7))  # PAPER_TERMS rows of out
 
 
@@ -123,7 +123,11 @@ def switch(saturate: bool, inv_layer: float, s: float) -> float:
 
 @jit
 def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
-    """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order."""
+    """U for the state measured at ``stamp_ns`` (Eqs. 28-45); terms in PAPER_TERMS order.
+
+    The parts that need every joint (the nominal model, N_hat, Delta_hat) come first; then
+    one pass per joint keeps its surface and control in registers, stores only what later
+    parts read, and U = M0 u closes the step: the command waits on few loads and stores."""
     counts, last, a, ring, flags, values, w_hat, mu, work, mass = state
     n = q.shape[0]
     v = out[OUT_VELOCITY]
@@ -133,22 +137,12 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     # Views only where a block takes an array (each view costs numba a reference-count pair);
     # the reference, the per-joint gains and the rows used here alone are read by index.
     alpha, ratio = p[P_ALPHA], p[P_RATIO]
-    o2, eq = work[W_O2], work[W_EQ]
+    saturate, inv_layer = p[P_SATURATE] != 0.0, p[P_INV_LAYER]
+    o2s, eq = work[W_O2], work[W_EQ]
     nn, delta, r, u = work[W_NN], work[W_DELTA], work[W_R], work[W_U]
-    f, bias = work[W_F], work[W_BIAS]
-    # Eq. 28 and the non-singular equivalent-control term of Eq. 31, per joint.
-    for j in range(n):
-        work[W_S, j], work[W_T, j], o2[j] = surface_terms(
-            q[j] - reference[0, j], v[j] - reference[1, j], p[P_JOINT + J_C1 * n + j], p[P_JOINT + J_C2 * n + j],
-            alpha, ratio)
+    solved = work[W_F]
     m0 = p[int(p[P_MODEL_AT]):]
-    model.mass_and_bias(m0, q, v, mass, bias)
-    for j in range(n):
-        bias[j] = -bias[j]
-    model.solve(m0, mass, bias, f)  # F = -M0^-1 (C0 q' + G0)
-    # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
-    for j in range(n):
-        eq[j] = reference[2, j] - f[j] - work[W_T, j] - p[P_JOINT + J_VARPI * n + j] * work[W_S, j]
+    model.mass_bias_solved(m0, q, v, mass, work[W_BIAS], solved)  # M0^-1 (C0 q' + G0) = -F
     use_nn = p[P_NN] != 0.0
     if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35; x = rows W_X, W_X + 1
         for j in range(n):
@@ -159,37 +153,45 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
         rbf.hidden(p[P_JOINT + 4 * n:int(p[P_MODEL_AT])], p[P_NN_SCALE], work[W_X:], mu)
         rbf.output(w_hat, mu, nn)
     else:
-        nn[:] = 0.0
+        for j in range(n):
+            nn[j] = 0.0
     use_tde = p[P_TDE] != 0.0
     if use_tde:  # Delta_hat, Eq. 42
-        tde.push(ring, flags, values, stamp_ns, a, known)
-        tde.estimate(ring, flags, values, stamp_ns, int(p[P_TDE_DELAY]), int(p[P_TDE_DELAY_NS]),
+        tde.estimate(ring, flags, values, stamp_ns, a, known, int(p[P_TDE_DELAY]), int(p[P_TDE_DELAY_NS]),
                      int(p[P_TDE_MAX_AGE_NS]), p[P_TDE_CENTRAL] != 0.0, delta)
     else:
-        delta[:] = 0.0
+        for j in range(n):
+            delta[j] = 0.0
     for j in range(n):
-        r[j] = -p[P_JOINT + J_GAIN * n + j] * switch(p[P_SATURATE] != 0.0, p[P_INV_LAYER], work[W_S, j])
-        u[j] = eq[j] - nn[j] - delta[j] + r[j]
-    model.multiply(mass, u, out[OUT_EFFORT], 1.0)  # U = M0 u
+        # Eq. 28 and the non-singular equivalent-control term of Eq. 31.
+        s, t, o2 = surface_terms(q[j] - reference[0, j], v[j] - reference[1, j], p[P_JOINT + J_C1 * n + j],
+                                 p[P_JOINT + J_C2 * n + j], alpha, ratio)
+        # Equivalent control, Eqs. 31 and 45: qd'' - F - O2^-1 (1 + O1) e' - varpi s.
+        eq_j = reference[2, j] + solved[j] - t - p[P_JOINT + J_VARPI * n + j] * s
+        r_j = -p[P_JOINT + J_GAIN * n + j] * switch(saturate, inv_layer, s)
+        u[j] = eq_j - nn[j] - delta[j] + r_j
+        eq[j], r[j], o2s[j] = eq_j, r_j, o2 * s  # O2 s element-wise, for Eq. 52
+        out[T_S, j], out[T_DELTA, j], out[T_NN_OUT, j] = s, delta[j], nn[j]  # PAPER_TERMS, term-major
+    # U = M0 u and the terms M0 eq, -M0 N_hat, -M0 Delta_hat, M0 u_r in one pass over M0 (each
+    # row summed left to right, as model.multiply).
+    for i in range(n):
+        m = mass[i, 0]
+        tu, te, tn, td, tr = m * u[0], m * eq[0], m * nn[0], m * delta[0], m * r[0]
+        for j in range(1, n):
+            m = mass[i, j]
+            tu += m * u[j]
+            te += m * eq[j]
+            tn += m * nn[j]
+            td += m * delta[j]
+            tr += m * r[j]
+        out[OUT_EFFORT, i], out[T_EQ, i], out[T_NN, i], out[T_TDE, i], out[T_R, i] = tu, te, -tn, -td, tr
     if use_tde:
         # g_k = M0^-1 U_k + F_k + N_hat_k = u_k + F_k + N_hat_k (Eq. 41), for later estimates.
         for j in range(n):
-            u[j] = u[j] + f[j] + nn[j]
+            u[j] = u[j] - solved[j] + nn[j]
         tde.record(ring, flags, values, u)
-    if use_nn:
-        # Eq. 52 with (O2 s) element-wise; integrated over the coming step.
-        for j in range(n):
-            o2[j] = o2[j] * work[W_S, j]
-        rbf.adapt(w_hat, mu, o2, p[P_NN_RATE], p[P_NN_LEAKAGE], dt)
-    # PAPER_TERMS, term-major.
-    for j in range(n):
-        out[T_S, j] = work[W_S, j]
-        out[T_DELTA, j] = delta[j]
-        out[T_NN_OUT, j] = nn[j]
-    model.multiply(mass, eq, out[T_EQ], 1.0)
-    model.multiply(mass, nn, out[T_NN], -1.0)
-    model.multiply(mass, delta, out[T_TDE], -1.0)
-    model.multiply(mass, r, out[T_R], 1.0)
+    if use_nn:  # Eq. 52, integrated over the coming step
+        rbf.adapt(w_hat, mu, o2s, p[P_NN_RATE], p[P_NN_LEAKAGE], dt)
     return dt
 
 

@@ -43,6 +43,23 @@ def test_the_two_link_urdf_is_the_closed_form() -> None:
             np.testing.assert_allclose(xb, xa, rtol=1e-10)
 
 
+@pytest.mark.parametrize("arm", [PlantConfig(), PlantConfig(model_urdf="two_link.urdf", model_closed_form=False),
+                                 PlantConfig(model_urdf="ur5e.urdf")], ids=["closed form", "chain", "ur5e"])
+def test_mass_bias_solved_is_mass_and_bias_then_solve(arm: PlantConfig) -> None:
+    """The one call the sliding-mode laws make gives the numbers of the two calls, bit for bit."""
+    m, n = model.pack(arm, 1.1), model.joints(arm)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        q, v = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
+        mass, bias, solved = np.empty((n, n)), np.empty(n), np.empty(n)
+        model.mass_and_bias(m, q, v, mass, bias)
+        model.solve(m, mass, bias, solved)
+        one = np.empty((n, n)), np.empty(n), np.empty(n)
+        model.mass_bias_solved(m, q, v, *one)
+        for got, want in zip(one, (mass, bias, solved), strict=True):
+            assert np.array_equal(got, want)
+
+
 def test_the_chain_plant_runs_the_paper_arm_as_the_closed_form_does() -> None:
     start = {"initial_position": (0.3, -0.2), "initial_velocity": (0.1, 0.4)}
     closed = ArmPlant(PlantConfig(**start))

@@ -31,6 +31,7 @@ import re
 import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import CancelledError
 from multiprocessing import resource_tracker
 from multiprocessing.pool import Pool
 from types import TracebackType
@@ -197,10 +198,24 @@ def _dask_map(client: Any, address: str, fn: Callable[[T], R], items: Sequence[T
             if future.status == "cancelled":  # the client cancels every future when the scheduler is lost
                 lost = True
                 raise ClusterLost(f"lost the dask scheduler at {address}")
-            try:
-                result = future.result()
-            except KilledWorker as exc:
-                raise ClusterLost(f"the dask cluster at {address}: workers died running a task ({exc})") from None
+            # A finished task's result lives on its worker: if that worker dies before the result is
+            # fetched, dask computes the task again, so the wait goes on under the same watch.
+            while True:
+                try:
+                    result = future.result(timeout=POLL_S)
+                    break
+                except TimeoutError:  # (asyncio's, the builtin since Python 3.11)
+                    alone_since = _watch_workers(client, address, worker_timeout, alone_since, say)
+                except CancelledError:  # the client cancels every future when the scheduler is lost
+                    lost = True
+                    raise ClusterLost(f"lost the dask scheduler at {address}") from None
+                except OSError:  # the comm to the scheduler closed while the result was fetched
+                    if _workers(client) is not None:
+                        raise
+                    lost = True
+                    raise ClusterLost(f"lost the dask scheduler at {address}") from None
+                except KilledWorker as exc:
+                    raise ClusterLost(f"the dask cluster at {address}: workers died running a task ({exc})") from None
             yield index[future.key], result
     finally:
         if not lost:  # (a lost scheduler holds nothing to cancel)

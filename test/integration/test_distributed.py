@@ -12,6 +12,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -108,14 +109,17 @@ def test_unreachable_scheduler_is_one_line(tmp_path: Path) -> None:
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_ends_the_driver_and_leaves_no_trial_running(tmp_path: Path, signum: signal.Signals) -> None:
     url = f"sqlite:///{tmp_path / 'study.db'}"
+    # More trials than any machine finishes before the signal (20 took under 2 s with a warm
+    # kernel cache): it comes once the first trial is told, with the next batch in flight.
     driver = subprocess.Popen([sys.executable, "-m", "arm_controller.cli.tune", "--controller", "nftsmc_tde",
-                               "--trials", "20", "--workers", "2", "--duration", "3", "--storage", url,
+                               "--trials", "1000", "--workers", "2", "--duration", "3", "--storage", url,
                                "--out", str(tmp_path)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                               text=True)
     try:
         assert driver.stderr is not None
-        assert "up to 20 trials" in driver.stderr.readline()  # the study is open, the first batch starts
-        time.sleep(2.0)
+        assert "up to 1000 trials" in driver.stderr.readline()  # the study is open, the first batch starts
+        told = driver.stderr.readline()
+        assert told.startswith("arm-tune: trial "), told
         driver.send_signal(signum)
         _, err = driver.communicate(timeout=60)
     finally:
@@ -174,18 +178,23 @@ def _start(args: list[str]) -> subprocess.Popen[str]:
 
 
 def _wait_for(proc: subprocess.Popen[str], pattern: str, timeout: float = 240) -> list[str]:
-    """stderr lines of ``proc`` up to and including the first that matches ``pattern``."""
+    """stderr lines of ``proc`` up to and including the first that matches ``pattern``; after
+    ``timeout`` s without it, ``proc`` is killed (a read that blocks ends) and the test fails."""
     assert proc.stderr is not None
     lines: list[str] = []
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        line = proc.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        if re.search(pattern, line):
-            return lines
-    raise AssertionError(f"no line matching {pattern!r}: {lines}")
+    watchdog = threading.Timer(timeout, proc.kill)
+    watchdog.start()
+    try:
+        while True:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if re.search(pattern, line):
+                return lines
+    finally:
+        watchdog.cancel()
+    raise AssertionError(f"no line matching {pattern!r} within {timeout:g} s: {lines}")
 
 
 def _finish(proc: subprocess.Popen[str], timeout: float = 120) -> tuple[str, str]:

@@ -91,10 +91,12 @@ class TrialSeededSampler(BaseSampler):
 
 def holds_parameters(trial: FrozenTrial) -> bool:
     """Whether ``trial``'s parameter set counts as tried: complete, running (someone is at
-    it), pruned, or failed with its runs recorded (it diverged). A trial failed before its
-    runs came back (an interrupt, a lost cluster, a dead driver) or as a duplicate does not."""
+    it), pruned, or failed by its own runs (a law diverged or raised: its ``error``). A trial
+    failed otherwise does not: an interrupt, a lost cluster, a duplicate, or a dead driver,
+    even one killed after it recorded the runs and before it told the value (SIGKILL
+    between the two storage calls: the runs are there, the value never counted)."""
     if trial.state == TrialState.FAIL:
-        return bool(trial.user_attrs.get("runs"))
+        return "error" in trial.user_attrs
     return trial.state in (TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING, TrialState.PRUNED)
 
 

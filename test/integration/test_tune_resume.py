@@ -198,8 +198,10 @@ def test_a_killed_driver_is_failed_and_the_study_resumes(tmp_path: Path, kind: s
     outputs += _finish(again)
     assert again.returncode == 0, outputs[-1]
     trials = _check(url, 18)
+    # Failed, and not by its runs (no error): a SIGKILL can land after the runs were recorded
+    # and before the value was told (two storage calls), so the runs may be there.
     stale = [t for t in trials if str(t.user_attrs.get("worker", "")).endswith(f":{doomed.pid}")
-             and t.state == optuna.trial.TrialState.FAIL and not t.user_attrs.get("runs")]
+             and t.state == optuna.trial.TrialState.FAIL and "error" not in t.user_attrs]
     assert len(stale) == 1, [(t.number, t.state) for t in trials]  # the trial it was running
     assert re.search(rf"arm-tune: trial {stale[0].number} of driver \S+:{doomed.pid} failed: its driver stopped",
                      outputs[1] + outputs[-1]), outputs

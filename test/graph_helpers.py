@@ -23,6 +23,18 @@ from arm_sim.plant import PlantConfig
 
 WAIT = 40.0  # wall s: the longest any single wait in these tests may take
 
+# Fast DDS's own log line, e.g. "2026-12-25 03:55:35.742 [RTPS_TRANSPORT_SHM Error] Failed
+# init_port fastdds_port7003: open_and_lock_file failed -> Function open_port_internal":
+# the middleware writes it to stdout when nodes starting together race for a shared-memory
+# port, then falls back to UDP. It is not the node's output, so line counts skip it.
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+_FASTDDS_LOG = re.compile(r"^\d{4}-\d\d-\d\d [\d:.]+ \[[A-Z0-9_]+ (Error|Warning|Info)\] .* -> Function \w+$")
+
+
+def output_lines(text: str) -> list[str]:
+    """The non-blank lines of a node's output, without the middleware's own log lines."""
+    return [line for line in text.splitlines() if line.strip() and not _FASTDDS_LOG.match(_ANSI.sub("", line))]
+
 
 class Graph:
     """Node processes on one leased domain, their logs in ``directory``; all stopped on exit."""
@@ -112,7 +124,26 @@ def probe(lease: DomainLease) -> Iterator[Any]:
                 raise AssertionError(f"probe: timed out waiting for {what}")
             executor.spin_once(timeout_sec=0.01)
 
+    def call(client: Any, request: Any, timeout: float = WAIT, answer_timeout: float = 2.0) -> Any:
+        """Call a service whose request may be repeated, sending it again while no answer comes.
+
+        An answer can be lost just after discovery (``arm_controller.nodes.lifecycle_client``).
+        """
+        spin_until(client.service_is_ready, timeout, f"{client.srv_name}")
+        deadline = time.monotonic() + timeout
+        while True:
+            future = client.call_async(request)
+            resend = min(deadline, time.monotonic() + answer_timeout)
+            while not future.done() and time.monotonic() < resend:
+                executor.spin_once(timeout_sec=0.01)
+            if future.done():
+                return future.result()
+            client.remove_pending_request(future)
+            if time.monotonic() >= deadline:
+                raise AssertionError(f"probe: timed out waiting for an answer of {client.srv_name}")
+
     node.spin_until = spin_until  # type: ignore[attr-defined]
+    node.call = call  # type: ignore[attr-defined]
     try:
         yield node
     finally:

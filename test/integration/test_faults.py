@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from graph_helpers import WAIT, Graph, plant_values, probe, wait_file_size
+from graph_helpers import WAIT, Graph, output_lines, plant_values, probe, wait_file_size
 from rclpy.qos import QoSHistoryPolicy, QoSProfile, QoSReliabilityPolicy
 from rosbags.highlevel import AnyReader
 from sensor_msgs.msg import JointState
@@ -160,7 +160,9 @@ REALTIME = pytest.mark.flaky(reruns=2, reruns_delay=2)
 
 @REALTIME
 def test_realtime_refuses_bad_commands(tmp_path: Path) -> None:
-    config = dataclasses.replace(PlantConfig(), duration=0.8, enable_backlash=False)
+    # 1.6 s at 1 kHz: the probe below answers a fraction of the states (best effort, a dozen
+    # publishes from Python per state), 130-140 of 800 on a quiet 2-core machine here.
+    config = dataclasses.replace(PlantConfig(), duration=1.6, enable_backlash=False)
     received: list[dict] = []
     codec = JointStateCodec(NAMES)
     arrays = Float64MultiArrayCodec(2)
@@ -222,7 +224,7 @@ def test_realtime_refuses_bad_commands(tmp_path: Path) -> None:
     assert "0 watchdog trip(s)" in log
     # No applied torque was ever a bad command (they would show as NaN or +-1 N m after the limit).
     applied = np.array([m["effort"] for m in bag_messages(tmp_path / "bag", "/joint_states")])
-    assert len(applied) > 200 and np.isfinite(applied).all()  # the plant publishes 800
+    assert len(applied) > 200 and np.isfinite(applied).all()  # the plant publishes 1600
     assert np.abs(applied).max() <= 0.3 + 1e-12, np.abs(applied).max()
     statuses = diagnostics.read_bag(tmp_path / "bag")
     assert any(s["level"] == diagnostics.WARN and "refused command" in s["message"] for s in statuses)
@@ -435,7 +437,7 @@ def test_bad_new_parameters_exit_2_with_one_line(module: str, args: list[str], n
         cmd += ["-p", arg]
     with DomainLease() as lease:
         proc = subprocess.run(cmd, env=lease.env(), capture_output=True, text=True, timeout=WAIT, check=False)
-    lines = [x for x in (proc.stdout + proc.stderr).splitlines() if x.strip()]
+    lines = output_lines(proc.stdout + proc.stderr)
     assert proc.returncode == 2 and len(lines) == 1, (proc.returncode, lines)
     for name in names:
         assert name in lines[0], (name, lines[0])

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 import pytest
 import yaml
-from graph_helpers import probe
+from graph_helpers import output_lines, probe
 from rosbags.highlevel import AnyReader
 
 from arm_controller.analysis.metrics import score_run
@@ -347,7 +347,7 @@ def test_bag_readable_with_mcap_package(graph_runs: Callable[..., GraphRun]) -> 
 def test_bad_parameter_exits_2_with_one_line(module: str, ros_args: list[str], names: list[str]) -> None:
     with DomainLease() as lease:
         code, out, err = _run_node(module, ros_args, lease.env())
-    lines = [line for line in (out + err).splitlines() if line.strip()]
+    lines = output_lines(out + err)
     assert code == EXIT_BAD_INPUT, (code, lines)
     assert len(lines) == 1, lines
     for name in names:
@@ -374,9 +374,7 @@ def test_controller_refuses_invalid_parameter_at_runtime(tmp_path: Path) -> None
             node.spin_until(services_ready, PROCESS_TIMEOUT, "the /controller parameter services")
 
             def call(client: Any, request: Any) -> Any:
-                future = client.call_async(request)
-                node.spin_until(future.done, 20.0, "an answer from the controller")
-                return future.result()
+                return node.call(client, request, 20.0)
 
             def get_alpha() -> float:
                 (value,) = call(get_client, GetParameters.Request(names=["alpha"])).values

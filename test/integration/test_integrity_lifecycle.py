@@ -19,7 +19,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import pytest
-from graph_helpers import Graph, plant_values, probe
+from graph_helpers import Graph, output_lines, plant_values, probe
 
 from arm_controller.bags.runstatus import read_status
 from arm_controller.cli import experiment
@@ -159,7 +159,7 @@ def _signal_experiment(engine: str, sig: signal.Signals, tmp_path: Path) -> tupl
 
 def _one_line(stderr: str, *, allowed_before: tuple[str, ...] = ()) -> str:
     assert "Traceback" not in stderr, stderr
-    lines = [line for line in stderr.splitlines() if line.strip()]
+    lines = output_lines(stderr)
     extra = [line for line in lines[:-1] if not line.startswith(allowed_before)] if allowed_before else lines[:-1]
     assert lines and not extra, f"expected one line, got:\n{stderr}"
     return lines[-1]
@@ -454,7 +454,10 @@ def test_graph_run_names_a_foreign_node_that_joined_its_domain(tmp_path: Path,
             return self
 
     monkeypatch.setattr(graph, "DomainLease", JoinedLease)
-    plant = load_plant(config_dir(), {"duration": 1.0, "seed": 0})  # node discovery takes ~1-2 s
+    # The plant sees the probe's node name 0.4-3 s after its start (Fast DDS announces a participant
+    # every 3 s): a run of 1 s of sim time (2 s of wall time) ended before it was seen in 1 of 5 tries.
+    # 10 s of sim time outlasts that; the plant aborts when it sees the probe, so the test is no longer.
+    plant = load_plant(config_dir(), {"duration": 10.0, "seed": 0})
     controller = load_controller(config_dir(), "pid", {"trajectory": "periodic"})
     with stack, pytest.raises(RunFailed) as failure:
         graph.run_graph(plant, controller, tmp_path)

@@ -28,6 +28,7 @@ from datetime import datetime
 from pathlib import Path
 
 import pytest
+from graph_helpers import output_lines
 
 from arm_controller import paths
 from arm_controller.cli import experiment
@@ -56,7 +57,7 @@ def tool(module: str, *args: str, cwd: Path | None = None, shell_suffix: str = "
 def one_line(proc: subprocess.CompletedProcess[str], prog: str, code: int = 2) -> str:
     assert proc.returncode == code, (proc.returncode, proc.stderr)
     assert "Traceback" not in proc.stderr, proc.stderr
-    lines = [x for x in proc.stderr.splitlines() if x.strip()]
+    lines = output_lines(proc.stderr)
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(f"{prog}: "), lines[0]
     return lines[0]
@@ -193,7 +194,7 @@ def test_node_refuses_an_undeclared_parameter_naming_the_closest(node_runs, case
     code, text, directory = node_runs[case]
     assert code == 2, (code, text)
     assert "Traceback" not in text, text
-    lines = [x for x in text.splitlines() if x.strip()]
+    lines = output_lines(text)
     assert len(lines) == 1, text  # refused before the node logged or made anything
     assert f"parameter '{name}'" in lines[0] and "not a parameter of node" in lines[0], lines[0]
     if closest is None:
@@ -220,7 +221,7 @@ def test_a_p_rule_that_a_params_file_section_beats_is_one_line_naming_the_fix(tm
         proc = subprocess.run([PY, "-m", PLANT, *args], env=lease.env(), cwd=tmp_path, capture_output=True,
                               text=True, timeout=WAIT, check=False)
     assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    lines = [x for x in (proc.stdout + proc.stderr).splitlines() if x.strip()]
+    lines = output_lines(proc.stdout + proc.stderr)
     assert len(lines) == 1 and "Traceback" not in lines[0], lines
     assert lines[0].startswith("plant_node.py: node 'plant': parameter 'duration': -p duration:=2.0 did not take: "
                                "the node has 10.0"), lines[0]
@@ -548,7 +549,7 @@ def test_stdout_closed_by_the_reader_is_one_line_exit_2(module, prog, args):
     proc.stdout.close()  # like `| head -c0`: the reader is gone before the results
     err = proc.stderr.read()
     assert proc.wait(timeout=WAIT * 3) == 2, err
-    lines = [x for x in err.splitlines() if x.strip()]
+    lines = output_lines(err)
     assert "Traceback" not in err and len(lines) == 1 and lines[0].startswith(f"{prog}: "), err
     assert "standard output" in lines[0]
 

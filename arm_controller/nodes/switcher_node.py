@@ -19,15 +19,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState
 from rclpy.node import Node
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 
 from arm_controller import wire
 from arm_controller.controllers import registry
 from arm_controller.engines.switching import Switch, node_name, parse_switch
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.lifecycle_client import ANSWER_TIMEOUT_S, LifecycleClient
 from arm_controller.nodes.runtime import run_node
 from arm_controller.wire.qos import LOCKSTEP_QOS
 from arm_sim.params import param
@@ -41,6 +40,9 @@ class SwitcherConfig:
 
     schedule: str = field(default="", metadata=param("LAW:TIME,... : the first law from 0, each next from its "
                                                      "sim time on (e.g. pid:0,nftsmc_arbnn:3.0)"))
+    answer_timeout: float = field(default=ANSWER_TIMEOUT_S, metadata=param(
+        "wall s a law's lifecycle service may take to answer before its state is asked instead "
+        "(an answer can be lost just after discovery)", minimum=0.0, minimum_open=True))
 
 
 class SwitcherNode(Node):
@@ -55,11 +57,11 @@ class SwitcherNode(Node):
         self.done = False
         self.exit_code = 0
         laws = list(dict.fromkeys(s.law for s in self.switches))
-        self._lifecycle: dict[str, Any] = {
-            law: self.create_client(ChangeState, f"{node_name(law)}/change_state") for law in laws}
+        self._lifecycle = {law: LifecycleClient(self, node_name(law), config.answer_timeout, on_update=self._pump)
+                           for law in laws}
         self._queue: list[tuple[str, int]] = [(law, Transition.TRANSITION_CONFIGURE) for law in laws]
         self._queue.append((self.switches[0].law, Transition.TRANSITION_ACTIVATE))
-        self._pending: Future[Any] | None = None
+        self._pending: LifecycleClient | None = None  # the law whose transition is in flight
         self._last = ""
         self._next = 1  # the next switch
         self._subscribed = False
@@ -68,11 +70,11 @@ class SwitcherNode(Node):
     def _pump(self) -> None:
         """Send the next queued transition once the previous one is answered (and its service is up)."""
         if self._pending is not None:
-            if not self._pending.done():
+            self._pending.poll()
+            if self._pending.outcome is None:
                 return
-            result = self._pending.result()
-            self._pending = None
-            if result is None or not result.success:
+            succeeded, self._pending = self._pending.outcome, None
+            if not succeeded:
                 self.get_logger().error(f"a lifecycle transition failed: {self._last}")
                 self.exit_code = wire.EXIT_RUN_FAILED
                 self.done = True
@@ -80,14 +82,12 @@ class SwitcherNode(Node):
         if self._queue:
             law, transition = self._queue[0]
             client = self._lifecycle[law]
-            if not client.service_is_ready():
+            if not client.ready():
                 return
             self._queue.pop(0)
-            request = ChangeState.Request()
-            request.transition.id = transition
             self._last = f"{node_name(law)}: transition {transition}"
-            self._pending = client.call_async(request)
-            self._pending.add_done_callback(lambda _f: self._pump())
+            self._pending = client
+            client.change(transition)
             return
         if not self._subscribed:
             self._subscribed = True  # every law configured, the first active: let the run begin

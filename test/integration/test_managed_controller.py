@@ -14,11 +14,11 @@ from typing import Any
 
 from graph_helpers import Graph, probe
 from lifecycle_msgs.msg import Transition
-from lifecycle_msgs.srv import ChangeState, GetState
 from sensor_msgs.msg import JointState
 
 from arm_controller.engines.experiment import load_controller
 from arm_controller.engines.isolation import DomainLease
+from arm_controller.nodes.lifecycle_client import LifecycleClient
 from arm_controller.paths import config_dir
 from arm_controller.wire.cdr import JointStateCodec
 from arm_controller.wire.qos import LOCKSTEP_QOS
@@ -35,8 +35,7 @@ class Manager:
 
     def __init__(self, node: Any) -> None:
         self.node = node
-        self.change = node.create_client(ChangeState, "/controller/change_state")
-        self.get = node.create_client(GetState, "/controller/get_state")
+        self.lifecycle = LifecycleClient(node, "/controller")
         self.states = node.create_publisher(JointState, "joint_states", LOCKSTEP_QOS)
         self.codec = JointStateCodec(NAMES)
         self.commands: list[dict] = []
@@ -49,19 +48,26 @@ class Manager:
     def _on_controller_state(self, msg: Any) -> None:
         self.controller_states[msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec] = msg
 
-    def call(self, client: Any, request: Any) -> Any:
-        self.node.spin_until(client.service_is_ready, what=f"{client.srv_name}")
-        future = client.call_async(request)
-        self.node.spin_until(future.done, what=f"an answer of {client.srv_name}")
-        return future.result()
+    def _settle(self, what: str) -> None:
+        def settled() -> bool:
+            self.lifecycle.poll()
+            return not self.lifecycle.busy
+
+        self.node.spin_until(settled, what=what)
 
     def state(self) -> str:
-        return str(self.call(self.get, GetState.Request()).current_state.label)
+        self.node.spin_until(self.lifecycle.ready, what="/controller's lifecycle services")
+        self.lifecycle.ask_state()
+        self._settle("an answer of /controller/get_state")
+        assert self.lifecycle.state is not None
+        return self.lifecycle.state
 
     def transition(self, transition_id: int) -> bool:
-        request = ChangeState.Request()
-        request.transition.id = transition_id
-        return bool(self.call(self.change, request).success)
+        self.node.spin_until(self.lifecycle.ready, what="/controller's lifecycle services")
+        self.lifecycle.change(transition_id)
+        self._settle(f"the outcome of transition {transition_id}")
+        assert self.lifecycle.outcome is not None
+        return self.lifecycle.outcome
 
     def send_state(self, q: tuple[float, float]) -> int:
         """Publish one /joint_states sample (the next stamp) and return its stamp."""

@@ -21,7 +21,8 @@
 
 Each message handler takes the raw CDR bytes and returns what to publish
 (:class:`Outgoing`); the node (:mod:`arm_controller.nodes.controller_node`) only moves
-bytes between the topics and these methods, and runs the take-over poll on a timer.
+bytes between the topics and these methods (the command first, then
+:meth:`ControllerLifecycle.controller_state`), and runs the take-over poll on a timer.
 """
 
 from __future__ import annotations
@@ -48,10 +49,13 @@ TAKE_OVER_QUIET = 0.01
 
 
 class Outgoing(NamedTuple):
-    """What one answered state publishes."""
+    """What one answered state publishes: the command, then its ``/controller_state``.
+
+    The state message is built after the command is sent (:meth:`ControllerLifecycle.controller_state`),
+    off the lockstep's critical path; the law does not step in between (one step per state)."""
 
     command: bytes
-    state: bytes | None  # the /controller_state; None for a command sent again (a re-sent state)
+    step: Step | None  # the step answered; None for a command sent again (a re-sent state)
 
 
 class ControllerLifecycle:
@@ -187,7 +191,7 @@ class ControllerLifecycle:
         if step is None:
             return None  # refused, or not sent (the loop then answers no re-send of it either)
         if step is RESEND:
-            return Outgoing(self._last_command, None)  # a re-sent state: answer it again
+            return Outgoing(self._last_command, None)  # a re-sent state: answer it again (no new state)
         assert isinstance(step, Step)
         return self._outgoing(step)
 
@@ -234,7 +238,14 @@ class ControllerLifecycle:
         assert messages is not None and loop is not None
         command = messages.command(step)
         self._last_command = command
-        return Outgoing(command, messages.controller_state(step, loop.law))
+        return Outgoing(command, step)
+
+    def controller_state(self, out: Outgoing) -> bytes | None:
+        """The ``/controller_state`` of an answer, once its command is sent (None for a re-sent command):
+        reference, errors, effort as sent, the law's terms and its weights as this step left them."""
+        if out.step is None or self.messages is None or self.loop is None:
+            return None
+        return self.messages.controller_state(out.step, self.loop.law)
 
     def _answer_waiting(self) -> list[Outgoing]:
         """The take-over: the offset of the first command, and the answer to the state left unanswered."""

@@ -250,9 +250,10 @@ class ControllerNode(LifecycleNode):
             self._publish(out)
 
     def _publish(self, out: Outgoing) -> None:
-        self.command_pub.publish(out.command)
-        if out.state is not None:
-            self.state_pub.publish(out.state)
+        self.command_pub.publish(out.command)  # first: the plant waits for it
+        state = self.lifecycle.controller_state(out)
+        if state is not None:
+            self.state_pub.publish(state)
 
     def _publish_all(self, outgoing: list[Outgoing]) -> None:
         for out in outgoing:

@@ -79,8 +79,9 @@ def test_active_it_answers_each_state_as_the_loop_does_with_its_controller_state
         expected = twin.answer(k * DT, NAMES, q)
         assert isinstance(out, Outgoing) and isinstance(expected, Step)
         assert effort_of(out.command) == (k * DT, expected.effort)
-        assert out.state is not None
-        msg = decode(CONTROLLER_STATE, out.state)
+        data = life.controller_state(out)
+        assert data is not None
+        msg = decode(CONTROLLER_STATE, data)
         assert msg["controller_type"] == "nftsmc_tde" and msg["step"] == k and msg["stamp"] == k * DT
         assert tuple(msg["effort"]) == expected.effort
         assert tuple(msg["error"]) == pytest.approx([a - b for a, b in zip(q, expected.reference.position,
@@ -94,6 +95,7 @@ def test_a_re_sent_state_gets_the_same_command_again_without_a_controller_state(
     first = life.on_state(state(0, (0.1, 0.4)))
     again = life.on_state(state(0, (0.1, 0.4)))
     assert first is not None and again == Outgoing(first.command, None)
+    assert life.controller_state(again) is None
 
 
 def test_undecodable_bytes_are_refused_and_counted() -> None:
@@ -239,6 +241,7 @@ def test_a_planner_trajectory_is_followed_and_a_malformed_one_refused() -> None:
     references = []
     for stamp in (0, round(1e9)):  # from the first state on (stamp 0: start now), to (1, 0) 1 s later
         out = life.on_state(STATES.encode(stamp, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)))
-        assert out is not None and out.state is not None
-        references.append(tuple(decode(CONTROLLER_STATE, out.state)["reference_position"]))
+        data = None if out is None else life.controller_state(out)
+        assert data is not None
+        references.append(tuple(decode(CONTROLLER_STATE, data)["reference_position"]))
     assert references == [pytest.approx((0.0, 0.0)), pytest.approx((1.0, 0.0))]

@@ -310,6 +310,10 @@ def test_cli_seeds_tables_and_bad_input(tmp_path: Path) -> None:
         "arm-experiment: parameter '--seeds': given with --seed; use one of them"]
     proc = _cli("--engine", "batch", "--seeds", "4-2")
     assert proc.returncode == 2 and "'--seeds'" in proc.stderr and "A <= B" in proc.stderr
+    proc = _cli("--engine", "batch", "--seeds", "0,,1")  # issue 16, item 12: an empty item
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("arm-experiment: parameter '--seeds': got '0,,1': an empty item")
     proc = _cli("--engine", "batch", "--output-dir", str(tmp_path))
     assert proc.returncode == 2 and "the batch engine writes no files" in proc.stderr
 

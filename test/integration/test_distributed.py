@@ -265,3 +265,28 @@ def test_tune_whose_scheduler_dies_keeps_every_finished_trial(tmp_path: Path, do
     assert optuna.trial.TrialState.RUNNING not in states
     assert states.count(optuna.trial.TrialState.COMPLETE) >= 2
     assert all(t.user_attrs.get("runs") for t in trials if t.state == optuna.trial.TrialState.COMPLETE)
+
+
+def test_tune_whose_only_worker_dies_gives_up_after_the_timeout(tmp_path: Path, doomed_cluster: Cluster) -> None:
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    driver = _start(["arm_controller.cli.tune", "--controller", "nftsmc_tde", "--trials", "40", "--workers", "2",
+                     "--duration", "0.5", "--storage", url, "--study-name", "s", "--out", str(tmp_path),
+                     "--scheduler", doomed_cluster.address, "--worker-timeout", "3"])
+    _wait_for(driver, r"^arm-tune: trial \d+ .*; 2/40 ")  # a batch told
+    doomed_cluster.worker.kill()
+    lines = _wait_for(driver, "has no workers", timeout=60)
+    assert lines[-1].strip() == (f"arm-tune: the dask cluster at {doomed_cluster.address} has no workers; waiting "
+                                 "up to 3 s (--worker-timeout)"), lines
+    alone = time.monotonic()
+    _, stderr = _finish(driver)
+    waited = time.monotonic() - alone
+    assert driver.returncode == 1, stderr
+    assert "Traceback" not in stderr, stderr
+    assert stderr.strip().splitlines()[-1] == (f"arm-tune: the dask cluster at {doomed_cluster.address} has had no "
+                                               "workers for 3 s (--worker-timeout); the finished trials are kept in "
+                                               "the study (run again to resume)")
+    assert waited < 60, waited  # bounded: the timeout, then the report
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    states = [t.state for t in optuna.load_study(study_name="s", storage=url).trials]
+    assert optuna.trial.TrialState.RUNNING not in states  # the batch in flight is failed, not left running
+    assert states.count(optuna.trial.TrialState.COMPLETE) >= 2

@@ -269,6 +269,8 @@ class CompiledController(ControllerBase):
         for hook in (self.kernel.sample_gap, self.kernel.weights):
             if hook is not None:
                 preload(hook, self.params, self.state)
+        if self.kernel.weights is not None:  # and their norm, which /controller_state carries
+            preload(frobenius, self.kernel.weights(self.params, self.state))
 
     def sample_gap(self) -> None:
         """Forget the sample history (the kernel's ``sample_gap``; without one, start over)."""

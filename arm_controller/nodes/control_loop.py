@@ -99,12 +99,17 @@ class ControlLoop:
         self._gap_ns = round(ncfg.max_sample_gap * 1e9)
         if ncfg.tde_delay_time and not self.law.use_delay_time(ncfg.tde_delay_time, ncfg.max_sample_gap):
             self.warn(f"tde_delay_time is ignored: '{config.controller_type}' has no TDE")
+        # The law's compiled code loaded now (~0.3 s), not at the first sample; the reference's too
+        # (a pure function of t): on a cold cache it compiled at the first sample, and in realtime
+        # mode 0.3-0.7 s of states went unanswered (bench/realtime.py after `make setup`).
         preload = getattr(self.law, "preload", None)
-        if preload is not None:  # its compiled code loaded now (~0.3 s), not at the first sample
+        for what, load in (("law", preload), ("reference", lambda: self.reference.sample(0.0))):
+            if load is None:
+                continue
             try:
-                preload()
+                load()
             except Exception as exc:  # third-party code: its first step says what is wrong, as a law failure
-                self.warn(f"the law's compiled code could not be loaded ahead ({type(exc).__name__}: {exc}); "
+                self.warn(f"the {what}'s compiled code could not be loaded ahead ({type(exc).__name__}: {exc}); "
                           "it loads at the first sample")
 
     def reset(self) -> None:

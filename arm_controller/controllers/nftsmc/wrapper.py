@@ -49,6 +49,7 @@ class SlidingModeController(CompiledController):
         if self.params[P_TDE]:
             x = np.zeros(self.joints)
             preload(effort_limited, self.params, self.state, x, x, x, x)
+            preload(tde.full, self.state[3], self.state[4])  # advance's check with the delay in time
 
     def use_delay_time(self, delay_s: float, max_age_s: float) -> bool:
         """The TDE delay as a time (laws with a TDE); clears the TDE history."""

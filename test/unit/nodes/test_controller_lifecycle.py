@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import pytest
@@ -245,3 +249,53 @@ def test_a_planner_trajectory_is_followed_and_a_malformed_one_refused() -> None:
         assert data is not None
         references.append(tuple(decode(CONTROLLER_STATE, data)["reference_position"]))
     assert references == [pytest.approx((0.0, 0.0)), pytest.approx((1.0, 0.0))]
+
+
+
+REALTIME_NODE = {"qos_profile": "realtime", "tde_delay_time": 0.001, "max_sample_gap": 0.05,
+                 "reference_time": "first_sample"}
+
+
+def loaded_while_answering(ctype: str, node: dict[str, Any]) -> list[str]:
+    """The compiled functions loaded (from the cache, or compiled) after configuration, while answering."""
+    from numba.core.dispatcher import Dispatcher
+
+    life, _, _ = make(ctype, **node)
+    life.activate()
+    plant = ArmPlant(PlantConfig())
+    plant.step((0.0, 0.0))  # the plant's own code loaded before the spy
+    loaded: list[str] = []
+    add_overload = Dispatcher.add_overload
+
+    def spy(self: Any, cres: Any) -> None:
+        loaded.append(self.py_func.__qualname__)
+        add_overload(self, cres)
+
+    Dispatcher.add_overload = spy  # type: ignore[method-assign]
+    try:
+        for k in range(40):  # past a full TDE history with the delay in time (16 samples), and one gap
+            stamp = (k + (100 if k >= 30 else 0)) * 1_000_000
+            out = life.on_state(STATES.encode(stamp, plant.state[:2], (0.0, 0.0), (0.0, 0.0)))
+            assert isinstance(out, Outgoing), k
+            assert life.controller_state(out) is not None
+            plant.step(STATES.decode(out.command)["effort"])
+    finally:
+        Dispatcher.add_overload = add_overload  # type: ignore[method-assign]
+    return loaded
+
+
+@pytest.mark.parametrize("node", [{}, REALTIME_NODE], ids=["lockstep", "realtime"])
+@pytest.mark.parametrize("ctype", registry.controller_types())
+def test_configured_it_loads_no_compiled_code_while_it_answers(ctype: str, node: dict[str, Any]) -> None:
+    # Every compiled function the answers need is loaded (from the cache, else compiled) at
+    # configuration: on a cold cache the reference, the weight norm and the TDE's history check
+    # compiled at the first states, 0.4-0.6 s in which a realtime plant's watchdog tripped
+    # (bench/realtime.py after `make setup`). In a fresh process: this one has loaded them already.
+    proc = subprocess.run([sys.executable, __file__, ctype, json.dumps(node)], check=False, capture_output=True,
+                          text=True, timeout=120, cwd=Path(__file__).resolve().parents[3])
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout.splitlines()[-1]) == []
+
+
+if __name__ == "__main__":
+    print(json.dumps(loaded_while_answering(sys.argv[1], json.loads(sys.argv[2]))))

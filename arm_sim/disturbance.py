@@ -3,7 +3,10 @@
 I.i.d. uniform samples in [-bound, bound] per joint, one fresh vector each integration
 step, from a seeded PCG64 generator: the same sequence for every controller at the same
 seed. Samples are drawn in blocks for speed; the sequence does not depend on the block
-size (each double consumes one generator output, in order).
+size (each double consumes one generator output, in order). The block is small (256
+steps, about 0.05 ms to draw and convert) because a realtime plant draws it inside one
+tick: a block of 8192 took 4-5 ms, every 0.82 s, and made the commands of that tick late
+(bench/realtime.py).
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import numpy.typing as npt
 class UniformDisturbance:
     """``next()`` returns the disturbance torque per joint for the next step [N m] (one joint per bound)."""
 
-    def __init__(self, bound: tuple[float, ...], seed: int, block: int = 8192) -> None:
+    def __init__(self, bound: tuple[float, ...], seed: int, block: int = 256) -> None:
         if any(not b >= 0.0 for b in bound):
             raise ValueError(f"disturbance bound must be >= 0, got {bound!r}")
         self.bound = bound

@@ -59,6 +59,8 @@ from arm_controller.wire.diagnostics import SIM_TIME
 from arm_sim.params import to_parameters
 
 _STAMP = struct.Struct("<iI")
+BARE = "bare"  # the floor: bench/rtfloor.py's bare rclpy pair, no plant and no law
+FLOOR = Path(__file__).resolve().parent / "rtfloor.py"
 _DONE = re.compile(r"run complete: .*?(\d+) watchdog trip\(s\)")
 
 
@@ -86,6 +88,23 @@ def _stamp(data: bytes) -> int:
     return int(sec) * 1_000_000_000 + int(nsec)
 
 
+def _floor_row(rate: float, duration: float, work: Path, code: int | None,
+               arrivals: list[tuple[int, bytes]]) -> Row:
+    """The ``bare`` row: bench/rtfloor.py's driver's figures (no plant, no law: no RMSE, no watchdog)."""
+    nan = math.nan
+    result = json.loads((work / "floor.json").read_text()) if (work / "floor.json").is_file() else {}
+    published, answered = int(result.get("published", 0)), int(result.get("answered", 0))
+    latency_ms = {k: float(result.get(f"latency_{key}_ms", nan))
+                  for k, key in (("median", "median"), ("p99", "p99"), ("p99.9", "p999"), ("max", "max"))}
+    state_lag = [(t - _stamp(d)) * 1e-6 for t, d in arrivals]
+    return Row(
+        controller=BARE, rate_hz=rate, duration_s=duration, published=published, answered=answered,
+        latency_ms=latency_ms, state_lag_ms=float(np.median(state_lag)) if state_lag else nan,
+        late_share=int(result.get("late", 0)) / published if published else nan,
+        never_share=max(0, published - answered) / published if published else nan,
+        watchdog_trips=0, plant_exit=code, ended_s=duration, rmse=[nan, nan], lockstep_rmse=[nan, nan])
+
+
 def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 0, pin: bool = False) -> Row:
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -98,7 +117,7 @@ def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 
     from arm_msgs.msg import ControllerState
 
     plant = start_on_reference(load_plant(config_dir(), {"duration": duration}), "periodic")
-    controller = load_controller(config_dir(), law, {"trajectory": "periodic"})
+    controller = load_controller(config_dir(), "pid" if law == BARE else law, {"trajectory": "periodic"})
     period_ns = round(1e9 / rate)
     work.mkdir(parents=True, exist_ok=True)
     files = {
@@ -142,8 +161,14 @@ def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 
         try:
             for name in ("controller", "plant"):
                 log = work / f"{name}.log"
-                procs[name] = ManagedProcess([sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file",
-                                              str(files[name])], env=env, stdout=log, stderr=log)
+                command = [sys.executable, "-m", NODE_MODULES[name], "--ros-args", "--params-file", str(files[name])]
+                if law == BARE:  # bench/rtfloor.py's pair in the plant's and the controller's places
+                    cpu = (0 if name == "plant" else 1) if pin else -1
+                    command = [sys.executable, str(FLOOR), "--thread-priority", str(priority), "--cpu", str(cpu),
+                               *(["--role", "echo"] if name == "controller" else
+                                 ["--role", "driver", "--rate", repr(rate), "--duration", repr(duration),
+                                  "--out", str(work / "floor.json")])]
+                procs[name] = ManagedProcess(command, env=env, stdout=log, stderr=log)
             deadline = time.monotonic() + duration + 90.0
             while procs["plant"].running() and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
@@ -156,6 +181,8 @@ def run_one(law: str, rate: float, duration: float, work: Path, priority: int = 
             executor.shutdown(timeout_sec=1.0)
             node.destroy_node()
             context.try_shutdown()
+    if law == BARE:
+        return _floor_row(rate, duration, work, procs["plant"].returncode, arrivals)
     plant_log = (work / "plant.log").read_text(errors="replace")
     trips = _DONE.search(plant_log)
     # The plant's count; when it ended without its final status (diverged), the states the probe saw.
@@ -242,7 +269,9 @@ def _cell(law: str, rate: float, args: argparse.Namespace, work: Path) -> Row:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rates", default="1000,2000,5000,10000", help="wall-clock rates [Hz], comma list")
-    parser.add_argument("--controllers", default=",".join(controller_types()[:4]), help="laws, comma list")
+    parser.add_argument("--controllers", default=",".join([BARE, *controller_types()[:4]]),
+                        help=f"laws, comma list; '{BARE}': bare rclpy at the same rate and scheduling, the floor "
+                             "(bench/rtfloor.py)")
     parser.add_argument("--duration", type=float, default=20.0, help="wall seconds per run (default 20)")
     parser.add_argument("--thread-priority", type=int, default=0,
                         help="SCHED_FIFO priority of the plant's and the controller's executor thread "
@@ -254,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rates = [float(x) for x in args.rates.split(",")]
     laws = [x.strip() for x in args.controllers.split(",")]
-    unknown = [x for x in laws if x not in controller_types()]
+    unknown = [x for x in laws if x not in (BARE, *controller_types())]
     if unknown or not all(r > 0 for r in rates) or not args.duration > 0:
         print(f"realtime.py: bad --controllers {unknown} / --rates / --duration", file=sys.stderr)
         return 2

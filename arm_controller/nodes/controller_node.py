@@ -60,6 +60,7 @@ from arm_controller.controllers.node_config import ControllerNodeConfig, joint_d
 from arm_controller.nodes import ros_params
 from arm_controller.nodes.control_loop import LAW_READ_ONLY, NODE_READ_ONLY, ControlLoop
 from arm_controller.nodes.controller_lifecycle import TAKE_OVER_QUIET, ControllerLifecycle, Outgoing
+from arm_controller.nodes.node_log import QuickLog
 from arm_controller.nodes.runtime import run_node
 from arm_controller.paths import config_dir
 from arm_controller.scheduling import SCHEDULING_FIELDS, SchedulingConfig
@@ -109,7 +110,7 @@ class ControllerNode(LifecycleNode):
         ros_params.validate_on_set(self, self.config_class, self._reconfigure)
         ros_params.validate_on_set(self, ControllerNodeConfig, self._reconfigure_node,
                                    lambda node_config: node_config.check_joints(joint_names))
-        log = self.get_logger()
+        log = QuickLog(self.get_logger())  # the law's lines come from the loop (arm_controller.nodes.node_log)
         sched = ros_params.read(self, SchedulingConfig)
         scheduling.apply(sched)  # the executor's thread: this one
         if sched != SchedulingConfig():

@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 
 from arm_controller import scheduling, wire
 from arm_controller.nodes import ros_params
+from arm_controller.nodes.node_log import QuickLog
 from arm_controller.nodes.plant import description, report
 from arm_controller.nodes.plant.config import MODE_CONFIGS, PlantNodeConfig, other_mode_message
 from arm_controller.nodes.plant.guard import CommandGuard
@@ -84,6 +85,7 @@ class PlantNodeBase(Node):
             raise
 
     def _set_up(self) -> None:
+        self.log = QuickLog(self.get_logger())  # the lines of a running loop (arm_controller.nodes.node_log)
         source = f"node '{self.get_name()}'"
         foreign_param = other_mode_message(self.MODE, ros_params.given(self))
         if foreign_param is not None:
@@ -112,7 +114,7 @@ class PlantNodeBase(Node):
         self.interrupted = False  # set by the spin loop before close() after a signal
         created = time.monotonic()
         self._names = tuple(cfg.joint_names)
-        self.guard = CommandGuard(self._names, cfg.effort_limit, self.get_logger().warning,
+        self.guard = CommandGuard(self._names, cfg.effort_limit, self.log.warning,
                                   lambda message: self._publish_diagnostics(diagnostics.WARN, message))
         self.refusals, self.limiter = self.guard.refusals, self.guard.limiter
         self._graph_check = GraphCheck()
@@ -229,7 +231,7 @@ class PlantNodeBase(Node):
 
     def _abort(self, code: int, message: str) -> None:
         """End the run; the ERROR on /diagnostics carries the run status and the sim time (for the bag)."""
-        self.get_logger().error(f"run aborted: {message}")
+        self.log.error(f"run aborted: {message}")
         values = diagnostics.abort_values(self._status_values(), report.abort_status(code), self.plant.time)
         self.diag_pub.publish(diagnostics.encode(
             self._current_stamp(), diagnostics.plant_status(diagnostics.ERROR, f"run aborted: {message}", values,
@@ -248,7 +250,7 @@ class PlantNodeBase(Node):
         self.exit_code = code
 
     def _log_progress(self) -> None:
-        self.get_logger().info(f"sim t = {self.plant.time:.3f} s, step {self.plant.step_index}/{self.steps}")
+        self.log.info(f"sim t = {self.plant.time:.3f} s, step {self.plant.step_index}/{self.steps}")
 
     # -- start-up and the exclusive graph (wall clock) -----------------------------------------------
 

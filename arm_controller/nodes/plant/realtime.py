@@ -160,12 +160,12 @@ class RealtimePlantNode(PlantNodeBase):
             if event.kind == "trip":
                 message = (f"watchdog: no command for {event.silence_ns * 1e-6:.1f} ms; applying "
                            f"{self.free.safe_action} from step {event.step} (t = {t:.4f} s)")
-                self.get_logger().error(message)
+                self.log.error(message)
                 self._publish_diagnostics(diagnostics.ERROR, message)
             else:
                 message = (f"watchdog: commands resumed after {event.silence_ns * 1e-6:.1f} ms at step {event.step} "
                            f"(t = {t:.4f} s)")
-                self.get_logger().warning(message)
+                self.log.warning(message)
                 self._publish_diagnostics(diagnostics.OK, message)
 
     # -- the free-running loop -------------------------------------------------------------------

@@ -25,9 +25,11 @@ better. ``bench/realtime.py`` runs it as the law ``bare``, beside the laws, in o
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 if __package__ in (None, ""):  # run as a script: make `arm_controller` importable
@@ -36,8 +38,9 @@ if __package__ in (None, ""):  # run as a script: make `arm_controller` importab
 import rclpy
 from rclpy.clock import Clock
 from rclpy.clock_type import ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
 from sensor_msgs.msg import JointState  # type: ignore[import-untyped]
 
 from arm_controller import scheduling
@@ -50,21 +53,36 @@ NAMES = ("joint1", "joint2")
 SUBSCRIBERS = 2  # the echo and bench/realtime.py's probe, as the plant waits for the controller and the probe
 
 
-def _spin(executor: EventsExecutor, done: object) -> None:
+def _spin(executor: Executor, done: Callable[[], bool]) -> None:
     """Spin with a timeout (rclpy's EventsExecutor ignores signals without one) until ``done()``."""
-    while rclpy.ok() and not done():  # type: ignore[operator]
+    while rclpy.ok() and not done():
         executor.spin_once(timeout_sec=0.1)
 
 
-def run_driver(rate: float, duration: float, out: Path, priority: int, cpu: int) -> int:
+@contextlib.contextmanager
+def _running(name: str, priority: int, cpu: int) -> Iterator[tuple[Node, Executor]]:
+    """A node on an EventsExecutor, scheduled as the plant and the controller schedule theirs
+    (after the node exists, so that the middleware's threads are scheduled too); ended on exit."""
     rclpy.init()
-    node = rclpy.create_node("rtfloor_driver", start_parameter_services=False)
+    node = rclpy.create_node(name, start_parameter_services=False)
+    executor = EventsExecutor()
+    executor.add_node(node)
+    scheduling.apply(scheduling.SchedulingConfig(thread_priority=priority, cpu_affinity=cpu))
+    try:
+        yield node, executor
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+def run_driver(rate: float, duration: float, out: Path, priority: int, cpu: int) -> int:
     codec = JointStateCodec(NAMES)
-    period_ns = round(1e9 / rate)
-    latency = CommandLatency(period_ns)
-    states = node.create_publisher(JointState, "joint_states", RELIABLE_SENSOR_QOS)
-    clock = Clock(clock_type=ClockType.STEADY_TIME)
+    latency = CommandLatency(round(1e9 / rate))
     run: dict[str, int] = {"published": 0, "start": 0, "offset": 0, "last_published": -1, "last_taken": -1}
+
+    def on_grid() -> int:  # now, on the plant's step grid, in system time
+        return run["offset"] + (time.monotonic_ns() - run["start"]) // GRID_NS * GRID_NS
 
     def on_answer(data: bytes) -> None:
         if not run["start"]:
@@ -73,55 +91,38 @@ def run_driver(rate: float, duration: float, out: Path, priority: int, cpu: int)
         if stamp <= run["last_taken"] or stamp > run["last_published"]:
             return  # not newer than the last taken, or answering nothing published: the plant refuses it
         run["last_taken"] = stamp
-        arrival = run["offset"] + (time.monotonic_ns() - run["start"]) // GRID_NS * GRID_NS
-        latency.add(arrival - stamp)
+        latency.add(on_grid() - stamp)
 
-    def on_tick() -> None:
-        if not run["start"]:
-            return
-        stamp = run["offset"] + (time.monotonic_ns() - run["start"]) // GRID_NS * GRID_NS
-        states.publish(codec.encode(stamp, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)))
-        run["last_published"] = stamp
-        run["published"] += 1
+    with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException), \
+            _running("rtfloor_driver", priority, cpu) as (node, executor):
+        states = node.create_publisher(JointState, "joint_states", RELIABLE_SENSOR_QOS)
 
-    node.create_subscription(JointState, "robot_joint_commands", on_answer, COMMAND_QOS, raw=True)
-    executor = EventsExecutor()
-    executor.add_node(node)
-    scheduling.apply(scheduling.SchedulingConfig(thread_priority=priority, cpu_affinity=cpu))
-    try:
+        def on_tick() -> None:
+            if run["start"]:
+                stamp = on_grid()
+                states.publish(codec.encode(stamp, (0.0, 0.0), (0.0, 0.0), (0.0, 0.0)))
+                run["last_published"] = stamp
+                run["published"] += 1
+
+        node.create_subscription(JointState, "robot_joint_commands", on_answer, COMMAND_QOS, raw=True)
         _spin(executor, lambda: states.get_subscription_count() >= SUBSCRIBERS
               and node.count_publishers("robot_joint_commands") >= 1)
-        node.create_timer(1.0 / rate, on_tick, clock=clock)
+        node.create_timer(1.0 / rate, on_tick, clock=Clock(clock_type=ClockType.STEADY_TIME))
         run["offset"], run["start"] = time.time_ns(), time.monotonic_ns()
         end = time.monotonic() + duration
         _spin(executor, lambda: time.monotonic() >= end)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
-    out.write_text(json.dumps({"published": run["published"], "answered": len(latency.ages_ns),
-                               "late": latency.late, **latency.summary()}))
-    return 0
+        out.write_text(json.dumps({"published": run["published"], "answered": len(latency.ages_ns),
+                                   "late": latency.late, **latency.summary()}))
+        return 0
+    return 130  # interrupted: no result
 
 
 def run_echo(priority: int, cpu: int) -> int:
-    rclpy.init()
-    node = rclpy.create_node("rtfloor_echo", start_parameter_services=False)
-    answers = node.create_publisher(JointState, "robot_joint_commands", COMMAND_PUBLISH_QOS)
-    node.create_subscription(JointState, "joint_states", answers.publish, SENSOR_QOS, raw=True)
-    executor = EventsExecutor()
-    executor.add_node(node)
-    scheduling.apply(scheduling.SchedulingConfig(thread_priority=priority, cpu_affinity=cpu))
-    try:
+    with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException), \
+            _running("rtfloor_echo", priority, cpu) as (node, executor):
+        answers = node.create_publisher(JointState, "robot_joint_commands", COMMAND_PUBLISH_QOS)
+        node.create_subscription(JointState, "joint_states", answers.publish, SENSOR_QOS, raw=True)
         _spin(executor, lambda: False)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown()
     return 0
 
 

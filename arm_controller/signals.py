@@ -12,7 +12,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["HANDLED_SIGNALS", "Interrupted", "signals_deferred", "signals_raise"]
+__all__ = ["HANDLED_SIGNALS", "Interrupted", "interrupted_cause", "signals_deferred", "signals_raise"]
 
 HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -32,6 +32,24 @@ class Interrupted(BaseException):
     def exit_code(self) -> int:
         """The tool's exit status, ``128 + signum`` (the shell's convention)."""
         return 128 + self.signum
+
+
+def interrupted_cause(exc: BaseException) -> Interrupted | None:
+    """The signal's :class:`Interrupted` that ``exc`` came from, if any.
+
+    The handler raises wherever the main thread is, and that can be inside a C extension's
+    call back into Python: numba unpickles a compiled function's constants through one, and
+    reports what it raised as ``SystemError: ... returned a result with an exception set``,
+    the Interrupted as its cause (seen when SIGTERM met ``kernel.initial`` in arm-study).
+    """
+    seen: set[int] = set()
+    cause: BaseException | None = exc
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, Interrupted):
+            return cause
+        seen.add(id(cause))
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 @contextmanager

@@ -14,8 +14,9 @@ reason outside the program: a closed stdout (``BrokenPipeError``), an ``OSError`
 a path (named with its reason), no free ROS domain (``NoFreeDomainError``), or a
 signal. While it runs, SIGINT, SIGTERM and SIGHUP raise :class:`Interrupted` in the
 main thread, so ``with`` blocks (processes, bags, leases) unwind and close what they
-hold before the tool exits with ``128 + signal``. A ``ConfigError`` that reaches it (a
-broken or ambiguous plugin, say) is one line and exit 2 too.
+hold before the tool exits with ``128 + signal`` (also when a C extension wrapped the
+Interrupted in a ``SystemError``: :func:`interrupted_cause`). A ``ConfigError`` that
+reaches it (a broken or ambiguous plugin, say) is one line and exit 2 too.
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from arm_controller.controllers.listing import LawListingParser
 from arm_controller.engines.isolation import NoFreeDomainError
 from arm_controller.errors import describe_os_error
 from arm_controller.limits import ensure_open_files
-from arm_controller.signals import Interrupted, signals_raise
+from arm_controller.signals import Interrupted, interrupted_cause, signals_raise
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
 from arm_sim import model
 from arm_sim.params import ConfigError
@@ -71,9 +72,12 @@ def guard(prog: str, main: Callable[[], int]) -> int:
             if sys.stdout is not None:
                 sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
             return code
-    except Interrupted as exc:
-        print(f"{prog}: {exc}", file=sys.stderr)
-        return exc.exit_code
+    except (Interrupted, SystemError) as exc:  # SystemError: an Interrupted a C extension wrapped
+        cause = interrupted_cause(exc)
+        if cause is None:
+            raise
+        print(f"{prog}: {cause}", file=sys.stderr)
+        return cause.exit_code
     except BrokenPipeError:
         _quiet_stdout()
         print(f"{prog}: standard output closed; output lost", file=sys.stderr)

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from arm_controller.cli.reference import TOOLS
-from arm_controller.signals import Interrupted, signals_raise
+from arm_controller.signals import Interrupted, interrupted_cause, signals_raise
 
 __all__ = ["launch", "main"]
 
@@ -28,9 +28,12 @@ def launch(tool: str, module: str, argv: Sequence[str] | None = None) -> int:
         with signals_raise():
             code: int = importlib.import_module(module).main(argv)
             return code
-    except Interrupted as exc:
-        print(f"{tool}: {exc}", file=sys.stderr)
-        return exc.exit_code
+    except (Interrupted, SystemError) as exc:  # SystemError: an Interrupted a C extension wrapped
+        cause = interrupted_cause(exc)
+        if cause is None:
+            raise
+        print(f"{tool}: {cause}", file=sys.stderr)
+        return cause.exit_code
 
 
 def main() -> int:

@@ -591,7 +591,7 @@ def test_study_stops_its_workers_on_a_signal_to_the_group(tmp_path, sig):
             time.sleep(0.05)
         sent = time.monotonic()
         os.killpg(proc.pid, sig)
-        assert proc.wait(timeout=10) == 128 + sig
+        assert proc.wait(timeout=10) == 128 + sig, err.read_text()
         while _group_alive(proc.pid):
             assert time.monotonic() - sent < 2.0, "a worker outlived the study by 2 s"
             time.sleep(0.02)

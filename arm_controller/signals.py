@@ -7,12 +7,20 @@ Used by the tools (through :func:`arm_controller.cli.common.guard`), the graph e
 from __future__ import annotations
 
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
 
-__all__ = ["HANDLED_SIGNALS", "Interrupted", "interrupted_cause", "signals_deferred", "signals_raise"]
+__all__ = [
+    "HANDLED_SIGNALS",
+    "Interrupted",
+    "exit_for_signal",
+    "interrupted_cause",
+    "signals_deferred",
+    "signals_raise",
+]
 
 HANDLED_SIGNALS: tuple[signal.Signals, ...] = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
@@ -50,6 +58,16 @@ def interrupted_cause(exc: BaseException) -> Interrupted | None:
         seen.add(id(cause))
         cause = cause.__cause__ or cause.__context__
     return None
+
+
+def exit_for_signal(prog: str, exc: BaseException) -> int:
+    """The signal behind ``exc`` (:func:`interrupted_cause`) as one line on stderr, and its exit
+    status; ``exc`` raised again when no signal is behind it."""
+    cause = interrupted_cause(exc)
+    if cause is None:
+        raise exc
+    print(f"{prog}: {cause}", file=sys.stderr)
+    return cause.exit_code
 
 
 @contextmanager

@@ -35,7 +35,7 @@ from arm_controller.controllers.listing import LawListingParser
 from arm_controller.engines.isolation import NoFreeDomainError
 from arm_controller.errors import describe_os_error
 from arm_controller.limits import ensure_open_files
-from arm_controller.signals import Interrupted, interrupted_cause, signals_raise
+from arm_controller.signals import Interrupted, exit_for_signal, signals_raise
 from arm_controller.wire import EXIT_BAD_INPUT, EXIT_OK, EXIT_RUN_FAILED  # re-exported for the tools
 from arm_sim import model
 from arm_sim.params import ConfigError
@@ -73,11 +73,7 @@ def guard(prog: str, main: Callable[[], int]) -> int:
                 sys.stdout.flush()  # a closed pipe shows here, not in the interpreter's exit
             return code
     except (Interrupted, SystemError) as exc:  # SystemError: an Interrupted a C extension wrapped
-        cause = interrupted_cause(exc)
-        if cause is None:
-            raise
-        print(f"{prog}: {cause}", file=sys.stderr)
-        return cause.exit_code
+        return exit_for_signal(prog, exc)
     except BrokenPipeError:
         _quiet_stdout()
         print(f"{prog}: standard output closed; output lost", file=sys.stderr)

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from arm_controller.cli.reference import TOOLS
-from arm_controller.signals import Interrupted, interrupted_cause, signals_raise
+from arm_controller.signals import Interrupted, exit_for_signal, signals_raise
 
 __all__ = ["launch", "main"]
 
@@ -29,11 +29,7 @@ def launch(tool: str, module: str, argv: Sequence[str] | None = None) -> int:
             code: int = importlib.import_module(module).main(argv)
             return code
     except (Interrupted, SystemError) as exc:  # SystemError: an Interrupted a C extension wrapped
-        cause = interrupted_cause(exc)
-        if cause is None:
-            raise
-        print(f"{tool}: {cause}", file=sys.stderr)
-        return cause.exit_code
+        return exit_for_signal(tool, exc)
 
 
 def main() -> int:

@@ -312,14 +312,21 @@ def chain_vector(rotation: FloatArray, translation: FloatArray, axis: FloatArray
 SCRATCH = 28  # scratch floats per joint (+ 9) that mass_and_bias's kernels use
 
 
+@jit
+def work_size(n: int) -> int:
+    """The floats of the scratch array that :func:`mass_and_bias` and then :func:`cholesky_solve_into`
+    use (one after the other: the factor overwrites the joint rotations)."""
+    return max(SCRATCH * n + 9, n * n)
+
+
 @jit_boundary
 def mass_and_bias(chain: FloatArray, at: int, q: FloatArray, qd: FloatArray, out_mass: FloatArray,
-                  out_bias: FloatArray) -> None:
+                  out_bias: FloatArray, scratch: FloatArray) -> None:
     """``out_mass`` = M(q) (:func:`_crba`) and ``out_bias`` = C(q, q') q' + G(q) (:func:`_rnea`, q'' = 0),
     the joint rotations computed once for both; ``chain[at:]`` is the chain's vector (the model
-    vector holds it: :func:`arm_sim.model.mass_and_bias`)."""
+    vector holds it: :func:`arm_sim.model.mass_and_bias`), ``scratch`` has :func:`work_size` floats
+    (the caller's: an allocation per call costs more than the rotations)."""
     n = q.shape[0]
-    scratch = np.empty(SCRATCH * n + 9)  # one allocation, no view (the hot path)
     joint_rotations(chain, at, q, scratch)
     _crba(chain, at, n, out_mass, scratch)
     _rnea(chain, at, qd, qd, False, out_bias, scratch)
@@ -371,24 +378,24 @@ def mass_matrix(rotation: FloatArray, translation: FloatArray, axis: FloatArray,
 @jit_boundary
 def cholesky_solve_into(m: FloatArray, b: FloatArray, low: FloatArray, out: FloatArray) -> None:
     """``out`` = x with m x = b for a symmetric positive definite m (Cholesky m = L L^T, no pivoting;
-    ``low`` (n x n) is scratch for L). ``out`` holds L^-1 b, then x."""
+    ``low`` (n n floats, flat: L[i, k] at i n + k) is scratch for L). ``out`` holds L^-1 b, then x."""
     n = b.shape[0]
     for i in range(n):
         for j in range(i + 1):
             s = m[i, j]
             for k in range(j):
-                s -= low[i, k] * low[j, k]
-            low[i, j] = math.sqrt(s) if i == j else s / low[j, j]
+                s -= low[i * n + k] * low[j * n + k]
+            low[i * n + j] = math.sqrt(s) if i == j else s / low[j * n + j]
     for i in range(n):
         s = b[i]
         for k in range(i):
-            s -= low[i, k] * out[k]
-        out[i] = s / low[i, i]
+            s -= low[i * n + k] * out[k]
+        out[i] = s / low[i * n + i]
     for i in range(n - 1, -1, -1):
         s = out[i]
         for k in range(i + 1, n):
-            s -= low[k, i] * out[k]
-        out[i] = s / low[i, i]
+            s -= low[k * n + i] * out[k]
+        out[i] = s / low[i * n + i]
 
 
 @jit
@@ -396,7 +403,7 @@ def cholesky_solve(m: FloatArray, b: FloatArray) -> FloatArray:
     """x with m x = b for a symmetric positive definite m (:func:`cholesky_solve_into`)."""
     n = b.shape[0]
     out = np.empty(n)
-    cholesky_solve_into(m, b, np.empty((n, n)), out)
+    cholesky_solve_into(m, b, np.empty(n * n), out)
     return out
 
 

@@ -145,3 +145,10 @@ def _identity(value: T) -> T:
 # stored): the batch loop borrows the arguments its caller holds, for the call. In Python
 # (``NUMBA_DISABLE_JIT=1``) it is the identity.
 borrowed = cast(Callable[[T], T], _identity if numba.config.DISABLE_JIT else _borrowed)  # type: ignore[attr-defined]
+
+
+@jit
+def held(value: object) -> None:
+    """Nothing, in compiled code and in Python: a use of ``value`` that numba's variable lifetimes
+    see. numba frees an array after the last line that names it, so a function that borrows
+    views of an array it allocated calls ``held(owner)`` after the views' last use."""

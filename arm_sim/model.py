@@ -166,36 +166,50 @@ def _closed_form(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray,
 
 
 @jit
-def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray) -> None:
-    """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``."""
+def work_size(m: FloatArray) -> int:
+    """The floats of the ``work`` array that :func:`mass_and_bias` and :func:`solve` take for model
+    vector ``m`` (none for the closed form): the caller's scratch, allocated once, not per call."""
     if m[0] == CLOSED_FORM:
-        _closed_form(m, q, v, mass, bias)
-        return
-    chains.mass_and_bias(m, HEADER, q, v, mass, bias)  # the chain's vector at m[HEADER:]
+        return 0
+    return chains.work_size(int(m[1]))  # type: ignore[no-any-return]
 
 
 @jit
-def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray) -> None:
-    """``out`` = M^-1 r for the M of :func:`mass_and_bias` (Cramer's rule for the closed form, else Cholesky)."""
+def mass_and_bias(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray,
+                  work: FloatArray | None = None) -> None:
+    """``mass`` (n x n) = M(q) and ``bias`` (n) = C(q, q') q' + G(q) of model vector ``m``; ``work``
+    (:func:`work_size` floats) is the chain's scratch, allocated per call when not given."""
+    if m[0] == CLOSED_FORM:
+        _closed_form(m, q, v, mass, bias)
+    elif work is None:
+        chains.mass_and_bias(m, HEADER, q, v, mass, bias, np.empty(work_size(m)))
+    else:
+        chains.mass_and_bias(m, HEADER, q, v, mass, bias, work)  # the chain's vector at m[HEADER:]
+
+
+@jit
+def solve(m: FloatArray, mass: FloatArray, r: FloatArray, out: FloatArray, work: FloatArray | None = None) -> None:
+    """``out`` = M^-1 r for the M of :func:`mass_and_bias` (Cramer's rule for the closed form, else
+    Cholesky, its factor in ``work`` as for :func:`mass_and_bias`)."""
     if m[0] == CLOSED_FORM:
         out[0], out[1] = solve2(mass[0, 0], mass[0, 1], mass[1, 1], r[0], r[1])
-        return
-    n = r.shape[0]
-    chains.cholesky_solve_into(mass, r, np.empty((n, n)), out)
+    elif work is None:
+        chains.cholesky_solve_into(mass, r, np.empty(work_size(m)), out)
+    else:
+        chains.cholesky_solve_into(mass, r, work, out)
 
 
 @jit
 def mass_bias_solved(m: FloatArray, q: FloatArray, v: FloatArray, mass: FloatArray, bias: FloatArray,
-                     solved: FloatArray) -> None:
+                     solved: FloatArray, work: FloatArray) -> None:
     """:func:`mass_and_bias` and then ``solved`` = M^-1 bias (:func:`solve`), the same numbers in one
     call: the closed form solves from the values it just computed, not from ``mass`` and ``bias``."""
     if m[0] == CLOSED_FORM:
         m11, m12, m22, n1, n2 = _closed_form(m, q, v, mass, bias)
         solved[0], solved[1] = solve2(m11, m12, m22, n1, n2)
         return
-    chains.mass_and_bias(m, HEADER, q, v, mass, bias)
-    n = q.shape[0]
-    chains.cholesky_solve_into(mass, bias, np.empty((n, n)), solved)
+    chains.mass_and_bias(m, HEADER, q, v, mass, bias, work)
+    chains.cholesky_solve_into(mass, bias, work, solved)
 
 
 @jit

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import numpy.typing as npt
 
+from arm_sim import chain as chains
 from arm_sim import model
 from arm_sim import payload as payloads
 from arm_sim.backlash import Backlash, play_joints
@@ -30,7 +31,7 @@ from arm_sim.disturbance import UniformDisturbance
 from arm_sim.dynamics import N_COEFFICIENTS, ArmParameters, ScaledModel, model_terms
 from arm_sim.errors import ArmControllerError
 from arm_sim.friction import friction
-from arm_sim.jit import jit, jit_boundary
+from arm_sim.jit import borrowed, held, jit, jit_boundary
 from arm_sim.params import ConfigError, check_joint_lengths, param
 from arm_sim.payload import NoPayload, Payload, SinusoidalPayload, SwitchedPayload, payload_joint, payload_torque
 
@@ -238,16 +239,16 @@ def integrate(p: FloatArray, k: int, x: FloatArray, tau1: float, tau2: float) ->
 
 @jit_boundary
 def chain_acceleration(p: FloatArray, q: FloatArray, v: FloatArray, f: FloatArray, mass: FloatArray,
-                       bias: FloatArray, out: FloatArray) -> None:
+                       bias: FloatArray, out: FloatArray, work: FloatArray) -> None:
     """``out`` = q'' = M^-1 (f - C q' - G - friction) of any arm (arm_sim.model), f = V - d - Up known for
-    the stage; ``mass`` (n x n) and ``bias`` (n) are scratch."""
+    the stage; ``mass`` (n x n), ``bias`` (n) and ``work`` (:func:`arm_sim.model.work_size`) are scratch."""
     n = q.shape[0]
     m = p[P_PAYLOAD + payloads.parameter_count(n):]
     b, qc = p[P_VISCOUS], p[P_COULOMB]
-    model.mass_and_bias(m, q, v, mass, bias)
+    model.mass_and_bias(m, q, v, mass, bias, work)
     for j in range(n):
         bias[j] = f[j] - bias[j] - friction(v[j], b, qc)
-    model.solve(m, mass, bias, out)
+    model.solve(m, mass, bias, out, work)
 
 
 @jit
@@ -260,46 +261,56 @@ def _stage_force(p: FloatArray, tau: FloatArray, t: float, f: FloatArray) -> Non
 
 
 @jit_boundary
-def integrate_joints(p: FloatArray, k: int, x: FloatArray, tau: FloatArray) -> bool:
+def integrate_joints(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, d: FloatArray) -> bool:
     """:func:`integrate` for any arm: one RK4 step of ``x = [q, q']`` (n joints each) with ``tau = V - d`` held.
 
-    One scratch array for the stages (the step allocates little: it is the hot path of every arm)."""
-    n = tau.shape[0]
+    One scratch array for the step, its stages and the model's work, borrowed (an allocation,
+    and each view's and call's atomic reference count, cost more than a body's arithmetic:
+    this is the hot path of every arm)."""
+    n = applied.shape[0]
     h = p[P_DT]
     hh = 0.5 * h
     t = k * h
-    scratch = np.empty((n + 12, n))
-    mass, bias, f = scratch[:n], scratch[n], scratch[n + 1]
-    a1, b1, c1, e1 = scratch[n + 2], scratch[n + 3], scratch[n + 4], scratch[n + 5]
-    sq, x2w, x3w, x4w = scratch[n + 6], scratch[n + 7], scratch[n + 8], scratch[n + 9]
-    nq, nw = scratch[n + 10], scratch[n + 11]
+    owner = np.empty((n + 13) * n + chains.work_size(n))
+    scratch = borrowed(owner)  # its views and the calls that take them count no references
+    mass = scratch[:n * n].reshape((n, n))
+    rows = scratch[n * n:(n + 13) * n].reshape((13, n))  # then 13 vectors of n
+    bias, f, a1, b1, c1, e1, sq = rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6]
+    x2w, x3w, x4w, nq, nw, tau = rows[7], rows[8], rows[9], rows[10], rows[11], rows[12]
+    work = scratch[(n + 13) * n:]
+    for j in range(n):
+        tau[j] = applied[j] - d[j]
     q, w = x[:n], x[n:]  # read only until the step is taken
     _stage_force(p, tau, t, f)
-    chain_acceleration(p, q, w, f, mass, bias, a1)
+    chain_acceleration(p, q, w, f, mass, bias, a1, work)
     for j in range(n):
         sq[j] = q[j] + hh * w[j]
         x2w[j] = w[j] + hh * a1[j]
     _stage_force(p, tau, t + hh, f)
-    chain_acceleration(p, sq, x2w, f, mass, bias, b1)
+    chain_acceleration(p, sq, x2w, f, mass, bias, b1, work)
     for j in range(n):
         sq[j] = q[j] + hh * x2w[j]
         x3w[j] = w[j] + hh * b1[j]
-    chain_acceleration(p, sq, x3w, f, mass, bias, c1)
+    chain_acceleration(p, sq, x3w, f, mass, bias, c1, work)
     for j in range(n):
         sq[j] = q[j] + h * x3w[j]
         x4w[j] = w[j] + h * c1[j]
     _stage_force(p, tau, t + h, f)
-    chain_acceleration(p, sq, x4w, f, mass, bias, e1)
+    chain_acceleration(p, sq, x4w, f, mass, bias, e1, work)
     s = h / 6.0
+    finite = True
     for j in range(n):
         nq[j] = q[j] + s * (w[j] + 2.0 * x2w[j] + 2.0 * x3w[j] + x4w[j])
         nw[j] = w[j] + s * (a1[j] + 2.0 * b1[j] + 2.0 * c1[j] + e1[j])
         if not (math.isfinite(nq[j]) and math.isfinite(nw[j])):
-            return False
-    for j in range(n):
-        x[j] = nq[j]
-        x[n + j] = nw[j]
-    return True
+            finite = False
+            break
+    if finite:
+        for j in range(n):
+            x[j] = nq[j]
+            x[n + j] = nw[j]
+    held(owner)  # the views above borrow its memory: it is freed after this line, not after their creation
+    return finite
 
 
 @jit
@@ -311,11 +322,7 @@ def advance(p: FloatArray, k: int, x: FloatArray, applied: FloatArray, command: 
     play_joints(command, p[P_HALF_WIDTH], applied)
     if int(p[P_JOINTS]) == model.PAPER_JOINTS and p[P_ARM] == model.CLOSED_FORM:
         return integrate(p, k, x, applied[0] - d[0], applied[1] - d[1])
-    n = applied.shape[0]
-    tau = np.empty(n)
-    for j in range(n):
-        tau[j] = applied[j] - d[j]
-    return integrate_joints(p, k, x, tau)
+    return integrate_joints(p, k, x, applied, d)
 
 
 class ArmPlant:
@@ -395,5 +402,5 @@ class ArmPlant:
         q, v = self.x[:n].copy(), self.x[n:].copy()
         m = self.parameters[P_PAYLOAD + payloads.parameter_count(n):]
         mass, bias = np.empty((n, n)), np.empty(n)
-        model.mass_and_bias(m, q, np.zeros(n), mass, bias)
+        model.mass_and_bias(m, q, np.zeros(n), mass, bias, np.empty(model.work_size(m)))
         return 0.5 * float(v @ mass @ v) + model.potential_energy(m, q)

@@ -115,7 +115,8 @@ def plant_loop(config: Any) -> Callable[[], tuple[float, float]]:
     n = model.joints(config)
     x0 = np.concatenate([np.asarray(config.start()[0], dtype=float), np.zeros(n)])
     mass, gravity = np.empty((n, n)), np.empty(n)
-    model.mass_and_bias(model.pack(config, arm_plant.model_factor(config)), x0[:n], np.zeros(n), mass, gravity)
+    true = model.pack(config, arm_plant.model_factor(config))
+    model.mass_and_bias(true, x0[:n], np.zeros(n), mass, gravity, np.empty(model.work_size(true)))
     steps_of(p, x0.copy(), gravity, 10)  # compile
 
     def run() -> tuple[float, float]:

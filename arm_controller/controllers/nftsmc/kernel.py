@@ -83,19 +83,21 @@ def pack(config: SlidingModeConfig, joints: int) -> FloatArray:
 
 
 State = tuple[np.ndarray, FloatArray, FloatArray, np.ndarray, np.ndarray, FloatArray, FloatArray, FloatArray,
-              FloatArray, FloatArray]
+              FloatArray, FloatArray, FloatArray]
 
 
 @jit
 def initial(p: FloatArray) -> State:
-    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows, M0 (n x n)."""
+    """Differentiator, acceleration, TDE ring, NN weights (W_hat(0) = 0), mu, work rows, M0 (n x n), the
+    nominal model's scratch (:func:`arm_sim.model.work_size`)."""
     n = int(p[P_JOINTS])
     nodes = int(p[P_NN_NODES])
     ring = np.zeros(2, dtype=np.int64)
     flags = np.zeros((int(p[P_TDE_CAPACITY]), 4), dtype=np.int64)
     values = np.zeros((int(p[P_TDE_CAPACITY]), 3 * n))
+    scratch = np.zeros(model.work_size(p[int(p[P_MODEL_AT]):]))
     return (np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), ring, flags, values, np.zeros((nodes, n)),
-            np.zeros(nodes), np.zeros((W_X + 2, n)), np.zeros((n, n)))
+            np.zeros(nodes), np.zeros((W_X + 2, n)), np.zeros((n, n)), scratch)
 
 
 @jit
@@ -128,7 +130,7 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     The parts that need every joint (the nominal model, N_hat, Delta_hat) come first; then
     one pass per joint keeps its surface and control in registers, stores only what later
     parts read, and U = M0 u closes the step: the command waits on few loads and stores."""
-    counts, last, a, ring, flags, values, w_hat, mu, work, mass = state
+    counts, last, a, ring, flags, values, w_hat, mu, work, mass, scratch = state
     n = q.shape[0]
     v = out[OUT_VELOCITY]
     dt, known = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
@@ -142,7 +144,7 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     nn, delta, r, u = work[W_NN], work[W_DELTA], work[W_R], work[W_U]
     solved = work[W_F]
     m0 = p[int(p[P_MODEL_AT]):]
-    model.mass_bias_solved(m0, q, v, mass, work[W_BIAS], solved)  # M0^-1 (C0 q' + G0) = -F
+    model.mass_bias_solved(m0, q, v, mass, work[W_BIAS], solved, scratch)  # M0^-1 (C0 q' + G0) = -F
     use_nn = p[P_NN] != 0.0
     if use_nn:  # N_hat = W_hat^T mu(x), Eqs. 18 and 35; x = rows W_X, W_X + 1
         for j in range(n):
@@ -202,12 +204,12 @@ def effort_limited(p: FloatArray, state: State, q: FloatArray, v: FloatArray, co
     n = q.shape[0]
     m0 = p[int(p[P_MODEL_AT]):]
     mass, bias = np.empty((n, n)), np.empty(n)
-    model.mass_and_bias(m0, q, v, mass, bias)
+    model.mass_and_bias(m0, q, v, mass, bias, state[10])
     difference = np.empty(n)
     for j in range(n):
         difference[j] = sent[j] - commanded[j]
     change = np.empty(n)
-    model.solve(m0, mass, difference, change)
+    model.solve(m0, mass, difference, change, state[10])
     tde.amend(state[3], state[4], state[5], change)
 
 

@@ -62,14 +62,15 @@ def pack(config: ComputedTorqueConfig, joints: int) -> FloatArray:
                      *model.pack(config, 1.0)], dtype=float)
 
 
-State = tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+State = tuple[np.ndarray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 
 
 @jit
 def initial(p: FloatArray) -> State:
-    """Differentiator state, its acceleration, the outer loop's acceleration, M0 and C0 v + G0 scratch."""
+    """Differentiator state, its acceleration, the outer loop's acceleration, M0 and C0 v + G0, the model's scratch."""
     n = int(p[P_JOINTS])
-    return np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros(n)
+    return (np.zeros(2, dtype=np.int64), np.zeros(2 * n), np.zeros(n), np.zeros(n), np.zeros((n, n)), np.zeros(n),
+            np.zeros(model.work_size(p[P_GAINS + 2 * n:])))
 
 
 @jit
@@ -81,7 +82,7 @@ def sample_gap(p: FloatArray, state: State) -> None:
 @jit
 def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: FloatArray, out: FloatArray) -> float:
     """U for the state measured at ``stamp_ns``; terms u_model, u_feedback."""
-    counts, last, a, acc, mass, bias = state
+    counts, last, a, acc, mass, bias, work = state
     n = q.shape[0]
     v = out[OUT_VELOCITY]
     dt, _ = measurement.difference(counts, last, stamp_ns, q, reference[1], p[P_GUESS] != 0.0, v, a)
@@ -90,7 +91,7 @@ def step(p: FloatArray, state: State, stamp_ns: int, q: FloatArray, reference: F
     qd, qd_dot, qdd = reference[0], reference[1], reference[2]
     for j in range(n):  # the outer PD loop: qd'' - Kp e - Kd e' without qd''
         acc[j] = -p[P_GAINS + j] * (q[j] - qd[j]) - p[P_GAINS + n + j] * (v[j] - qd_dot[j])
-    model.mass_and_bias(p[P_GAINS + 2 * n:], q, v, mass, bias)  # M0(q), C0(q, v) v + G0(q)
+    model.mass_and_bias(p[P_GAINS + 2 * n:], q, v, mass, bias, work)  # M0(q), C0(q, v) v + G0(q)
     model.multiply(mass, qdd, out[U_MODEL], 1.0)
     model.multiply(mass, acc, out[U_FEEDBACK], 1.0)
     for j in range(n):

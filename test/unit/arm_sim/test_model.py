@@ -33,31 +33,36 @@ def test_the_two_link_urdf_is_the_closed_form() -> None:
         for _ in range(50):
             q, v = rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2)
             ma, ba, mb, bb = np.empty((2, 2)), np.empty(2), np.empty((2, 2)), np.empty(2)
-            model.mass_and_bias(a, q, v, ma, ba)
-            model.mass_and_bias(b, q, v, mb, bb)
+            model.mass_and_bias(a, q, v, ma, ba, np.empty(model.work_size(a)))
+            model.mass_and_bias(b, q, v, mb, bb, np.empty(model.work_size(b)))
             np.testing.assert_allclose(mb, ma, rtol=1e-12, atol=1e-14)
             np.testing.assert_allclose(bb, ba, rtol=1e-12, atol=1e-13)
             r, xa, xb = rng.normal(size=2), np.empty(2), np.empty(2)
-            model.solve(a, ma, r, xa)
-            model.solve(b, mb, r, xb)
+            model.solve(a, ma, r, xa, np.empty(model.work_size(a)))
+            model.solve(b, mb, r, xb, np.empty(model.work_size(b)))
             np.testing.assert_allclose(xb, xa, rtol=1e-10)
 
 
 @pytest.mark.parametrize("arm", [PlantConfig(), PlantConfig(model_urdf="two_link.urdf", model_closed_form=False),
                                  PlantConfig(model_urdf="ur5e.urdf")], ids=["closed form", "chain", "ur5e"])
 def test_mass_bias_solved_is_mass_and_bias_then_solve(arm: PlantConfig) -> None:
-    """The one call the sliding-mode laws make gives the numbers of the two calls, bit for bit."""
+    """The one call the sliding-mode laws make gives the numbers of the two calls, bit for bit, with
+    the caller's scratch or without."""
     m, n = model.pack(arm, 1.1), model.joints(arm)
     rng = np.random.default_rng(3)
     for _ in range(20):
         q, v = rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)
         mass, bias, solved = np.empty((n, n)), np.empty(n), np.empty(n)
-        model.mass_and_bias(m, q, v, mass, bias)
-        model.solve(m, mass, bias, solved)
+        work = np.empty(model.work_size(m))
+        model.mass_and_bias(m, q, v, mass, bias, work)
+        model.solve(m, mass, bias, solved, work)
         one = np.empty((n, n)), np.empty(n), np.empty(n)
-        model.mass_bias_solved(m, q, v, *one)
-        for got, want in zip(one, (mass, bias, solved), strict=True):
-            assert np.array_equal(got, want)
+        model.mass_bias_solved(m, q, v, *one, np.empty(model.work_size(m)))
+        alone = np.empty((n, n)), np.empty(n), np.empty(n)  # no work array given: allocated per call
+        model.mass_and_bias(m, q, v, alone[0], alone[1])
+        model.solve(m, alone[0], alone[1], alone[2])
+        for got, other, want in zip(one, alone, (mass, bias, solved), strict=True):
+            assert np.array_equal(got, want) and np.array_equal(other, want)
 
 
 def test_the_chain_plant_runs_the_paper_arm_as_the_closed_form_does() -> None:

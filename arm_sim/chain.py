@@ -122,6 +122,15 @@ def joint_rotations(chain: FloatArray, at: int, q: FloatArray, scratch: FloatArr
         c, s = math.cos(q[i]), math.sin(q[i])
         x, y, z = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
         t = 1.0 - c
+        if x == 0.0 and y == 0.0 and z == 1.0:  # the URDF's usual axis: Rodrigues' products by 0 and 1 left out
+            r22 = c + t  # (c + z z t rounds, so not always 1)
+            o = 9 * i
+            for a in range(3):
+                f0, f1, f2 = chain[R + o + 3 * a], chain[R + o + 3 * a + 1], chain[R + o + 3 * a + 2]
+                scratch[o + 3 * a] = f0 * c + f1 * s
+                scratch[o + 3 * a + 1] = f1 * c - f0 * s
+                scratch[o + 3 * a + 2] = f2 * r22
+            continue
         r00, r01, r02 = c + x * x * t, x * y * t - z * s, x * z * t + y * s
         r10, r11, r12 = y * x * t + z * s, c + y * y * t, y * z * t - x * s
         r20, r21, r22 = z * x * t - y * s, z * y * t + x * s, c + z * z * t

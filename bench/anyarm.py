@@ -20,9 +20,15 @@ Steps/s per CPU second of the process (``time.process_time``: what the loop itse
 another process on the machine does not count) and per wall second; medians of ``--repeats``,
 the cells interleaved in each repeat.
 
+``--old TREE`` (a checkout of an older tree with this script, e.g. ``git worktree add /tmp/old
+<commit>``) times that tree's (a) batch cell and plant alone in a process of its own once per
+repeat, beside this tree's, and prints the medians of the repeats' own ratios (the machine's
+speed drifts between repeats; within one it moves less). The old tree runs with
+``TREE/.venv/bin/python`` if it has one, else with this interpreter and ``PYTHONPATH=TREE``.
+
 Usage (from the repository root)::
 
-    python bench/anyarm.py [--repeats 5] [--duration 10] [--json]
+    python bench/anyarm.py [--repeats 5] [--duration 10] [--old TREE] [--json]
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -135,7 +142,36 @@ def _median(values: Sequence[float]) -> float:
     return float(statistics.median(values))
 
 
-def measure(repeats: int, duration: float) -> dict[str, Any]:
+# What an old tree's process runs (its own bench/anyarm.py): the (a) batch cell and the plant alone.
+OLD_CODE = """
+import dataclasses, json, sys
+from bench.anyarm import LAW, UR5E, batch_rate, plant_loop
+from arm_controller.engines.batch import Job, limited_threads, run_batch
+from arm_controller.engines.experiment import load_controller, load_plant
+plant = load_plant(UR5E, {"duration": float(sys.argv[1]), "seed": 0})
+job = Job(plant, load_controller(UR5E, LAW, {"trajectory": "periodic"}))
+with limited_threads(1):
+    list(run_batch([dataclasses.replace(job, plant=dataclasses.replace(plant, duration=0.01))]))  # load
+    batch = batch_rate(job)
+alone = plant_loop(dataclasses.replace(plant, enable_disturbance=False, enable_payload=False))()
+print(json.dumps({"ur5e_batch": batch, "ur5e_plant": alone}))
+"""
+
+
+def old_cells(tree: Path, duration: float) -> dict[str, tuple[float, float]]:
+    """The old tree's (a) batch cell and plant alone, (steps/CPU s, steps/wall s) each, in a process of its own."""
+    venv = tree / ".venv" / "bin" / "python"
+    python = str(venv) if venv.exists() else sys.executable
+    done = subprocess.run([python, "-c", OLD_CODE, str(duration)], check=False, cwd=tree, capture_output=True,
+                          text=True, env={**os.environ, "PYTHONPATH": str(tree)}, timeout=900)
+    if done.returncode != 0:
+        tail = (done.stderr.strip().splitlines() or ["(no output)"])[-1]
+        raise SystemExit(f"bench/anyarm.py: {tree}: the old tree's cells failed: {tail}")
+    figures = json.loads(done.stdout.strip().splitlines()[-1])
+    return {name: (float(r[0]), float(r[1])) for name, r in figures.items()}
+
+
+def measure(repeats: int, duration: float, old: Path | None = None) -> dict[str, Any]:
     """Every cell's rates, medians of ``repeats`` interleaved repeats."""
     ur5e_plant = load_plant(UR5E, {"duration": duration, "seed": 0})
     ur5e = Job(ur5e_plant, load_controller(UR5E, LAW, {"trajectory": "periodic"}))
@@ -153,14 +189,25 @@ def measure(repeats: int, duration: float) -> dict[str, Any]:
         "paper_closed_form": lambda: batch_rate(closed), "paper_urdf": lambda: batch_rate(urdf),
         "paper_urdf_chain": lambda: batch_rate(chain)}
     rates: dict[str, list[tuple[float, float]]] = {name: [] for name in cells}
+    if old is not None:
+        rates.update(old_ur5e_batch=[], old_ur5e_plant=[])
     with limited_threads(1):
         for job in (ur5e, closed, urdf, chain):
             list(run_batch([dataclasses.replace(job, plant=dataclasses.replace(job.plant, duration=0.01))]))  # load
         for _ in range(repeats):
             for name, cell in cells.items():
                 rates[name].append(cell())
+            if old is not None:
+                for name, rate in old_cells(old, duration).items():
+                    rates[f"old_{name}"].append(rate)
     out: dict[str, Any] = {name: {"steps_per_cpu_s": _median([r[0] for r in rs]),
                                   "steps_per_wall_s": _median([r[1] for r in rs])} for name, rs in rates.items()}
+    if old is not None:  # the medians of each repeat's own ratio, this tree over the old one
+        out["old_tree"] = str(old)
+        out["over_old"] = {name: {key: _median([a[i] / b[i] for a, b in zip(rates[name], rates[f"old_{name}"],
+                                                                            strict=True)])
+                                  for i, key in enumerate(("steps_per_cpu_s", "steps_per_wall_s"))}
+                           for name in ("ur5e_batch", "ur5e_plant")}
     for key in ("steps_per_cpu_s", "steps_per_wall_s"):
         out.setdefault("ratio", {})[key] = {
             "ur5e_batch_over_pinocchio": out["ur5e_batch"][key] / out["ur5e_pinocchio"][key],
@@ -197,6 +244,14 @@ def render(r: dict[str, Any]) -> str:
     for label, cell, ratio in rows:
         lines.append(f"{label:52s} {ratio}" if cell is None else
                      f"{label:52s} {cell['steps_per_cpu_s']:>15,.0f} {cell['steps_per_wall_s']:>15,.0f}")
+    if "over_old" in r:
+        for name, label in (("ur5e_batch", "(a) UR5e batch engine"), ("ur5e_plant", "UR5e plant alone")):
+            lines.append(f"{'old tree, ' + label:52s} {r['old_' + name]['steps_per_cpu_s']:>15,.0f} "
+                         f"{r['old_' + name]['steps_per_wall_s']:>15,.0f}")
+            ratio = r["over_old"][name]
+            lines.append(f"{'    this tree / old, median of the repeats':52s} {ratio['steps_per_cpu_s']:>14.2f}x "
+                         f"{ratio['steps_per_wall_s']:>14.2f}x")
+        lines.append(f"(old tree: {r['old_tree']})")
     lines.append("The Pinocchio loop is a lower bound of a Pinocchio-based simulation's cost: a PD law, no "
                  "disturbance, no model-based law; the batch cells run the whole plant and the proposed law.")
     return "\n".join(lines)
@@ -206,11 +261,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0] if __doc__ else None)
     parser.add_argument("--repeats", type=int, default=5, help="repeats of every cell (median)")
     parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per cell (dt 1e-4)")
+    parser.add_argument("--old", type=Path, default=None, help="an older tree to time beside this one (a and plant)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     if args.repeats < 1 or not args.duration > 0:
         parser.error("--repeats must be >= 1 and --duration > 0")
-    result = measure(args.repeats, args.duration)
+    if args.old is not None and not (args.old / "bench" / "anyarm.py").exists():
+        parser.error(f"--old {args.old}: no bench/anyarm.py there (a tree of issue 18 or later)")
+    result = measure(args.repeats, args.duration, args.old.resolve() if args.old else None)
     print(json.dumps(result, indent=2) if args.json else render(result))
     return 0
 

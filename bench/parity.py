@@ -4,7 +4,10 @@
     python -m bench.parity --check /tmp/main-samples.npz    # in the new tree
 
 Each run is ``--duration`` seconds (10 by default) in the in-process engine at the paper's
-seed. Every sample of every signal, and the NN weight norm, must lie within ``--rtol``
+seed, on the arm of ``--config-dir`` (default the paper's; ``config/arms/ur5e`` for the UR5e:
+its trajectories per joint). An old tree without this option runs this file with its own
+packages: ``cd OLD && PYTHONPATH=OLD python NEW/bench/parity.py --save ...``. Every sample of
+every signal, and the NN weight norm, must lie within ``--rtol``
 (1e-12) relative of the saved one (absolute below 1e-300); the check prints the largest
 relative difference per run and exits 1 when one is over.
 """
@@ -13,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -25,14 +29,14 @@ from arm_controller.trajectories import TRAJECTORIES
 PAPER_LAWS = ("pid", "nftsmc", "nftsmc_tde", "nftsmc_arbnn")
 
 
-def _runs(duration: float) -> dict[str, np.ndarray]:
+def _runs(duration: float, directory: Path) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
-    plant = load_plant(config_dir(), {"duration": duration})
+    plant = load_plant(directory, {"duration": duration})
     for law in PAPER_LAWS:
         if law not in registry.controller_types():
             continue
         for trajectory in TRAJECTORIES:
-            result = run_inprocess(plant, load_controller(config_dir(), law, {"trajectory": trajectory}))
+            result = run_inprocess(plant, load_controller(directory, law, {"trajectory": trajectory}))
             for name, values in result.signals.items():
                 out[f"{law}/{trajectory}/{name}"] = np.asarray(values, dtype=float)
             out[f"{law}/{trajectory}/nn_weight_norm"] = result.nn_weight_norm
@@ -48,8 +52,9 @@ def main(argv: list[str] | None = None) -> int:
     group.add_argument("--check", metavar="NPZ")
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--rtol", type=float, default=1e-12)
+    parser.add_argument("--config-dir", type=Path, default=None, help="the arm's configs (default: the paper's)")
     args = parser.parse_args(argv)
-    runs = _runs(args.duration)
+    runs = _runs(args.duration, (args.config_dir or config_dir()).resolve())
     if args.save:
         np.savez(args.save, **runs)
         print(f"saved {len(runs)} arrays to {args.save}")

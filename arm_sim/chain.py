@@ -163,7 +163,7 @@ def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerat
           scratch: FloatArray) -> None:
     """``tau`` = M q'' + C q' + G by recursive Newton-Euler, the joint rotations ``rot`` given
     (:func:`joint_rotations`, in ``scratch``). Scalar arithmetic: the hot path of every arm.
-    ``chain[at:]`` is the chain's vector (:func:`chain_vector`), ``scratch`` (:data:`SCRATCH` n + 9)
+    ``chain[at:]`` is the chain's vector (:func:`chain_vector`), ``scratch`` (:data:`SCRATCH` n)
     holds the joint rotations (``scratch[9 i + 3 a + b]`` is R_i[a, b]) and the work: one array and
     offsets, as every view (a slice, a ``reshape``) costs numba 25-50 ns, more than a body's
     arithmetic. Without ``accelerated``, q'' = 0 (``qdd`` not read).
@@ -230,6 +230,14 @@ def _rnea(chain: FloatArray, at: int, qd: FloatArray, qdd: FloatArray, accelerat
         g0, g1, g2, k0, k1, k2 = carried(chain, T, scratch, i, f0, f1, f2, m0, m1, m2)
 
 
+@jit
+def _carried_inertia(t0: float, t1: float, t2: float, r0: float, r1: float, r2: float, m: float, pa: float, pb: float,
+                     ha: float, hb: float) -> float:
+    """Entry (a, b) of the composite inertia carried into the frame before (:func:`_crba`) without its
+    diagonal term: (R J)_a . R_b - m p_a p_b - p_a h_b - h_a p_b, with (R J)_a = ``t`` and R_b = ``r``."""
+    return t0 * r0 + t1 * r1 + t2 * r2 - m * pa * pb - pa * hb - ha * pb
+
+
 @jit_boundary
 def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArray) -> None:
     """``out`` = M(q) by the composite-rigid-body algorithm (Featherstone, *Rigid Body Dynamics
@@ -243,8 +251,8 @@ def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArr
     ``chain``, ``at`` and ``scratch`` as for :func:`_rnea`; ``out`` (n x n) is M."""
     _, T, A, MS, CM, IN, _ = vector_layout(n, at)
     # scratch after the rotations: HM (4 per body) the composite mass and first moment, JM (9 per
-    # body) its inertia about the frame's origin, RJ (9) R J of the body carried
-    HM, JM, RJ = 9 * n, 13 * n, 28 * n
+    # body) its inertia about the frame's origin
+    HM, JM = 9 * n, 13 * n
     for i in range(n):
         m = chain[MS + i]
         ci, hi, ji, ii = CM + 3 * i, HM + 4 * i, JM + 9 * i, IN + 9 * i
@@ -269,20 +277,33 @@ def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArr
         scratch[hp + 3] += h2 + m * p2
         pp = p0 * p0 + p1 * p1 + p2 * p2
         ph = p0 * h0 + p1 * h1 + p2 * h2
-        p = (p0, p1, p2)
-        h = (h0, h1, h2)
-        for a in range(3):
-            ra = o + 3 * a
-            for b in range(3):
-                scratch[RJ + 3 * a + b] = (scratch[ra] * scratch[ji + b] + scratch[ra + 1] * scratch[ji + 3 + b]
-                                           + scratch[ra + 2] * scratch[ji + 6 + b])
-        for a in range(3):
-            for b in range(3):
-                rb, ja = o + 3 * b, RJ + 3 * a
-                scratch[jp + 3 * a + b] += (scratch[ja] * scratch[rb] + scratch[ja + 1] * scratch[rb + 1]
-                                            + scratch[ja + 2] * scratch[rb + 2]
-                                            - m * p[a] * p[b] - p[a] * h[b] - h[a] * p[b])
-            scratch[jp + 3 * a + a] += m * pp + 2.0 * ph
+        d = m * pp + 2.0 * ph
+        # R and J in registers (read back from the array after each store, they cost more
+        # than the products): R J row by row, then J' += (R J) R^T - m p p^T - p h^T - h p^T
+        r00, r01, r02 = scratch[o], scratch[o + 1], scratch[o + 2]
+        r10, r11, r12 = scratch[o + 3], scratch[o + 4], scratch[o + 5]
+        r20, r21, r22 = scratch[o + 6], scratch[o + 7], scratch[o + 8]
+        j00, j01, j02 = scratch[ji], scratch[ji + 1], scratch[ji + 2]
+        j10, j11, j12 = scratch[ji + 3], scratch[ji + 4], scratch[ji + 5]
+        j20, j21, j22 = scratch[ji + 6], scratch[ji + 7], scratch[ji + 8]
+        t0, t1 = r00 * j00 + r01 * j10 + r02 * j20, r00 * j01 + r01 * j11 + r02 * j21
+        t2 = r00 * j02 + r01 * j12 + r02 * j22
+        scratch[jp] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p0, p0, h0, h0)
+        scratch[jp + 1] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p0, p1, h0, h1)
+        scratch[jp + 2] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p0, p2, h0, h2)
+        scratch[jp] += d
+        t0, t1 = r10 * j00 + r11 * j10 + r12 * j20, r10 * j01 + r11 * j11 + r12 * j21
+        t2 = r10 * j02 + r11 * j12 + r12 * j22
+        scratch[jp + 3] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p1, p0, h1, h0)
+        scratch[jp + 4] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p1, p1, h1, h1)
+        scratch[jp + 5] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p1, p2, h1, h2)
+        scratch[jp + 4] += d
+        t0, t1 = r20 * j00 + r21 * j10 + r22 * j20, r20 * j01 + r21 * j11 + r22 * j21
+        t2 = r20 * j02 + r21 * j12 + r22 * j22
+        scratch[jp + 6] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p2, p0, h2, h0)
+        scratch[jp + 7] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p2, p1, h2, h1)
+        scratch[jp + 8] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p2, p2, h2, h2)
+        scratch[jp + 8] += d
     for i in range(n):
         z0, z1, z2 = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
         hi, ji = HM + 4 * i, JM + 9 * i
@@ -318,14 +339,14 @@ def chain_vector(rotation: FloatArray, translation: FloatArray, axis: FloatArray
                            inertia.ravel(), gravity.ravel()))
 
 
-SCRATCH = 28  # scratch floats per joint (+ 9) that mass_and_bias's kernels use
+SCRATCH = 28  # scratch floats per joint that mass_and_bias's kernels use
 
 
 @jit
 def work_size(n: int) -> int:
     """The floats of the scratch array that :func:`mass_and_bias` and then :func:`cholesky_solve_into`
     use (one after the other: the factor overwrites the joint rotations)."""
-    return max(SCRATCH * n + 9, n * n)
+    return max(SCRATCH * n, n * n)
 
 
 @jit_boundary
@@ -348,7 +369,7 @@ def inverse_dynamics(rotation: FloatArray, translation: FloatArray, axis: FloatA
     """tau = M(q) q'' + C(q, q') q' + G(q), recursive Newton-Euler over the chain (:func:`_rnea`)."""
     n = q.shape[0]
     chain = chain_vector(rotation, translation, axis, mass, com, inertia, gravity)
-    scratch = np.empty(SCRATCH * n + 9)
+    scratch = np.empty(SCRATCH * n)
     joint_rotations(chain, 0, q, scratch)
     tau = np.empty(n)
     _rnea(chain, 0, qd, qdd, True, tau, scratch)
@@ -377,7 +398,7 @@ def mass_matrix(rotation: FloatArray, translation: FloatArray, axis: FloatArray,
     """M(q), by the composite-rigid-body algorithm (:func:`_crba`)."""
     n = q.shape[0]
     chain = chain_vector(rotation, translation, axis, mass, com, inertia, np.zeros(3))
-    scratch = np.empty(SCRATCH * n + 9)
+    scratch = np.empty(SCRATCH * n)
     joint_rotations(chain, 0, q, scratch)
     out = np.empty((n, n))
     _crba(chain, 0, n, out, scratch)

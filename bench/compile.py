@@ -4,7 +4,8 @@
 For each tree (this one, and ``--old`` trees side by side, e.g. a checkout of main), a
 fresh Python process with an empty ``NUMBA_CACHE_DIR`` runs each paper law for 10 ms in
 process and on the batch engine (what compiles every law, the plant and the loop), then
-a second process does the same with the cache filled. Prints wall seconds per tree, and
+a second process does the same with the cache filled (each tree with its own
+``.venv/bin/python`` where it has one, else this interpreter). Prints wall seconds per tree, and
 the CPU seconds of each process (user + system; less sensitive to other load than the
 wall time on a shared machine):
 
@@ -36,12 +37,18 @@ list(run_batch(jobs))
 """
 
 
+def _python(tree: Path) -> str:
+    """The tree's own interpreter (``TREE/.venv/bin/python``: its entry points name its laws), else this one."""
+    venv = tree / ".venv" / "bin" / "python"
+    return str(venv) if venv.exists() else sys.executable
+
+
 def _run(tree: Path, cache: Path) -> tuple[float, float]:
     """Wall and CPU seconds of one process."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache), "PYTHONPATH": str(tree)}
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     started = time.perf_counter()
-    subprocess.run([sys.executable, "-c", CODE], check=True, env=env, cwd=tree, timeout=3600)
+    subprocess.run([_python(tree), "-c", CODE], check=True, env=env, cwd=tree, timeout=3600)
     wall = time.perf_counter() - started
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return wall, after.ru_utime + after.ru_stime - before.ru_utime - before.ru_stime

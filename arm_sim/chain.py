@@ -286,24 +286,19 @@ def _crba(chain: FloatArray, at: int, n: int, out: FloatArray, scratch: FloatArr
         j00, j01, j02 = scratch[ji], scratch[ji + 1], scratch[ji + 2]
         j10, j11, j12 = scratch[ji + 3], scratch[ji + 4], scratch[ji + 5]
         j20, j21, j22 = scratch[ji + 6], scratch[ji + 7], scratch[ji + 8]
-        t0, t1 = r00 * j00 + r01 * j10 + r02 * j20, r00 * j01 + r01 * j11 + r02 * j21
-        t2 = r00 * j02 + r01 * j12 + r02 * j22
-        scratch[jp] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p0, p0, h0, h0)
-        scratch[jp + 1] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p0, p1, h0, h1)
-        scratch[jp + 2] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p0, p2, h0, h2)
-        scratch[jp] += d
-        t0, t1 = r10 * j00 + r11 * j10 + r12 * j20, r10 * j01 + r11 * j11 + r12 * j21
-        t2 = r10 * j02 + r11 * j12 + r12 * j22
-        scratch[jp + 3] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p1, p0, h1, h0)
-        scratch[jp + 4] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p1, p1, h1, h1)
-        scratch[jp + 5] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p1, p2, h1, h2)
-        scratch[jp + 4] += d
-        t0, t1 = r20 * j00 + r21 * j10 + r22 * j20, r20 * j01 + r21 * j11 + r22 * j21
-        t2 = r20 * j02 + r21 * j12 + r22 * j22
-        scratch[jp + 6] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, p2, p0, h2, h0)
-        scratch[jp + 7] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, p2, p1, h2, h1)
-        scratch[jp + 8] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, p2, p2, h2, h2)
-        scratch[jp + 8] += d
+        for a in range(3):  # row a of R J, then row a of J' (unrolled by LLVM: a is known in each copy)
+            ra0 = r00 if a == 0 else (r10 if a == 1 else r20)
+            ra1 = r01 if a == 0 else (r11 if a == 1 else r21)
+            ra2 = r02 if a == 0 else (r12 if a == 1 else r22)
+            pa = p0 if a == 0 else (p1 if a == 1 else p2)
+            ha = h0 if a == 0 else (h1 if a == 1 else h2)
+            t0, t1 = ra0 * j00 + ra1 * j10 + ra2 * j20, ra0 * j01 + ra1 * j11 + ra2 * j21
+            t2 = ra0 * j02 + ra1 * j12 + ra2 * j22
+            row = jp + 3 * a
+            scratch[row] += _carried_inertia(t0, t1, t2, r00, r01, r02, m, pa, p0, ha, h0)
+            scratch[row + 1] += _carried_inertia(t0, t1, t2, r10, r11, r12, m, pa, p1, ha, h1)
+            scratch[row + 2] += _carried_inertia(t0, t1, t2, r20, r21, r22, m, pa, p2, ha, h2)
+            scratch[row + a] += d
     for i in range(n):
         z0, z1, z2 = chain[A + 3 * i], chain[A + 3 * i + 1], chain[A + 3 * i + 2]
         hi, ji = HM + 4 * i, JM + 9 * i

@@ -275,7 +275,9 @@ def test_a_client_that_never_reads_neither_slows_the_node_nor_holds_up_its_stop(
             live = graph.start("live", {"port": 0, "rate": MAX_LIVE_RATE, "backlog": 16})
             port = int(graph.wait_log("live", r"live view on ws://127\.0\.0\.1:(\d+)").group(1))
             client = _stalled_client(port)
-            until = time.monotonic() + 3.0  # tens of MB offered: far more than the stalled socket holds
+            # tens of MB offered: far more than the stalled socket holds (5 s: a loaded machine
+            # forwarded 19 of them in 3 s, in the fresh-clone CI at ca1b38b)
+            until = time.monotonic() + 5.0
             while time.monotonic() < until:
                 publisher.publish(message)
                 time.sleep(0.005)
